@@ -1,0 +1,17 @@
+# The pn4d binary. Command files register themselves (cli/commands.h); each
+# component's commands are linked in when that component is built.
+set(PN4D_CLI_SOURCES main.cc commands.cc infer_cmd.cc init_model_cmd.cc)
+set(PN4D_CLI_LIBS pn4d_engine pn4d_datasets CLI11::CLI11)
+foreach(f synth_cmd.cc view_cmd.cc)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${f})
+    list(APPEND PN4D_CLI_SOURCES ${f})
+  endif()
+endforeach()
+if(TARGET pn4d_clients)
+  file(GLOB PN4D_CLIENT_CMDS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/client_*_cmd.cc)
+  list(APPEND PN4D_CLI_SOURCES ${PN4D_CLIENT_CMDS})
+  list(APPEND PN4D_CLI_LIBS pn4d_clients)
+endif()
+add_executable(pn4d ${PN4D_CLI_SOURCES})
+target_include_directories(pn4d PRIVATE ${CMAKE_SOURCE_DIR})
+target_link_libraries(pn4d PRIVATE ${PN4D_CLI_LIBS})

@@ -1,0 +1,229 @@
+// pn4d infer: runs a model over recorded sequences (HOI4D-layout HDF5) and
+// prints the labels, per-frame timing and, where the file has ground truth,
+// the action-segmentation metrics.
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <sstream>
+
+#include "cli/commands.h"
+#include "datasets/hoi4d_h5.h"
+#include "datasets/metrics.h"
+#include "engine/model.h"
+
+namespace pn4d::cli {
+namespace {
+
+struct InferArgs {
+  std::string model;
+  std::vector<std::string> data;
+  std::string mode = "online";
+  int64_t episodes = 0;  // 0 = all
+  int threads = 1;
+  bool json = false;
+  bool quiet = false;
+};
+
+std::string DefaultModel(const std::string& mode) {
+  namespace fs = std::filesystem;
+  const std::string name =
+      mode == "online" ? "action_seg_online_small.pn4d" : "action_seg_offline_small.pn4d";
+  for (const fs::path root : {fs::path(PN4D_SOURCE_DIR) / "models", fs::path("models")}) {
+    if (fs::exists(root / name)) return (root / name).string();
+  }
+  return "";
+}
+
+double Percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  size_t i = static_cast<size_t>(std::min<double>(v.size() - 1, q * (v.size() - 1) + 0.5));
+  return v[i];
+}
+
+// Run-length form of a label sequence: "reach x12, grasp x5, ...".
+std::string Runs(const std::vector<int>& labels, const std::vector<std::string>& names) {
+  std::ostringstream os;
+  for (size_t i = 0; i < labels.size();) {
+    size_t j = i;
+    while (j < labels.size() && labels[j] == labels[i]) ++j;
+    if (i) os << ", ";
+    const int l = labels[i];
+    os << (l >= 0 && l < static_cast<int>(names.size()) ? names[l] : std::to_string(l)) << " x"
+       << (j - i);
+    i = j;
+  }
+  return os.str();
+}
+
+std::string JsonString(const std::string& s) {
+  std::string out = "\"";
+  for (char c : s) {
+    if (c == '"' || c == '\\') out += '\\';
+    out += c;
+  }
+  return out + "\"";
+}
+
+int Run(const InferArgs& a) {
+  std::string model_path = a.model.empty() ? DefaultModel(a.mode) : a.model;
+  if (model_path.empty()) {
+    std::cerr << "pn4d infer: no --model given and no shipped model in models/ for mode '" << a.mode
+              << "'\n";
+    return 2;
+  }
+  std::unique_ptr<Model> model;
+  Status s = Model::Load(model_path, &model);
+  if (!s.ok()) {
+    std::cerr << "pn4d infer: " << s.ToString() << "\n";
+    return 1;
+  }
+  const bool online = a.mode == "online";
+  if (online != model->causal()) {
+    std::cerr << "pn4d infer: --mode " << a.mode << " needs a "
+              << (online ? "causal (online)" : "bidirectional (offline)") << " model; '"
+              << model_path << "' is " << (model->causal() ? "causal" : "bidirectional") << "\n";
+    return 2;
+  }
+  if (!model->metadata().trained() && !a.json) {
+    std::cerr << "pn4d infer: warning: '" << model_path
+              << "' is an untrained (random) model; its labels are meaningless\n";
+  }
+  std::unique_ptr<datasets::Hoi4dReader> reader;
+  s = datasets::Hoi4dReader::Open(a.data, &reader);
+  if (!s.ok()) {
+    std::cerr << "pn4d infer: " << s.ToString() << "\n";
+    return 1;
+  }
+  const int64_t n =
+      a.episodes > 0 ? std::min(a.episodes, reader->num_episodes()) : reader->num_episodes();
+  datasets::Evaluator eval;
+  bool have_truth = true;
+  std::vector<double> frame_ms;
+  std::vector<double> clip_ms;
+  RunOptions opt;
+  opt.threads = a.threads;
+  if (a.json)
+    std::cout << "{\"model\": " << JsonString(model_path) << ", \"mode\": \"" << a.mode
+              << "\", \"episodes\": [";
+  for (int64_t e = 0; e < n; ++e) {
+    datasets::Episode ep;
+    s = reader->Read(e, &ep);
+    if (!s.ok()) {
+      std::cerr << "pn4d infer: " << s.ToString() << "\n";
+      return 1;
+    }
+    std::vector<int> labels;
+    std::vector<double> ep_ms;
+    if (online) {
+      OnlineSession session = model->NewSession(static_cast<uint64_t>(ep.id));
+      for (const PointCloud& f : ep.frames) {
+        FrameOutput out;
+        auto t0 = std::chrono::steady_clock::now();
+        s = model->Step(&session, f.data(), static_cast<int>(f.rows()), StepRequest{}, opt, &out);
+        auto t1 = std::chrono::steady_clock::now();
+        if (!s.ok()) {
+          std::cerr << "pn4d infer: episode " << e << " frame " << labels.size() << ": "
+                    << s.ToString() << "\n";
+          return 1;
+        }
+        labels.push_back(out.action_label);
+        ep_ms.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
+      }
+    } else {
+      SequenceOutput out;
+      auto t0 = std::chrono::steady_clock::now();
+      s = model->Forward(ep.frames, StepRequest{}, opt, &out, static_cast<uint64_t>(ep.id));
+      auto t1 = std::chrono::steady_clock::now();
+      if (!s.ok()) {
+        std::cerr << "pn4d infer: episode " << e << ": " << s.ToString() << "\n";
+        return 1;
+      }
+      for (const auto& f : out.frames) labels.push_back(f.action_label);
+      const double ms = std::chrono::duration<double, std::milli>(t1 - t0).count();
+      clip_ms.push_back(ms);
+      ep_ms.assign(labels.size(), ms / std::max<size_t>(1, labels.size()));
+    }
+    frame_ms.insert(frame_ms.end(), ep_ms.begin(), ep_ms.end());
+    const bool truth =
+        ep.action_labels.size() == labels.size() &&
+        std::all_of(ep.action_labels.begin(), ep.action_labels.end(), [](int l) { return l >= 0; });
+    double acc = -1;
+    if (truth) {
+      (void)eval.AddSequence(labels, ep.action_labels);
+      int64_t correct = 0;
+      for (size_t i = 0; i < labels.size(); ++i) correct += labels[i] == ep.action_labels[i];
+      acc = 100.0 * correct / std::max<size_t>(1, labels.size());
+    } else {
+      have_truth = false;
+    }
+    if (a.json) {
+      std::cout << (e ? ", " : "") << "{\"episode\": " << ep.id << ", \"labels\": [";
+      for (size_t i = 0; i < labels.size(); ++i) std::cout << (i ? ", " : "") << labels[i];
+      std::cout << "], \"frame_ms\": [";
+      for (size_t i = 0; i < ep_ms.size(); ++i) {
+        char buf[32];
+        std::snprintf(buf, sizeof(buf), "%.3f", ep_ms[i]);
+        std::cout << (i ? ", " : "") << buf;
+      }
+      std::cout << "]" << (truth ? ", \"accuracy\": " + std::to_string(acc) : "") << "}";
+    } else if (!a.quiet) {
+      std::printf("episode %lld (%zu frames): %s\n", static_cast<long long>(ep.id), labels.size(),
+                  Runs(labels, model->action_classes()).c_str());
+      if (truth) {
+        std::printf("  truth: %s\n", Runs(ep.action_labels, model->action_classes()).c_str());
+        std::printf("  frame accuracy %.1f%%, median %.2f ms/frame\n", acc, Percentile(ep_ms, 0.5));
+      }
+    }
+  }
+  datasets::MetricsReport report = eval.Report();
+  if (a.json) {
+    std::cout << "], \"timing_ms\": {\"p50\": " << Percentile(frame_ms, 0.5)
+              << ", \"p90\": " << Percentile(frame_ms, 0.9)
+              << ", \"max\": " << Percentile(frame_ms, 1.0) << "}";
+    if (have_truth && n > 0) {
+      std::cout << ", \"metrics\": {\"acc\": " << report.frame_accuracy
+                << ", \"edit\": " << report.edit << ", \"f1@10\": " << report.f1_10
+                << ", \"f1@25\": " << report.f1_25 << ", \"f1@50\": " << report.f1_50 << "}";
+    }
+    std::cout << "}\n";
+    return 0;
+  }
+  std::printf("\n%lld episodes, %zu frames, mode %s, %d thread(s)\n", static_cast<long long>(n),
+              frame_ms.size(), a.mode.c_str(), a.threads);
+  if (online) {
+    std::printf("per-frame step: p50 %.2f ms, p90 %.2f ms, max %.2f ms\n",
+                Percentile(frame_ms, 0.5), Percentile(frame_ms, 0.9), Percentile(frame_ms, 1.0));
+  } else {
+    std::printf("per-clip forward: p50 %.1f ms (%.2f ms/frame)\n", Percentile(clip_ms, 0.5),
+                Percentile(frame_ms, 0.5));
+  }
+  if (have_truth && n > 0) std::printf("\n%s", report.ToMarkdown().c_str());
+  return 0;
+}
+
+Registration reg([](CLI::App& app) {
+  auto args = std::make_shared<InferArgs>();
+  CLI::App* cmd = app.add_subcommand("infer", "Run a model over recorded sequences");
+  cmd->add_option("--model", args->model,
+                  "Model file (default: the shipped model for --mode in models/)");
+  cmd->add_option("--data", args->data, "HOI4D-layout HDF5 file(s), read as one split")
+      ->required()
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--mode", args->mode, "online (frame by frame) or offline (whole sequence)")
+      ->check(CLI::IsMember({"online", "offline"}))
+      ->capture_default_str();
+  cmd->add_option("--episodes", args->episodes, "Episodes to run (0 = all)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--threads", args->threads, "Intra-op threads")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  cmd->add_flag("--json", args->json, "Machine-readable output");
+  cmd->add_flag("--quiet", args->quiet, "Only the summary");
+  cmd->callback([args]() { SetExitCode(Run(*args)); });
+});
+
+}  // namespace
+}  // namespace pn4d::cli

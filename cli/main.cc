@@ -1,0 +1,18 @@
+// pn4d: the command-line front door. Each subcommand lives in its own file
+// and registers itself here.
+#include <CLI/CLI.hpp>
+
+#include "cli/commands.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{"pn4d: real-time 4D perception (PointNet4D) for robot fleets"};
+  app.require_subcommand(1);
+  app.set_help_all_flag("--help-all", "Help for every subcommand");
+  for (const auto& reg : pn4d::cli::Registry()) reg(app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  return pn4d::cli::ExitCode();
+}

@@ -1,0 +1,136 @@
+#include "engine/mamba.h"
+
+#include <cmath>
+
+#include "engine/weights.h"
+
+namespace pn4d {
+
+MambaBlock::MambaBlock(const ModelConfig& c, const Weights& w, const std::string& prefix)
+    : d_inner_(DInner(c)),
+      d_state_(c.mamba().d_state()),
+      d_conv_(c.mamba().d_conv()),
+      dt_rank_(DtRank(c)) {
+  norm_ = LoadNorm(w, prefix + ".norm", c.norm_eps());
+  const std::string m = prefix + ".mixer";
+  in_proj_ = LoadDense(w, m + ".in_proj", false);
+  out_proj_ = LoadDense(w, m + ".out_proj", false);
+  fwd_ = LoadDirection(w, m, "");
+  has_backward_ = w.Has(m + ".A_b_log");
+  if (has_backward_) bwd_ = LoadDirection(w, m, "_b");
+}
+
+MambaBlock::Direction MambaBlock::LoadDirection(const Weights& w, const std::string& m,
+                                                const std::string& sfx) const {
+  Direction d;
+  d.conv_w = w.Matrix(m + ".conv1d" + sfx + ".weight");
+  d.conv_b = w.Row(m + ".conv1d" + sfx + ".bias");
+  d.x_proj = LoadDense(w, m + ".x_proj" + sfx, false);
+  d.dt_proj = LoadDense(w, m + ".dt_proj" + sfx, true);
+  d.a = -w.Matrix(m + ".A" + sfx + "_log").array().exp().matrix();
+  d.d = w.Row(m + ".D" + sfx);
+  return d;
+}
+
+void MambaBlock::Project(const Mat& x, int threads, Mat* xs, Mat* z) const {
+  Mat normed, xz;
+  LayerNormRows(norm_, x, &normed);
+  DenseForward(in_proj_, normed, &xz, threads);
+  *xs = xz.leftCols(d_inner_);
+  *z = xz.rightCols(d_inner_);
+}
+
+void MambaBlock::Branch(const Mat& xs, bool backward_weights, Mat* y) const {
+  const Direction& dir = backward_weights ? bwd_ : fwd_;
+  const int T = static_cast<int>(xs.rows());
+  const int K = d_conv_;
+  // Causal depthwise conv + SiLU.
+  Mat u(T, d_inner_);
+  for (int t = 0; t < T; ++t) {
+    RowVec acc = dir.conv_b;
+    for (int k = 0; k < K; ++k) {
+      const int src = t - K + 1 + k;
+      if (src >= 0) acc.array() += dir.conv_w.col(k).transpose().array() * xs.row(src).array();
+    }
+    u.row(t) = acc.unaryExpr([](float v) { return Silu(v); });
+  }
+  Mat dbc, dt;
+  DenseForward(dir.x_proj, u, &dbc, 1);
+  DenseForward(dir.dt_proj, Mat(dbc.leftCols(dt_rank_)), &dt, 1);
+  dt = dt.unaryExpr([](float v) { return Softplus(v); });
+  // Selective scan.
+  y->resize(T, d_inner_);
+  Mat h = Mat::Zero(d_inner_, d_state_);
+  for (int t = 0; t < T; ++t) {
+    auto b = dbc.row(t).segment(dt_rank_, d_state_);
+    auto cc = dbc.row(t).segment(dt_rank_ + d_state_, d_state_);
+    for (int c = 0; c < d_inner_; ++c) {
+      const float dtc = dt(t, c);
+      const float du = dtc * u(t, c);
+      float acc = 0.f;
+      for (int s = 0; s < d_state_; ++s) {
+        float hs = std::exp(dtc * dir.a(c, s)) * h(c, s) + du * b[s];
+        h(c, s) = hs;
+        acc += hs * cc[s];
+      }
+      (*y)(t, c) = acc + dir.d[c] * u(t, c);
+    }
+  }
+}
+
+void MambaBlock::Finish(const Mat& x, const Mat& y, const Mat& z, int threads, Mat* out) const {
+  Mat gated = y.array() * z.unaryExpr([](float v) { return Silu(v); }).array();
+  DenseForward(out_proj_, gated, out, threads);
+  *out += x;
+}
+
+void MambaBlock::Forward(const Mat& x, bool bidirectional, int threads, Mat* y) const {
+  Mat xs, z, yf;
+  Project(x, threads, &xs, &z);
+  Branch(xs, false, &yf);
+  if (bidirectional) {
+    Mat rev = xs.colwise().reverse();
+    Mat yb;
+    Branch(rev, true, &yb);
+    yf = 0.5f * (yf + Mat(yb.colwise().reverse()));
+  }
+  Finish(x, yf, z, threads, y);
+}
+
+void MambaBlock::Step(const RowVec& x, OnlineSession::MambaState* st, RowVec* y) const {
+  const int K = d_conv_;
+  RowVec normed, xz;
+  LayerNormRow(norm_, x, &normed);
+  DenseRow(in_proj_, normed, &xz);
+  RowVec xs = xz.head(d_inner_);
+  // conv over [state (K-1, oldest first), xs].
+  RowVec acc = fwd_.conv_b;
+  for (int k = 0; k < K - 1; ++k) {
+    acc.array() += fwd_.conv_w.col(k).transpose().array() * st->conv.col(k).transpose().array();
+  }
+  acc.array() += fwd_.conv_w.col(K - 1).transpose().array() * xs.array();
+  if (K > 1) {
+    for (int k = 0; k + 1 < K - 1; ++k) st->conv.col(k) = st->conv.col(k + 1);
+    st->conv.col(K - 2) = xs.transpose();
+  }
+  RowVec u = acc.unaryExpr([](float v) { return Silu(v); });
+  RowVec dbc, dt;
+  DenseRow(fwd_.x_proj, u, &dbc);
+  DenseRow(fwd_.dt_proj, RowVec(dbc.head(dt_rank_)), &dt);
+  RowVec out(d_inner_);
+  for (int c = 0; c < d_inner_; ++c) {
+    const float dtc = Softplus(dt[c]);
+    const float du = dtc * u[c];
+    float s_acc = 0.f;
+    for (int s = 0; s < d_state_; ++s) {
+      float hs = std::exp(dtc * fwd_.a(c, s)) * st->ssm(c, s) + du * dbc[dt_rank_ + s];
+      st->ssm(c, s) = hs;
+      s_acc += hs * dbc[dt_rank_ + d_state_ + s];
+    }
+    out[c] = (s_acc + fwd_.d[c] * u[c]) * Silu(xz[d_inner_ + c]);
+  }
+  DenseRow(out_proj_, out, y);
+  *y += x;
+}
+
+}  // namespace pn4d

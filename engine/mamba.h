@@ -1,0 +1,55 @@
+// One Mamba-1 block of the temporal stack: x + Mamba(LN(x)), with the
+// selective SSM of docs/design/model.md. Three entry points: a causal
+// sequence forward, a bidirectional sequence forward (offline models), and a
+// recurrent step over an OnlineSession's conv and SSM state (O(1) per frame).
+// Immutable after construction; safe to run from many threads at once.
+#pragma once
+
+#include <string>
+
+#include "engine/model_config.h"
+#include "engine/nn.h"
+#include "engine/session_state.h"
+
+namespace pn4d {
+
+class Weights;
+
+class MambaBlock {
+ public:
+  MambaBlock(const ModelConfig& config, const Weights& weights, const std::string& prefix);
+
+  // x: T x d_model frames in order. bidirectional requires a model with the
+  // backward-branch weights.
+  void Forward(const Mat& x, bool bidirectional, int threads, Mat* y) const;
+  void Step(const RowVec& x, OnlineSession::MambaState* state, RowVec* y) const;
+
+  // One direction's SSM branch over xs (T x d_inner, after in_proj), without
+  // gating: exposed so tests can compose a bidirectional pass by hand.
+  void Branch(const Mat& xs, bool backward_weights, Mat* y) const;
+  // LN + in_proj: xs and z (each T x d_inner).
+  void Project(const Mat& x, int threads, Mat* xs, Mat* z) const;
+  // Gate with SiLU(z), out_proj and the residual.
+  void Finish(const Mat& x, const Mat& y, const Mat& z, int threads, Mat* out) const;
+
+  bool has_backward() const { return has_backward_; }
+
+ private:
+  struct Direction {
+    Mat conv_w;     // d_inner x d_conv
+    RowVec conv_b;  // d_inner
+    Dense x_proj;   // d_inner -> dt_rank + 2 d_state
+    Dense dt_proj;  // dt_rank -> d_inner
+    Mat a;          // -exp(A_log), d_inner x d_state
+    RowVec d;       // d_inner
+  };
+  Direction LoadDirection(const Weights& w, const std::string& m, const std::string& sfx) const;
+
+  int d_inner_, d_state_, d_conv_, dt_rank_;
+  Norm norm_;
+  Dense in_proj_, out_proj_;
+  Direction fwd_, bwd_;
+  bool has_backward_ = false;
+};
+
+}  // namespace pn4d

@@ -1,0 +1,197 @@
+#include "engine/model.h"
+
+#include "engine/extractor.h"
+#include "engine/frame_sampler.h"
+#include "engine/model_file.h"
+#include "engine/temporal.h"
+#include "engine/weights.h"
+
+namespace pn4d {
+
+Model::~Model() = default;
+
+Status Model::Load(const std::string& path, std::unique_ptr<Model>* model) {
+  proto::ModelFile file;
+  PN4D_RETURN_IF_ERROR(ReadModelFile(path, &file));
+  return FromModelFile(file, model).WithContext("model file '" + path + "'");
+}
+
+Status Model::FromModelFile(const proto::ModelFile& file, std::unique_ptr<Model>* model) {
+  auto weights = std::make_unique<Weights>();
+  PN4D_RETURN_IF_ERROR(ValidateModelFile(file, weights.get()));
+  std::unique_ptr<Model> m(new Model());
+  m->config_ = file.config();
+  m->weights_ = std::move(weights);
+  m->extractor_ = std::make_unique<Extractor>(m->config_, *m->weights_);
+  m->temporal_ = std::make_unique<TemporalStack>(m->config_, *m->weights_);
+  auto names = [](const auto& field, int count, const char* stem) {
+    std::vector<std::string> out(field.begin(), field.end());
+    if (out.empty()) {
+      for (int i = 0; i < count; ++i) out.push_back(stem + std::to_string(i));
+    }
+    return out;
+  };
+  const auto& h = m->config_.heads();
+  m->action_classes_ = names(file.action_seg_classes(), h.action_seg_classes(), "class_");
+  m->clip_classes_ = names(file.action_rec_classes(), h.action_rec_classes(), "clip_");
+  m->point_classes_ = names(file.sem_seg_classes(), h.sem_seg_classes(), "part_");
+  m->metadata_ = file.metadata();
+  *model = std::move(m);
+  return Status::Ok();
+}
+
+OnlineSession Model::NewSession(uint64_t sample_seed) const {
+  return OnlineSession(config_, sample_seed);
+}
+
+Status Model::ExtractFrame(const float* xyz, int num_points, uint64_t seed, const RunOptions& opt,
+                           Vec* feature, FrameOutput* info) const {
+  PointCloud pts;
+  ResampleInfo ri;
+  PN4D_RETURN_IF_ERROR(ResampleFrame(xyz, num_points, config_.num_points(), seed, &pts, &ri));
+  extractor_->Forward(pts, opt.threads, feature, nullptr);
+  if (info) {
+    info->points_in = ri.points_in;
+    info->points_invalid = ri.points_invalid;
+  }
+  return Status::Ok();
+}
+
+void Model::RunHeads(const Vec& feature, FrameOutput* out) const {
+  const auto& h = config_.heads();
+  if (h.action_seg_classes() > 0) {
+    const Mat& w = weights_->Matrix("heads.action_seg.weight");
+    Vec logits = w * feature + weights_->Row("heads.action_seg.bias").transpose();
+    out->action_probs = Softmax(logits);
+    out->action_probs.maxCoeff(&out->action_label);
+  }
+}
+
+namespace {
+// Per-point labels for one frame: FP features joined with the temporal feature.
+std::vector<int> PointLabels(const Weights& w, const Mat& fp, const Vec& temporal) {
+  const Mat& w1 = w.Matrix("heads.sem_seg.fc1.weight");
+  const RowVec b1 = w.Row("heads.sem_seg.fc1.bias");
+  const Mat& w2 = w.Matrix("heads.sem_seg.fc2.weight");
+  const RowVec b2 = w.Row("heads.sem_seg.fc2.bias");
+  const int fp_dim = static_cast<int>(fp.cols());
+  // [fp, h] W1^T = fp W1[:, :fp]^T + h W1[:, fp:]^T; the second term is shared by every point.
+  RowVec shared = temporal.transpose() * w1.rightCols(w1.cols() - fp_dim).transpose();
+  shared += b1;
+  Mat hidden = fp * w1.leftCols(fp_dim).transpose();
+  hidden.rowwise() += shared;
+  hidden = hidden.cwiseMax(0.f);
+  Mat logits = hidden * w2.transpose();
+  logits.rowwise() += b2;
+  std::vector<int> labels(logits.rows());
+  for (int r = 0; r < logits.rows(); ++r) logits.row(r).maxCoeff(&labels[r]);
+  return labels;
+}
+
+void ClipHead(const Weights& w, const Vec& pooled, Vec* probs, int* label) {
+  Vec logits =
+      w.Matrix("heads.action_rec.weight") * pooled + w.Row("heads.action_rec.bias").transpose();
+  *probs = Softmax(logits);
+  probs->maxCoeff(label);
+}
+}  // namespace
+
+Status Model::Step(OnlineSession* session, const float* xyz, int num_points, const StepRequest& req,
+                   const RunOptions& opt, FrameOutput* out) const {
+  if (!causal()) {
+    return Status::InvalidArgument(
+        "Step needs a causal (online) model; this model is bidirectional (use Forward)");
+  }
+  const int64_t t = session->frames_seen();
+  PointCloud pts;
+  ResampleInfo ri;
+  PN4D_RETURN_IF_ERROR(ResampleFrame(xyz, num_points, config_.num_points(),
+                                     FrameSeed(session->sample_seed(), t), &pts, &ri));
+  const bool want_points = req.point_labels && config_.heads().sem_seg_classes() > 0;
+  Vec feature;
+  Extractor::Levels levels;
+  extractor_->Forward(pts, opt.threads, &feature, want_points ? &levels : nullptr);
+  RowVec h;
+  temporal_->Step(feature.transpose(), session, &h);
+  session->clip_sum() += h.transpose();
+  session->advance();
+  *out = FrameOutput();
+  out->frame_index = t;
+  out->feature = h.transpose();
+  out->points_in = ri.points_in;
+  out->points_invalid = ri.points_invalid;
+  RunHeads(out->feature, out);
+  if (config_.heads().action_rec_classes() > 0) {
+    ClipHead(*weights_, session->clip_sum() / static_cast<float>(session->frames_seen()),
+             &out->clip_probs, &out->clip_label);
+  }
+  if (want_points) {
+    Mat fp;
+    extractor_->PropagateToPoints(levels, opt.threads, &fp);
+    out->point_labels = PointLabels(*weights_, fp, out->feature);
+    out->sampled_points = std::move(pts);
+  }
+  return Status::Ok();
+}
+
+Status Model::Forward(const std::vector<PointCloud>& frames, const StepRequest& req,
+                      const RunOptions& opt, SequenceOutput* out, uint64_t sample_seed) const {
+  if (frames.empty()) return Status::InvalidArgument("Forward: the sequence has no frame");
+  const int T = static_cast<int>(frames.size());
+  const bool want_points = req.point_labels && config_.heads().sem_seg_classes() > 0;
+  Mat x(T, config_.d_model());
+  std::vector<PointCloud> sampled(T);
+  std::vector<ResampleInfo> info(T);
+  std::vector<Extractor::Levels> levels(want_points ? T : 0);
+  std::vector<Status> errors(T);
+  // Frames are independent: parallel over frames, each frame single-threaded.
+#pragma omp parallel for num_threads(opt.threads) if (opt.threads > 1) schedule(dynamic)
+  for (int t = 0; t < T; ++t) {
+    errors[t] =
+        ResampleFrame(frames[t].data(), static_cast<int>(frames[t].rows()), config_.num_points(),
+                      FrameSeed(sample_seed, t), &sampled[t], &info[t]);
+    if (!errors[t].ok()) continue;
+    Vec f;
+    extractor_->Forward(sampled[t], 1, &f, want_points ? &levels[t] : nullptr);
+    x.row(t) = f.transpose();
+  }
+  for (int t = 0; t < T; ++t) {
+    if (!errors[t].ok()) return errors[t].WithContext("frame " + std::to_string(t));
+  }
+  Mat h;
+  temporal_->Forward(x, /*bidirectional=*/!causal(), opt.threads, &h);
+  *out = SequenceOutput();
+  out->frames.resize(T);
+  for (int t = 0; t < T; ++t) {
+    FrameOutput& f = out->frames[t];
+    f.frame_index = t;
+    f.feature = h.row(t).transpose();
+    f.points_in = info[t].points_in;
+    f.points_invalid = info[t].points_invalid;
+    RunHeads(f.feature, &f);
+  }
+  if (config_.heads().action_rec_classes() > 0) {
+    // Causal models report the running clip label per frame, as Step does.
+    Vec sum = Vec::Zero(config_.d_model());
+    for (int t = 0; t < T; ++t) {
+      sum += h.row(t).transpose();
+      if (causal()) {
+        ClipHead(*weights_, sum / static_cast<float>(t + 1), &out->frames[t].clip_probs,
+                 &out->frames[t].clip_label);
+      }
+    }
+    ClipHead(*weights_, sum / static_cast<float>(T), &out->clip_probs, &out->clip_label);
+  }
+  if (want_points) {
+#pragma omp parallel for num_threads(opt.threads) if (opt.threads > 1) schedule(dynamic)
+    for (int t = 0; t < T; ++t) {
+      Mat fp;
+      extractor_->PropagateToPoints(levels[t], 1, &fp);
+      out->frames[t].point_labels = PointLabels(*weights_, fp, out->frames[t].feature);
+      out->frames[t].sampled_points = sampled[t];
+    }
+  }
+  return Status::Ok();
+}
+
+}  // namespace pn4d

@@ -1,0 +1,109 @@
+// PointNet4D inference: a loaded, immutable network and its entry points.
+//
+// A Model is created once (from a model file) and never changes afterwards:
+// every method is const and safe to call from any number of threads at once.
+// All per-stream mutable state lives in an OnlineSession, which the caller
+// owns; one session must be stepped by one thread at a time, different
+// sessions may step concurrently. Intra-op parallelism (OpenMP) is per call,
+// from RunOptions::threads; a service stepping many sessions uses 1.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "engine/model_config.h"
+#include "engine/session_state.h"
+#include "engine/status.h"
+#include "engine/tensor.h"
+#include "pn4d/proto/model_file.pb.h"
+
+namespace pn4d {
+
+class Weights;
+class Extractor;
+class TemporalStack;
+
+struct RunOptions {
+  int threads = 1;  // OpenMP threads inside this call
+};
+
+// What the model produced for one frame.
+struct FrameOutput {
+  int64_t frame_index = 0;  // position of the frame in its stream (0-based)
+  Vec feature;              // temporal feature after the final norm (d_model)
+  Vec action_probs;         // softmax over action_seg classes (empty if no head)
+  int action_label = -1;    // argmax of action_probs
+  Vec clip_probs;           // action_rec over frames 0..t (empty if no head)
+  int clip_label = -1;
+  std::vector<int> point_labels;  // per sampled point (empty unless requested and present)
+  PointCloud sampled_points;      // the N points the labels refer to (only with point_labels)
+  int points_in = 0;              // points received
+  int points_invalid = 0;         // NaN/Inf points dropped before the model saw them
+};
+
+// What an offline (or causal) sequence forward produced.
+struct SequenceOutput {
+  std::vector<FrameOutput> frames;
+  Vec clip_probs;  // action_rec pooled over the whole sequence
+  int clip_label = -1;
+};
+
+struct StepRequest {
+  bool point_labels = false;  // run feature propagation + the sem_seg head
+};
+
+class Model {
+ public:
+  // Loads and validates a model file (see engine/model_file.h for the checks).
+  static Status Load(const std::string& path, std::unique_ptr<Model>* model);
+  // Builds a model from an in-memory model file (tests, the trainer), with
+  // the same checks as Load.
+  static Status FromModelFile(const proto::ModelFile& file, std::unique_ptr<Model>* model);
+  ~Model();
+
+  const ModelConfig& config() const { return config_; }
+  const std::vector<std::string>& action_classes() const { return action_classes_; }
+  const std::vector<std::string>& clip_classes() const { return clip_classes_; }
+  const std::vector<std::string>& point_classes() const { return point_classes_; }
+  const proto::Metadata& metadata() const { return metadata_; }
+  bool causal() const { return config_.direction() == proto::DIRECTION_CAUSAL; }
+
+  // A fresh session for one stream, sized from the config. `sample_seed`
+  // makes frame resampling deterministic per stream.
+  OnlineSession NewSession(uint64_t sample_seed = 0) const;
+
+  // One online step: resample the frame, extract its feature, advance the
+  // session's recurrent state and KV ring, run the heads. Requires a causal
+  // model. A frame with no finite point returns InvalidArgument and leaves
+  // the session untouched.
+  Status Step(OnlineSession* session, const float* xyz, int num_points, const StepRequest& req,
+              const RunOptions& opt, FrameOutput* out) const;
+
+  // The whole sequence at once. A causal model runs causal Mamba and windowed
+  // causal attention (equal to stepping, invariant 1); a bidirectional model
+  // runs both scans and full attention.
+  Status Forward(const std::vector<PointCloud>& frames, const StepRequest& req,
+                 const RunOptions& opt, SequenceOutput* out, uint64_t sample_seed = 0) const;
+
+  // Building blocks, exposed for benchmarks and tests.
+  // Resamples to N points and extracts the frame feature (d_model).
+  Status ExtractFrame(const float* xyz, int num_points, uint64_t seed, const RunOptions& opt,
+                      Vec* feature, FrameOutput* info) const;
+  const TemporalStack& temporal() const { return *temporal_; }
+  const Extractor& extractor() const { return *extractor_; }
+
+ private:
+  Model() = default;
+  void RunHeads(const Vec& feature, FrameOutput* out) const;
+
+  ModelConfig config_;
+  std::unique_ptr<Weights> weights_;
+  std::unique_ptr<Extractor> extractor_;
+  std::unique_ptr<TemporalStack> temporal_;
+  std::vector<std::string> action_classes_, clip_classes_, point_classes_;
+  proto::Metadata metadata_;
+};
+
+}  // namespace pn4d

@@ -1,0 +1,325 @@
+#include "engine/model_config.h"
+
+#include <google/protobuf/io/tokenizer.h>
+#include <google/protobuf/text_format.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+namespace pn4d {
+namespace {
+
+void AddLinear(std::vector<TensorSpec>* out, const std::string& prefix, int64_t in, int64_t outd,
+               bool bias = true) {
+  out->push_back({prefix + ".weight", {outd, in}});
+  if (bias) out->push_back({prefix + ".bias", {outd}});
+}
+
+void AddNorm(std::vector<TensorSpec>* out, const std::string& prefix, int64_t d) {
+  out->push_back({prefix + ".weight", {d}});
+  out->push_back({prefix + ".bias", {d}});
+}
+
+// Linear + BatchNorm (folded at load) + ReLU.
+void AddSharedMlp(std::vector<TensorSpec>* out, const std::string& prefix, int64_t in,
+                  const google::protobuf::RepeatedField<int32_t>& widths) {
+  int64_t c = in;
+  for (int j = 0; j < widths.size(); ++j) {
+    std::string p = prefix + ".mlp" + std::to_string(j);
+    AddLinear(out, p, c, widths[j]);
+    out->push_back({p + ".bn.weight", {widths[j]}});
+    out->push_back({p + ".bn.bias", {widths[j]}});
+    out->push_back({p + ".bn.running_mean", {widths[j]}});
+    out->push_back({p + ".bn.running_var", {widths[j]}});
+    c = widths[j];
+  }
+}
+
+}  // namespace
+
+int DInner(const ModelConfig& c) { return c.mamba().expand() * c.d_model(); }
+int DtRank(const ModelConfig& c) {
+  return c.mamba().dt_rank() > 0 ? c.mamba().dt_rank() : (c.d_model() + 15) / 16;
+}
+int AttnInner(const ModelConfig& c) { return c.attention().num_heads() * c.attention().head_dim(); }
+int SaOutDim(const ModelConfig& c, int level) {
+  const auto& mlp = c.sa(level).mlp();
+  return mlp.empty() ? SaInDim(c, level) : mlp[mlp.size() - 1];
+}
+int SaInDim(const ModelConfig& c, int level) { return level == 0 ? 3 : 3 + SaOutDim(c, level - 1); }
+int GlobalFeatureDim(const ModelConfig& c) { return SaOutDim(c, c.sa_size() - 1); }
+bool HasFrameProjection(const ModelConfig& c) { return GlobalFeatureDim(c) != c.d_model(); }
+int FpOutDim(const ModelConfig& c) {
+  if (c.fp_size() == 0) return 0;
+  const auto& mlp = c.fp(c.fp_size() - 1).mlp();
+  return mlp[mlp.size() - 1];
+}
+
+void FillConfigDefaults(ModelConfig* c) {
+  if (c->mamba().d_state() == 0) c->mutable_mamba()->set_d_state(16);
+  if (c->mamba().d_conv() == 0) c->mutable_mamba()->set_d_conv(4);
+  if (c->mamba().expand() == 0) c->mutable_mamba()->set_expand(2);
+  if (c->norm_eps() == 0.f) c->set_norm_eps(1e-5f);
+  if (c->bn_eps() == 0.f) c->set_bn_eps(1e-5f);
+  if (c->heads().sem_seg_hidden() == 0) c->mutable_heads()->set_sem_seg_hidden(128);
+}
+
+Status ValidateConfig(const ModelConfig& c) {
+  auto bad = [](const std::string& field, const std::string& expected, const std::string& got) {
+    return Status::InvalidArgument("config field '" + field + "': expected " + expected + ", got " +
+                                   got);
+  };
+  if (c.num_points() < 1) return bad("num_points", ">= 1", std::to_string(c.num_points()));
+  if (c.sa_size() < 1) return bad("sa", "at least one set-abstraction level", "none");
+  for (int i = 0; i < c.sa_size(); ++i) {
+    const auto& sa = c.sa(i);
+    std::string f = "sa[" + std::to_string(i) + "]";
+    bool last = i == c.sa_size() - 1;
+    if (sa.global() != last) {
+      return bad(f + ".global", last ? "true (the last level is global)" : "false",
+                 sa.global() ? "true" : "false");
+    }
+    if (sa.mlp_size() < 1) return bad(f + ".mlp", "at least one width", "none");
+    for (int j = 0; j < sa.mlp_size(); ++j) {
+      if (sa.mlp(j) < 1) {
+        return bad(f + ".mlp[" + std::to_string(j) + "]", ">= 1", std::to_string(sa.mlp(j)));
+      }
+    }
+    if (!sa.global()) {
+      int prev = i == 0 ? c.num_points() : c.sa(i - 1).npoint();
+      if (sa.npoint() < 1 || sa.npoint() > prev) {
+        return bad(f + ".npoint", "1.." + std::to_string(prev) + " (the points of the level below)",
+                   std::to_string(sa.npoint()));
+      }
+      if (sa.nsample() < 1) return bad(f + ".nsample", ">= 1", std::to_string(sa.nsample()));
+      if (!(sa.radius() > 0.f) || !std::isfinite(sa.radius())) {
+        return bad(f + ".radius", "a finite value > 0", std::to_string(sa.radius()));
+      }
+    }
+  }
+  if (c.d_model() < 1) return bad("d_model", ">= 1", std::to_string(c.d_model()));
+  for (size_t i = 0; i < c.layers().size(); ++i) {
+    char l = c.layers()[i];
+    if (l != 'M' && l != 'T') {
+      return bad("layers", "a string over {M, T}",
+                 "'" + c.layers() + "' (character " + std::to_string(i) + ")");
+    }
+  }
+  bool has_m = c.layers().find('M') != std::string::npos;
+  bool has_t = c.layers().find('T') != std::string::npos;
+  if (has_m) {
+    if (c.mamba().d_state() < 1)
+      return bad("mamba.d_state", ">= 1", std::to_string(c.mamba().d_state()));
+    if (c.mamba().d_conv() < 1)
+      return bad("mamba.d_conv", ">= 1", std::to_string(c.mamba().d_conv()));
+    if (c.mamba().expand() < 1)
+      return bad("mamba.expand", ">= 1", std::to_string(c.mamba().expand()));
+    if (c.mamba().dt_rank() < 0)
+      return bad("mamba.dt_rank", ">= 0", std::to_string(c.mamba().dt_rank()));
+  }
+  if (has_t) {
+    const auto& a = c.attention();
+    if (a.num_heads() < 1) return bad("attention.num_heads", ">= 1", std::to_string(a.num_heads()));
+    if (a.head_dim() < 1) return bad("attention.head_dim", ">= 1", std::to_string(a.head_dim()));
+    if (a.ffn_dim() < 1) return bad("attention.ffn_dim", ">= 1", std::to_string(a.ffn_dim()));
+    if (a.window() < 1) return bad("attention.window", ">= 1", std::to_string(a.window()));
+  }
+  const auto& h = c.heads();
+  if (h.action_seg_classes() < 0)
+    return bad("heads.action_seg_classes", ">= 0", std::to_string(h.action_seg_classes()));
+  if (h.action_rec_classes() < 0)
+    return bad("heads.action_rec_classes", ">= 0", std::to_string(h.action_rec_classes()));
+  if (h.sem_seg_classes() < 0)
+    return bad("heads.sem_seg_classes", ">= 0", std::to_string(h.sem_seg_classes()));
+  if (h.action_seg_classes() == 0 && h.action_rec_classes() == 0 && h.sem_seg_classes() == 0) {
+    return bad("heads", "at least one head with classes > 0", "none");
+  }
+  if (h.sem_seg_classes() > 0) {
+    if (c.fp_size() != c.sa_size()) {
+      return bad("fp", std::to_string(c.sa_size()) + " levels (one per SA level) for sem_seg",
+                 std::to_string(c.fp_size()));
+    }
+    if (h.sem_seg_hidden() < 1)
+      return bad("heads.sem_seg_hidden", ">= 1", std::to_string(h.sem_seg_hidden()));
+  } else if (c.fp_size() != 0 && c.fp_size() != c.sa_size()) {
+    return bad("fp", "0 or " + std::to_string(c.sa_size()) + " levels",
+               std::to_string(c.fp_size()));
+  }
+  for (int i = 0; i < c.fp_size(); ++i) {
+    if (c.fp(i).mlp_size() < 1)
+      return bad("fp[" + std::to_string(i) + "].mlp", "at least one width", "none");
+    for (int j = 0; j < c.fp(i).mlp_size(); ++j) {
+      if (c.fp(i).mlp(j) < 1)
+        return bad("fp[" + std::to_string(i) + "].mlp[" + std::to_string(j) + "]", ">= 1",
+                   std::to_string(c.fp(i).mlp(j)));
+    }
+  }
+  if (!(c.norm_eps() > 0.f)) return bad("norm_eps", "> 0", std::to_string(c.norm_eps()));
+  if (!(c.bn_eps() > 0.f)) return bad("bn_eps", "> 0", std::to_string(c.bn_eps()));
+  return Status::Ok();
+}
+
+Status ParseConfigText(const std::string& text, const std::string& origin, ModelConfig* config) {
+  struct Collector : google::protobuf::io::ErrorCollector {
+    std::string first;
+    void AddError(int line, int column, const std::string& message) override {
+      if (first.empty()) {
+        first = "line " + std::to_string(line + 1) + ", column " + std::to_string(column + 1) +
+                ": " + message;
+      }
+    }
+  } errors;
+  google::protobuf::TextFormat::Parser parser;
+  parser.RecordErrorsTo(&errors);
+  ModelConfig parsed;
+  if (!parser.ParseFromString(text, &parsed)) {
+    return Status::InvalidArgument(origin + ": " + errors.first);
+  }
+  FillConfigDefaults(&parsed);
+  PN4D_RETURN_IF_ERROR(ValidateConfig(parsed).WithContext(origin));
+  *config = parsed;
+  return Status::Ok();
+}
+
+Status LoadConfigText(const std::string& path, ModelConfig* config) {
+  std::ifstream in(path);
+  if (!in) return Status::IoError("cannot open model config '" + path + "'");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ParseConfigText(ss.str(), path, config);
+}
+
+Status LoadPreset(const std::string& name, ModelConfig* config) {
+  namespace fs = std::filesystem;
+  std::vector<fs::path> roots = {fs::path(PN4D_SOURCE_DIR) / "config/models",
+                                 fs::path("/usr/share/pn4d/config/models"),
+                                 fs::path("config/models")};
+  for (const auto& r : roots) {
+    fs::path p = r / (name + ".textproto");
+    if (fs::exists(p)) return LoadConfigText(p.string(), config);
+  }
+  if (fs::exists(name)) return LoadConfigText(name, config);
+  return Status::NotFound("model preset '" + name +
+                          "': expected config/models/<name>.textproto or a path to one");
+}
+
+std::vector<TensorSpec> ExpectedTensors(const ModelConfig& c) {
+  std::vector<TensorSpec> t;
+  for (int i = 0; i < c.sa_size(); ++i) {
+    AddSharedMlp(&t, "extractor.sa" + std::to_string(i), SaInDim(c, i), c.sa(i).mlp());
+  }
+  if (HasFrameProjection(c)) AddLinear(&t, "extractor.proj", GlobalFeatureDim(c), c.d_model());
+  // fp[k] maps SA level L-1-k's features onto level L-2-k's points (-1 = the input points).
+  int L = c.sa_size();
+  int propagated = GlobalFeatureDim(c);
+  for (int k = 0; k < c.fp_size(); ++k) {
+    int target = L - 2 - k;
+    int skip = target >= 0 ? SaOutDim(c, target) : 3;
+    AddSharedMlp(&t, "extractor.fp" + std::to_string(k), propagated + skip, c.fp(k).mlp());
+    propagated = c.fp(k).mlp(c.fp(k).mlp_size() - 1);
+  }
+  const int64_t d = c.d_model(), di = DInner(c), ds = c.mamba().d_state(), dc = c.mamba().d_conv();
+  const int64_t r = DtRank(c);
+  const bool bidir = c.direction() == proto::DIRECTION_BIDIRECTIONAL;
+  for (size_t i = 0; i < c.layers().size(); ++i) {
+    std::string p = "temporal.layers." + std::to_string(i);
+    if (c.layers()[i] == 'M') {
+      AddNorm(&t, p + ".norm", d);
+      std::string m = p + ".mixer";
+      AddLinear(&t, m + ".in_proj", d, 2 * di, false);
+      const std::vector<std::string> branches =
+          bidir ? std::vector<std::string>{"", "_b"} : std::vector<std::string>{""};
+      for (const std::string& sfx : branches) {
+        t.push_back({m + ".conv1d" + sfx + ".weight", {di, dc}});
+        t.push_back({m + ".conv1d" + sfx + ".bias", {di}});
+        AddLinear(&t, m + ".x_proj" + sfx, di, r + 2 * ds, false);
+        AddLinear(&t, m + ".dt_proj" + sfx, r, di);
+        t.push_back({m + ".A" + sfx + "_log", {di, ds}});
+        t.push_back({m + ".D" + sfx, {di}});
+      }
+      AddLinear(&t, m + ".out_proj", di, d, false);
+    } else {
+      const int64_t inner = AttnInner(c), f = c.attention().ffn_dim();
+      AddNorm(&t, p + ".norm1", d);
+      AddLinear(&t, p + ".attn.qkv", d, 3 * inner, false);
+      AddLinear(&t, p + ".attn.out", inner, d);
+      AddNorm(&t, p + ".norm2", d);
+      AddLinear(&t, p + ".ffn.fc1", d, f);
+      AddLinear(&t, p + ".ffn.fc2", f, d);
+    }
+  }
+  AddNorm(&t, "temporal.norm", d);
+  const auto& h = c.heads();
+  if (h.action_seg_classes() > 0) AddLinear(&t, "heads.action_seg", d, h.action_seg_classes());
+  if (h.action_rec_classes() > 0) AddLinear(&t, "heads.action_rec", d, h.action_rec_classes());
+  if (h.sem_seg_classes() > 0) {
+    AddLinear(&t, "heads.sem_seg.fc1", FpOutDim(c) + d, h.sem_seg_hidden());
+    AddLinear(&t, "heads.sem_seg.fc2", h.sem_seg_hidden(), h.sem_seg_classes());
+  }
+  return t;
+}
+
+double ExtractorFlopsPerFrame(const ModelConfig& c) {
+  double macs = 0;
+  int64_t points = c.num_points();
+  for (int i = 0; i < c.sa_size(); ++i) {
+    const auto& sa = c.sa(i);
+    int64_t rows = sa.global() ? points : int64_t(sa.npoint()) * sa.nsample();
+    int64_t in = SaInDim(c, i);
+    for (int w : sa.mlp()) {
+      macs += double(rows) * in * w;
+      in = w;
+    }
+    if (!sa.global()) {
+      macs += double(points) * sa.npoint();  // FPS distance updates
+      macs += double(points) * sa.npoint();  // ball query distances
+      points = sa.npoint();
+    }
+  }
+  if (HasFrameProjection(c)) macs += double(GlobalFeatureDim(c)) * c.d_model();
+  return 2.0 * macs;
+}
+
+double TemporalFlopsPerFrame(const ModelConfig& c) {
+  double macs = 0;
+  const double d = c.d_model(), di = DInner(c), ds = c.mamba().d_state(), dc = c.mamba().d_conv();
+  const double r = DtRank(c);
+  for (char l : c.layers()) {
+    if (l == 'M') {
+      macs += d * 2 * di + di * dc + di * (r + 2 * ds) + r * di + 3 * di * ds + di * d;
+    } else {
+      const double inner = AttnInner(c), f = c.attention().ffn_dim(), w = c.attention().window();
+      macs += d * 3 * inner + 2 * w * inner + inner * d + 2 * d * f;
+    }
+  }
+  const auto& h = c.heads();
+  macs += d * (h.action_seg_classes() + h.action_rec_classes());
+  return 2.0 * macs;
+}
+
+double OnlineFlopsPerFrame(const ModelConfig& c) {
+  return ExtractorFlopsPerFrame(c) + TemporalFlopsPerFrame(c);
+}
+
+uint64_t ConfigFingerprint(const ModelConfig& c) {
+  std::string bytes;
+  ModelConfig copy = c;
+  copy.clear_name();
+  copy.SerializeToString(&bytes);
+  uint64_t h = 1469598103934665603ull;  // FNV-1a
+  for (unsigned char ch : bytes) {
+    h ^= ch;
+    h *= 1099511628211ull;
+  }
+  return h;
+}
+
+std::string ShapeString(const std::vector<int64_t>& shape) {
+  std::string s = "[";
+  for (size_t i = 0; i < shape.size(); ++i) s += (i ? ", " : "") + std::to_string(shape[i]);
+  return s + "]";
+}
+
+}  // namespace pn4d

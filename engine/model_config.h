@@ -1,0 +1,65 @@
+// The PointNet4D architecture as configuration: validation, derived sizes,
+// presets, and the list of every tensor a model of a given config must carry
+// (its name and shape). That list is the contract between the engine and the
+// trainer (invariant 6): both build their parameters from it.
+// All functions are pure and safe to call from any thread.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "engine/status.h"
+#include "pn4d/proto/model_file.pb.h"
+
+namespace pn4d {
+
+using ModelConfig = proto::ModelConfig;
+
+// Checks every field; the message names the field and what was expected.
+Status ValidateConfig(const ModelConfig& config);
+
+// Reads a ModelConfig in protobuf text format (config/models/*.textproto),
+// fills defaults for unset optional fields, and validates it.
+Status LoadConfigText(const std::string& path, ModelConfig* config);
+Status ParseConfigText(const std::string& text, const std::string& origin, ModelConfig* config);
+
+// Fills zero-valued optional fields with their documented defaults.
+void FillConfigDefaults(ModelConfig* config);
+
+// Looks for config/models/<name>.textproto under the source tree, the
+// installed share folder, or the current directory.
+Status LoadPreset(const std::string& name, ModelConfig* config);
+
+int DInner(const ModelConfig& c);
+int DtRank(const ModelConfig& c);
+int AttnInner(const ModelConfig& c);            // heads * head_dim
+int GlobalFeatureDim(const ModelConfig& c);     // width of the last SA MLP
+bool HasFrameProjection(const ModelConfig& c);  // global feature width != d_model
+int FpOutDim(const ModelConfig& c);             // width of the last FP MLP (0 if none)
+int SaOutDim(const ModelConfig& c, int level);  // width of SA level `level`'s MLP
+int SaInDim(const ModelConfig& c, int level);   // input width of SA level `level`
+
+struct TensorSpec {
+  std::string name;
+  std::vector<int64_t> shape;
+};
+
+// Every tensor a model file of this config holds, in a fixed order.
+// Shared-MLP layers store linear weight/bias and the BatchNorm statistics
+// (folded by the loader); linear weights are [out, in].
+std::vector<TensorSpec> ExpectedTensors(const ModelConfig& config);
+
+// Multiply-accumulates x2 per frame for the online step (extract + temporal
+// + heads), the figure benchmarks report as flops_per_frame.
+double OnlineFlopsPerFrame(const ModelConfig& config);
+double ExtractorFlopsPerFrame(const ModelConfig& config);
+double TemporalFlopsPerFrame(const ModelConfig& config);
+
+// A stable fingerprint of the architecture, used to refuse restoring a
+// session snapshot into a model of another shape.
+uint64_t ConfigFingerprint(const ModelConfig& config);
+
+std::string ShapeString(const std::vector<int64_t>& shape);
+
+}  // namespace pn4d

@@ -1,0 +1,38 @@
+// The hybrid temporal stack: Mamba (M) and Transformer (T) blocks in the
+// order of the config string, then the final LayerNorm. Sequence forward
+// (causal or bidirectional) and the online step over an OnlineSession.
+// Immutable after construction; safe from many threads at once.
+#pragma once
+
+#include <memory>
+#include <vector>
+
+#include "engine/attention.h"
+#include "engine/mamba.h"
+#include "engine/model_config.h"
+#include "engine/nn.h"
+#include "engine/session_state.h"
+
+namespace pn4d {
+
+class Weights;
+
+class TemporalStack {
+ public:
+  TemporalStack(const ModelConfig& config, const Weights& weights);
+
+  // x: T x d_model frame features; y: T x d_model temporal features.
+  void Forward(const Mat& x, bool bidirectional, int threads, Mat* y) const;
+  // One frame: advances every layer's state in `session` (not its frame count).
+  void Step(const RowVec& x, OnlineSession* session, RowVec* y) const;
+
+  size_t num_layers() const { return order_.size(); }
+
+ private:
+  std::string order_;
+  std::vector<MambaBlock> mamba_;
+  std::vector<TransformerBlock> attention_;
+  Norm final_norm_;
+};
+
+}  // namespace pn4d

@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# Installs every Debian 12 package pn4d needs, and only those that are missing.
+# Idempotent: a second run installs nothing. Needs root (or sudo).
+set -euo pipefail
+
+packages=(
+  # toolchain
+  g++ cmake ninja-build clang-format pkg-config git
+  # engine
+  libeigen3-dev protobuf-compiler libprotobuf-dev libspdlog-dev libcli11-dev
+  # tests and benchmarks
+  libgtest-dev libgmock-dev libbenchmark-dev
+  # datasets and plots
+  libhdf5-dev gnuplot-nox
+  # trainer: libtorch falls back to the reference BLAS without OpenBLAS (12x slower)
+  libtorch-dev libopenblas0-pthread
+  # service
+  libfastrtps-dev fastddsgen default-jre-headless libconcurrentqueue-dev iproute2 util-linux
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+    missing+=("$p")
+  fi
+done
+
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "install-deps: all ${#packages[@]} packages present"
+  exit 0
+fi
+
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+echo "install-deps: installing ${missing[*]}"
+$SUDO apt-get update -qq
+DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"

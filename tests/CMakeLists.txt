@@ -1,0 +1,36 @@
+# Unit and integration tests. Each component keeps its tests in its own
+# folder; integration tests that open sockets or DDS participants run inside a
+# private network namespace (see pn4d_add_netns_test).
+include(GoogleTest)
+
+# pn4d_add_test(NAME name SOURCES ... LIBS ...): one GoogleTest binary, each
+# TEST registered with ctest.
+function(pn4d_add_test)
+  cmake_parse_arguments(ARG "" "NAME" "SOURCES;LIBS" ${ARGN})
+  add_executable(${ARG_NAME} ${ARG_SOURCES})
+  target_link_libraries(${ARG_NAME} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main)
+  set_target_properties(${ARG_NAME} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
+  gtest_discover_tests(${ARG_NAME} WORKING_DIRECTORY ${CMAKE_SOURCE_DIR} DISCOVERY_TIMEOUT 60)
+endfunction()
+
+# pn4d_add_netns_test(NAME name SOURCES ... LIBS ...): as above, but the whole
+# binary runs as one ctest inside `unshare -n` (loopback only), so DDS
+# discovery never leaves the machine.
+function(pn4d_add_netns_test)
+  cmake_parse_arguments(ARG "" "NAME;TIMEOUT" "SOURCES;LIBS" ${ARGN})
+  add_executable(${ARG_NAME} ${ARG_SOURCES})
+  target_link_libraries(${ARG_NAME} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main)
+  set_target_properties(${ARG_NAME} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
+  add_test(NAME ${ARG_NAME}
+           COMMAND ${CMAKE_SOURCE_DIR}/scripts/netns-exec.sh $<TARGET_FILE:${ARG_NAME}>
+           WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+  if(ARG_TIMEOUT)
+    set_tests_properties(${ARG_NAME} PROPERTIES TIMEOUT ${ARG_TIMEOUT})
+  endif()
+endfunction()
+
+foreach(component engine datasets train service clients)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${component}/CMakeLists.txt AND TARGET pn4d_${component})
+    add_subdirectory(${component})
+  endif()
+endforeach()
