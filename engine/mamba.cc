@@ -52,34 +52,29 @@ void MambaBlock::Branch(const Mat& xs, bool backward_weights, Mat* y) const {
       const int src = t - K + 1 + k;
       if (src >= 0) acc.array() += dir.conv_w.col(k).transpose().array() * xs.row(src).array();
     }
-    u.row(t) = acc.unaryExpr([](float v) { return Silu(v); });
+    u.row(t) = (acc.array() / (1.f + (-acc.array()).exp())).matrix();
   }
   Mat dbc, dt;
   DenseForward(dir.x_proj, u, &dbc, 1);
   DenseForward(dir.dt_proj, Mat(dbc.leftCols(dt_rank_)), &dt, 1);
   dt = dt.unaryExpr([](float v) { return Softplus(v); });
-  // Selective scan.
+  // Selective scan, vectorised over channels and states (Eigen's exp is SIMD).
   y->resize(T, d_inner_);
-  Mat h = Mat::Zero(d_inner_, d_state_);
+  Eigen::Array<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> h =
+      Eigen::Array<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>::Zero(d_inner_,
+                                                                                 d_state_);
   for (int t = 0; t < T; ++t) {
-    auto b = dbc.row(t).segment(dt_rank_, d_state_);
-    auto cc = dbc.row(t).segment(dt_rank_ + d_state_, d_state_);
-    for (int c = 0; c < d_inner_; ++c) {
-      const float dtc = dt(t, c);
-      const float du = dtc * u(t, c);
-      float acc = 0.f;
-      for (int s = 0; s < d_state_; ++s) {
-        float hs = std::exp(dtc * dir.a(c, s)) * h(c, s) + du * b[s];
-        h(c, s) = hs;
-        acc += hs * cc[s];
-      }
-      (*y)(t, c) = acc + dir.d[c] * u(t, c);
-    }
+    const Eigen::ArrayXf dtc = dt.row(t).transpose().array();
+    const Eigen::ArrayXf ut = u.row(t).transpose().array();
+    const Eigen::RowVectorXf b = dbc.row(t).segment(dt_rank_, d_state_);
+    const Eigen::VectorXf cc = dbc.row(t).segment(dt_rank_ + d_state_, d_state_).transpose();
+    h = (dir.a.array().colwise() * dtc).exp() * h + ((dtc * ut).matrix() * b).array();
+    y->row(t) = (h.matrix() * cc).transpose() + (dir.d.array() * ut.transpose()).matrix();
   }
 }
 
 void MambaBlock::Finish(const Mat& x, const Mat& y, const Mat& z, int threads, Mat* out) const {
-  Mat gated = y.array() * z.unaryExpr([](float v) { return Silu(v); }).array();
+  Mat gated = y.array() * z.array() / (1.f + (-z.array()).exp());
   DenseForward(out_proj_, gated, out, threads);
   *out += x;
 }
@@ -113,22 +108,21 @@ void MambaBlock::Step(const RowVec& x, OnlineSession::MambaState* st, RowVec* y)
     for (int k = 0; k + 1 < K - 1; ++k) st->conv.col(k) = st->conv.col(k + 1);
     st->conv.col(K - 2) = xs.transpose();
   }
-  RowVec u = acc.unaryExpr([](float v) { return Silu(v); });
+  RowVec u = (acc.array() / (1.f + (-acc.array()).exp())).matrix();
   RowVec dbc, dt;
   DenseRow(fwd_.x_proj, u, &dbc);
   DenseRow(fwd_.dt_proj, RowVec(dbc.head(dt_rank_)), &dt);
-  RowVec out(d_inner_);
-  for (int c = 0; c < d_inner_; ++c) {
-    const float dtc = Softplus(dt[c]);
-    const float du = dtc * u[c];
-    float s_acc = 0.f;
-    for (int s = 0; s < d_state_; ++s) {
-      float hs = std::exp(dtc * fwd_.a(c, s)) * st->ssm(c, s) + du * dbc[dt_rank_ + s];
-      st->ssm(c, s) = hs;
-      s_acc += hs * dbc[dt_rank_ + d_state_ + s];
-    }
-    out[c] = (s_acc + fwd_.d[c] * u[c]) * Silu(xz[d_inner_ + c]);
-  }
+  const Eigen::ArrayXf dtc = dt.transpose().array().unaryExpr([](float v) { return Softplus(v); });
+  const Eigen::ArrayXf ut = u.transpose().array();
+  Eigen::Map<Eigen::Array<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> h(
+      st->ssm.data(), d_inner_, d_state_);
+  h = (fwd_.a.array().colwise() * dtc).exp() * h +
+      ((dtc * ut).matrix() * dbc.segment(dt_rank_, d_state_)).array();
+  const Eigen::VectorXf cc = dbc.segment(dt_rank_ + d_state_, d_state_).transpose();
+  const Eigen::ArrayXf z = xz.tail(d_inner_).transpose().array();
+  const Eigen::ArrayXf gate = z / (1.f + (-z).exp());
+  RowVec out =
+      (((h.matrix() * cc).array() + fwd_.d.transpose().array() * ut) * gate).matrix().transpose();
   DenseRow(out_proj_, out, y);
   *y += x;
 }

@@ -9,30 +9,18 @@ std::vector<int> FarthestPointSample(const PointCloud& points, int npoint) {
   const int n = static_cast<int>(points.rows());
   std::vector<int> picked(std::max(npoint, 0), 0);
   if (n == 0 || npoint <= 0) return picked;
-  // Structure of arrays so that the distance update vectorises.
-  std::vector<float> x(n), y(n), z(n), dist(n, std::numeric_limits<float>::infinity());
-  for (int i = 0; i < n; ++i) {
-    x[i] = points(i, 0);
-    y[i] = points(i, 1);
-    z[i] = points(i, 2);
-  }
+  // Structure of arrays so that the distance update and the max vectorise;
+  // the index of the max is then the first point that equals it (ties: lowest).
+  const Eigen::ArrayXf x = points.col(0), y = points.col(1), z = points.col(2);
+  Eigen::ArrayXf dist = Eigen::ArrayXf::Constant(n, std::numeric_limits<float>::infinity());
   int last = 0;
   for (int k = 0; k < npoint; ++k) {
     picked[k] = last;
     if (k + 1 == npoint) break;
-    const float cx = x[last], cy = y[last], cz = z[last];
-    for (int i = 0; i < n; ++i) {
-      const float dx = x[i] - cx, dy = y[i] - cy, dz = z[i] - cz;
-      dist[i] = std::min(dist[i], dx * dx + dy * dy + dz * dz);
-    }
+    dist = dist.min((x - x[last]).square() + (y - y[last]).square() + (z - z[last]).square());
+    const float best_d = dist.maxCoeff();
     int best = 0;
-    float best_d = dist[0];
-    for (int i = 1; i < n; ++i) {
-      if (dist[i] > best_d) {
-        best_d = dist[i];
-        best = i;
-      }
-    }
+    while (dist[best] != best_d) ++best;
     last = best;
   }
   return picked;
@@ -44,19 +32,27 @@ std::vector<int> BallQuery(const PointCloud& points, const PointCloud& centroids
   const int m = static_cast<int>(centroids.rows());
   const float r2 = radius * radius;
   std::vector<int> index(static_cast<size_t>(m) * nsample, 0);
+  const Eigen::ArrayXf x = points.col(0), y = points.col(1), z = points.col(2);
+  // Distances are computed a chunk at a time (vectorised), then scanned in
+  // index order, stopping once nsample are found.
+  constexpr int kChunk = 128;
+  Eigen::Array<float, kChunk, 1> d;
   for (int c = 0; c < m; ++c) {
     int* out = index.data() + static_cast<size_t>(c) * nsample;
     const float cx = centroids(c, 0), cy = centroids(c, 1), cz = centroids(c, 2);
     int found = 0;
     int nearest = 0;
     float nearest_d = std::numeric_limits<float>::infinity();
-    for (int i = 0; i < n && found < nsample; ++i) {
-      const float dx = points(i, 0) - cx, dy = points(i, 1) - cy, dz = points(i, 2) - cz;
-      const float d = dx * dx + dy * dy + dz * dz;
-      if (d < r2) out[found++] = i;
-      if (d < nearest_d) {
-        nearest_d = d;
-        nearest = i;
+    for (int i0 = 0; i0 < n && found < nsample; i0 += kChunk) {
+      const int len = std::min(kChunk, n - i0);
+      d.head(len) = (x.segment(i0, len) - cx).square() + (y.segment(i0, len) - cy).square() +
+                    (z.segment(i0, len) - cz).square();
+      for (int j = 0; j < len && found < nsample; ++j) {
+        if (d[j] < r2) out[found++] = i0 + j;
+        if (d[j] < nearest_d) {
+          nearest_d = d[j];
+          nearest = i0 + j;
+        }
       }
     }
     if (found == 0) out[found++] = nearest;

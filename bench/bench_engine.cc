@@ -1,0 +1,200 @@
+// pn4d-bench-engine: the engine's speed, each case beside the machine's
+// ceiling measured in the same run (a plain Eigen SGEMM at the same thread
+// count), so the ratio is in the output:
+//   flops_per_frame      model FLOPs of one frame of the case
+//   GFLOPs_per_s         achieved, from the case's median time
+//   SGEMM_GFLOPs_per_s   the same-run ceiling
+//   pct_of_SGEMM         the ratio, in percent
+// Models are randomly initialised from the presets (speed does not depend on
+// the weights' values).
+#include <benchmark/benchmark.h>
+#include <omp.h>
+
+#include <chrono>
+#include <map>
+#include <memory>
+#include <random>
+
+#include "engine/extractor.h"
+#include "engine/init.h"
+#include "engine/model.h"
+#include "engine/temporal.h"
+
+namespace pn4d {
+namespace {
+
+// GFLOP/s of a 1024^3 single-precision GEMM, rows split across `threads`.
+double SgemmGflops(int threads) {
+  static std::map<int, double> cache;
+  if (cache.count(threads)) return cache[threads];
+  const int n = 1024;
+  Mat a = Mat::Random(n, n), b = Mat::Random(n, n), c(n, n);
+  auto run = [&] {
+    const int rows = n / threads;
+#pragma omp parallel for num_threads(threads)
+    for (int t = 0; t < threads; ++t) {
+      c.middleRows(t * rows, rows).noalias() = a.middleRows(t * rows, rows) * b;
+    }
+  };
+  run();  // warm up
+  double best = 0;
+  for (int rep = 0; rep < 5; ++rep) {
+    auto t0 = std::chrono::steady_clock::now();
+    run();
+    double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    best = std::max(best, 2.0 * n * n * n / s / 1e9);
+  }
+  benchmark::DoNotOptimize(c.data());
+  return cache[threads] = best;
+}
+
+const Model& GetModel(const std::string& preset, proto::Direction dir) {
+  static std::map<std::string, std::unique_ptr<Model>> models;
+  const std::string key = preset + std::to_string(dir);
+  auto& m = models[key];
+  if (!m) {
+    ModelConfig c;
+    Status s = LoadPreset(preset, &c);
+    if (!s.ok()) throw std::runtime_error(s.ToString());
+    c.set_direction(dir);
+    s = Model::FromModelFile(RandomModelFile(c, 1), &m);
+    if (!s.ok()) throw std::runtime_error(s.ToString());
+  }
+  return *m;
+}
+
+// A table-top-sized random cloud (about 1 m across), as Synth4D produces.
+PointCloud Cloud(int n, uint64_t seed) {
+  std::mt19937 rng(static_cast<uint32_t>(seed));
+  std::uniform_real_distribution<float> u(-0.5f, 0.5f);
+  PointCloud p(n, 3);
+  for (int i = 0; i < n; ++i) {
+    for (int k = 0; k < 3; ++k) p(i, k) = u(rng);
+  }
+  return p;
+}
+
+void Report(benchmark::State& state, double flops, int threads, double seconds) {
+  const double gflops = flops * static_cast<double>(state.iterations()) / seconds / 1e9;
+  const double ceiling = SgemmGflops(threads);
+  state.counters["flops_per_frame"] = flops;
+  state.counters["GFLOPs_per_s"] = gflops;
+  state.counters["SGEMM_GFLOPs_per_s"] = ceiling;
+  state.counters["pct_of_SGEMM"] = 100.0 * gflops / ceiling;
+}
+
+template <typename F>
+double Timed(benchmark::State& state, F&& body) {
+  double seconds = 0;
+  for (auto _ : state) {
+    auto t0 = std::chrono::steady_clock::now();
+    body();
+    seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  }
+  return seconds;
+}
+
+// Online per-frame step: resample + extract + temporal + heads.
+void BM_OnlineStep(benchmark::State& state, const std::string& preset) {
+  const int threads = static_cast<int>(state.range(0));
+  const Model& model = GetModel(preset, proto::DIRECTION_CAUSAL);
+  const int n = model.config().num_points();
+  std::vector<PointCloud> frames;
+  for (int i = 0; i < 8; ++i) frames.push_back(Cloud(n, i));
+  OnlineSession s = model.NewSession(1);
+  size_t i = 0;
+  FrameOutput out;
+  double seconds = Timed(state, [&] {
+    const PointCloud& f = frames[i++ % frames.size()];
+    Status st = model.Step(&s, f.data(), n, StepRequest{}, RunOptions{threads}, &out);
+    benchmark::DoNotOptimize(st);
+  });
+  Report(state, OnlineFlopsPerFrame(model.config()), threads, seconds);
+}
+
+void BM_Extractor(benchmark::State& state, const std::string& preset) {
+  const int threads = static_cast<int>(state.range(0));
+  const Model& model = GetModel(preset, proto::DIRECTION_CAUSAL);
+  const int n = model.config().num_points();
+  PointCloud f = Cloud(n, 3);
+  Vec feature;
+  double seconds = Timed(state, [&] {
+    model.extractor().Forward(f, threads, &feature, nullptr);
+    benchmark::DoNotOptimize(feature.data());
+  });
+  Report(state, ExtractorFlopsPerFrame(model.config()), threads, seconds);
+}
+
+// Temporal step alone, after the stream has already seen t frames.
+void BM_TemporalStep(benchmark::State& state, const std::string& preset) {
+  const int64_t t = state.range(0);
+  const Model& model = GetModel(preset, proto::DIRECTION_CAUSAL);
+  const int d = model.config().d_model();
+  OnlineSession s = model.NewSession();
+  Mat x = Mat::Random(16, d);
+  RowVec y;
+  for (int64_t k = 0; k < t; ++k) {
+    model.temporal().Step(x.row(k % 16), &s, &y);
+    s.advance();
+  }
+  int64_t k = 0;
+  double seconds = Timed(state, [&] {
+    model.temporal().Step(x.row(k++ % 16), &s, &y);
+    s.advance();
+    benchmark::DoNotOptimize(y.data());
+  });
+  Report(state, TemporalFlopsPerFrame(model.config()), 1, seconds);
+  state.counters["state_bytes"] = static_cast<double>(s.StateBytes());
+}
+
+// A whole 150-frame clip through a bidirectional (offline) model.
+void BM_OfflineClip(benchmark::State& state, const std::string& preset) {
+  const int threads = static_cast<int>(state.range(0));
+  const Model& model = GetModel(preset, proto::DIRECTION_BIDIRECTIONAL);
+  const int n = model.config().num_points();
+  std::vector<PointCloud> clip;
+  for (int i = 0; i < 150; ++i) clip.push_back(Cloud(n, 100 + i));
+  SequenceOutput out;
+  double seconds = Timed(state, [&] {
+    Status st = model.Forward(clip, StepRequest{}, RunOptions{threads}, &out);
+    benchmark::DoNotOptimize(st);
+  });
+  Report(state, 150 * OnlineFlopsPerFrame(model.config()), threads, seconds);
+  state.counters["ms_per_frame"] = 1e3 * seconds / static_cast<double>(state.iterations()) / 150;
+}
+
+BENCHMARK_CAPTURE(BM_OnlineStep, small, std::string("small"))
+    ->Arg(1)
+    ->Arg(2)
+    ->ArgName("threads")
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK_CAPTURE(BM_OnlineStep, paper, std::string("paper"))
+    ->Arg(1)
+    ->Arg(2)
+    ->ArgName("threads")
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK_CAPTURE(BM_Extractor, small, std::string("small"))
+    ->Arg(1)
+    ->Arg(2)
+    ->ArgName("threads")
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK_CAPTURE(BM_TemporalStep, small, std::string("small"))
+    ->Arg(1)
+    ->Arg(150)
+    ->Arg(10000)
+    ->ArgName("t")
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_OfflineClip, small, std::string("small"))
+    ->Arg(1)
+    ->Arg(2)
+    ->ArgName("threads")
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
+}  // namespace
+}  // namespace pn4d
+
+BENCHMARK_MAIN();
