@@ -6,9 +6,13 @@
 //   SGEMM_GFLOPs_per_s   the same-run ceiling
 //   pct_of_SGEMM         the ratio, in percent
 // Models are randomly initialised from the presets (speed does not depend on
-// the weights' values).
+// the weights' values). Single-thread cases (and their SGEMM) are timed in
+// thread CPU time, so that other processes on a shared machine do not count;
+// multi-thread cases in wall time, the latency a caller sees.
 #include <benchmark/benchmark.h>
 #include <omp.h>
+
+#include <time.h>
 
 #include <chrono>
 #include <map>
@@ -22,6 +26,16 @@
 
 namespace pn4d {
 namespace {
+
+// Seconds on this thread's CPU clock (threads == 1) or the wall clock.
+double Now(int threads) {
+  if (threads == 1) {
+    timespec ts;
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+    return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+  }
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
 
 // GFLOP/s of a 1024^3 single-precision GEMM, rows split across `threads`.
 double SgemmGflops(int threads) {
@@ -39,9 +53,9 @@ double SgemmGflops(int threads) {
   run();  // warm up
   double best = 0;
   for (int rep = 0; rep < 5; ++rep) {
-    auto t0 = std::chrono::steady_clock::now();
+    const double t0 = Now(threads);
     run();
-    double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const double s = Now(threads) - t0;
     best = std::max(best, 2.0 * n * n * n / s / 1e9);
   }
   benchmark::DoNotOptimize(c.data());
@@ -81,15 +95,16 @@ void Report(benchmark::State& state, double flops, int threads, double seconds) 
   state.counters["GFLOPs_per_s"] = gflops;
   state.counters["SGEMM_GFLOPs_per_s"] = ceiling;
   state.counters["pct_of_SGEMM"] = 100.0 * gflops / ceiling;
+  state.counters["ms_per_iter"] = 1e3 * seconds / static_cast<double>(state.iterations());
 }
 
 template <typename F>
-double Timed(benchmark::State& state, F&& body) {
+double Timed(benchmark::State& state, int threads, F&& body) {
   double seconds = 0;
   for (auto _ : state) {
-    auto t0 = std::chrono::steady_clock::now();
+    const double t0 = Now(threads);
     body();
-    seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    seconds += Now(threads) - t0;
   }
   return seconds;
 }
@@ -104,7 +119,7 @@ void BM_OnlineStep(benchmark::State& state, const std::string& preset) {
   OnlineSession s = model.NewSession(1);
   size_t i = 0;
   FrameOutput out;
-  double seconds = Timed(state, [&] {
+  double seconds = Timed(state, threads, [&] {
     const PointCloud& f = frames[i++ % frames.size()];
     Status st = model.Step(&s, f.data(), n, StepRequest{}, RunOptions{threads}, &out);
     benchmark::DoNotOptimize(st);
@@ -118,7 +133,7 @@ void BM_Extractor(benchmark::State& state, const std::string& preset) {
   const int n = model.config().num_points();
   PointCloud f = Cloud(n, 3);
   Vec feature;
-  double seconds = Timed(state, [&] {
+  double seconds = Timed(state, threads, [&] {
     model.extractor().Forward(f, threads, &feature, nullptr);
     benchmark::DoNotOptimize(feature.data());
   });
@@ -128,6 +143,7 @@ void BM_Extractor(benchmark::State& state, const std::string& preset) {
 // Temporal step alone, after the stream has already seen t frames.
 void BM_TemporalStep(benchmark::State& state, const std::string& preset) {
   const int64_t t = state.range(0);
+  const int threads = 1;
   const Model& model = GetModel(preset, proto::DIRECTION_CAUSAL);
   const int d = model.config().d_model();
   OnlineSession s = model.NewSession();
@@ -138,12 +154,12 @@ void BM_TemporalStep(benchmark::State& state, const std::string& preset) {
     s.advance();
   }
   int64_t k = 0;
-  double seconds = Timed(state, [&] {
+  double seconds = Timed(state, threads, [&] {
     model.temporal().Step(x.row(k++ % 16), &s, &y);
     s.advance();
     benchmark::DoNotOptimize(y.data());
   });
-  Report(state, TemporalFlopsPerFrame(model.config()), 1, seconds);
+  Report(state, TemporalFlopsPerFrame(model.config()), threads, seconds);
   state.counters["state_bytes"] = static_cast<double>(s.StateBytes());
 }
 
@@ -155,7 +171,7 @@ void BM_OfflineClip(benchmark::State& state, const std::string& preset) {
   std::vector<PointCloud> clip;
   for (int i = 0; i < 150; ++i) clip.push_back(Cloud(n, 100 + i));
   SequenceOutput out;
-  double seconds = Timed(state, [&] {
+  double seconds = Timed(state, threads, [&] {
     Status st = model.Forward(clip, StepRequest{}, RunOptions{threads}, &out);
     benchmark::DoNotOptimize(st);
   });
@@ -197,4 +213,48 @@ BENCHMARK_CAPTURE(BM_OfflineClip, small, std::string("small"))
 }  // namespace
 }  // namespace pn4d
 
-BENCHMARK_MAIN();
+// Prints Google Benchmark's console table as it runs, then one markdown table
+// (median of the repetitions when there are several) with the machine and
+// build, ready for docs/performance.md.
+class MarkdownReporter : public benchmark::ConsoleReporter {
+ public:
+  void ReportRuns(const std::vector<Run>& runs) override {
+    ConsoleReporter::ReportRuns(runs);
+    for (const Run& r : runs) {
+      const bool aggregate = r.run_type == Run::RT_Aggregate;
+      if (aggregate && r.aggregate_name != "median") continue;
+      if (!aggregate && r.repetitions > 1) continue;
+      rows_.push_back(r);
+    }
+  }
+  void Finalize() override {
+    ConsoleReporter::Finalize();
+    auto counter = [](const Run& r, const char* name) {
+      auto it = r.counters.find(name);
+      return it == r.counters.end() ? 0.0 : static_cast<double>(it->second);
+    };
+    std::printf("\n| case | ms/iter | GFLOP/s | SGEMM GFLOP/s | %% of SGEMM | FLOPs/frame |\n");
+    std::printf("|---|---:|---:|---:|---:|---:|\n");
+    for (const Run& r : rows_) {
+      std::printf("| %s | %.3f | %.1f | %.1f | %.1f | %.1fM |\n", r.benchmark_name().c_str(),
+                  counter(r, "ms_per_iter"), counter(r, "GFLOPs_per_s"),
+                  counter(r, "SGEMM_GFLOPs_per_s"), counter(r, "pct_of_SGEMM"),
+                  counter(r, "flops_per_frame") / 1e6);
+    }
+    std::printf("\nms/iter: thread CPU time for threads:1 cases, wall time otherwise.\n");
+    std::printf("build: %s, Eigen %d.%d.%d, OpenMP %d\n", __VERSION__, EIGEN_WORLD_VERSION,
+                EIGEN_MAJOR_VERSION, EIGEN_MINOR_VERSION, _OPENMP);
+  }
+
+ private:
+  std::vector<Run> rows_;
+};
+
+int main(int argc, char** argv) {
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  MarkdownReporter reporter;
+  benchmark::RunSpecifiedBenchmarks(&reporter);
+  benchmark::Shutdown();
+  return 0;
+}

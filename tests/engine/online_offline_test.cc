@@ -118,3 +118,31 @@ TEST(OfflineForward, DependsOnTheFutureUnlikeCausal) {
 
 }  // namespace
 }  // namespace pn4d
+
+namespace pn4d {
+namespace {
+
+// Position information is relative: with one windowed attention layer, frame
+// t of a long stream is computed from its window alone, exactly as if the
+// window's frames were the first frames of a fresh stream.
+TEST(OnlineStep, AttentionDependsOnRelativePositionOnly) {
+  const int W = 4;
+  ModelConfig c = testing::SmallConfig("T", W);
+  auto model = testing::RandomModel(c, 6);
+  const int n = c.num_points();  // exactly N points: resampling keeps them as they are
+  const int T = 50;
+  std::vector<PointCloud> seq = testing::RandomSequence(T, n, 12);
+  OnlineSession s = model->NewSession();
+  FrameOutput last;
+  for (const auto& f : seq) ASSERT_TRUE(model->Step(&s, f.data(), n, {}, {}, &last).ok());
+  OnlineSession fresh = model->NewSession();
+  FrameOutput again;
+  for (int t = T - W; t < T; ++t) {
+    ASSERT_TRUE(model->Step(&fresh, seq[t].data(), n, {}, {}, &again).ok());
+  }
+  EXPECT_LT(testing::MaxRelDiff(last.feature, again.feature), 1e-5);
+  EXPECT_EQ(last.action_label, again.action_label);
+}
+
+}  // namespace
+}  // namespace pn4d
