@@ -5,7 +5,7 @@ set -euo pipefail
 
 packages=(
   # toolchain
-  g++ cmake ninja-build clang-format pkg-config git
+  g++ cmake ninja-build clang-format pkg-config git python3
   # engine
   libeigen3-dev protobuf-compiler libprotobuf-dev libspdlog-dev libcli11-dev
   # tests and benchmarks
@@ -16,6 +16,8 @@ packages=(
   libtorch-dev libopenblas0-pthread
   # service
   libfastrtps-dev fastddsgen default-jre-headless libconcurrentqueue-dev iproute2 util-linux
+  # service tests: a second DDS vendor for interop
+  cyclonedds-dev cyclonedds-tools
 )
 
 missing=()

@@ -34,3 +34,8 @@ foreach(component engine datasets train service clients)
     add_subdirectory(${component})
   endif()
 endforeach()
+
+# The pn4d command line, end to end.
+if(TARGET pn4d)
+  add_test(NAME infer_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli/infer_cli_test.sh $<TARGET_FILE:pn4d>)
+endif()

@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# End-to-end check of `pn4d infer` as a user runs it: generate a Synth4D
+# split, write an (untrained) model, run online and offline inference, and
+# check the JSON output's shape; then the misuse paths exit non-zero with a
+# message.
+set -euo pipefail
+pn4d="$1"
+tmp="$(mktemp -d)"
+trap 'rm -rf "$tmp"' EXIT
+
+"$pn4d" synth --out "$tmp/d.h5" --episodes 2 --frames 20 --points 300 --seed 3 >/dev/null
+"$pn4d" init-model --preset tiny --out "$tmp/online.pn4d" >/dev/null
+"$pn4d" init-model --preset tiny --direction bidirectional --out "$tmp/offline.pn4d" >/dev/null
+
+for mode in online offline; do
+  "$pn4d" infer --model "$tmp/$mode.pn4d" --data "$tmp/d.h5" --mode "$mode" --json > "$tmp/$mode.json"
+  python3 - "$tmp/$mode.json" <<'PY'
+import json, sys
+r = json.load(open(sys.argv[1]))
+assert len(r["episodes"]) == 2, r
+for e in r["episodes"]:
+    assert len(e["labels"]) == 20 and len(e["frame_ms"]) == 20, e
+    assert all(0 <= l < 12 for l in e["labels"]), e
+    assert 0 <= e["accuracy"] <= 100
+assert set(r["metrics"]) == {"acc", "edit", "f1@10", "f1@25", "f1@50"}, r
+PY
+done
+
+expect_fail() {
+  local want="$1"; shift
+  if out="$("$@" 2>&1)"; then echo "expected failure: $*"; exit 1; fi
+  grep -q -- "$want" <<<"$out" || { echo "missing '$want' in: $out"; exit 1; }
+}
+expect_fail "needs a bidirectional" "$pn4d" infer --model "$tmp/online.pn4d" --data "$tmp/d.h5" --mode offline
+expect_fail "cannot open model file" "$pn4d" infer --model "$tmp/none.pn4d" --data "$tmp/d.h5"
+head -c 100 "$tmp/online.pn4d" > "$tmp/cut.pn4d"
+expect_fail "truncated" "$pn4d" infer --model "$tmp/cut.pn4d" --data "$tmp/d.h5"
+echo "infer CLI: ok"
