@@ -1,0 +1,114 @@
+// pn4d batch: asks pn4d-serve's offline (bidirectional) endpoint to label a
+// whole sequence — a generated Synth4D episode sent inline, or a seq range of
+// a live stream's retained history — and prints the refined labels and, for
+// Synth4D, the metrics against ground truth.
+#include <iostream>
+
+#include "cli/commands.h"
+#include "clients/client_flags.h"
+#include "datasets/metrics.h"
+#include "datasets/synth4d.h"
+
+namespace pn4d::cli {
+namespace {
+
+struct BatchArgs {
+  clients::ClientFlags flags;
+  int64_t episode = -1;
+  uint64_t seed = 0;
+  int frames = 64;
+  int points = 1024;
+  std::string stream;
+  uint64_t first = 0, last = 0;
+  int timeout_ms = 60000;
+};
+
+std::string Runs(const std::vector<int>& labels) {
+  std::string out;
+  for (size_t i = 0; i < labels.size();) {
+    size_t j = i;
+    while (j < labels.size() && labels[j] == labels[i]) ++j;
+    if (!out.empty()) out += ", ";
+    out += std::to_string(labels[i]) + " x" + std::to_string(j - i);
+    i = j;
+  }
+  return out;
+}
+
+Registration reg([](CLI::App& app) {
+  auto a = std::make_shared<BatchArgs>();
+  CLI::App* cmd = app.add_subcommand(
+      "batch",
+      "Label a whole sequence with pn4d-serve's offline model (Synth4D or a stream range)");
+  clients::AddClientFlags(cmd, &a->flags);
+  cmd->add_option("--synth4d-episode", a->episode,
+                  "Generate this Synth4D episode and send it inline");
+  cmd->add_option("--seed", a->seed, "Synth4D seed")->capture_default_str();
+  cmd->add_option("--frames", a->frames, "Synth4D frames per episode")->capture_default_str();
+  cmd->add_option("--points", a->points, "Synth4D points per frame")->capture_default_str();
+  cmd->add_option("--stream", a->stream, "Live stream whose retained history to label");
+  cmd->add_option("--first-seq", a->first, "First seq of the range")->capture_default_str();
+  cmd->add_option("--last-seq", a->last, "Last seq of the range")->capture_default_str();
+  cmd->add_option("--timeout-ms", a->timeout_ms, "Wait this long for the reply")
+      ->capture_default_str();
+  cmd->callback([a]() {
+    auto fail = [](const std::string& m, int code) {
+      std::cerr << "pn4d batch: " << m << "\n";
+      SetExitCode(code);
+    };
+    if ((a->episode >= 0) == !a->stream.empty()) {
+      return fail("give exactly one of --synth4d-episode and --stream", 2);
+    }
+    msg::BatchRequest req;
+    datasets::Episode ep;
+    if (a->episode >= 0) {
+      datasets::Synth4DConfig sc;
+      sc.seed = a->seed;
+      sc.frames = a->frames;
+      sc.points = a->points;
+      std::unique_ptr<datasets::Synth4D> synth;
+      Status st = datasets::Synth4D::Create(sc, &synth);
+      if (st.ok()) st = synth->Generate(a->episode, &ep);
+      if (!st.ok()) return fail(st.ToString(), 1);
+      for (int t = 0; t < ep.num_frames(); ++t) {
+        msg::BatchFrame f;
+        f.seq(static_cast<uint64_t>(t));
+        f.xyz().assign(ep.frames[t].data(), ep.frames[t].data() + ep.frames[t].size());
+        req.frames().push_back(std::move(f));
+      }
+    } else {
+      req.stream_id(a->stream);
+      req.first_seq(a->first);
+      req.last_seq(a->last);
+    }
+    std::unique_ptr<clients::Client> client;
+    Status st = clients::Client::Create(a->flags.ToOptions("pn4d-batch"), &client);
+    msg::BatchReply reply;
+    if (st.ok()) st = client->Batch(std::move(req), a->timeout_ms, &reply);
+    if (!st.ok()) return fail(st.ToString(), 1);
+    if (reply.status() != msg::BATCH_OK) {
+      return fail("service answered status " + std::to_string(reply.status()) + ": " +
+                      reply.status_detail(),
+                  1);
+    }
+    std::vector<int> labels;
+    for (const auto& f : reply.frames()) labels.push_back(f.action_label());
+    std::cout << "request " << reply.request_id() << ": " << reply.frames().size() << " frames in "
+              << reply.compute_ns() / 1e6 << " ms\n"
+              << "clip: "
+              << (reply.clip_name().empty() ? std::to_string(reply.clip_label())
+                                            : reply.clip_name())
+              << " (" << reply.clip_confidence() << ")\n"
+              << "labels: " << Runs(labels) << "\n";
+    if (!ep.action_labels.empty() && ep.action_labels.size() == labels.size()) {
+      datasets::Evaluator eval;
+      if (eval.AddSequence(labels, ep.action_labels).ok()) {
+        if (ep.clip_label >= 0) eval.AddClip(reply.clip_label(), ep.clip_label);
+        std::cout << "\n" << eval.Report().ToMarkdown();
+      }
+    }
+  });
+});
+
+}  // namespace
+}  // namespace pn4d::cli

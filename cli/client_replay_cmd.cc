@@ -1,0 +1,87 @@
+// pn4d replay: M simulated robots replaying Synth4D episodes (or a stream
+// recording) to pn4d-serve at R Hz (native PointFrame or ROS 2 PointCloud2), then the online
+// accuracy against ground truth and the client-side latency, as a markdown table.
+#include <iostream>
+
+#include "cli/commands.h"
+#include "clients/client_flags.h"
+#include "clients/replay.h"
+
+namespace pn4d::cli {
+namespace {
+
+struct ReplayArgs {
+  clients::ClientFlags flags;
+  clients::ReplayOptions opt;
+  std::string format = "native";
+  uint64_t seed = 0;
+  int frames = 64;
+  int points = 1024;
+};
+
+Registration reg([](CLI::App& app) {
+  auto a = std::make_shared<ReplayArgs>();
+  CLI::App* cmd = app.add_subcommand(
+      "replay", "Replay Synth4D episodes to pn4d-serve as M robots at R Hz; report accuracy");
+  clients::AddClientFlags(cmd, &a->flags);
+  cmd->add_option("--robots", a->opt.robots, "Simulated robots (streams)")
+      ->check(CLI::Range(1, 10000))
+      ->capture_default_str();
+  cmd->add_option("--rate", a->opt.rate_hz, "Frames per second per robot")
+      ->check(CLI::Range(0.01, 10000.0))
+      ->capture_default_str();
+  cmd->add_option("--episodes", a->opt.episodes_per_robot, "Episodes per robot")
+      ->check(CLI::Range(1, 1000000))
+      ->capture_default_str();
+  cmd->add_option("--first-episode", a->opt.first_episode, "Synth4D index of the first episode")
+      ->capture_default_str();
+  cmd->add_option("--seed", a->seed, "Synth4D seed")->capture_default_str();
+  cmd->add_option("--frames", a->frames, "Frames per episode")->capture_default_str();
+  cmd->add_option("--points", a->points, "Points per frame")->capture_default_str();
+  cmd->add_option("--format", a->format, "native or pointcloud2")
+      ->check(CLI::IsMember({"native", "pointcloud2"}))
+      ->capture_default_str();
+  cmd->add_option("--topic", a->opt.cloud_topic,
+                  "PointCloud2 ROS topic (the service needs --pointcloud2 <topic> "
+                  "--frame-id-streams)")
+      ->capture_default_str();
+  cmd->add_option("--stream-prefix", a->opt.stream_prefix, "Stream id prefix")
+      ->capture_default_str();
+  cmd->add_option("--recording", a->opt.recording,
+                  "Replay a stream recording (.pn4drec, from `pn4d synth --out F.pn4drec`) "
+                  "instead of generating Synth4D")
+      ->check(CLI::ExistingFile);
+  cmd->callback([a]() {
+    a->opt.format = a->format == "native" ? clients::ReplayFormat::kNative
+                                          : clients::ReplayFormat::kPointCloud2;
+    a->opt.synth.seed = a->seed;
+    a->opt.synth.frames = a->frames;
+    a->opt.synth.points = a->points;
+    std::unique_ptr<clients::Client> client;
+    Status st = clients::Client::Create(a->flags.ToOptions("pn4d-replay"), &client);
+    clients::ReplayReport report;
+    if (st.ok()) {
+      std::cerr << "replaying " << a->opt.robots << " robots x " << a->opt.episodes_per_robot
+                << " episodes at " << a->opt.rate_hz << " Hz\n";
+      st = clients::RunReplay(
+          client.get(), a->opt,
+          [](int64_t sent, int64_t labels) {
+            std::cerr << "  sent " << sent << " frames, " << labels << " labels back\n";
+          },
+          &report);
+    }
+    if (!st.ok()) {
+      std::cerr << "pn4d replay: " << st.ToString() << "\n";
+      SetExitCode(1);
+      return;
+    }
+    std::cout << report.ToMarkdown();
+    std::cout << "\n"
+              << report.total.frames_sent << " frames in " << report.seconds << " s, "
+              << report.total.labels << " answered\n";
+    SetExitCode(report.total.labels == report.total.frames_sent ? 0 : 3);
+  });
+});
+
+}  // namespace
+}  // namespace pn4d::cli

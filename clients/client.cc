@@ -1,0 +1,304 @@
+#include "clients/client.h"
+
+#include <unistd.h>
+#include <fastdds/dds/publisher/Publisher.hpp>
+#include <fastdds/dds/subscriber/DataReaderListener.hpp>
+#include <fastdds/dds/subscriber/SampleInfo.hpp>
+#include <fastdds/dds/subscriber/Subscriber.hpp>
+#include <fastdds/dds/topic/TypeSupport.hpp>
+
+#include <chrono>
+#include <thread>
+
+#include "pn4d_batchPubSubTypes.h"
+#include "pn4d_framesPubSubTypes.h"
+#include "pn4d_labelsPubSubTypes.h"
+#include "pn4d_telemetryPubSubTypes.h"
+#include "sensor_msgs_pointcloud2PubSubTypes.h"
+#include "service/dds_participant.h"
+#include "service/dds_qos.h"
+
+namespace pn4d::clients {
+namespace dds = eprosima::fastdds::dds;
+
+// Enough instances for any fleet a client watches.
+constexpr int kClientInstances = 4096;
+// Matching is not symmetric: our writer can match the service's reader a
+// discovery round before that reader matches our writer, and a reader drops
+// samples of writers it has not matched yet. Seen here as up to ~100 ms on
+// shared memory; the grace covers a few announcement periods.
+constexpr auto kRemoteMatchGrace = std::chrono::milliseconds(500);
+
+class Client::LabelListener : public dds::DataReaderListener {
+ public:
+  explicit LabelListener(LabelCallback cb) : cb_(std::move(cb)) {}
+  void on_data_available(dds::DataReader* reader) override {
+    msg::FrameLabels label;
+    dds::SampleInfo info;
+    while (reader->take_next_sample(&label, &info) == ReturnCode_t::RETCODE_OK) {
+      if (info.valid_data) cb_(label);
+    }
+  }
+
+ private:
+  LabelCallback cb_;
+};
+
+class Client::TelemetryListener : public dds::DataReaderListener {
+ public:
+  explicit TelemetryListener(TelemetryCallback cb) : cb_(std::move(cb)) {}
+  void on_data_available(dds::DataReader* reader) override {
+    msg::Telemetry t;
+    dds::SampleInfo info;
+    while (reader->take_next_sample(&t, &info) == ReturnCode_t::RETCODE_OK) {
+      if (info.valid_data) cb_(t);
+    }
+  }
+
+ private:
+  TelemetryCallback cb_;
+};
+
+class Client::ReplyListener : public dds::DataReaderListener {
+ public:
+  explicit ReplyListener(Client* c) : c_(c) {}
+  void on_data_available(dds::DataReader* reader) override {
+    msg::BatchReply r;
+    dds::SampleInfo info;
+    while (reader->take_next_sample(&r, &info) == ReturnCode_t::RETCODE_OK) {
+      if (!info.valid_data || r.client_id() != c_->options_.name) continue;
+      std::lock_guard lock(c_->mu_);
+      c_->replies_[r.request_id()] = std::move(r);
+      c_->reply_cv_.notify_all();
+    }
+  }
+
+ private:
+  Client* c_;
+};
+
+Status Client::Create(const ClientOptions& opt, std::unique_ptr<Client>* out) {
+  std::unique_ptr<Client> c(new Client());
+  PN4D_RETURN_IF_ERROR(c->Init(opt));
+  *out = std::move(c);
+  return Status::Ok();
+}
+
+Client::~Client() {
+  for (dds::DataReader* r : {labels_reader_, telemetry_reader_, reply_reader_}) {
+    if (r != nullptr) r->set_listener(nullptr);
+  }
+  service::DeleteParticipant(participant_);
+}
+
+dds::Topic* Client::GetTopic(const std::string& name, const std::string& type) {
+  auto it = topics_.find(name);
+  if (it != topics_.end()) return it->second;
+  dds::Topic* t = participant_->create_topic(name, type, dds::TOPIC_QOS_DEFAULT);
+  if (t != nullptr) topics_[name] = t;
+  return t;
+}
+
+Status Client::Init(const ClientOptions& opt) {
+  options_ = opt;
+  if (options_.frames_qos.depth() == 0) options_.frames_qos = service::DefaultInputQos();
+  // Replies are matched by client_id: make it unique per process.
+  options_.name.append("-").append(std::to_string(getpid()));
+  options_.name.append("-").append(std::to_string(reinterpret_cast<uintptr_t>(this) & 0xffff));
+  names_ = service::ResolveNames(opt.topics);
+  service::ParticipantOptions po;
+  po.domain_id = opt.domain_id;
+  po.profiles_file = opt.profiles_file;
+  po.profile = opt.profile;
+  po.name = options_.name;
+  PN4D_RETURN_IF_ERROR(service::CreateParticipant(po, &participant_));
+  auto reg = [&](dds::TopicDataType* t, const std::string& name, bool keyed = false) {
+    if (!keyed) t->m_isGetKeyDefined = false;
+    return dds::TypeSupport(t).register_type(participant_, name) == ReturnCode_t::RETCODE_OK;
+  };
+  if (!reg(new msg::PointFramePubSubType(), names_.frames.type, names_.frames.keyed) ||
+      !reg(new msg::FrameLabelsPubSubType(), names_.labels.type, names_.labels.keyed) ||
+      !reg(new msg::TelemetryPubSubType(), names_.telemetry.type) ||
+      !reg(new msg::BatchRequestPubSubType(), names_.batch_request.type) ||
+      !reg(new msg::BatchReplyPubSubType(), names_.batch_reply.type) ||
+      !reg(new sensor_msgs::msg::dds_::PointCloud2_PubSubType(), service::kPointCloud2TypeName)) {
+    return Status::IoError("cannot register the pn4d DDS types");
+  }
+  publisher_ = participant_->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
+  subscriber_ = participant_->create_subscriber(dds::SUBSCRIBER_QOS_DEFAULT);
+  dds::Topic* frames = GetTopic(names_.frames.topic, names_.frames.type);
+  if (publisher_ == nullptr || subscriber_ == nullptr || frames == nullptr) {
+    return Status::IoError("cannot create DDS publisher, subscriber or topic " +
+                           names_.frames.topic);
+  }
+  frames_writer_ = publisher_->create_datawriter(
+      frames, service::WriterQos(options_.frames_qos, kClientInstances));
+  if (frames_writer_ == nullptr) {
+    return Status::IoError("cannot create a DDS writer on " + names_.frames.topic);
+  }
+  return Status::Ok();
+}
+
+Status Client::PublishFrame(const msg::PointFrame& frame) {
+  if (!frames_writer_->write(const_cast<msg::PointFrame*>(&frame))) {
+    return Status::IoError("frame seq " + std::to_string(frame.seq()) + " of '" +
+                           frame.stream_id() + "' could not be written");
+  }
+  return Status::Ok();
+}
+
+dds::DataWriter* Client::CloudWriter(const std::string& ros_topic, Status* st) {
+  std::lock_guard lock(mu_);
+  const std::string name = service::RosTopicName(ros_topic);
+  auto it = cloud_writers_.find(name);
+  if (it != cloud_writers_.end()) return it->second;
+  dds::Topic* t = GetTopic(name, service::kPointCloud2TypeName);
+  dds::DataWriter* w =
+      t == nullptr ? nullptr
+                   : publisher_->create_datawriter(t, service::WriterQos(options_.frames_qos, 1));
+  if (w == nullptr) {
+    *st = Status::IoError("cannot create a PointCloud2 writer on " + name);
+    return nullptr;
+  }
+  cloud_writers_[name] = w;
+  return w;
+}
+
+Status Client::PublishCloud(const std::string& ros_topic,
+                            const sensor_msgs::msg::dds_::PointCloud2_& cloud) {
+  Status st;
+  dds::DataWriter* w = CloudWriter(ros_topic, &st);
+  if (w == nullptr) return st;
+  if (!w->write(const_cast<sensor_msgs::msg::dds_::PointCloud2_*>(&cloud))) {
+    return Status::IoError("PointCloud2 on " + ros_topic + " could not be written");
+  }
+  return Status::Ok();
+}
+
+Status Client::SubscribeLabels(LabelCallback cb) {
+  dds::Topic* t = GetTopic(names_.labels.topic, names_.labels.type);
+  proto::DdsQos q = service::DefaultLabelsQos();
+  q.set_depth(options_.labels_depth);
+  auto listener = std::make_unique<LabelListener>(std::move(cb));
+  labels_reader_ = t == nullptr ? nullptr
+                                : subscriber_->create_datareader(
+                                      t, service::ReaderQos(q, kClientInstances), listener.get());
+  if (labels_reader_ == nullptr)
+    return Status::IoError("cannot subscribe to " + names_.labels.topic);
+  listeners_.push_back(std::move(listener));
+  return Status::Ok();
+}
+
+void Client::UnsubscribeLabels() {
+  if (labels_reader_ == nullptr) return;
+  labels_reader_->set_listener(nullptr);
+  subscriber_->delete_datareader(labels_reader_);
+  labels_reader_ = nullptr;
+}
+
+Status Client::SubscribeTelemetry(TelemetryCallback cb) {
+  dds::Topic* t = GetTopic(names_.telemetry.topic, names_.telemetry.type);
+  auto listener = std::make_unique<TelemetryListener>(std::move(cb));
+  telemetry_reader_ =
+      t == nullptr ? nullptr
+                   : subscriber_->create_datareader(
+                         t, service::ReaderQos(service::DefaultTelemetryQos(), 1), listener.get());
+  if (telemetry_reader_ == nullptr) {
+    return Status::IoError("cannot subscribe to " + names_.telemetry.topic);
+  }
+  listeners_.push_back(std::move(listener));
+  return Status::Ok();
+}
+
+Status Client::Batch(msg::BatchRequest request, int timeout_ms, msg::BatchReply* reply) {
+  {
+    std::lock_guard lock(mu_);
+    if (request_writer_ == nullptr) {
+      dds::Topic* req = GetTopic(names_.batch_request.topic, names_.batch_request.type);
+      dds::Topic* rep = GetTopic(names_.batch_reply.topic, names_.batch_reply.type);
+      auto listener = std::make_unique<ReplyListener>(this);
+      if (req != nullptr && rep != nullptr) {
+        reply_reader_ = subscriber_->create_datareader(
+            rep, service::ReaderQos(service::DefaultBatchQos(), 1), listener.get());
+        request_writer_ =
+            publisher_->create_datawriter(req, service::WriterQos(service::DefaultBatchQos(), 1));
+      }
+      if (reply_reader_ == nullptr || request_writer_ == nullptr) {
+        return Status::IoError("cannot open the batch endpoint " + names_.batch_request.topic);
+      }
+      listeners_.push_back(std::move(listener));
+    }
+    if (request.request_id().empty()) {
+      std::string id = options_.name;
+      id.append("-").append(std::to_string(next_request_++));
+      request.request_id(id);
+    }
+    request.client_id(options_.name);
+  }
+  // Wait for the service's request reader and reply writer before sending:
+  // a reliable sample written before matching is not delivered.
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
+  for (;;) {
+    dds::PublicationMatchedStatus pub;
+    dds::SubscriptionMatchedStatus sub;
+    request_writer_->get_publication_matched_status(pub);
+    reply_reader_->get_subscription_matched_status(sub);
+    if (pub.current_count > 0 && sub.current_count > 0) break;
+    if (std::chrono::steady_clock::now() > deadline) {
+      return Status::IoError("no pn4d-serve batch endpoint on " + names_.batch_request.topic +
+                             " within " + std::to_string(timeout_ms) + " ms");
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  const std::string id = request.request_id();
+  if (!request_writer_->write(&request)) {
+    return Status::IoError("batch request " + id + " could not be written");
+  }
+  std::unique_lock lock(mu_);
+  if (!reply_cv_.wait_until(lock, deadline, [&] { return replies_.count(id) > 0; })) {
+    return Status::IoError("no reply to batch request " + id + " within " +
+                           std::to_string(timeout_ms) + " ms");
+  }
+  *reply = std::move(replies_[id]);
+  replies_.erase(id);
+  return Status::Ok();
+}
+
+bool Client::WaitForService(int timeout_ms) {
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
+  for (;;) {
+    dds::PublicationMatchedStatus pub;
+    frames_writer_->get_publication_matched_status(pub);
+    bool ok = pub.current_count > 0;
+    if (labels_reader_ != nullptr) {
+      dds::SubscriptionMatchedStatus sub;
+      labels_reader_->get_subscription_matched_status(sub);
+      ok = ok && sub.current_count > 0;
+    }
+    if (ok) {
+      std::this_thread::sleep_for(kRemoteMatchGrace);
+      return true;
+    }
+    if (std::chrono::steady_clock::now() > deadline) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+}
+
+bool Client::WaitForCloudReader(const std::string& ros_topic, int timeout_ms) {
+  Status st;
+  dds::DataWriter* w = CloudWriter(ros_topic, &st);
+  if (w == nullptr) return false;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
+  for (;;) {
+    dds::PublicationMatchedStatus pub;
+    w->get_publication_matched_status(pub);
+    if (pub.current_count > 0) {
+      std::this_thread::sleep_for(kRemoteMatchGrace);
+      return true;
+    }
+    if (std::chrono::steady_clock::now() > deadline) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+}
+
+}  // namespace pn4d::clients

@@ -1,0 +1,106 @@
+// pn4d::clients::Client: what a robot or a tool needs to talk to pn4d-serve
+// over DDS — publish native frames or ROS 2 PointCloud2, receive labels and
+// telemetry through callbacks, and make batch requests that wait for their
+// reply. One participant per Client.
+//
+// Thread-safety: Publish* and Batch may be called from any thread. Label and
+// telemetry callbacks run on Fast DDS's receive threads, possibly
+// concurrently with each other; they must not block for long. Subscribe*
+// must be called before the first message is expected, from one thread.
+#pragma once
+
+#include <fastdds/dds/domain/DomainParticipant.hpp>
+#include <fastdds/dds/publisher/DataWriter.hpp>
+#include <fastdds/dds/subscriber/DataReader.hpp>
+
+#include <condition_variable>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include "engine/status.h"
+#include "pn4d/proto/serve_config.pb.h"
+#include "pn4d_batch.h"
+#include "pn4d_frames.h"
+#include "pn4d_labels.h"
+#include "pn4d_telemetry.h"
+#include "sensor_msgs_pointcloud2.h"
+#include "service/topic_names.h"
+
+namespace pn4d::clients {
+
+struct ClientOptions {
+  int domain_id = 0;
+  std::string profiles_file;  // Fast DDS XML; empty: built-in transports
+  std::string profile;        // participant profile name in that file
+  std::string name = "pn4d-client";
+  proto::ServeTopics topics;  // must name topics as the service does
+  proto::DdsQos frames_qos;   // depth 0: ROS sensor-data QoS (best effort, keep last 5)
+  int labels_depth = 256;     // labels kept per stream until the callback took them
+};
+
+class Client {
+ public:
+  using LabelCallback = std::function<void(const msg::FrameLabels&)>;
+  using TelemetryCallback = std::function<void(const msg::Telemetry&)>;
+
+  static Status Create(const ClientOptions& opt, std::unique_ptr<Client>* out);
+  ~Client();
+
+  Status PublishFrame(const msg::PointFrame& frame);
+  // Publishes on ROS 2 topic `ros_topic` (DDS topic rt/<ros_topic>).
+  Status PublishCloud(const std::string& ros_topic, const sensor_msgs::msg::dds_::PointCloud2_& c);
+
+  Status SubscribeLabels(LabelCallback cb);
+  // Deletes the labels reader; when it returns the callback is not running
+  // and will not run again.
+  void UnsubscribeLabels();
+  Status SubscribeTelemetry(TelemetryCallback cb);
+
+  // Publishes `request` (request_id and client_id filled if empty) and
+  // waits for the reply with its request_id.
+  Status Batch(msg::BatchRequest request, int timeout_ms, msg::BatchReply* reply);
+
+  // Waits until the service's frame reader (and, if subscribed, labels
+  // writer) have matched ours, plus a grace for the service's side of the
+  // match (see kRemoteMatchGrace in client.cc). False on timeout.
+  bool WaitForService(int timeout_ms);
+  // Same for a PointCloud2 topic written with PublishCloud.
+  bool WaitForCloudReader(const std::string& ros_topic, int timeout_ms);
+
+  const service::ServiceNames& names() const { return names_; }
+
+  class LabelListener;
+  class TelemetryListener;
+  class ReplyListener;
+
+ private:
+  Client() = default;
+  Status Init(const ClientOptions& opt);
+  eprosima::fastdds::dds::DataWriter* CloudWriter(const std::string& ros_topic, Status* st);
+  eprosima::fastdds::dds::Topic* GetTopic(const std::string& name, const std::string& type);
+
+  ClientOptions options_;
+  service::ServiceNames names_;
+  eprosima::fastdds::dds::DomainParticipant* participant_ = nullptr;
+  eprosima::fastdds::dds::Publisher* publisher_ = nullptr;
+  eprosima::fastdds::dds::Subscriber* subscriber_ = nullptr;
+  eprosima::fastdds::dds::DataWriter* frames_writer_ = nullptr;
+  eprosima::fastdds::dds::DataWriter* request_writer_ = nullptr;
+  eprosima::fastdds::dds::DataReader* labels_reader_ = nullptr;
+  eprosima::fastdds::dds::DataReader* telemetry_reader_ = nullptr;
+  eprosima::fastdds::dds::DataReader* reply_reader_ = nullptr;
+  std::vector<std::unique_ptr<eprosima::fastdds::dds::DataReaderListener>> listeners_;
+
+  std::mutex mu_;  // cloud writers, topics, pending replies
+  std::map<std::string, eprosima::fastdds::dds::DataWriter*> cloud_writers_;
+  std::map<std::string, eprosima::fastdds::dds::Topic*> topics_;
+  std::condition_variable reply_cv_;
+  std::map<std::string, msg::BatchReply> replies_;
+  uint64_t next_request_ = 0;
+};
+
+}  // namespace pn4d::clients

@@ -1,0 +1,29 @@
+#include "clients/client_flags.h"
+
+#include <filesystem>
+
+namespace pn4d::clients {
+
+void AddClientFlags(CLI::App* cmd, ClientFlags* f) {
+  cmd->add_option("--domain", f->domain, "DDS domain id")->capture_default_str();
+  cmd->add_option("--dds-profiles", f->profiles_file,
+                  "Fast DDS XML profiles (default: config/dds/pn4d_profiles.xml when present)");
+  cmd->add_option("--dds-profile", f->profile, "Participant profile in that file (pn4d_default)");
+  cmd->add_flag("--ros-naming", f->ros_naming, "The service runs with ROS 2 naming");
+}
+
+ClientOptions ClientFlags::ToOptions(const std::string& name) const {
+  ClientOptions o;
+  o.domain_id = domain;
+  o.profiles_file = profiles_file;
+  o.profile = profile;
+  if (o.profiles_file.empty() && std::filesystem::exists("config/dds/pn4d_profiles.xml")) {
+    o.profiles_file = "config/dds/pn4d_profiles.xml";
+  }
+  if (!o.profiles_file.empty() && o.profile.empty()) o.profile = "pn4d_default";
+  o.name = name;
+  o.topics.set_ros_naming(ros_naming);
+  return o;
+}
+
+}  // namespace pn4d::clients

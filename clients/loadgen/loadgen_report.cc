@@ -1,0 +1,209 @@
+#include "clients/loadgen/loadgen_report.h"
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+namespace pn4d::clients {
+namespace {
+
+double Ms(int64_t ns) { return 1e-6 * static_cast<double>(ns); }
+
+std::string Fmt(const char* f, double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), f, v);
+  return buf;
+}
+
+std::string JsonString(const std::string& s) {
+  std::string o = "\"";
+  for (char c : s) {
+    if (c == '"' || c == '\\') {
+      o += '\\';
+      o += c;
+    } else if (static_cast<unsigned char>(c) < 0x20) {
+      char buf[8];
+      std::snprintf(buf, sizeof(buf), "\\u%04x", c);
+      o += buf;
+    } else {
+      o += c;
+    }
+  }
+  return o + "\"";
+}
+
+const double kQuantiles[] = {0.5, 0.9, 0.99, 0.999};
+const char* kQuantileNames[] = {"p50", "p90", "p99", "p99_9"};
+
+std::string HistogramJson(const LatencyHistogram& h) {
+  std::ostringstream o;
+  o << "{\"samples\": " << h.count();
+  for (int q = 0; q < 4; ++q) {
+    o << ", \"" << kQuantileNames[q]
+      << "_ms\": " << Fmt("%.4f", Ms(h.ValueAtQuantile(kQuantiles[q])));
+  }
+  o << ", \"max_ms\": " << Fmt("%.4f", Ms(h.max()))
+    << ", \"mean_ms\": " << Fmt("%.4f", 1e-6 * h.mean()) << "}";
+  return o.str();
+}
+
+}  // namespace
+
+std::string StepsMarkdown(const std::vector<StepResult>& steps) {
+  std::ostringstream o;
+  o << "| streams | Hz/stream | offered fps | sent fps | labelled fps | sent | labelled | "
+       "dropped | refused | lost | p50 ms | p90 ms | p99 ms | p99.9 ms | max ms |\n"
+    << "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
+  for (const StepResult& r : steps) {
+    const LatencyHistogram& e = r.stages[kEndToEnd];
+    o << "| " << r.streams << " | " << Fmt("%.1f", r.rate_hz) << " | " << Fmt("%.0f", r.offered_hz)
+      << " | " << Fmt("%.0f", r.achieved_send_hz) << " | " << Fmt("%.0f", r.throughput_hz) << " | "
+      << r.sent << " | " << r.labelled << " | "
+      << (r.dropped_queue_full + r.dropped_duplicate + r.dropped_shutdown) << " | "
+      << r.refused_total() << " | " << r.lost << " | " << Fmt("%.2f", Ms(e.ValueAtQuantile(0.5)))
+      << " | " << Fmt("%.2f", Ms(e.ValueAtQuantile(0.9))) << " | "
+      << Fmt("%.2f", Ms(e.ValueAtQuantile(0.99))) << " | "
+      << Fmt("%.2f", Ms(e.ValueAtQuantile(0.999))) << " | " << Fmt("%.2f", Ms(e.max())) << " |\n";
+  }
+  return o.str();
+}
+
+std::string StagesMarkdown(const StepResult& r) {
+  std::ostringstream o;
+  o << "| stage | samples | p50 ms | p90 ms | p99 ms | p99.9 ms | max ms |\n"
+    << "|---|---:|---:|---:|---:|---:|---:|\n";
+  for (int s = 0; s < kNumStages; ++s) {
+    const LatencyHistogram& h = r.stages[s];
+    o << "| " << LoadStageName(s) << " | " << h.count();
+    for (double q : kQuantiles) o << " | " << Fmt("%.3f", Ms(h.ValueAtQuantile(q)));
+    o << " | " << Fmt("%.3f", Ms(h.max())) << " |\n";
+  }
+  if (r.telemetry_reports > 0) {
+    o << "\nService telemetry (" << r.telemetry_reports << " reports): label DDS write p50 "
+      << Fmt("%.1f", r.service_label_write_p50_us) << " us, worst window p99 "
+      << Fmt("%.1f", r.service_label_write_p99_us) << " us; DDS samples lost "
+      << r.service_dds_samples_lost << "\n";
+  }
+  return o.str();
+}
+
+std::string ReportJson(const LoadRunInfo& info, const RampResult& run) {
+  std::ostringstream o;
+  o << "{\n  \"command\": " << JsonString(info.command)
+    << ",\n  \"date_utc\": " << JsonString(info.date_utc)
+    << ",\n  \"host\": " << JsonString(info.host) << ",\n  \"format\": " << JsonString(info.format)
+    << ",\n  \"source\": " << JsonString(info.source)
+    << ",\n  \"mean_points\": " << Fmt("%.1f", info.mean_points)
+    << ",\n  \"step_duration_s\": " << info.duration_s
+    << ",\n  \"ramp\": " << (info.ramp ? "true" : "false");
+  if (info.ramp) {
+    o << ",\n  \"p99_target_ms\": " << info.p99_target_ms
+      << ",\n  \"capacity_fps\": " << Fmt("%.2f", run.capacity_hz)
+      << ",\n  \"capacity_step\": " << run.capacity_step;
+  }
+  o << ",\n  \"steps\": [";
+  for (size_t i = 0; i < run.steps.size(); ++i) {
+    const StepResult& r = run.steps[i];
+    o << (i ? ",\n" : "\n") << "    {\"streams\": " << r.streams
+      << ", \"rate_hz\": " << Fmt("%.3f", r.rate_hz)
+      << ", \"offered_fps\": " << Fmt("%.2f", r.offered_hz)
+      << ", \"sent_fps\": " << Fmt("%.2f", r.achieved_send_hz)
+      << ", \"labelled_fps\": " << Fmt("%.2f", r.throughput_hz)
+      << ", \"duration_s\": " << Fmt("%.3f", r.duration_s) << ",\n     \"sent\": " << r.sent
+      << ", \"labelled\": " << r.labelled << ", \"dropped_queue_full\": " << r.dropped_queue_full
+      << ", \"dropped_duplicate\": " << r.dropped_duplicate
+      << ", \"dropped_shutdown\": " << r.dropped_shutdown << ", \"refused\": {";
+    bool first = true;
+    for (const auto& [name, n] : r.refused) {
+      o << (first ? "" : ", ") << JsonString(name) << ": " << n;
+      first = false;
+    }
+    o << "}, \"lost\": " << r.lost << ", \"seq_gaps\": " << r.seq_gaps
+      << ", \"flush_frames\": " << r.flush_frames
+      << ", \"send_late_max_ms\": " << Fmt("%.3f", Ms(r.send_late_max_ns))
+      << ", \"streams_with_labels\": " << r.streams_with_labels
+      << ",\n     \"telemetry_reports\": " << r.telemetry_reports
+      << ", \"service_label_write_p50_us\": " << Fmt("%.2f", r.service_label_write_p50_us)
+      << ", \"service_label_write_p99_us\": " << Fmt("%.2f", r.service_label_write_p99_us)
+      << ", \"service_dds_samples_lost\": " << r.service_dds_samples_lost
+      << ",\n     \"latency\": {";
+    for (int s = 0; s < kNumStages; ++s) {
+      o << (s ? ",\n       " : "\n       ") << JsonString(LoadStageName(s)) << ": "
+        << HistogramJson(r.stages[s]);
+    }
+    o << "},\n     \"per_stream\": [";
+    for (size_t k = 0; k < r.per_stream.size(); ++k) {
+      const StreamCounts& c = r.per_stream[k];
+      o << (k ? ", " : "") << "[" << c.sent << ", " << c.labelled << ", " << c.refused << ", "
+        << c.dropped << "]";
+    }
+    o << "]}";
+  }
+  o << "\n  ],\n  \"per_stream_columns\": [\"sent\", \"labelled\", \"refused\", \"dropped\"]\n}\n";
+  return o.str();
+}
+
+Status WritePlots(const std::string& dir, const RampResult& run) {
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) return Status::IoError("loadgen plots: cannot create " + dir + ": " + ec.message());
+  if (run.steps.empty()) return Status::InvalidArgument("loadgen plots: no steps to plot");
+  const bool load_plot = run.steps.size() >= 2;
+  {
+    // One CDF block per step, addressed by gnuplot `index`.
+    std::ofstream cdf(dir + "/latency_cdf.dat");
+    for (size_t i = 0; i < run.steps.size(); ++i) {
+      cdf << "# step " << i << " offered " << run.steps[i].offered_hz << " fps\n";
+      for (const auto& [v, f] : run.steps[i].stages[kEndToEnd].Cdf()) {
+        cdf << Ms(v) << " " << f << "\n";
+      }
+      cdf << "\n\n";
+    }
+    if (!cdf) return Status::IoError("loadgen plots: cannot write " + dir + "/latency_cdf.dat");
+  }
+  if (load_plot) {
+    std::ofstream load(dir + "/load.dat");
+    load << "# offered_fps p50_ms p99_ms dropped lost labelled_fps\n";
+    for (const StepResult& r : run.steps) {
+      const LatencyHistogram& e = r.stages[kEndToEnd];
+      load << r.offered_hz << " " << Ms(e.ValueAtQuantile(0.5)) << " "
+           << Ms(e.ValueAtQuantile(0.99)) << " " << r.dropped_total() << " " << r.lost << " "
+           << r.throughput_hz << "\n";
+    }
+    if (!load) return Status::IoError("loadgen plots: cannot write " + dir + "/load.dat");
+  }
+  {
+    std::ofstream gp(dir + "/plots.gp");
+    gp << "set terminal pngcairo size 900,560\n"
+       << "set grid\n"
+       << "set output '" << dir << "/latency_cdf.png'\n"
+       << "set title 'pn4d loadgen: end-to-end latency CDF'\n"
+       << "set xlabel 'latency (ms, log)'\nset ylabel 'fraction of frames'\n"
+       << "set logscale x\nset key bottom right\nset yrange [0:1]\n"
+       << "plot ";
+    for (size_t i = 0; i < run.steps.size(); ++i) {
+      gp << (i ? ", " : "") << "'" << dir << "/latency_cdf.dat' index " << i
+         << " with steps title '" << Fmt("%.0f", run.steps[i].offered_hz) << " frames/s offered'";
+    }
+    gp << "\n";
+    if (load_plot) {
+      gp << "set output '" << dir << "/load.png'\n"
+         << "unset logscale x\nset logscale y\nset autoscale\nset key top left\n"
+         << "set title 'pn4d loadgen: latency and drops against offered load'\n"
+         << "set xlabel 'offered load (frames/s)'\nset ylabel 'end-to-end latency (ms, log)'\n"
+         << "set y2label 'frames dropped + lost'\nset y2tics\nset ytics nomirror\n"
+         << "plot '" << dir << "/load.dat' using 1:2 with linespoints title 'p50', '' using 1:3 "
+         << "with linespoints title 'p99', '' using 1:($4+$5) axes x1y2 with impulses lw 4 "
+         << "title 'dropped + lost'\n";
+    }
+  }
+  const std::string cmd = "gnuplot '" + dir + "/plots.gp' 2>'" + dir + "/gnuplot.log'";
+  if (std::system(cmd.c_str()) != 0) {
+    return Status::IoError("loadgen plots: gnuplot failed (see " + dir + "/gnuplot.log)");
+  }
+  return Status::Ok();
+}
+
+}  // namespace pn4d::clients

@@ -1,0 +1,75 @@
+#include "clients/monitor_table.h"
+
+#include <cstdio>
+
+namespace pn4d::clients {
+
+const char* LabelStatusName(int status) {
+  switch (status) {
+    case msg::STATUS_OK:
+      return "ok";
+    case msg::STATUS_SESSION_RESET_EPISODE:
+      return "reset(episode)";
+    case msg::STATUS_SESSION_RESET_SEQ:
+      return "reset(seq)";
+    case msg::STATUS_INVALID_INPUT:
+      return "invalid";
+    case msg::STATUS_REJECTED_SESSION_LIMIT:
+      return "session-limit";
+    case msg::STATUS_END_OF_SESSION_IDLE:
+      return "ended(idle)";
+    case msg::STATUS_END_OF_SESSION_SHUTDOWN:
+      return "ended(shutdown)";
+    case msg::STATUS_MODEL_ERROR:
+      return "model-error";
+  }
+  return "?";
+}
+
+std::string FormatMonitorTable(const msg::Telemetry& t,
+                               const std::map<std::string, LastLabel>& last) {
+  std::string out;
+  char line[512];
+  const auto& tot = t.total();
+  std::snprintf(line, sizeof(line),
+                "%s  report %llu%s  sessions %u  run queue %u  workers %u  in %llu  processed %llu"
+                "  dropped %llu  invalid %llu  e2e p50 %.2f ms p99 %.2f ms\n",
+                t.service_id().c_str(), static_cast<unsigned long long>(t.report_index()),
+                t.final_report() ? " (final)" : "", t.sessions_active(), t.run_queue_depth(),
+                t.workers(), static_cast<unsigned long long>(tot.frames_in()),
+                static_cast<unsigned long long>(tot.frames_processed()),
+                static_cast<unsigned long long>(tot.dropped_queue_full() + tot.dropped_duplicate() +
+                                                tot.dropped_shutdown()),
+                static_cast<unsigned long long>(tot.rejected_invalid()),
+                tot.end_to_end().p50_us() / 1000.0, tot.end_to_end().p99_us() / 1000.0);
+  out += line;
+  std::snprintf(line, sizeof(line), "%-24s %-20s %6s %9s %9s %7s %7s %9s %9s %5s\n", "stream",
+                "label", "conf", "in", "done", "dropped", "invalid", "p50 ms", "p99 ms", "queue");
+  out += line;
+  for (const auto& s : t.streams()) {
+    std::string label = "-";
+    float conf = s.last_confidence();
+    auto it = last.find(s.stream_id());
+    if (it != last.end()) {
+      label = it->second.status == msg::STATUS_OK || it->second.action_label >= 0
+                  ? it->second.action_name
+                  : LabelStatusName(it->second.status);
+      if (label.empty()) label = std::to_string(it->second.action_label);
+      conf = it->second.confidence;
+    } else if (s.last_action_label() >= 0) {
+      label = std::to_string(s.last_action_label());
+    }
+    std::snprintf(
+        line, sizeof(line), "%-24.24s %-20.20s %6.2f %9llu %9llu %7llu %7llu %9.2f %9.2f %5u\n",
+        s.stream_id().c_str(), label.c_str(), conf, static_cast<unsigned long long>(s.frames_in()),
+        static_cast<unsigned long long>(s.frames_processed()),
+        static_cast<unsigned long long>(s.dropped_queue_full() + s.dropped_duplicate() +
+                                        s.dropped_shutdown()),
+        static_cast<unsigned long long>(s.rejected_invalid()), s.end_to_end().p50_us() / 1000.0,
+        s.end_to_end().p99_us() / 1000.0, s.queue_depth());
+    out += line;
+  }
+  return out;
+}
+
+}  // namespace pn4d::clients

@@ -1,0 +1,270 @@
+#include "clients/replay.h"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <map>
+#include <mutex>
+#include <sstream>
+#include <thread>
+
+namespace pn4d::clients {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+struct Sent {
+  int truth = -1;
+  Clock::time_point at;
+};
+
+sensor_msgs::msg::dds_::PointCloud2_ ToCloud(const PointCloud& pts, const std::string& frame_id,
+                                             int64_t stamp_ns) {
+  sensor_msgs::msg::dds_::PointCloud2_ c;
+  c.header().frame_id(frame_id);
+  c.header().stamp().sec(static_cast<int32_t>(stamp_ns / 1'000'000'000));
+  c.header().stamp().nanosec(static_cast<uint32_t>(stamp_ns % 1'000'000'000));
+  c.height(1);
+  c.width(static_cast<uint32_t>(pts.rows()));
+  c.point_step(12);
+  c.row_step(12 * c.width());
+  c.is_bigendian(false);
+  c.is_dense(true);
+  const char* names[] = {"x", "y", "z"};
+  for (int k = 0; k < 3; ++k) {
+    sensor_msgs::msg::dds_::PointField_ f;
+    f.name(names[k]);
+    f.offset(4 * k);
+    f.datatype(7);
+    f.count(1);
+    c.fields().push_back(f);
+  }
+  c.data().resize(static_cast<size_t>(pts.size()) * 4);
+  std::memcpy(c.data().data(), pts.data(), c.data().size());
+  return c;
+}
+
+// Every frame of the recording, grouped by stream in recorded order.
+Status LoadRecording(const std::string& path,
+                     std::vector<std::vector<datasets::RecordedFrame>>* out) {
+  std::unique_ptr<datasets::RecordingReader> reader;
+  PN4D_RETURN_IF_ERROR(datasets::RecordingReader::Open(path, &reader));
+  std::map<std::string, size_t> index;
+  for (;;) {
+    datasets::RecordedFrame f;
+    bool end = false;
+    PN4D_RETURN_IF_ERROR(reader->Next(&f, &end));
+    if (end) break;
+    auto [it, fresh] = index.emplace(f.stream_id, out->size());
+    if (fresh) out->emplace_back();
+    (*out)[it->second].push_back(std::move(f));
+  }
+  if (out->empty()) return Status::InvalidArgument("recording " + path + " holds no frame");
+  return Status::Ok();
+}
+
+// One recorded stream as a sequence with its recorded ground truth (-1 where
+// the recording has none, which then never counts as correct).
+Status ToEpisode(const std::vector<datasets::RecordedFrame>& frames, datasets::Episode* ep) {
+  *ep = datasets::Episode();
+  ep->id = frames.front().episode_id < 0 ? 0 : frames.front().episode_id;
+  for (const auto& f : frames) {
+    ep->frames.push_back(f.points);
+    ep->action_labels.push_back(f.action_label);
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
+double PercentileMs(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  size_t r = static_cast<size_t>(std::ceil(q * static_cast<double>(v.size())));
+  return v[std::clamp<size_t>(r, 1, v.size()) - 1];
+}
+
+std::string ReplayReport::ToMarkdown() const {
+  std::ostringstream os;
+  os << "| stream | sent | labelled | dropped | refused | accuracy % | p50 ms | p99 ms |\n"
+     << "|---|---:|---:|---:|---:|---:|---:|---:|\n";
+  auto row = [&](const StreamReplayStats& s) {
+    const double acc = s.labelled_ok ? 100.0 * s.correct / s.labelled_ok : 0.0;
+    char buf[256];
+    std::snprintf(buf, sizeof(buf), "| %s | %lld | %lld | %lld | %lld | %.1f | %.2f | %.2f |\n",
+                  s.stream_id.c_str(), static_cast<long long>(s.frames_sent),
+                  static_cast<long long>(s.labelled_ok), static_cast<long long>(s.dropped),
+                  static_cast<long long>(s.refused), acc, PercentileMs(s.latency_ms, 0.5),
+                  PercentileMs(s.latency_ms, 0.99));
+    os << buf;
+  };
+  for (const auto& s : streams) row(s);
+  row(total);
+  return os.str();
+}
+
+Status RunReplay(Client* client, const ReplayOptions& opt,
+                 const std::function<void(int64_t, int64_t)>& progress, ReplayReport* report) {
+  if (opt.robots < 1 || opt.rate_hz <= 0 || opt.episodes_per_robot < 1) {
+    return Status::InvalidArgument("replay needs robots >= 1, rate > 0 and episodes >= 1");
+  }
+  std::unique_ptr<datasets::Synth4D> synth;
+  std::vector<std::vector<datasets::RecordedFrame>> recorded;  // per recorded stream
+  if (opt.recording.empty()) {
+    PN4D_RETURN_IF_ERROR(datasets::Synth4D::Create(opt.synth, &synth));
+  } else {
+    PN4D_RETURN_IF_ERROR(LoadRecording(opt.recording, &recorded));
+  }
+
+  std::mutex mu;
+  std::map<std::string, std::map<uint64_t, Sent>> sent;  // stream -> seq -> frame
+  std::map<std::string, StreamReplayStats> stats;
+  std::atomic<int64_t> frames_sent{0}, labels{0};
+  for (int r = 0; r < opt.robots; ++r) {
+    const std::string id = opt.stream_prefix + std::to_string(r);
+    stats[id].stream_id = id;
+  }
+  PN4D_RETURN_IF_ERROR(client->SubscribeLabels([&](const msg::FrameLabels& l) {
+    const auto now = Clock::now();
+    std::lock_guard lock(mu);
+    auto st = stats.find(l.stream_id());
+    if (st == stats.end()) return;
+    StreamReplayStats& s = st->second;
+    s.dropped += l.dropped_queue_full() + l.dropped_duplicate() + l.dropped_shutdown();
+    auto it = sent[l.stream_id()].find(l.seq());
+    if (it == sent[l.stream_id()].end()) return;  // an end-of-session status
+    ++s.labels;
+    labels.fetch_add(1);
+    switch (l.status()) {
+      case msg::STATUS_OK:
+      case msg::STATUS_SESSION_RESET_EPISODE:
+      case msg::STATUS_SESSION_RESET_SEQ:
+        ++s.labelled_ok;
+        s.correct += l.action_label() == it->second.truth;
+        s.latency_ms.push_back(
+            std::chrono::duration<double, std::milli>(now - it->second.at).count());
+        break;
+      case msg::STATUS_INVALID_INPUT:
+      case msg::STATUS_REJECTED_SESSION_LIMIT:
+        ++s.refused;
+        break;
+      default:
+        break;
+    }
+  }));
+  const bool ready = opt.format == ReplayFormat::kNative
+                         ? client->WaitForService(10000)
+                         : client->WaitForCloudReader(opt.cloud_topic, 10000);
+  if (!ready) {
+    client->UnsubscribeLabels();
+    return Status::IoError(
+        "no pn4d-serve reader matched within 10 s (domain, profile and topic "
+        "must match the service's)");
+  }
+
+  const auto start = Clock::now();
+  std::vector<std::thread> robots;
+  std::vector<Status> errors(opt.robots);
+  for (int r = 0; r < opt.robots; ++r) {
+    robots.emplace_back([&, r] {
+      const std::string id = opt.stream_prefix + std::to_string(r);
+      const auto period = std::chrono::duration_cast<Clock::duration>(
+          std::chrono::duration<double>(1.0 / opt.rate_hz));
+      auto next = Clock::now();
+      uint64_t seq = 0;
+      const int rounds = recorded.empty() ? opt.episodes_per_robot : 1;
+      for (int k = 0; k < rounds; ++k) {
+        const int64_t index =
+            opt.first_episode + static_cast<int64_t>(r) * opt.episodes_per_robot + k;
+        datasets::Episode ep;
+        const Status gen = recorded.empty() ? synth->Generate(index, &ep)
+                                            : ToEpisode(recorded[r % recorded.size()], &ep);
+        if (!gen.ok()) {
+          errors[r] = gen;
+          return;
+        }
+        for (int t = 0; t < ep.num_frames(); ++t) {
+          std::this_thread::sleep_until(next);
+          next += period;
+          const int64_t stamp = std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                    std::chrono::system_clock::now().time_since_epoch())
+                                    .count();
+          // PointCloud2 carries no seq: the service uses the stamp instead.
+          const uint64_t key =
+              opt.format == ReplayFormat::kNative ? seq : static_cast<uint64_t>(stamp);
+          {
+            std::lock_guard lock(mu);
+            sent[id][key] = Sent{ep.action_labels[t], Clock::now()};
+            ++stats[id].frames_sent;
+          }
+          Status st;
+          if (opt.format == ReplayFormat::kNative) {
+            msg::PointFrame f;
+            f.stream_id(id);
+            f.seq(seq);
+            f.episode_id(static_cast<uint64_t>(recorded.empty() ? index : ep.id));
+            f.source_stamp_ns(stamp);
+            f.xyz().assign(ep.frames[t].data(), ep.frames[t].data() + ep.frames[t].size());
+            st = client->PublishFrame(f);
+          } else {
+            st = client->PublishCloud(opt.cloud_topic, ToCloud(ep.frames[t], id, stamp));
+          }
+          if (!st.ok()) {
+            errors[r] = st;
+            return;
+          }
+          ++seq;
+          frames_sent.fetch_add(1);
+        }
+      }
+    });
+  }
+  // Progress from this thread while the robots run.
+  std::atomic<bool> done{false};
+  std::thread joiner([&] {
+    for (auto& t : robots) t.join();
+    done.store(true);
+  });
+  auto last_progress = Clock::now();
+  while (!done.load()) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    if (progress && Clock::now() - last_progress > std::chrono::seconds(1)) {
+      progress(frames_sent.load(), labels.load());
+      last_progress = Clock::now();
+    }
+  }
+  joiner.join();
+  for (const Status& st : errors) {
+    if (!st.ok()) {
+      client->UnsubscribeLabels();
+      return st;
+    }
+  }
+  const auto deadline = Clock::now() + std::chrono::milliseconds(opt.trailing_wait_ms);
+  while (Clock::now() < deadline && labels.load() < frames_sent.load()) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  if (progress) progress(frames_sent.load(), labels.load());
+  client->UnsubscribeLabels();  // the callback refers to this frame's locals
+
+  std::lock_guard lock(mu);
+  *report = ReplayReport();
+  report->seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  report->total.stream_id = "total";
+  for (auto& [id, s] : stats) {
+    report->total.frames_sent += s.frames_sent;
+    report->total.labels += s.labels;
+    report->total.labelled_ok += s.labelled_ok;
+    report->total.correct += s.correct;
+    report->total.dropped += s.dropped;
+    report->total.refused += s.refused;
+    report->total.latency_ms.insert(report->total.latency_ms.end(), s.latency_ms.begin(),
+                                    s.latency_ms.end());
+    report->streams.push_back(s);
+  }
+  return Status::Ok();
+}
+
+}  // namespace pn4d::clients

@@ -1,0 +1,3 @@
+# One frame of an inline batch request.
+uint64 seq
+float32[] xyz

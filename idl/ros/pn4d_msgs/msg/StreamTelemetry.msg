@@ -1,0 +1,19 @@
+# One stream's row of a Telemetry report (idl/pn4d_telemetry.idl).
+string stream_id
+uint64 frames_in
+uint64 frames_processed
+uint64 dropped_queue_full
+uint64 dropped_duplicate
+uint64 dropped_shutdown
+uint64 rejected_invalid
+uint64 rejected_session_limit
+uint64 seq_gaps
+uint64 session_resets
+uint32 queue_depth
+int32 last_action_label
+float32 last_confidence
+LatencyStats end_to_end
+LatencyStats queue_wait
+LatencyStats decode
+LatencyStats step
+LatencyStats publish

@@ -1,0 +1,29 @@
+// Creates the one DomainParticipant of a pn4d process. Profiles are loaded
+// from the XML file explicitly and the participant QoS is taken from the
+// named profile: a participant made from a hand-built QoS would ignore the
+// file's default profile. Safe to call from any thread (Fast DDS's factory is
+// thread-safe); the caller owns the participant and deletes it with
+// DeleteParticipant.
+#pragma once
+
+#include <fastdds/dds/domain/DomainParticipant.hpp>
+#include <string>
+
+#include "engine/status.h"
+
+namespace pn4d::service {
+
+struct ParticipantOptions {
+  int domain_id = 0;
+  std::string profiles_file;  // empty: Fast DDS built-in defaults (UDPv4 + SHM)
+  std::string profile;        // participant profile in that file; required with a file
+  std::string name;           // participant name, shown by discovery tools
+};
+
+Status CreateParticipant(const ParticipantOptions& opt,
+                         eprosima::fastdds::dds::DomainParticipant** out);
+
+// Deletes every entity the participant holds, then the participant.
+void DeleteParticipant(eprosima::fastdds::dds::DomainParticipant* participant);
+
+}  // namespace pn4d::service

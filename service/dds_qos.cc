@@ -1,0 +1,70 @@
+#include "service/dds_qos.h"
+
+#include <algorithm>
+
+namespace pn4d::service {
+namespace dds = eprosima::fastdds::dds;
+
+namespace {
+
+proto::DdsQos Make(bool reliable, int depth, bool transient_local) {
+  proto::DdsQos q;
+  q.set_reliable(reliable);
+  q.set_depth(depth);
+  q.set_transient_local(transient_local);
+  return q;
+}
+
+template <typename Qos>
+void Apply(const proto::DdsQos& q, Qos* qos) {
+  qos->reliability().kind =
+      q.reliable() ? dds::RELIABLE_RELIABILITY_QOS : dds::BEST_EFFORT_RELIABILITY_QOS;
+  qos->durability().kind =
+      q.transient_local() ? dds::TRANSIENT_LOCAL_DURABILITY_QOS : dds::VOLATILE_DURABILITY_QOS;
+  qos->history().kind = dds::KEEP_LAST_HISTORY_QOS;
+  qos->history().depth = q.depth();
+}
+
+template <typename Qos>
+void Limit(int max_instances, int depth, Qos* qos) {
+  auto& rl = qos->resource_limits();
+  rl.max_instances = max_instances;
+  rl.max_samples_per_instance = depth;
+  const int64_t total = static_cast<int64_t>(max_instances) * depth;
+  rl.max_samples = static_cast<int32_t>(std::min<int64_t>(total, 1 << 30));
+  rl.allocated_samples = std::min(rl.max_samples, 64);
+}
+
+}  // namespace
+
+proto::DdsQos DefaultInputQos() { return Make(false, 5, false); }
+proto::DdsQos DefaultLabelsQos() { return Make(true, 32, false); }
+proto::DdsQos DefaultTelemetryQos() { return Make(true, 1, true); }
+proto::DdsQos DefaultBatchQos() { return Make(true, 8, false); }
+
+Status ValidateQos(const proto::DdsQos& qos, const std::string& field) {
+  if (qos.depth() < 1 || qos.depth() > 10000) {
+    return Status::InvalidArgument(field + ".depth: " + std::to_string(qos.depth()) +
+                                   ", expected 1..10000");
+  }
+  return Status::Ok();
+}
+
+dds::DataWriterQos WriterQos(const proto::DdsQos& q, int max_instances) {
+  dds::DataWriterQos qos = dds::DATAWRITER_QOS_DEFAULT;
+  Apply(q, &qos);
+  Limit(max_instances, q.depth(), &qos);
+  // Synchronous: the sample is on the transport when write returns, so a
+  // keep-last history never overwrites a sample that was not yet sent.
+  qos.publish_mode().kind = dds::SYNCHRONOUS_PUBLISH_MODE;
+  return qos;
+}
+
+dds::DataReaderQos ReaderQos(const proto::DdsQos& q, int max_instances) {
+  dds::DataReaderQos qos = dds::DATAREADER_QOS_DEFAULT;
+  Apply(q, &qos);
+  Limit(max_instances, q.depth(), &qos);
+  return qos;
+}
+
+}  // namespace pn4d::service

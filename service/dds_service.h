@@ -1,0 +1,89 @@
+// DdsService: the daemon's DDS side. It owns the participant, the readers
+// (native PointFrame, each configured PointCloud2 topic, BatchRequest) and
+// the writers (FrameLabels, Telemetry, BatchReply). Reader callbacks decode
+// and validate, then hand frames to the Pipeline and requests to the
+// BatchService; it is the LabelSink and BatchReplySink they publish through.
+//
+// Thread-safety: OpenWriters, then OpenReaders, then CloseReaders, then
+// destruction, from one thread. The sinks and PublishTelemetry may be called
+// from any thread (Fast DDS writers are thread-safe).
+#pragma once
+
+#include <fastdds/dds/domain/DomainParticipant.hpp>
+#include <fastdds/dds/publisher/DataWriter.hpp>
+#include <fastdds/dds/publisher/Publisher.hpp>
+#include <fastdds/dds/subscriber/DataReader.hpp>
+#include <fastdds/dds/subscriber/DataReaderListener.hpp>
+#include <fastdds/dds/subscriber/Subscriber.hpp>
+#include <fastdds/dds/topic/Topic.hpp>
+
+#include <atomic>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "pn4d/proto/serve_config.pb.h"
+#include "pn4d_telemetry.h"
+#include "service/batch_service.h"
+#include "service/label_sink.h"
+#include "service/pipeline.h"
+#include "service/rate_limited_log.h"
+#include "service/topic_names.h"
+
+namespace pn4d::service {
+
+class DdsService : public LabelSink, public BatchReplySink {
+ public:
+  DdsService(const proto::ServeConfig& config, RateLimitedLog* log);
+  ~DdsService() override;
+
+  // Participant, types, topics and writers.
+  Status OpenWriters();
+  // Readers: from here on, frames and requests flow in. Both must outlive
+  // CloseReaders.
+  Status OpenReaders(Pipeline* pipeline, BatchService* batch);
+  // Deletes the readers; when it returns, no callback is running or will run.
+  void CloseReaders();
+
+  bool PublishLabel(const msg::FrameLabels& label) override;
+  void StreamEnded(const std::string& stream_id) override;
+  bool PublishReply(const msg::BatchReply& reply) override;
+  bool PublishTelemetry(const msg::Telemetry& report);
+
+  uint64_t samples_lost() const { return samples_lost_.load(); }
+  uint64_t samples_rejected() const { return samples_rejected_.load(); }
+  const ServiceNames& names() const { return names_; }
+
+  class FrameListener;
+  class Cloud2Listener;
+  class BatchListener;
+
+ private:
+  friend class FrameListener;
+  friend class Cloud2Listener;
+  friend class BatchListener;
+
+  eprosima::fastdds::dds::Topic* MakeTopic(const std::string& name, const std::string& type);
+
+  const proto::ServeConfig& config_;
+  RateLimitedLog* log_;
+  ServiceNames names_;
+  FrameLimits limits_;
+  int max_instances_;
+  Pipeline* pipeline_ = nullptr;
+  BatchService* batch_ = nullptr;
+
+  eprosima::fastdds::dds::DomainParticipant* participant_ = nullptr;
+  eprosima::fastdds::dds::Publisher* publisher_ = nullptr;
+  eprosima::fastdds::dds::Subscriber* subscriber_ = nullptr;
+  eprosima::fastdds::dds::DataWriter* labels_writer_ = nullptr;
+  eprosima::fastdds::dds::DataWriter* telemetry_writer_ = nullptr;
+  eprosima::fastdds::dds::DataWriter* reply_writer_ = nullptr;
+  std::vector<eprosima::fastdds::dds::DataReader*> readers_;
+  std::vector<std::unique_ptr<eprosima::fastdds::dds::DataReaderListener>> listeners_;
+
+  std::atomic<uint64_t> samples_lost_{0};
+  std::atomic<uint64_t> samples_rejected_{0};
+};
+
+}  // namespace pn4d::service

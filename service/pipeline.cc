@@ -1,0 +1,412 @@
+#include "service/pipeline.h"
+
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <chrono>
+
+#include "service/telemetry_report.h"
+
+namespace pn4d::service {
+namespace {
+
+int64_t SteadyNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+
+// Bytes a queued frame of `max_points` points can hold at most.
+size_t MaxFrameBytes(int max_points, int max_id) {
+  return sizeof(Frame) + static_cast<size_t>(max_points) * 3 * sizeof(float) +
+         static_cast<size_t>(max_id);
+}
+
+constexpr size_t kMaxRetiredSamples = 65536;
+
+}  // namespace
+
+PipelineOptions PipelineOptionsFromConfig(const proto::ServeConfig& c) {
+  const proto::PipelineConfig& p = c.pipeline();
+  PipelineOptions o;
+  o.workers = p.workers();
+  o.ring_capacity = static_cast<size_t>(p.ring_capacity());
+  o.max_frames_per_turn = p.max_frames_per_turn();
+  o.backpressure = p.backpressure();
+  o.limits.max_points = p.max_points();
+  o.limits.max_stream_id_length = p.max_stream_id_length();
+  o.max_sessions = p.max_sessions();
+  o.idle_timeout_ns = static_cast<int64_t>(p.idle_timeout_ms()) * 1'000'000;
+  o.history_frames = p.history_frames();
+  o.history_max_bytes = static_cast<size_t>(p.history_max_bytes());
+  o.processor.always_point_labels = p.point_labels();
+  o.processor.always_feature = p.feature();
+  return o;
+}
+
+Pipeline::Pipeline(const Model& model, const PipelineOptions& opt, LabelSink* sink,
+                   RateLimitedLog* log)
+    : model_(model), options_(opt), sink_(sink), log_(log), processor_(model, opt.processor) {
+  retired_.stream_id("*");
+}
+
+Pipeline::~Pipeline() {
+  stop_workers_.store(true);
+  for (auto& t : workers_) {
+    if (t.joinable()) t.join();
+  }
+}
+
+void Pipeline::Start() {
+  for (int i = 0; i < options_.workers; ++i) workers_.emplace_back([this] { WorkerLoop(); });
+}
+
+size_t Pipeline::MaxBytesPerStream() const {
+  return sizeof(Session) +
+         options_.ring_capacity *
+             MaxFrameBytes(options_.limits.max_points, options_.limits.max_stream_id_length) +
+         options_.history_max_bytes + OnlineSession::StateBytes(model_.config());
+}
+
+size_t Pipeline::sessions_active() const {
+  std::shared_lock lock(table_mu_);
+  return table_.size();
+}
+
+std::shared_ptr<Session> Pipeline::NewSessionLocked(const std::string& stream_id) {
+  SessionOptions so;
+  so.ring_capacity = options_.ring_capacity;
+  so.history_frames = options_.history_frames;
+  so.history_max_bytes = options_.history_max_bytes;
+  auto s = std::make_shared<Session>(stream_id, model_.NewSession(StreamSeed(stream_id)), so);
+  table_.emplace(stream_id, s);
+  return s;
+}
+
+SubmitOutcome Pipeline::Submit(FramePtr frame) {
+  {
+    std::shared_lock lock(table_mu_);
+    if (!accepting_.load(std::memory_order_acquire)) {
+      totals_.rejected_shutdown.fetch_add(1, std::memory_order_relaxed);
+      return SubmitOutcome::kRejectedShutdown;
+    }
+    auto it = table_.find(frame->stream_id);
+    if (it != table_.end()) return Enqueue(it->second.get(), std::move(frame));
+  }
+  // A new stream: rare, so an exclusive lock is fine here.
+  std::unique_lock lock(table_mu_);
+  if (!accepting_.load(std::memory_order_acquire)) {
+    totals_.rejected_shutdown.fetch_add(1, std::memory_order_relaxed);
+    return SubmitOutcome::kRejectedShutdown;
+  }
+  auto it = table_.find(frame->stream_id);
+  if (it != table_.end()) return Enqueue(it->second.get(), std::move(frame));
+  if (table_.size() >= static_cast<size_t>(options_.max_sessions)) {
+    lock.unlock();
+    totals_.rejected_session_limit.fetch_add(1, std::memory_order_relaxed);
+    const std::string detail = "session limit: " + std::to_string(options_.max_sessions) +
+                               " streams active (pipeline.max_sessions)";
+    log_->Warn(Problem::kSessionLimit, "stream '" + frame->stream_id + "' refused, " + detail);
+    msg::FrameLabels label;
+    FrameProcessor::FillStatusLabel(frame->stream_id, frame->seq, frame->source_stamp_ns,
+                                    frame->episode_id, msg::STATUS_REJECTED_SESSION_LIMIT, detail,
+                                    &label);
+    if (!sink_->PublishLabel(label)) totals_.publish_failures.fetch_add(1);
+    sink_->StreamEnded(frame->stream_id);
+    return SubmitOutcome::kRejectedSessionLimit;
+  }
+  std::shared_ptr<Session> s = NewSessionLocked(frame->stream_id);
+  return Enqueue(s.get(), std::move(frame));
+}
+
+// Called with the table lock held (shared or exclusive), so eviction, which
+// takes it exclusively, never sees a half-pushed frame.
+SubmitOutcome Pipeline::Enqueue(Session* s, FramePtr frame) {
+  s->counters.frames_in.fetch_add(1, std::memory_order_relaxed);
+  s->last_input_steady_ns.store(frame->received_steady_ns, std::memory_order_relaxed);
+  SubmitOutcome outcome = SubmitOutcome::kQueued;
+  if (!s->ring.TryPush(frame)) {
+    if (options_.backpressure == proto::BACKPRESSURE_REJECT_NEWEST) {
+      s->counters.dropped_queue_full.fetch_add(1, std::memory_order_relaxed);
+      s->pending_dropped_queue_full.fetch_add(1, std::memory_order_relaxed);
+      log_->Warn(Problem::kQueueFull, "stream '" + s->stream_id() + "': queue full (" +
+                                          std::to_string(s->ring.capacity()) +
+                                          " frames), newest frame seq " +
+                                          std::to_string(frame->seq) + " rejected");
+      return SubmitOutcome::kRejectedQueueFull;
+    }
+    // Drop-oldest: take the stalest frame out (as a consumer would) and retry.
+    FramePtr oldest;
+    while (!s->ring.TryPush(frame)) {
+      if (s->ring.TryPop(&oldest)) {
+        s->counters.dropped_queue_full.fetch_add(1, std::memory_order_relaxed);
+        s->pending_dropped_queue_full.fetch_add(1, std::memory_order_relaxed);
+        log_->Warn(Problem::kQueueFull, "stream '" + s->stream_id() + "': queue full (" +
+                                            std::to_string(s->ring.capacity()) +
+                                            " frames), oldest frame seq " +
+                                            std::to_string(oldest->seq) + " dropped");
+        oldest.reset();
+        outcome = SubmitOutcome::kQueuedDroppedOldest;
+      }
+    }
+  }
+  Schedule(s);
+  return outcome;
+}
+
+void Pipeline::Schedule(Session* s) {
+  // Pairs with the fence in RunTurn: either the worker sees our push, or we
+  // see its scheduled == false and put the session back on the run queue.
+  std::atomic_thread_fence(std::memory_order_seq_cst);
+  if (!s->scheduled.exchange(true, std::memory_order_acq_rel)) {
+    run_queue_.enqueue(s->shared_from_this());
+  }
+}
+
+void Pipeline::WorkerLoop() {
+  std::shared_ptr<Session> s;
+  while (!stop_workers_.load(std::memory_order_acquire)) {
+    if (run_queue_.wait_dequeue_timed(s, std::chrono::milliseconds(50))) {
+      RunTurn(std::move(s));
+      s.reset();
+    }
+  }
+}
+
+void Pipeline::RunTurn(std::shared_ptr<Session> s) {
+  ServeControl(s.get());
+  for (int i = 0; i < options_.max_frames_per_turn; ++i) {
+    FramePtr frame;
+    if (!s->ring.TryPop(&frame)) break;
+    msg::FrameLabels label;
+    const int64_t now = SteadyNs();
+    if (processor_.Process(s.get(), *frame, now, &label)) {
+      Publish(s.get(), &label);
+      s->latency.queue_wait.Record(label.latency().queue_wait_ns());
+      s->latency.decode.Record(label.latency().decode_ns());
+      s->latency.step.Record(label.latency().step_ns());
+      s->latency.end_to_end.Record(static_cast<uint64_t>(SteadyNs() - frame->received_steady_ns));
+      if (label.status() != msg::STATUS_MODEL_ERROR) s->Retain(SharedFrame(std::move(frame)));
+    } else {
+      log_->Warn(Problem::kDuplicateSeq, "stream '" + s->stream_id() + "': duplicate seq " +
+                                             std::to_string(frame->seq) + " dropped");
+    }
+  }
+  s->last_input_steady_ns.store(std::max(s->last_input_steady_ns.load(), SteadyNs()),
+                                std::memory_order_relaxed);
+  s->scheduled.store(false, std::memory_order_seq_cst);
+  std::atomic_thread_fence(std::memory_order_seq_cst);
+  if ((s->ring.SizeApprox() > 0 || s->control.size_approx() > 0) &&
+      !s->scheduled.exchange(true, std::memory_order_acq_rel)) {
+    run_queue_.enqueue(std::move(s));
+  }
+}
+
+void Pipeline::ServeControl(Session* s) {
+  std::unique_ptr<HistoryRequest> req;
+  while (s->control.try_dequeue(req)) {
+    req->reply.set_value(s->History(req->first_seq, req->last_seq));
+    req.reset();
+  }
+}
+
+void Pipeline::Publish(Session* s, msg::FrameLabels* label) {
+  const int64_t start = SteadyNs();
+  if (!sink_->PublishLabel(*label)) {
+    totals_.publish_failures.fetch_add(1, std::memory_order_relaxed);
+    log_->Warn(Problem::kPublish, "stream '" + s->stream_id() + "': label seq " +
+                                      std::to_string(label->seq()) + " could not be published");
+  }
+  s->latency.publish.Record(static_cast<uint64_t>(SteadyNs() - start));
+}
+
+void Pipeline::RefuseInvalid(const std::string& stream_id, uint64_t seq, int64_t stamp_ns,
+                             uint64_t episode, const Status& why) {
+  totals_.rejected_invalid.fetch_add(1, std::memory_order_relaxed);
+  bool live = false;
+  {
+    std::shared_lock lock(table_mu_);
+    auto it = table_.find(stream_id);
+    if (it != table_.end()) {
+      it->second->counters.rejected_invalid.fetch_add(1, std::memory_order_relaxed);
+      live = true;
+    }
+  }
+  log_->Warn(Problem::kInvalidInput, "stream '" + stream_id + "' seq " + std::to_string(seq) +
+                                         " refused: " + why.message());
+  msg::FrameLabels label;
+  FrameProcessor::FillStatusLabel(stream_id, seq, stamp_ns, episode, msg::STATUS_INVALID_INPUT,
+                                  why.message(), &label);
+  if (!sink_->PublishLabel(label)) totals_.publish_failures.fetch_add(1);
+  // A refused frame of an unknown stream opens nothing: release its instance.
+  if (!live) sink_->StreamEnded(stream_id);
+}
+
+void Pipeline::EndSession(const std::shared_ptr<Session>& s, msg::LabelStatus status,
+                          const std::string& detail) {
+  Session::WorkerState& w = s->worker;
+  msg::FrameLabels label;
+  FrameProcessor::FillStatusLabel(s->stream_id(), w.last_seq, w.last_source_stamp_ns,
+                                  w.last_episode, status, detail, &label);
+  label.frame_index(static_cast<uint64_t>(w.engine.frames_seen()));
+  label.dropped_queue_full(s->pending_dropped_queue_full.exchange(0));
+  label.dropped_duplicate(w.pending_dropped_duplicate);
+  w.pending_dropped_duplicate = 0;
+  uint32_t left = 0;
+  FramePtr frame;
+  while (s->ring.TryPop(&frame)) ++left;
+  s->counters.dropped_shutdown.fetch_add(left, std::memory_order_relaxed);
+  label.dropped_shutdown(left);
+  std::unique_ptr<HistoryRequest> req;
+  while (s->control.try_dequeue(req)) {
+    req->reply.set_value(HistorySlice{
+        Status::NotFound("stream '" + s->stream_id() + "' ended (" + detail + ")"), {}});
+  }
+  if (!sink_->PublishLabel(label)) totals_.publish_failures.fetch_add(1);
+  sink_->StreamEnded(s->stream_id());
+  RetireCounters(s.get());
+}
+
+void Pipeline::RetireCounters(Session* s) {
+  // The session is out of the table: no telemetry read can race this drain.
+  StreamRow last = ReadStream(s);
+  std::lock_guard lock(retired_mu_);
+  AddCounters(s->counters, &retired_);
+  auto keep = [](std::vector<uint64_t>* from, std::vector<uint64_t>* into) {
+    // Bounded: a flood of short streams cannot grow this without limit.
+    const size_t room = kMaxRetiredSamples - std::min(into->size(), kMaxRetiredSamples);
+    into->insert(into->end(), from->begin(), from->begin() + std::min(room, from->size()));
+  };
+  keep(&last.end_to_end, &retired_samples_.end_to_end);
+  keep(&last.queue_wait, &retired_samples_.queue_wait);
+  keep(&last.decode, &retired_samples_.decode);
+  keep(&last.step, &retired_samples_.step);
+  keep(&last.publish, &retired_samples_.publish);
+}
+
+int Pipeline::EvictIdle(int64_t now) {
+  std::vector<std::shared_ptr<Session>> ended;
+  {
+    std::unique_lock lock(table_mu_);
+    for (auto it = table_.begin(); it != table_.end();) {
+      Session* s = it->second.get();
+      const bool idle =
+          now - s->last_input_steady_ns.load(std::memory_order_relaxed) > options_.idle_timeout_ns;
+      bool expected = false;
+      // Claiming `scheduled` keeps every worker away from the session from
+      // here on; producers cannot reach it while we hold the lock.
+      if (idle && s->ring.SizeApprox() == 0 && s->control.size_approx() == 0 &&
+          s->scheduled.compare_exchange_strong(expected, true)) {
+        ended.push_back(std::move(it->second));
+        it = table_.erase(it);
+      } else {
+        ++it;
+      }
+    }
+  }
+  for (const auto& s : ended) {
+    totals_.sessions_evicted.fetch_add(1, std::memory_order_relaxed);
+    spdlog::info("stream '{}' ended after {} ms idle ({} frames processed)", s->stream_id(),
+                 options_.idle_timeout_ns / 1'000'000, s->counters.frames_processed.load());
+    EndSession(
+        s, msg::STATUS_END_OF_SESSION_IDLE,
+        "idle for more than " + std::to_string(options_.idle_timeout_ns / 1'000'000) + " ms");
+  }
+  return static_cast<int>(ended.size());
+}
+
+HistorySlice Pipeline::FetchHistory(const std::string& stream_id, uint64_t first_seq,
+                                    uint64_t last_seq, int64_t timeout_ns) {
+  auto req = std::make_unique<HistoryRequest>();
+  req->first_seq = first_seq;
+  req->last_seq = last_seq;
+  std::future<HistorySlice> reply = req->reply.get_future();
+  {
+    std::shared_lock lock(table_mu_);
+    auto it = table_.find(stream_id);
+    if (it == table_.end() || !accepting_.load()) {
+      return HistorySlice{Status::NotFound("stream '" + stream_id + "' has no live session"), {}};
+    }
+    it->second->control.enqueue(std::move(req));
+    Schedule(it->second.get());
+  }
+  if (reply.wait_for(std::chrono::nanoseconds(timeout_ns)) != std::future_status::ready) {
+    return HistorySlice{Status::IoError("stream '" + stream_id + "' history not served within " +
+                                        std::to_string(timeout_ns / 1'000'000) + " ms"),
+                        {}};
+  }
+  return reply.get();
+}
+
+bool Pipeline::Drain(int64_t timeout_ns) {
+  if (drained_.exchange(true)) return true;
+  {
+    std::unique_lock lock(table_mu_);
+    accepting_.store(false, std::memory_order_release);
+  }
+  const int64_t deadline = SteadyNs() + timeout_ns;
+  bool done = false;
+  while (!done) {
+    done = true;
+    {
+      std::shared_lock lock(table_mu_);
+      for (const auto& [id, s] : table_) {
+        if (s->ring.SizeApprox() > 0 || s->scheduled.load()) {
+          done = false;
+          break;
+        }
+      }
+    }
+    if (done || SteadyNs() >= deadline) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  stop_workers_.store(true);
+  for (auto& t : workers_) t.join();
+  workers_.clear();
+  std::vector<std::shared_ptr<Session>> all;
+  {
+    std::unique_lock lock(table_mu_);
+    for (auto& [id, s] : table_) all.push_back(std::move(s));
+    table_.clear();
+  }
+  for (const auto& s : all) EndSession(s, msg::STATUS_END_OF_SESSION_SHUTDOWN, "service shutdown");
+  return done;
+}
+
+void Pipeline::CollectTelemetry(int max_streams, msg::Telemetry* report) {
+  std::vector<StreamRow> rows;
+  {
+    std::shared_lock lock(table_mu_);
+    rows.reserve(table_.size());
+    for (const auto& [id, s] : table_) rows.push_back(ReadStream(s.get()));
+    report->sessions_active(static_cast<uint32_t>(table_.size()));
+  }
+  msg::StreamTelemetry total;
+  {
+    std::lock_guard lock(retired_mu_);
+    total = retired_;
+    // Ended streams' last samples count in the totals, not as rows.
+    StreamRow ended = std::move(retired_samples_);
+    retired_samples_ = StreamRow();
+    ended.row = msg::StreamTelemetry();
+    rows.push_back(std::move(ended));
+  }
+  total.rejected_invalid(totals_.rejected_invalid.load());
+  total.rejected_session_limit(totals_.rejected_session_limit.load());
+  total.dropped_shutdown(total.dropped_shutdown() + totals_.rejected_shutdown.load());
+  MergeRows(&rows, &total);
+  rows.pop_back();  // the ended streams' samples, merged into the totals above
+  std::sort(rows.begin(), rows.end(), [](const StreamRow& a, const StreamRow& b) {
+    return a.row.frames_in() > b.row.frames_in();
+  });
+  report->streams().clear();
+  for (size_t i = 0; i < rows.size() && i < static_cast<size_t>(max_streams); ++i) {
+    report->streams().push_back(rows[i].row);
+  }
+  report->total(total);
+  report->sessions_evicted(totals_.sessions_evicted.load());
+  report->run_queue_depth(static_cast<uint32_t>(run_queue_.size_approx()));
+  report->workers(static_cast<uint32_t>(options_.workers));
+}
+
+}  // namespace pn4d::service

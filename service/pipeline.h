@@ -1,0 +1,153 @@
+// Pipeline: the online path of the service, independent of DDS. Frames that
+// passed validation are submitted from any thread (DDS callbacks); each goes
+// into its stream's bounded ring; a stream with work is put on the run queue;
+// N workers each take a stream, step its frames strictly in order through
+// the engine, publish one label per frame, and put the stream back.
+//
+// Thread-safety: Submit, Refuse, FetchHistory, CollectTelemetry and EvictIdle
+// may be called from any thread at any time between Start and Drain. Frames
+// of one stream are stepped by one worker at a time; different streams run
+// in parallel. The per-frame path takes no mutex: only a reader lock on the
+// session table (writers are stream creation and eviction), a lock-free
+// ring, and a lock-free run queue.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <shared_mutex>
+#include <string>
+#include <thread>
+#include <unordered_map>
+#include <vector>
+
+#include "concurrentqueue/blockingconcurrentqueue.h"
+#include "engine/model.h"
+#include "pn4d/proto/serve_config.pb.h"
+#include "pn4d_telemetry.h"
+#include "service/frame.h"
+#include "service/frame_processor.h"
+#include "service/frame_validator.h"
+#include "service/label_sink.h"
+#include "service/rate_limited_log.h"
+#include "service/session.h"
+#include "service/telemetry_report.h"
+
+namespace pn4d::service {
+
+struct PipelineOptions {
+  int workers = 2;
+  size_t ring_capacity = 8;
+  int max_frames_per_turn = 4;
+  proto::Backpressure backpressure = proto::BACKPRESSURE_DROP_OLDEST;
+  FrameLimits limits;
+  int max_sessions = 64;
+  int64_t idle_timeout_ns = 10'000'000'000;
+  int history_frames = 64;
+  size_t history_max_bytes = 16u << 20;
+  ProcessorOptions processor;
+};
+
+// PipelineOptions from a validated ServeConfig.
+PipelineOptions PipelineOptionsFromConfig(const proto::ServeConfig& config);
+
+enum class SubmitOutcome {
+  kQueued,
+  kQueuedDroppedOldest,   // queued; the stream's oldest queued frame was dropped
+  kRejectedQueueFull,     // reject-newest policy, ring full
+  kRejectedSessionLimit,  // a new stream past max_sessions (a label says so)
+  kRejectedShutdown,      // intake closed
+};
+
+class Pipeline {
+ public:
+  // `model` (causal) and `sink` must outlive the pipeline.
+  Pipeline(const Model& model, const PipelineOptions& opt, LabelSink* sink, RateLimitedLog* log);
+  ~Pipeline();
+  Pipeline(const Pipeline&) = delete;
+  Pipeline& operator=(const Pipeline&) = delete;
+
+  // Starts the workers. Frames submitted before Start wait in their rings.
+  void Start();
+
+  // Takes a validated frame.
+  SubmitOutcome Submit(FramePtr frame);
+
+  // Answers a frame refused at ingest (bad input) with an INVALID_INPUT label.
+  void RefuseInvalid(const std::string& stream_id, uint64_t seq, int64_t stamp_ns, uint64_t episode,
+                     const Status& why);
+
+  // Ends every stream idle for longer than the idle timeout, telling each
+  // with an END_OF_SESSION_IDLE label. Returns how many were ended.
+  int EvictIdle(int64_t now_steady_ns);
+
+  // Frames [first, last] of a live stream's history. Served by the worker
+  // that next holds the stream, so the history needs no lock; waits up to
+  // `timeout_ns`.
+  HistorySlice FetchHistory(const std::string& stream_id, uint64_t first_seq, uint64_t last_seq,
+                            int64_t timeout_ns);
+
+  // Stops intake, lets the workers finish queued frames for up to
+  // `timeout_ns`, stops them, and ends every stream with an
+  // END_OF_SESSION_SHUTDOWN label (frames still queued are counted as
+  // dropped_shutdown in it). Returns true when everything queued was
+  // processed in time. Idempotent.
+  bool Drain(int64_t timeout_ns);
+
+  // Fills the per-stream rows (at most max_streams, busiest first), totals,
+  // and pipeline-level fields of a telemetry report. One caller at a time.
+  void CollectTelemetry(int max_streams, msg::Telemetry* report);
+
+  size_t sessions_active() const;
+  size_t run_queue_depth() const { return run_queue_.size_approx(); }
+  int workers() const { return options_.workers; }
+  // Upper bound on the bytes one stream can hold: ring, history, engine state.
+  size_t MaxBytesPerStream() const;
+
+ private:
+  struct Totals {
+    std::atomic<uint64_t> rejected_invalid{0};
+    std::atomic<uint64_t> rejected_session_limit{0};
+    std::atomic<uint64_t> rejected_shutdown{0};
+    std::atomic<uint64_t> sessions_evicted{0};
+    std::atomic<uint64_t> publish_failures{0};
+  };
+
+  std::shared_ptr<Session> NewSessionLocked(const std::string& stream_id);
+  SubmitOutcome Enqueue(Session* s, FramePtr frame);
+  void Schedule(Session* s);
+  void WorkerLoop();
+  void RunTurn(std::shared_ptr<Session> s);
+  void ServeControl(Session* s);
+  void Publish(Session* s, msg::FrameLabels* label);
+  void EndSession(const std::shared_ptr<Session>& s, msg::LabelStatus status,
+                  const std::string& detail);
+  void RetireCounters(Session* s);
+
+  const Model& model_;
+  const PipelineOptions options_;
+  LabelSink* sink_;
+  RateLimitedLog* log_;
+  FrameProcessor processor_;
+
+  mutable std::shared_mutex table_mu_;
+  std::unordered_map<std::string, std::shared_ptr<Session>> table_;
+  std::atomic<bool> accepting_{true};  // intake is open from construction to Drain
+
+  moodycamel::BlockingConcurrentQueue<std::shared_ptr<Session>> run_queue_;
+  std::vector<std::thread> workers_;
+  std::atomic<bool> stop_workers_{false};
+  std::atomic<bool> drained_{false};
+
+  Totals totals_;
+  // Counters of ended sessions, so totals stay cumulative. Touched when a
+  // stream ends and once per report, never per frame.
+  std::mutex retired_mu_;
+  msg::StreamTelemetry retired_;
+  // Latency samples of streams that ended since the last report, so the
+  // report after an eviction or the final one still counts their last window.
+  StreamRow retired_samples_;
+};
+
+}  // namespace pn4d::service

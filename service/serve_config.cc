@@ -1,0 +1,134 @@
+#include "service/serve_config.h"
+
+#include <google/protobuf/io/tokenizer.h>
+#include <google/protobuf/text_format.h>
+
+#include <fstream>
+#include <sstream>
+
+#include "service/dds_qos.h"
+
+namespace pn4d::service {
+namespace {
+
+// Collects the parser's first complaint with its line and column.
+class ErrorCollector : public google::protobuf::io::ErrorCollector {
+ public:
+  void AddError(int line, google::protobuf::io::ColumnNumber column,
+                const std::string& message) override {
+    if (first_.empty()) {
+      first_ =
+          "line " + std::to_string(line + 1) + ":" + std::to_string(column + 1) + ": " + message;
+    }
+  }
+  const std::string& first() const { return first_; }
+
+ private:
+  std::string first_;
+};
+
+Status Range(const std::string& field, int64_t value, int64_t lo, int64_t hi) {
+  if (value < lo || value > hi) {
+    return Status::InvalidArgument(field + ": " + std::to_string(value) + ", expected " +
+                                   std::to_string(lo) + ".." + std::to_string(hi));
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
+Status ParseServeConfig(const std::string& text, const std::string& origin,
+                        proto::ServeConfig* config) {
+  google::protobuf::TextFormat::Parser parser;
+  ErrorCollector errors;
+  parser.RecordErrorsTo(&errors);
+  if (!parser.ParseFromString(text, config)) {
+    return Status::InvalidArgument(origin + ": " + errors.first());
+  }
+  return Status::Ok();
+}
+
+Status LoadServeConfig(const std::string& path, proto::ServeConfig* config) {
+  std::ifstream in(path);
+  if (!in) return Status::NotFound("service config " + path + ": cannot be opened");
+  std::stringstream text;
+  text << in.rdbuf();
+  return ParseServeConfig(text.str(), path, config);
+}
+
+void FillServeDefaults(proto::ServeConfig* c) {
+  if (c->service_id().empty()) c->set_service_id("pn4d-serve");
+  proto::PipelineConfig* p = c->mutable_pipeline();
+  if (p->workers() == 0) p->set_workers(2);
+  if (p->ring_capacity() == 0) p->set_ring_capacity(8);
+  if (p->max_frames_per_turn() == 0) p->set_max_frames_per_turn(4);
+  if (p->max_points() == 0) p->set_max_points(200000);
+  if (p->max_stream_id_length() == 0) p->set_max_stream_id_length(128);
+  if (p->max_sessions() == 0) p->set_max_sessions(64);
+  if (p->idle_timeout_ms() == 0) p->set_idle_timeout_ms(10000);
+  if (p->history_frames() == 0) p->set_history_frames(64);
+  if (p->history_max_bytes() == 0) p->set_history_max_bytes(16 << 20);
+  proto::BatchConfig* b = c->mutable_batch();
+  if (b->workers() == 0) b->set_workers(1);
+  if (b->queue_capacity() == 0) b->set_queue_capacity(8);
+  if (b->max_frames() == 0) b->set_max_frames(1024);
+  if (b->nice() == 0) b->set_nice(10);
+  if (c->telemetry_period_ms() == 0) c->set_telemetry_period_ms(1000);
+  if (c->telemetry_max_streams() == 0) c->set_telemetry_max_streams(64);
+  if (c->drain_timeout_ms() == 0) c->set_drain_timeout_ms(2000);
+  if (!c->has_input_qos()) *c->mutable_input_qos() = DefaultInputQos();
+  if (!c->has_labels_qos()) *c->mutable_labels_qos() = DefaultLabelsQos();
+  if (!c->has_telemetry_qos()) *c->mutable_telemetry_qos() = DefaultTelemetryQos();
+  if (!c->has_batch_qos()) *c->mutable_batch_qos() = DefaultBatchQos();
+  if (c->log_interval_ms() == 0) c->set_log_interval_ms(1000);
+  if (c->log_level().empty()) c->set_log_level("info");
+}
+
+Status ValidateServeConfig(const proto::ServeConfig& c) {
+  if (c.model().empty()) return Status::InvalidArgument("model: empty, expected a model file path");
+  PN4D_RETURN_IF_ERROR(Range("domain_id", c.domain_id(), 0, 232));
+  if (!c.dds_profiles_file().empty() && c.dds_participant_profile().empty()) {
+    return Status::InvalidArgument(
+        "dds_participant_profile: empty, expected a profile name of dds_profiles_file");
+  }
+  const proto::PipelineConfig& p = c.pipeline();
+  PN4D_RETURN_IF_ERROR(Range("pipeline.workers", p.workers(), 1, 256));
+  PN4D_RETURN_IF_ERROR(Range("pipeline.ring_capacity", p.ring_capacity(), 1, 4096));
+  PN4D_RETURN_IF_ERROR(Range("pipeline.max_frames_per_turn", p.max_frames_per_turn(), 1, 4096));
+  PN4D_RETURN_IF_ERROR(Range("pipeline.max_points", p.max_points(), 1, 10'000'000));
+  PN4D_RETURN_IF_ERROR(Range("pipeline.max_stream_id_length", p.max_stream_id_length(), 1, 4096));
+  PN4D_RETURN_IF_ERROR(Range("pipeline.max_sessions", p.max_sessions(), 1, 100000));
+  PN4D_RETURN_IF_ERROR(Range("pipeline.idle_timeout_ms", p.idle_timeout_ms(), 1, 86'400'000));
+  PN4D_RETURN_IF_ERROR(Range("pipeline.history_frames", p.history_frames(), 0, 1'000'000));
+  PN4D_RETURN_IF_ERROR(
+      Range("pipeline.history_max_bytes", p.history_max_bytes(), 0, int64_t{1} << 40));
+  const proto::BatchConfig& b = c.batch();
+  PN4D_RETURN_IF_ERROR(Range("batch.workers", b.workers(), 1, 64));
+  PN4D_RETURN_IF_ERROR(Range("batch.queue_capacity", b.queue_capacity(), 1, 100000));
+  PN4D_RETURN_IF_ERROR(Range("batch.max_frames", b.max_frames(), 1, 1'000'000));
+  PN4D_RETURN_IF_ERROR(Range("batch.nice", b.nice(), 0, 19));
+  PN4D_RETURN_IF_ERROR(Range("telemetry_period_ms", c.telemetry_period_ms(), 10, 3'600'000));
+  PN4D_RETURN_IF_ERROR(Range("telemetry_max_streams", c.telemetry_max_streams(), 0, 100000));
+  PN4D_RETURN_IF_ERROR(Range("drain_timeout_ms", c.drain_timeout_ms(), 1, 600'000));
+  PN4D_RETURN_IF_ERROR(Range("log_interval_ms", c.log_interval_ms(), 1, 3'600'000));
+  PN4D_RETURN_IF_ERROR(ValidateQos(c.input_qos(), "input_qos"));
+  PN4D_RETURN_IF_ERROR(ValidateQos(c.labels_qos(), "labels_qos"));
+  PN4D_RETURN_IF_ERROR(ValidateQos(c.telemetry_qos(), "telemetry_qos"));
+  PN4D_RETURN_IF_ERROR(ValidateQos(c.batch_qos(), "batch_qos"));
+  static const char* kLevels[] = {"trace", "debug", "info", "warn", "error", "critical", "off"};
+  bool level_ok = false;
+  for (const char* l : kLevels) level_ok |= c.log_level() == l;
+  if (!level_ok) {
+    return Status::InvalidArgument("log_level: '" + c.log_level() +
+                                   "', expected trace|debug|info|warn|error|critical|off");
+  }
+  for (int i = 0; i < c.topics().pointcloud2_size(); ++i) {
+    if (c.topics().pointcloud2(i).empty() || c.topics().pointcloud2(i) == "/") {
+      return Status::InvalidArgument("topics.pointcloud2[" + std::to_string(i) +
+                                     "]: empty, expected a ROS 2 topic name");
+    }
+  }
+  return Status::Ok();
+}
+
+}  // namespace pn4d::service

@@ -1,0 +1,25 @@
+// The daemon's configuration: reading config/serve.textproto (protobuf text
+// format), filling documented defaults for fields left at zero, and
+// validation whose messages name the offending field. Pure functions, safe
+// from any thread.
+#pragma once
+
+#include <string>
+
+#include "engine/status.h"
+#include "pn4d/proto/serve_config.pb.h"
+
+namespace pn4d::service {
+
+// Parses `text` (from `origin`, for messages); does not fill defaults.
+Status ParseServeConfig(const std::string& text, const std::string& origin,
+                        proto::ServeConfig* config);
+Status LoadServeConfig(const std::string& path, proto::ServeConfig* config);
+
+// Zero-valued fields (and absent QoS messages) take their documented defaults.
+void FillServeDefaults(proto::ServeConfig* config);
+
+// Every field in range; the message names the field, its value and the range.
+Status ValidateServeConfig(const proto::ServeConfig& config);
+
+}  // namespace pn4d::service

@@ -1,0 +1,214 @@
+// pn4d-serve: the real-time PointNet4D service. Reads its config (protobuf
+// text format; flags override fields), loads the model(s), and serves DDS
+// until SIGINT/SIGTERM, then stops intake, drains within a bound, publishes
+// a final telemetry report and exits 0.
+#include <pthread.h>
+#include <signal.h>
+#include <spdlog/spdlog.h>
+
+#include <CLI/CLI.hpp>
+#include <chrono>
+#include <cstdio>
+#include <memory>
+#include <string>
+
+#include "engine/model.h"
+#include "service/batch_service.h"
+#include "service/dds_service.h"
+#include "service/pipeline.h"
+#include "service/serve_config.h"
+
+namespace {
+
+using pn4d::Status;
+namespace svc = pn4d::service;
+
+int Fail(const std::string& message) {
+  std::fprintf(stderr, "pn4d-serve: %s\n", message.c_str());
+  return 2;
+}
+
+int64_t SteadyNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+int64_t WallNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+struct Overrides {
+  std::string model, offline_model, profiles, profile, log_level, backpressure;
+  std::vector<std::string> pointcloud2;
+  int domain = -1, workers = 0, max_sessions = 0, idle_timeout_ms = 0, telemetry_period_ms = 0;
+  bool ros_naming = false, frame_id_streams = false;
+};
+
+Status ApplyOverrides(const Overrides& o, pn4d::proto::ServeConfig* c) {
+  if (!o.model.empty()) c->set_model(o.model);
+  if (!o.offline_model.empty()) c->set_offline_model(o.offline_model);
+  if (!o.profiles.empty()) c->set_dds_profiles_file(o.profiles);
+  if (!o.profile.empty()) c->set_dds_participant_profile(o.profile);
+  if (!o.log_level.empty()) c->set_log_level(o.log_level);
+  if (o.domain >= 0) c->set_domain_id(o.domain);
+  if (o.workers > 0) c->mutable_pipeline()->set_workers(o.workers);
+  if (o.max_sessions > 0) c->mutable_pipeline()->set_max_sessions(o.max_sessions);
+  if (o.idle_timeout_ms > 0) c->mutable_pipeline()->set_idle_timeout_ms(o.idle_timeout_ms);
+  if (o.telemetry_period_ms > 0) c->set_telemetry_period_ms(o.telemetry_period_ms);
+  if (o.ros_naming) c->mutable_topics()->set_ros_naming(true);
+  if (o.frame_id_streams) c->set_pointcloud2_stream_id(pn4d::proto::STREAM_ID_FROM_FRAME_ID);
+  for (const auto& t : o.pointcloud2) c->mutable_topics()->add_pointcloud2(t);
+  if (o.backpressure == "drop-oldest") {
+    c->mutable_pipeline()->set_backpressure(pn4d::proto::BACKPRESSURE_DROP_OLDEST);
+  } else if (o.backpressure == "reject-newest") {
+    c->mutable_pipeline()->set_backpressure(pn4d::proto::BACKPRESSURE_REJECT_NEWEST);
+  } else if (!o.backpressure.empty()) {
+    return Status::InvalidArgument("--backpressure: '" + o.backpressure +
+                                   "', expected drop-oldest or reject-newest");
+  }
+  return Status::Ok();
+}
+
+void Report(const pn4d::proto::ServeConfig& c, svc::Pipeline& pipeline, svc::BatchService& batch,
+            svc::DdsService& dds, uint64_t index, bool final_report) {
+  pn4d::msg::Telemetry t;
+  t.service_id(c.service_id());
+  t.stamp_ns(WallNs());
+  t.report_index(index);
+  t.final_report(final_report);
+  pipeline.CollectTelemetry(c.telemetry_max_streams(), &t);
+  t.batch_queue_depth(batch.queue_depth());
+  t.batch_requests(batch.requests());
+  t.dds_samples_lost(dds.samples_lost());
+  t.dds_samples_rejected(dds.samples_rejected());
+  if (!dds.PublishTelemetry(t)) spdlog::warn("telemetry report {} could not be published", index);
+  if (final_report) {
+    const auto& tot = t.total();
+    spdlog::info(
+        "final: {} frames in, {} processed, {} dropped (queue full), {} duplicate, {} at "
+        "shutdown, {} invalid, {} over session limit, {} DDS lost",
+        tot.frames_in(), tot.frames_processed(), tot.dropped_queue_full(), tot.dropped_duplicate(),
+        tot.dropped_shutdown(), tot.rejected_invalid(), tot.rejected_session_limit(),
+        t.dds_samples_lost());
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"pn4d-serve: real-time PointNet4D labels for robot point cloud streams over DDS"};
+  std::string config_path;
+  Overrides o;
+  app.add_option("-c,--config", config_path, "Service config (protobuf text format)")
+      ->check(CLI::ExistingFile);
+  app.add_option("-m,--model", o.model, "Online (causal) model file; overrides `model`");
+  app.add_option("--offline-model", o.offline_model, "Bidirectional model for the batch endpoint");
+  app.add_option("--domain", o.domain, "DDS domain id");
+  app.add_option("--dds-profiles", o.profiles, "Fast DDS XML profiles file");
+  app.add_option("--dds-profile", o.profile, "Participant profile name in that file");
+  app.add_option("--workers", o.workers, "Online worker threads");
+  app.add_option("--max-sessions", o.max_sessions, "Concurrent streams");
+  app.add_option("--idle-timeout-ms", o.idle_timeout_ms, "Evict a stream after this idle time");
+  app.add_option("--telemetry-period-ms", o.telemetry_period_ms, "Telemetry report period");
+  app.add_option("--backpressure", o.backpressure, "drop-oldest or reject-newest");
+  app.add_option("--pointcloud2", o.pointcloud2, "ROS 2 PointCloud2 topic to subscribe (repeat)");
+  app.add_flag("--frame-id-streams", o.frame_id_streams,
+               "Take PointCloud2 stream ids from header.frame_id instead of the topic");
+  app.add_flag("--ros-naming", o.ros_naming, "ROS 2 names (rt/ prefix, pkg::msg::dds_::T_)");
+  app.add_option("--log-level", o.log_level, "trace|debug|info|warn|error|critical|off");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+
+  pn4d::proto::ServeConfig config;
+  if (!config_path.empty()) {
+    const Status st = svc::LoadServeConfig(config_path, &config);
+    if (!st.ok()) return Fail(st.message());
+  }
+  if (Status st = ApplyOverrides(o, &config); !st.ok()) return Fail(st.message());
+  svc::FillServeDefaults(&config);
+  if (Status st = svc::ValidateServeConfig(config); !st.ok()) {
+    return Fail("invalid config: " + st.message());
+  }
+  spdlog::set_level(spdlog::level::from_str(config.log_level()));
+
+  std::unique_ptr<pn4d::Model> model, offline;
+  if (Status st = pn4d::Model::Load(config.model(), &model); !st.ok()) return Fail(st.ToString());
+  if (!model->causal()) {
+    return Fail("model " + config.model() +
+                " is bidirectional; the online path needs a causal model (offline_model takes "
+                "the bidirectional one)");
+  }
+  if (!config.offline_model().empty()) {
+    if (Status st = pn4d::Model::Load(config.offline_model(), &offline); !st.ok()) {
+      return Fail(st.ToString());
+    }
+  }
+  const pn4d::Model* batch_model = offline ? offline.get() : model.get();
+
+  // Signals are taken synchronously by the main thread: block them before
+  // any thread starts so every thread inherits the mask.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  svc::RateLimitedLog log(static_cast<int64_t>(config.log_interval_ms()) * 1'000'000);
+  svc::DdsService dds(config, &log);
+  if (Status st = dds.OpenWriters(); !st.ok()) return Fail(st.message());
+  svc::Pipeline pipeline(*model, svc::PipelineOptionsFromConfig(config), &dds, &log);
+  svc::BatchOptions bo;
+  bo.workers = config.batch().workers();
+  bo.queue_capacity = config.batch().queue_capacity();
+  bo.max_frames = config.batch().max_frames();
+  bo.nice = config.batch().nice();
+  bo.limits.max_points = config.pipeline().max_points();
+  bo.limits.max_stream_id_length = config.pipeline().max_stream_id_length();
+  svc::BatchService batch(batch_model, bo, &pipeline, &dds, &log);
+  pipeline.Start();
+  batch.Start();
+  if (Status st = dds.OpenReaders(&pipeline, &batch); !st.ok()) return Fail(st.message());
+  spdlog::info(
+      "pn4d-serve '{}' ready: domain {}, model {} ({} workers, {} max sessions, <= {} KiB per "
+      "stream), frames on {}, labels on {}",
+      config.service_id(), config.domain_id(), config.model(), config.pipeline().workers(),
+      config.pipeline().max_sessions(), pipeline.MaxBytesPerStream() / 1024,
+      dds.names().frames.topic, dds.names().labels.topic);
+
+  const int64_t period_ns = static_cast<int64_t>(config.telemetry_period_ms()) * 1'000'000;
+  int64_t next_report = SteadyNs() + period_ns;
+  uint64_t report_index = 0;
+  int signal_number = 0;
+  while (signal_number == 0) {
+    const int64_t wait_ns = std::max<int64_t>(next_report - SteadyNs(), 1'000'000);
+    // Eviction runs at least every 100 ms so idle timeouts stay accurate.
+    const int64_t tick = std::min<int64_t>(wait_ns, 100'000'000);
+    timespec ts{static_cast<time_t>(tick / 1'000'000'000), static_cast<long>(tick % 1'000'000'000)};
+    const int s = sigtimedwait(&signals, nullptr, &ts);
+    if (s > 0) {
+      signal_number = s;
+      break;
+    }
+    pipeline.EvictIdle(SteadyNs());
+    if (SteadyNs() >= next_report) {
+      Report(config, pipeline, batch, dds, report_index++, false);
+      next_report += period_ns;
+    }
+  }
+  spdlog::info("{}: stopping intake, draining (at most {} ms)", strsignal(signal_number),
+               config.drain_timeout_ms());
+  dds.CloseReaders();
+  batch.Stop();
+  const bool drained = pipeline.Drain(static_cast<int64_t>(config.drain_timeout_ms()) * 1'000'000);
+  if (!drained) spdlog::warn("drain timed out; frames left were counted as dropped_shutdown");
+  Report(config, pipeline, batch, dds, report_index, true);
+  // Give reliable readers a moment to acknowledge the last labels and report.
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  spdlog::info("pn4d-serve stopped");
+  return 0;
+}

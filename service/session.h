@@ -1,0 +1,115 @@
+// Session: everything the service keeps for one input stream — its bounded
+// frame ring, its scheduling flag, the engine's recurrent state, sequence
+// bookkeeping, the retained history for the batch endpoint, counters and
+// latency samples.
+//
+// Ownership and thread-safety, field by field:
+//  - ring, control, scheduled, the atomics in Counters, last_input_steady_ns
+//    and the latency recorders may be touched from any thread;
+//  - everything in `worker` belongs to whichever worker holds the session,
+//    i.e. the thread that moved `scheduled` from false to true and dequeued
+//    it from the run queue. There is at most one such thread at a time, so
+//    these fields need no lock.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <deque>
+#include <future>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "concurrentqueue/concurrentqueue.h"
+#include "engine/session_state.h"
+#include "engine/status.h"
+#include "service/bounded_ring.h"
+#include "service/frame.h"
+#include "service/latency_recorder.h"
+
+namespace pn4d::service {
+
+// Frames [first_seq, last_seq] of a stream's retained history.
+struct HistorySlice {
+  Status status;
+  std::vector<SharedFrame> frames;
+};
+
+struct HistoryRequest {
+  uint64_t first_seq = 0;
+  uint64_t last_seq = 0;
+  std::promise<HistorySlice> reply;
+};
+
+struct SessionCounters {
+  std::atomic<uint64_t> frames_in{0};
+  std::atomic<uint64_t> frames_processed{0};
+  std::atomic<uint64_t> dropped_queue_full{0};
+  std::atomic<uint64_t> dropped_duplicate{0};
+  std::atomic<uint64_t> dropped_shutdown{0};
+  std::atomic<uint64_t> rejected_invalid{0};
+  std::atomic<uint64_t> model_errors{0};
+  std::atomic<uint64_t> seq_gaps{0};
+  std::atomic<uint64_t> session_resets{0};
+};
+
+struct SessionLatency {
+  LatencyRecorder end_to_end, queue_wait, decode, step, publish;
+};
+
+struct SessionOptions {
+  size_t ring_capacity = 8;
+  int history_frames = 64;
+  size_t history_max_bytes = 16u << 20;
+};
+
+class Session : public std::enable_shared_from_this<Session> {
+ public:
+  Session(std::string stream_id, OnlineSession engine_state, const SessionOptions& opt);
+
+  const std::string& stream_id() const { return stream_id_; }
+  const SessionOptions& options() const { return options_; }
+
+  BoundedRing<FramePtr> ring;
+  moodycamel::ConcurrentQueue<std::unique_ptr<HistoryRequest>> control;
+  // True while the session is on the run queue or held by a worker.
+  std::atomic<bool> scheduled{false};
+  std::atomic<int64_t> last_input_steady_ns{0};
+  // Frames dropped by backpressure since the last label (producers add, the
+  // worker takes them into the next label).
+  std::atomic<uint32_t> pending_dropped_queue_full{0};
+  std::atomic<int32_t> last_action_label{-1};
+  std::atomic<float> last_confidence{0.0f};
+  SessionCounters counters;
+  SessionLatency latency;
+
+  struct WorkerState {
+    explicit WorkerState(OnlineSession e) : engine(std::move(e)) {}
+    OnlineSession engine;
+    bool has_last = false;
+    uint64_t last_seq = 0;
+    uint64_t last_episode = 0;
+    int64_t last_source_stamp_ns = 0;
+    uint32_t pending_dropped_duplicate = 0;
+    std::deque<SharedFrame> history;
+    size_t history_bytes = 0;
+  } worker;
+
+  // Worker only: retains `frame`, evicting the oldest past the frame and
+  // byte budgets; a frame bigger than the whole byte budget is not kept.
+  void Retain(SharedFrame frame);
+  // Worker only: the retained frames with seq in [first, last], in order.
+  HistorySlice History(uint64_t first_seq, uint64_t last_seq) const;
+  // Worker only: forgets the history (a reset starts a new sequence).
+  void ClearHistory();
+
+ private:
+  const std::string stream_id_;
+  const SessionOptions options_;
+};
+
+// Deterministic resampling seed of a stream (FNV-1a of its id), so a stream's
+// labels do not depend on which worker or which run processed it.
+uint64_t StreamSeed(const std::string& stream_id);
+
+}  // namespace pn4d::service

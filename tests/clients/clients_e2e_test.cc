@@ -1,0 +1,104 @@
+// The client tools as an operator runs them: a real pn4d-serve, then real
+// `pn4d replay`, `pn4d monitor` and `pn4d batch` processes against it, all
+// inside this test's private network namespace.
+#include <gtest/gtest.h>
+#include <signal.h>
+
+#include <algorithm>
+#include <chrono>
+#include <fstream>
+#include <thread>
+
+#include "tests/service/serve_process.h"
+#include "tests/service/test_model.h"
+
+namespace pn4d::clients {
+namespace {
+
+using service::testing::ReadFile;
+using service::testing::RunToExit;
+
+TEST(ClientsE2E, ReplayMonitorAndBatchAgainstTheRealService) {
+  const std::string dir = ::testing::TempDir();
+  const std::string online = service::testing::WriteRandomModel("tiny", false, 5);
+  const std::string offline = service::testing::WriteRandomModel("tiny", true, 5);
+  const int domain = service::testing::TestDomain() + 2;
+  const std::string profiles = service::testing::ProfilesFile();
+  service::testing::ServeProcess serve(
+      {"--model", online, "--offline-model", offline, "--domain", std::to_string(domain),
+       "--dds-profiles", profiles, "--dds-profile", "pn4d_shm", "--telemetry-period-ms", "200",
+       "--pointcloud2", "pn4d/points", "--frame-id-streams"},
+      dir + "/clients_serve.log");
+  const std::vector<std::string> dds = {"--domain", std::to_string(domain), "--dds-profiles",
+                                        profiles,   "--dds-profile",        "pn4d_shm"};
+  auto cli = [&](std::vector<std::string> args, const std::string& log) {
+    std::vector<std::string> argv = {PN4D_CLI_BIN};
+    argv.insert(argv.end(), args.begin(), args.end());
+    argv.insert(argv.end(), dds.begin(), dds.end());
+    return RunToExit(argv, dir + "/" + log, 60000);
+  };
+
+  // Exit 0 only when every frame sent got its label back.
+  EXPECT_EQ(cli({"replay", "--robots", "3", "--rate", "40", "--frames", "12", "--points", "256"},
+                "replay_native.log"),
+            0)
+      << ReadFile(dir + "/replay_native.log") << serve.Log();
+  const std::string native = ReadFile(dir + "/replay_native.log");
+  EXPECT_NE(native.find("| total | 36 | 36 |"), std::string::npos) << native;
+
+  EXPECT_EQ(cli({"replay", "--robots", "2", "--rate", "40", "--frames", "12", "--points", "256",
+                 "--format", "pointcloud2", "--stream-prefix", "lidar-"},
+                "replay_cloud.log"),
+            0)
+      << ReadFile(dir + "/replay_cloud.log") << serve.Log();
+  EXPECT_NE(ReadFile(dir + "/replay_cloud.log").find("| total | 24 | 24 |"), std::string::npos);
+
+  // A stream recording, replayed by two robots.
+  const std::string rec = dir + "/replay.pn4drec";
+  ASSERT_EQ(RunToExit({PN4D_CLI_BIN, "synth", "--out", rec, "--episodes", "2", "--frames", "10",
+                       "--points", "256"},
+                      dir + "/synth.log", 60000),
+            0)
+      << ReadFile(dir + "/synth.log");
+  EXPECT_EQ(cli({"replay", "--recording", rec, "--robots", "2", "--rate", "40", "--stream-prefix",
+                 "rec-"},
+                "replay_rec.log"),
+            0)
+      << ReadFile(dir + "/replay_rec.log");
+  EXPECT_NE(ReadFile(dir + "/replay_rec.log").find("| rec-1 |"), std::string::npos);
+
+  EXPECT_EQ(cli({"monitor", "--count", "2"}, "monitor.log"), 0) << ReadFile(dir + "/monitor.log");
+  const std::string monitor = ReadFile(dir + "/monitor.log");
+  EXPECT_NE(monitor.find("robot-0"), std::string::npos) << monitor;
+  EXPECT_NE(monitor.find("lidar-1"), std::string::npos) << monitor;
+
+  EXPECT_EQ(cli({"batch", "--synth4d-episode", "0", "--frames", "12", "--points", "256"},
+                "batch_inline.log"),
+            0)
+      << ReadFile(dir + "/batch_inline.log");
+  const std::string batch = ReadFile(dir + "/batch_inline.log");
+  EXPECT_NE(batch.find("12 frames"), std::string::npos) << batch;
+  EXPECT_NE(batch.find("labels:"), std::string::npos) << batch;
+
+  EXPECT_EQ(cli({"batch", "--stream", "robot-1", "--first-seq", "2", "--last-seq", "9"},
+                "batch_range.log"),
+            0)
+      << ReadFile(dir + "/batch_range.log");
+  EXPECT_NE(ReadFile(dir + "/batch_range.log").find("8 frames"), std::string::npos);
+  // A range the service does not hold: non-zero, one clear line.
+  EXPECT_EQ(cli({"batch", "--stream", "robot-1", "--first-seq", "100", "--last-seq", "120"},
+                "batch_missing.log"),
+            1);
+  EXPECT_EQ(serve.Stop(SIGINT, 15000), 0) << serve.Log();
+}
+
+TEST(ClientsE2E, MisuseExitsNonZeroWithOneLine) {
+  const std::string log = ::testing::TempDir() + "/misuse.log";
+  EXPECT_NE(RunToExit({PN4D_CLI_BIN, "replay", "--robots", "0"}, log, 10000), 0);
+  EXPECT_NE(RunToExit({PN4D_CLI_BIN, "batch"}, log, 10000), 0);
+  const std::string out = ReadFile(log);
+  EXPECT_EQ(std::count(out.begin(), out.end(), '\n'), 1) << out;
+}
+
+}  // namespace
+}  // namespace pn4d::clients

@@ -1,0 +1,47 @@
+#include "clients/monitor_table.h"
+
+#include <gtest/gtest.h>
+
+namespace pn4d::clients {
+namespace {
+
+TEST(MonitorTable, OneRowPerStreamWithItsLatestLabel) {
+  msg::Telemetry t;
+  t.service_id("svc");
+  t.sessions_active(2);
+  t.total().frames_in(30);
+  t.total().frames_processed(27);
+  t.total().dropped_queue_full(3);
+  t.total().end_to_end().p50_us(1500);
+  for (const char* id : {"robot-0", "robot-1"}) {
+    msg::StreamTelemetry s;
+    s.stream_id(id);
+    s.frames_in(15);
+    s.frames_processed(14);
+    s.dropped_queue_full(1);
+    s.end_to_end().p50_us(2500);
+    s.end_to_end().p99_us(9000);
+    t.streams().push_back(s);
+  }
+  std::map<std::string, LastLabel> last;
+  last["robot-0"] = LastLabel{"grasp", 3, 0.75f, msg::STATUS_OK};
+  last["robot-1"] = LastLabel{"", -1, 0, msg::STATUS_END_OF_SESSION_IDLE};
+  const std::string table = FormatMonitorTable(t, last);
+  EXPECT_NE(table.find("sessions 2"), std::string::npos) << table;
+  EXPECT_NE(table.find("dropped 3"), std::string::npos) << table;
+  EXPECT_NE(table.find("p50 1.50 ms"), std::string::npos) << table;
+  const size_t r0 = table.find("robot-0");
+  ASSERT_NE(r0, std::string::npos);
+  const std::string row0 = table.substr(r0, table.find('\n', r0) - r0);
+  EXPECT_NE(row0.find("grasp"), std::string::npos) << row0;
+  EXPECT_NE(row0.find("0.75"), std::string::npos) << row0;
+  EXPECT_NE(row0.find("2.50"), std::string::npos) << row0;
+  EXPECT_NE(row0.find("9.00"), std::string::npos) << row0;
+  const size_t r1 = table.find("robot-1");
+  const std::string row1 = table.substr(r1, table.find('\n', r1) - r1);
+  EXPECT_NE(row1.find("ended(idle)"), std::string::npos) << row1;
+  EXPECT_EQ(std::count(table.begin(), table.end(), '\n'), 4);  // summary, header, 2 rows
+}
+
+}  // namespace
+}  // namespace pn4d::clients

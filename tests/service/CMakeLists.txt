@@ -1,0 +1,33 @@
+# Service tests: pure unit tests of the pipeline pieces, and end-to-end tests
+# that run the real pn4d-serve process and real clients inside a private
+# network namespace (pn4d_add_netns_test).
+add_library(pn4d_service_testing STATIC test_model.cc serve_process.cc)
+target_link_libraries(pn4d_service_testing PUBLIC pn4d_engine GTest::gtest)
+target_compile_definitions(pn4d_service_testing PRIVATE PN4D_SERVE_BIN="$<TARGET_FILE:pn4d-serve>")
+add_dependencies(pn4d_service_testing pn4d-serve)
+
+pn4d_add_test(NAME service_unit_test
+  SOURCES bounded_ring_test.cc latency_recorder_test.cc frame_validator_test.cc
+          pointcloud2_decoder_test.cc serve_config_test.cc pipeline_test.cc batch_service_test.cc
+  LIBS pn4d_service pn4d_service_testing)
+
+pn4d_add_netns_test(NAME serve_e2e_test TIMEOUT 180
+  SOURCES serve_e2e_test.cc
+  LIBS pn4d_service pn4d_clients pn4d_service_testing)
+
+# Second-vendor interop (Debian cyclonedds-dev): Cyclone DDS as a ROS 2 node
+# would use it, against the real service over UDP loopback.
+find_package(CycloneDDS QUIET)
+if(CycloneDDS_FOUND)
+  enable_language(C)  # idlc generates C
+  # Renamed copy: the Fast DDS types already own "sensor_msgs_pointcloud2.h".
+  configure_file(${CMAKE_SOURCE_DIR}/idl/sensor_msgs_pointcloud2.idl
+                 ${CMAKE_CURRENT_BINARY_DIR}/cyclone_sensor_msgs.idl COPYONLY)
+  idlc_generate(TARGET pn4d_cyclone_types
+    FILES ${CMAKE_CURRENT_BINARY_DIR}/cyclone_sensor_msgs.idl
+          ${CMAKE_CURRENT_SOURCE_DIR}/cyclone/pn4d_msgs_frame_labels.idl
+    WARNINGS no-implicit-extensibility)
+  pn4d_add_netns_test(NAME cyclone_interop_test TIMEOUT 120
+    SOURCES cyclone/cyclone_interop_test.cc
+    LIBS pn4d_cyclone_types CycloneDDS::ddsc pn4d_service_testing pn4d_service)
+endif()

@@ -1,0 +1,149 @@
+// Second-vendor interop: a Cyclone DDS publisher and subscriber, written the
+// way a ROS 2 node's DDS layer writes them (topic "rt/...", type names
+// pkg::msg::dds_::T_, sensor-data QoS, XCDR1, no keys), talk to the real
+// pn4d-serve (Fast DDS) over UDP loopback inside this test's network
+// namespace: PointCloud2 in, FrameLabels out, compared to the engine.
+#include <dds/dds.h>
+#include <gtest/gtest.h>
+#include <signal.h>
+
+#include <chrono>
+#include <cstring>
+#include <random>
+#include <thread>
+
+#include "cyclone_sensor_msgs.h"
+#include "pn4d_msgs_frame_labels.h"
+#include "service/session.h"
+#include "tests/service/serve_process.h"
+#include "tests/service/test_model.h"
+
+namespace pn4d::service {
+namespace {
+
+std::vector<float> Points(uint32_t seed, int n) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  std::vector<float> xyz(3 * n);
+  for (float& v : xyz) v = u(rng);
+  return xyz;
+}
+
+TEST(CycloneInterop, RosStylePointCloud2InAndFrameLabelsOut) {
+  const std::string model_path = testing::WriteRandomModel("tiny", false, 21);
+  auto model = testing::LoadModel(model_path);
+  const int domain = testing::TestDomain() + 3;
+  testing::ServeProcess serve({"--model", model_path, "--domain", std::to_string(domain),
+                               "--dds-profiles", testing::ProfilesFile(), "--dds-profile",
+                               "pn4d_loopback", "--pointcloud2", "cyclone/points", "--ros-naming"},
+                              ::testing::TempDir() + "/cyclone_serve.log");
+
+  // Cyclone on the namespace's only interface, loopback, with multicast.
+  setenv("CYCLONEDDS_URI",
+         "<General><Interfaces><NetworkInterface name=\"lo\" multicast=\"true\"/></Interfaces>"
+         "</General>",
+         1);
+  const dds_entity_t participant = dds_create_participant(domain, nullptr, nullptr);
+  ASSERT_GT(participant, 0) << dds_strretcode(participant);
+  const dds_entity_t cloud_topic = dds_create_topic(
+      participant, &sensor_msgs_msg_dds__PointCloud2__desc, "rt/cyclone/points", nullptr, nullptr);
+  const dds_entity_t label_topic = dds_create_topic(
+      participant, &pn4d_msgs_msg_dds__FrameLabels__desc, "rt/pn4d/labels", nullptr, nullptr);
+  ASSERT_GT(cloud_topic, 0);
+  ASSERT_GT(label_topic, 0);
+  dds_qos_t* sensor = dds_create_qos();  // rmw's sensor-data profile
+  dds_qset_reliability(sensor, DDS_RELIABILITY_BEST_EFFORT, 0);
+  dds_qset_history(sensor, DDS_HISTORY_KEEP_LAST, 5);
+  const dds_data_representation_id_t xcdr1[] = {DDS_DATA_REPRESENTATION_XCDR1};
+  dds_qset_data_representation(sensor, 1, xcdr1);
+  dds_qos_t* reliable = dds_create_qos();
+  dds_qset_reliability(reliable, DDS_RELIABILITY_RELIABLE, DDS_SECS(1));
+  dds_qset_history(reliable, DDS_HISTORY_KEEP_LAST, 64);
+  const dds_entity_t writer = dds_create_writer(participant, cloud_topic, sensor, nullptr);
+  const dds_entity_t reader = dds_create_reader(participant, label_topic, reliable, nullptr);
+  dds_delete_qos(sensor);
+  dds_delete_qos(reliable);
+  ASSERT_GT(writer, 0);
+  ASSERT_GT(reader, 0);
+
+  // Both directions matched, then a grace for the service's side.
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+  for (;;) {
+    dds_publication_matched_status_t pub;
+    dds_subscription_matched_status_t sub;
+    dds_get_publication_matched_status(writer, &pub);
+    dds_get_subscription_matched_status(reader, &sub);
+    if (pub.current_count > 0 && sub.current_count > 0) break;
+    ASSERT_LT(std::chrono::steady_clock::now(), deadline)
+        << "matched: PointCloud2 writer " << pub.current_count << ", labels reader "
+        << sub.current_count << "\n"
+        << serve.Log();
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+
+  constexpr int kFrames = 5;
+  std::vector<std::vector<float>> frames;
+  sensor_msgs_msg_dds__PointField_ fields[4];
+  const char* names[] = {"intensity", "x", "y", "z"};
+  for (int k = 0; k < 4; ++k) {
+    fields[k].name = const_cast<char*>(names[k]);
+    fields[k].offset = 4 * k;
+    fields[k].datatype = 7;
+    fields[k].count = 1;
+  }
+  for (int t = 0; t < kFrames; ++t) {
+    frames.push_back(Points(40 + t, 2000));
+    std::vector<uint8_t> data(2000 * 16, 0);
+    for (int i = 0; i < 2000; ++i) std::memcpy(&data[16 * i + 4], &frames.back()[3 * i], 12);
+    sensor_msgs_msg_dds__PointCloud2_ msg{};
+    msg.header.stamp.sec = 1000 + t;
+    msg.header.frame_id = const_cast<char*>("lidar");
+    msg.height = 1;
+    msg.width = 2000;
+    msg.fields._length = msg.fields._maximum = 4;
+    msg.fields._buffer = fields;
+    msg.is_bigendian = false;
+    msg.point_step = 16;
+    msg.row_step = 16 * 2000;
+    msg.data._length = msg.data._maximum = static_cast<uint32_t>(data.size());
+    msg.data._buffer = data.data();
+    msg.is_dense = true;
+    ASSERT_EQ(dds_write(writer, &msg), DDS_RETCODE_OK);
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+
+  std::vector<std::vector<float>> got;
+  std::vector<int64_t> stamps;
+  while (got.size() < kFrames &&
+         std::chrono::steady_clock::now() < deadline + std::chrono::seconds(10)) {
+    void* samples[8] = {nullptr};
+    dds_sample_info_t infos[8];
+    const int n = dds_take(reader, samples, infos, 8, 8);
+    for (int i = 0; i < n; ++i) {
+      if (!infos[i].valid_data) continue;
+      const auto* l = static_cast<const pn4d_msgs_msg_dds__FrameLabels_*>(samples[i]);
+      if (std::string(l->stream_id) != "cyclone/points") continue;
+      EXPECT_EQ(l->status, 0u) << l->status_detail;
+      got.emplace_back(l->action_probs._buffer, l->action_probs._buffer + l->action_probs._length);
+      stamps.push_back(l->source_stamp_ns);
+    }
+    if (n > 0) dds_return_loan(reader, samples, n);
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_EQ(got.size(), static_cast<size_t>(kFrames)) << serve.Log();
+  OnlineSession s = model->NewSession(StreamSeed("cyclone/points"));
+  for (int t = 0; t < kFrames; ++t) {
+    EXPECT_EQ(stamps[t], (1000 + t) * 1'000'000'000LL);
+    FrameOutput out;
+    ASSERT_TRUE(model->Step(&s, frames[t].data(), 2000, {}, {1}, &out).ok());
+    ASSERT_EQ(got[t].size(), static_cast<size_t>(out.action_probs.size()));
+    for (int k = 0; k < out.action_probs.size(); ++k)
+      EXPECT_NEAR(got[t][k], out.action_probs[k], 1e-6f);
+  }
+  dds_delete(participant);
+  EXPECT_EQ(serve.Stop(SIGTERM, 15000), 0) << serve.Log();
+}
+
+}  // namespace
+}  // namespace pn4d::service

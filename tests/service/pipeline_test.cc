@@ -1,0 +1,420 @@
+// The online pipeline without DDS: frames submitted as the DDS callbacks
+// would, labels collected at the sink, and checked against the engine
+// stepped directly on the same frames (the independent reference).
+#include "service/pipeline.h"
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cmath>
+#include <map>
+#include <mutex>
+#include <random>
+#include <thread>
+
+#include "tests/service/test_model.h"
+
+namespace pn4d::service {
+namespace {
+
+int64_t SteadyNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+
+// Collects labels; also checks that no two labels of one stream are ever
+// being published at the same time (they would be if two workers held it).
+class CollectingSink : public LabelSink {
+ public:
+  bool PublishLabel(const msg::FrameLabels& label) override {
+    {
+      std::lock_guard lock(mu_);
+      if (in_flight_[label.stream_id()]++ > 0) ++overlaps_;
+    }
+    std::this_thread::sleep_for(std::chrono::microseconds(50));
+    std::lock_guard lock(mu_);
+    --in_flight_[label.stream_id()];
+    labels_.push_back(label);
+    cv_.notify_all();
+    return true;
+  }
+  void StreamEnded(const std::string& id) override {
+    std::lock_guard lock(mu_);
+    ended_.push_back(id);
+  }
+  bool WaitFor(size_t n, int timeout_ms = 20000) {
+    std::unique_lock lock(mu_);
+    return cv_.wait_for(lock, std::chrono::milliseconds(timeout_ms),
+                        [&] { return labels_.size() >= n; });
+  }
+  std::vector<msg::FrameLabels> Of(const std::string& id) {
+    std::lock_guard lock(mu_);
+    std::vector<msg::FrameLabels> out;
+    for (const auto& l : labels_) {
+      if (l.stream_id() == id) out.push_back(l);
+    }
+    return out;
+  }
+  size_t size() {
+    std::lock_guard lock(mu_);
+    return labels_.size();
+  }
+  int overlaps() {
+    std::lock_guard lock(mu_);
+    return overlaps_;
+  }
+  std::vector<std::string> ended() {
+    std::lock_guard lock(mu_);
+    return ended_;
+  }
+
+ private:
+  std::mutex mu_;
+  std::condition_variable cv_;
+  std::vector<msg::FrameLabels> labels_;
+  std::map<std::string, int> in_flight_;
+  std::vector<std::string> ended_;
+  int overlaps_ = 0;
+};
+
+std::vector<float> RandomPoints(uint64_t seed, int n) {
+  std::mt19937 rng(static_cast<uint32_t>(seed));
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  std::vector<float> xyz(3 * n);
+  for (float& v : xyz) v = u(rng);
+  return xyz;
+}
+
+FramePtr MakeFrame(const std::string& id, uint64_t seq, uint64_t episode = 0, int n = 300) {
+  auto f = std::make_unique<Frame>();
+  f->stream_id = id;
+  f->seq = seq;
+  f->episode_id = episode;
+  f->source_stamp_ns = static_cast<int64_t>(seq) * 1000;
+  f->xyz = RandomPoints(std::hash<std::string>()(id) * 131 + seq * 7 + episode, n);
+  f->received_steady_ns = SteadyNs();
+  return f;
+}
+
+class PipelineTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    model_ = testing::LoadModel(testing::WriteRandomModel("tiny", false, 7)).release();
+  }
+  static void TearDownTestSuite() { delete model_; }
+
+  PipelineOptions Options() {
+    PipelineOptions o;
+    o.workers = 3;
+    o.ring_capacity = 64;
+    o.max_sessions = 16;
+    o.idle_timeout_ns = 60'000'000'000;
+    return o;
+  }
+
+  // The engine on its own: a fresh session per stream, stepped in order.
+  std::vector<float> Reference(const std::string& id, const std::vector<uint64_t>& seqs,
+                               uint64_t episode = 0) {
+    OnlineSession s = model_->NewSession(StreamSeed(id));
+    FrameOutput out;
+    for (uint64_t seq : seqs) {
+      FramePtr f = MakeFrame(id, seq, episode);
+      EXPECT_TRUE(model_->Step(&s, f->xyz.data(), f->points(), {}, {1}, &out).ok());
+    }
+    return std::vector<float>(out.action_probs.data(),
+                              out.action_probs.data() + out.action_probs.size());
+  }
+
+  static Model* model_;
+  CollectingSink sink_;
+  RateLimitedLog log_{1'000'000'000};
+};
+Model* PipelineTest::model_ = nullptr;
+
+void ExpectProbsEqual(const std::vector<float>& want, const std::vector<float>& got) {
+  ASSERT_EQ(want.size(), got.size());
+  for (size_t i = 0; i < want.size(); ++i) EXPECT_NEAR(want[i], got[i], 1e-6f) << i;
+}
+
+TEST_F(PipelineTest, EveryFrameGetsExactlyOneLabelInOrderEqualToTheEngine) {
+  Pipeline p(*model_, Options(), &sink_, &log_);
+  p.Start();
+  const std::vector<std::string> ids = {"robot-a", "robot-b", "robot-c", "robot-d", "robot-e"};
+  constexpr int kFrames = 12;
+  // Two producer threads, as two DDS receive threads would be.
+  std::thread t1([&] {
+    for (int s = 0; s < kFrames; ++s)
+      for (size_t i = 0; i < 3; ++i) p.Submit(MakeFrame(ids[i], s));
+  });
+  std::thread t2([&] {
+    for (int s = 0; s < kFrames; ++s)
+      for (size_t i = 3; i < ids.size(); ++i) p.Submit(MakeFrame(ids[i], s));
+  });
+  t1.join();
+  t2.join();
+  ASSERT_TRUE(sink_.WaitFor(ids.size() * kFrames));
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  EXPECT_EQ(sink_.size(), ids.size() * kFrames);  // nothing extra
+  EXPECT_EQ(sink_.overlaps(), 0);
+  for (const auto& id : ids) {
+    const auto labels = sink_.Of(id);
+    ASSERT_EQ(labels.size(), static_cast<size_t>(kFrames)) << id;
+    std::vector<uint64_t> seqs;
+    for (int s = 0; s < kFrames; ++s) {
+      EXPECT_EQ(labels[s].seq(), static_cast<uint64_t>(s)) << id;
+      EXPECT_EQ(labels[s].status(), msg::STATUS_OK);
+      EXPECT_EQ(labels[s].frame_index(), static_cast<uint64_t>(s));
+      seqs.push_back(s);
+      if (s == 0 || s == kFrames - 1)
+        ExpectProbsEqual(Reference(id, seqs), labels[s].action_probs());
+    }
+  }
+}
+
+TEST_F(PipelineTest, DropOldestKeepsTheNewestAndCountsEveryDrop) {
+  PipelineOptions o = Options();
+  o.ring_capacity = 3;
+  Pipeline p(*model_, o, &sink_, &log_);
+  // Workers not started yet: the ring fills, as under overload.
+  int dropped_outcomes = 0;
+  for (int s = 0; s < 10; ++s) {
+    dropped_outcomes += p.Submit(MakeFrame("r", s)) == SubmitOutcome::kQueuedDroppedOldest;
+  }
+  EXPECT_EQ(dropped_outcomes, 7);
+  p.Start();
+  ASSERT_TRUE(sink_.WaitFor(3));
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  const auto labels = sink_.Of("r");
+  ASSERT_EQ(labels.size(), 3u);
+  EXPECT_EQ(labels[0].seq(), 7u);
+  EXPECT_EQ(labels[0].dropped_queue_full(), 7u);  // reported on the next label
+  EXPECT_EQ(labels[1].dropped_queue_full(), 0u);
+  EXPECT_EQ(labels[2].seq(), 9u);
+  msg::Telemetry t;
+  p.CollectTelemetry(10, &t);
+  EXPECT_EQ(t.total().frames_in(), 10u);
+  EXPECT_EQ(t.total().dropped_queue_full(), 7u);
+  EXPECT_EQ(t.total().frames_processed(), 3u);
+}
+
+TEST_F(PipelineTest, RejectNewestKeepsWhatIsQueued) {
+  PipelineOptions o = Options();
+  o.ring_capacity = 2;
+  o.backpressure = proto::BACKPRESSURE_REJECT_NEWEST;
+  Pipeline p(*model_, o, &sink_, &log_);
+  int rejected = 0;
+  for (int s = 0; s < 6; ++s)
+    rejected += p.Submit(MakeFrame("r", s)) == SubmitOutcome::kRejectedQueueFull;
+  EXPECT_EQ(rejected, 4);
+  p.Start();
+  ASSERT_TRUE(sink_.WaitFor(2));
+  const auto labels = sink_.Of("r");
+  ASSERT_EQ(labels.size(), 2u);
+  EXPECT_EQ(labels[0].seq(), 0u);
+  EXPECT_EQ(labels[1].seq(), 1u);
+  EXPECT_EQ(labels[0].dropped_queue_full() + labels[1].dropped_queue_full(), 4u);
+}
+
+TEST_F(PipelineTest, DuplicateGapAndBackwardsSeq) {
+  Pipeline p(*model_, Options(), &sink_, &log_);
+  p.Start();
+  for (uint64_t s : {0, 1, 1, 2, 6, 3}) p.Submit(MakeFrame("r", s));
+  ASSERT_TRUE(sink_.WaitFor(5));
+  const auto l = sink_.Of("r");
+  ASSERT_EQ(l.size(), 5u);
+  EXPECT_EQ(l[2].seq(), 2u);
+  EXPECT_EQ(l[2].dropped_duplicate(), 1u);  // the repeated seq 1
+  EXPECT_EQ(l[3].seq(), 6u);
+  EXPECT_EQ(l[3].seq_gap(), 3u);  // 3, 4, 5 never seen
+  EXPECT_EQ(l[4].seq(), 3u);
+  EXPECT_EQ(l[4].status(), msg::STATUS_SESSION_RESET_SEQ);
+  EXPECT_EQ(l[4].frame_index(), 0u);
+  // After the reset the stream is a fresh session: equal to the engine
+  // started afresh on seq 3.
+  ExpectProbsEqual(Reference("r", {3}), l[4].action_probs());
+}
+
+TEST_F(PipelineTest, EpisodeChangeResetsTheSession) {
+  Pipeline p(*model_, Options(), &sink_, &log_);
+  p.Start();
+  for (uint64_t s : {0, 1, 2}) p.Submit(MakeFrame("r", s, 1));
+  for (uint64_t s : {0, 1}) p.Submit(MakeFrame("r", s, 2));
+  ASSERT_TRUE(sink_.WaitFor(5));
+  const auto l = sink_.Of("r");
+  EXPECT_EQ(l[3].status(), msg::STATUS_SESSION_RESET_EPISODE);
+  EXPECT_EQ(l[4].status(), msg::STATUS_OK);
+  EXPECT_EQ(l[4].frame_index(), 1u);
+  ExpectProbsEqual(Reference("r", {0, 1}, 2), l[4].action_probs());
+}
+
+TEST_F(PipelineTest, SessionCapRefusesNewStreamsWithAStatus) {
+  PipelineOptions o = Options();
+  o.max_sessions = 2;
+  Pipeline p(*model_, o, &sink_, &log_);
+  p.Start();
+  EXPECT_EQ(p.Submit(MakeFrame("a", 0)), SubmitOutcome::kQueued);
+  EXPECT_EQ(p.Submit(MakeFrame("b", 0)), SubmitOutcome::kQueued);
+  EXPECT_EQ(p.Submit(MakeFrame("c", 0)), SubmitOutcome::kRejectedSessionLimit);
+  EXPECT_EQ(p.Submit(MakeFrame("a", 1)), SubmitOutcome::kQueued);
+  ASSERT_TRUE(sink_.WaitFor(4));
+  const auto c = sink_.Of("c");
+  ASSERT_EQ(c.size(), 1u);
+  EXPECT_EQ(c[0].status(), msg::STATUS_REJECTED_SESSION_LIMIT);
+  EXPECT_EQ(c[0].action_label(), -1);
+  EXPECT_EQ(sink_.Of("a").size(), 2u);
+  msg::Telemetry t;
+  p.CollectTelemetry(10, &t);
+  EXPECT_EQ(t.total().rejected_session_limit(), 1u);
+  EXPECT_EQ(t.sessions_active(), 2u);
+}
+
+TEST_F(PipelineTest, IdleStreamIsEndedAndTold) {
+  Pipeline p(*model_, Options(), &sink_, &log_);
+  p.Start();
+  p.Submit(MakeFrame("r", 0));
+  p.Submit(MakeFrame("r", 1));
+  ASSERT_TRUE(sink_.WaitFor(2));
+  EXPECT_EQ(p.EvictIdle(SteadyNs()), 0);  // not idle yet
+  // The worker may still be finishing its turn after the last label.
+  int evicted = 0;
+  for (int i = 0; i < 200 && evicted == 0; ++i) {
+    evicted = p.EvictIdle(SteadyNs() + 61'000'000'000);
+    if (evicted == 0) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  EXPECT_EQ(evicted, 1);
+  ASSERT_TRUE(sink_.WaitFor(3));
+  auto l = sink_.Of("r");
+  EXPECT_EQ(l[2].status(), msg::STATUS_END_OF_SESSION_IDLE);
+  EXPECT_EQ(l[2].seq(), 1u);  // the last frame it processed
+  EXPECT_EQ(p.sessions_active(), 0u);
+  // The stream comes back as a new session.
+  p.Submit(MakeFrame("r", 2));
+  ASSERT_TRUE(sink_.WaitFor(4));
+  l = sink_.Of("r");
+  EXPECT_EQ(l[3].frame_index(), 0u);
+  msg::Telemetry t;
+  p.CollectTelemetry(10, &t);
+  EXPECT_EQ(t.total().frames_processed(), 3u);  // cumulative across the eviction
+  EXPECT_EQ(t.sessions_evicted(), 1u);
+}
+
+TEST_F(PipelineTest, DrainLabelsEverythingThenEndsEveryStream) {
+  Pipeline p(*model_, Options(), &sink_, &log_);
+  p.Start();
+  for (int s = 0; s < 8; ++s) {
+    p.Submit(MakeFrame("a", s));
+    p.Submit(MakeFrame("b", s));
+  }
+  EXPECT_TRUE(p.Drain(10'000'000'000));
+  EXPECT_EQ(p.Submit(MakeFrame("a", 9)), SubmitOutcome::kRejectedShutdown);
+  for (const char* id : {"a", "b"}) {
+    const auto l = sink_.Of(id);
+    ASSERT_EQ(l.size(), 9u) << id;
+    for (int s = 0; s < 8; ++s) EXPECT_EQ(l[s].status(), msg::STATUS_OK);
+    EXPECT_EQ(l[8].status(), msg::STATUS_END_OF_SESSION_SHUTDOWN);
+    EXPECT_EQ(l[8].dropped_shutdown(), 0u);
+  }
+}
+
+TEST_F(PipelineTest, DrainTimeoutCountsWhatWasLeft) {
+  PipelineOptions o = Options();
+  o.workers = 1;
+  Pipeline p(*model_, o, &sink_, &log_);
+  // Never started: nothing can be processed, so all of it is left at shutdown.
+  for (int s = 0; s < 5; ++s) p.Submit(MakeFrame("a", s));
+  EXPECT_FALSE(p.Drain(20'000'000));
+  const auto l = sink_.Of("a");
+  ASSERT_EQ(l.size(), 1u);
+  EXPECT_EQ(l[0].status(), msg::STATUS_END_OF_SESSION_SHUTDOWN);
+  EXPECT_EQ(l[0].dropped_shutdown(), 5u);
+}
+
+TEST_F(PipelineTest, HistoryRangeIsServedByTheStreamsWorker) {
+  PipelineOptions o = Options();
+  o.history_frames = 5;
+  Pipeline p(*model_, o, &sink_, &log_);
+  p.Start();
+  for (int s = 0; s < 8; ++s) p.Submit(MakeFrame("r", s));
+  ASSERT_TRUE(sink_.WaitFor(8));
+  HistorySlice h = p.FetchHistory("r", 4, 6, 5'000'000'000);
+  ASSERT_TRUE(h.status.ok()) << h.status.ToString();
+  ASSERT_EQ(h.frames.size(), 3u);
+  EXPECT_EQ(h.frames[0]->seq, 4u);
+  EXPECT_EQ(h.frames[2]->seq, 6u);
+  EXPECT_EQ(h.frames[1]->xyz, MakeFrame("r", 5)->xyz);
+  // Only the last 5 (seq 3..7) are kept.
+  EXPECT_EQ(p.FetchHistory("r", 1, 4, 5'000'000'000).status.code(), Status::Code::kNotFound);
+  EXPECT_EQ(p.FetchHistory("nobody", 0, 1, 5'000'000'000).status.code(), Status::Code::kNotFound);
+}
+
+TEST_F(PipelineTest, HistoryByteBudgetBoundsRetention) {
+  PipelineOptions o = Options();
+  o.history_frames = 100;
+  o.history_max_bytes = 3 * MakeFrame("r", 0)->Bytes() + 10;
+  Pipeline p(*model_, o, &sink_, &log_);
+  p.Start();
+  for (int s = 0; s < 10; ++s) p.Submit(MakeFrame("r", s));
+  ASSERT_TRUE(sink_.WaitFor(10));
+  EXPECT_TRUE(p.FetchHistory("r", 7, 9, 5'000'000'000).status.ok());
+  EXPECT_FALSE(p.FetchHistory("r", 6, 9, 5'000'000'000).status.ok());
+}
+
+TEST_F(PipelineTest, RefusedInputDoesNotDisturbOtherStreams) {
+  Pipeline p(*model_, Options(), &sink_, &log_);
+  p.Start();
+  for (int s = 0; s < 4; ++s) {
+    p.Submit(MakeFrame("good", s));
+    p.RefuseInvalid("bad", s, 0, 0, Status::InvalidArgument("frame has no point"));
+  }
+  ASSERT_TRUE(sink_.WaitFor(8));
+  const auto bad = sink_.Of("bad");
+  ASSERT_EQ(bad.size(), 4u);
+  for (const auto& l : bad) EXPECT_EQ(l.status(), msg::STATUS_INVALID_INPUT);
+  const auto good = sink_.Of("good");
+  ASSERT_EQ(good.size(), 4u);
+  ExpectProbsEqual(Reference("good", {0, 1, 2, 3}), good[3].action_probs());
+  msg::Telemetry t;
+  p.CollectTelemetry(10, &t);
+  EXPECT_EQ(t.total().rejected_invalid(), 4u);
+  EXPECT_EQ(t.sessions_active(), 1u);  // a refused stream opens no session
+}
+
+TEST_F(PipelineTest, TelemetryCountsAndLatencies) {
+  Pipeline p(*model_, Options(), &sink_, &log_);
+  p.Start();
+  for (int s = 0; s < 6; ++s) p.Submit(MakeFrame("x", s));
+  for (int s = 0; s < 3; ++s) p.Submit(MakeFrame("y", s));
+  ASSERT_TRUE(sink_.WaitFor(9));
+  // Latencies are recorded just after each label is published.
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  msg::Telemetry t;
+  p.CollectTelemetry(10, &t);
+  ASSERT_EQ(t.streams().size(), 2u);
+  EXPECT_EQ(t.streams()[0].stream_id(), "x");  // busiest first
+  EXPECT_EQ(t.streams()[0].frames_processed(), 6u);
+  EXPECT_EQ(t.streams()[0].step().samples(), 6u);
+  EXPECT_GT(t.streams()[0].step().p50_us(), 0.0f);
+  EXPECT_LE(t.streams()[0].step().p50_us(), t.streams()[0].step().max_us());
+  EXPECT_EQ(t.total().frames_processed(), 9u);
+  EXPECT_EQ(t.total().end_to_end().samples(), 9u);
+  msg::Telemetry again;
+  p.CollectTelemetry(1, &again);
+  EXPECT_EQ(again.streams().size(), 1u);
+  EXPECT_EQ(again.total().end_to_end().samples(), 0u);  // window: nothing new since
+}
+
+TEST_F(PipelineTest, MemoryPerStreamBoundFollowsTheConfig) {
+  PipelineOptions o = Options();
+  o.ring_capacity = 4;
+  o.limits.max_points = 1000;
+  o.history_max_bytes = 1 << 20;
+  Pipeline p(*model_, o, &sink_, &log_);
+  const size_t bound = p.MaxBytesPerStream();
+  EXPECT_GE(bound, 4u * 1000 * 12 + (1u << 20) + OnlineSession::StateBytes(model_->config()));
+  EXPECT_LE(bound,
+            4u * 1000 * 12 + (1u << 20) + OnlineSession::StateBytes(model_->config()) + 64 * 1024);
+}
+
+}  // namespace
+}  // namespace pn4d::service

@@ -1,0 +1,71 @@
+#include "service/serve_config.h"
+
+#include <gtest/gtest.h>
+
+namespace pn4d::service {
+namespace {
+
+Status ParseFillValidate(const std::string& text, proto::ServeConfig* c) {
+  PN4D_RETURN_IF_ERROR(ParseServeConfig(text, "test", c));
+  FillServeDefaults(c);
+  return ValidateServeConfig(*c);
+}
+
+TEST(ServeConfig, ShippedConfigIsValidAndDocumentsTheDefaults) {
+  proto::ServeConfig shipped;
+  ASSERT_TRUE(LoadServeConfig("config/serve.textproto", &shipped).ok());
+  FillServeDefaults(&shipped);
+  const Status st = ValidateServeConfig(shipped);
+  ASSERT_TRUE(st.ok()) << st.ToString();
+  // The shipped file states every default: filling defaults into a bare
+  // config with the same model gives the same pipeline and batch settings.
+  proto::ServeConfig bare;
+  bare.set_model(shipped.model());
+  FillServeDefaults(&bare);
+  EXPECT_EQ(bare.pipeline().DebugString(), shipped.pipeline().DebugString());
+  EXPECT_EQ(bare.batch().DebugString(), shipped.batch().DebugString());
+  EXPECT_EQ(bare.telemetry_period_ms(), shipped.telemetry_period_ms());
+  EXPECT_EQ(bare.drain_timeout_ms(), shipped.drain_timeout_ms());
+  EXPECT_EQ(bare.input_qos().DebugString(), shipped.input_qos().DebugString());
+  EXPECT_EQ(bare.labels_qos().DebugString(), shipped.labels_qos().DebugString());
+  EXPECT_EQ(bare.telemetry_qos().DebugString(), shipped.telemetry_qos().DebugString());
+}
+
+TEST(ServeConfig, InvalidValueNamesTheField) {
+  proto::ServeConfig c;
+  const Status st = ParseFillValidate("model: \"m\" pipeline { workers: -3 }", &c);
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("pipeline.workers"), std::string::npos) << st.message();
+}
+
+TEST(ServeConfig, MissingModelIsRefused) {
+  proto::ServeConfig c;
+  const Status st = ParseFillValidate("", &c);
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("model"), std::string::npos);
+}
+
+TEST(ServeConfig, UnknownFieldIsRefusedWithItsLine) {
+  proto::ServeConfig c;
+  const Status st = ParseServeConfig("model: \"m\"\npipeline { wrokers: 2 }\n", "cfg", &c);
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("line 2"), std::string::npos) << st.message();
+  EXPECT_NE(st.message().find("wrokers"), std::string::npos) << st.message();
+}
+
+TEST(ServeConfig, QosDepthZeroIsRefused) {
+  proto::ServeConfig c;
+  const Status st = ParseFillValidate("model: \"m\" labels_qos { reliable: true }", &c);
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("labels_qos.depth"), std::string::npos) << st.message();
+}
+
+TEST(ServeConfig, ProfilesFileNeedsAProfileName) {
+  proto::ServeConfig c;
+  const Status st = ParseFillValidate("model: \"m\" dds_profiles_file: \"x.xml\"", &c);
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("dds_participant_profile"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace pn4d::service

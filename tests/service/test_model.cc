@@ -1,0 +1,33 @@
+#include "tests/service/test_model.h"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+
+#include "engine/init.h"
+#include "engine/model_file.h"
+
+namespace pn4d::service::testing {
+
+std::string WriteRandomModel(const std::string& preset, bool bidirectional, uint64_t seed) {
+  ModelConfig config;
+  Status st = LoadPreset(preset, &config);
+  EXPECT_TRUE(st.ok()) << st.ToString();
+  config.set_direction(bidirectional ? proto::DIRECTION_BIDIRECTIONAL : proto::DIRECTION_CAUSAL);
+  const std::string dir = ::testing::TempDir();
+  const std::string path = dir + "/pn4d_test_" + std::to_string(getpid()) + "_" + preset + "_" +
+                           (bidirectional ? "bi" : "causal") + "_" + std::to_string(seed) + ".pn4d";
+  st = WriteModelFile(path, RandomModelFile(config, seed));
+  EXPECT_TRUE(st.ok()) << st.ToString();
+  return path;
+}
+
+std::unique_ptr<Model> LoadModel(const std::string& path) {
+  std::unique_ptr<Model> m;
+  const Status st = Model::Load(path, &m);
+  EXPECT_TRUE(st.ok()) << st.ToString();
+  return m;
+}
+
+}  // namespace pn4d::service::testing

@@ -1,0 +1,20 @@
+// Test helper: a small random causal (or bidirectional) model written to a
+// temporary file and loaded, so tests exercise the real engine without a
+// trained model. Each call writes its own file; thread-compatible.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "engine/model.h"
+
+namespace pn4d::service::testing {
+
+// Writes a random model of preset `preset` to a file under the test's temp
+// dir and returns its path; dies (gtest assertion in the caller) on error.
+std::string WriteRandomModel(const std::string& preset, bool bidirectional, uint64_t seed);
+
+std::unique_ptr<Model> LoadModel(const std::string& path);
+
+}  // namespace pn4d::service::testing

@@ -1,0 +1,165 @@
+// CI smoke: a short real training run (config/train/smoke.textproto: the
+// tiny preset on a few generated Synth4D episodes) must lower its training
+// loss, and the exported model file, run by the engine on the held-out test
+// split, must beat chance. Also resumes from the run's checkpoint.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "engine/model.h"
+#include "train/dataset.h"
+#include "train/evaluate.h"
+#include "train/trainer.h"
+
+namespace pn4d::train {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::vector<std::vector<double>> ReadCsv(const std::string& path) {
+  std::ifstream in(path);
+  std::string line;
+  std::getline(in, line);  // header
+  std::vector<std::vector<double>> rows;
+  while (std::getline(in, line)) {
+    std::vector<double> row;
+    std::stringstream ss(line);
+    std::string cell;
+    while (std::getline(ss, cell, ',')) row.push_back(std::stod(cell));
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+TEST(SmokeTest, TrainingLowersTheLossAndTheExportBeatsChance) {
+  const std::string out =
+      (fs::temp_directory_path() / ("pn4d_smoke_" + std::to_string(getpid()))).string();
+  fs::remove_all(out);
+  RunRequest req;
+  req.config_path = "config/train/smoke.textproto";
+  req.out_dir = out;
+  req.quiet = true;
+  req.command = "smoke_test";
+  Status s = RunTraining(req);
+  ASSERT_TRUE(s.ok()) << s.ToString();
+
+  const auto rows = ReadCsv(out + "/log.csv");
+  ASSERT_GE(rows.size(), 2u);
+  const double first_loss = rows.front()[2], last_loss = rows.back()[2];
+  EXPECT_LT(last_loss, 0.9 * first_loss) << "train loss " << first_loss << " -> " << last_loss;
+
+  std::unique_ptr<Model> model;
+  s = Model::Load(out + "/model.pn4d", &model);
+  ASSERT_TRUE(s.ok()) << s.ToString();
+  EXPECT_TRUE(model->metadata().trained());
+  EXPECT_EQ(model->metadata().command(), "smoke_test");
+  TrainConfig config;
+  ASSERT_TRUE(LoadTrainConfig(req.config_path, &config).ok());
+  DataSplits data;
+  ASSERT_TRUE(LoadSplits(config.data(), model->config().num_points(), 1, {}, &data).ok());
+  datasets::MetricsReport report;
+  s = EvaluateEngine(*model, data.test, config.task(), 1, &report);
+  ASSERT_TRUE(s.ok()) << s.ToString();
+  const double chance = 100.0 / model->config().heads().action_seg_classes();
+  EXPECT_GT(report.frame_accuracy, 1.5 * chance);
+  // The file records what the engine measures on the test split.
+  EXPECT_NEAR(model->metadata().metrics().at("acc"), report.frame_accuracy, 1e-9);
+
+  // Resuming a finished run does no further epoch and exports the same weights.
+  req.resume = true;
+  s = RunTraining(req);
+  ASSERT_TRUE(s.ok()) << s.ToString();
+  EXPECT_EQ(ReadCsv(out + "/log.csv").size(), rows.size());
+  fs::remove_all(out);
+}
+
+// One short epoch of every other task, then fine-tuning from the 4DMAP
+// encoder: each must finish and write its files.
+TEST(SmokeTest, EveryTaskTrainsAndFineTuningLoadsThePretrainedEncoder) {
+  const std::string root =
+      (fs::temp_directory_path() / ("pn4d_tasks_" + std::to_string(getpid()))).string();
+  fs::remove_all(root);
+  fs::create_directories(root);
+  const std::string common = R"(
+    model: "tiny"
+    seed: 3
+    data { synth4d { seed: 5 frames: 16 points: 256 train_episodes: 4 val_episodes: 2 } }
+    optim { epochs: 1 batch_size: 2 clip_frames: 12 lr: 1e-3 grad_clip: 1 }
+  )";
+  struct Case {
+    std::string name, extra, product;
+  };
+  const std::vector<Case> cases = {
+      {"semseg", "task: TASK_SEMANTIC_SEGMENTATION", "model.pn4d"},
+      {"recognition", "task: TASK_ACTION_RECOGNITION direction: DIRECTION_BIDIRECTIONAL",
+       "model.pn4d"},
+      {"pretrain",
+       "task: TASK_PRETRAIN_4DMAP pretrain { strategy: STRATEGY_TUBE decoder_window: 4 "
+       "points_per_frame: 32 loss: LOSS_CHAMFER_L1 }",
+       "encoder.pn4d"},
+      {"finetune",
+       "task: TASK_ACTION_SEGMENTATION init_from: \"" + root + "/pretrain/encoder.pn4d\"",
+       "model.pn4d"},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.name);
+    const std::string config = root + "/" + c.name + ".textproto";
+    std::ofstream(config) << common << c.extra << "\n";
+    RunRequest req;
+    req.config_path = config;
+    req.out_dir = root + "/" + c.name;
+    req.quiet = true;
+    Status s = RunTraining(req);
+    ASSERT_TRUE(s.ok()) << s.ToString();
+    EXPECT_TRUE(fs::exists(req.out_dir + "/" + c.product));
+    const auto rows = ReadCsv(req.out_dir + "/log.csv");
+    ASSERT_EQ(rows.size(), 1u);
+    EXPECT_TRUE(std::isfinite(rows[0][2]));
+  }
+  fs::remove_all(root);
+}
+
+std::string FileBytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// A run that diverges stops with a message naming the step and the last good
+// checkpoint, and leaves that checkpoint as it was.
+TEST(SmokeTest, ADivergingRunStopsAndKeepsTheLastGoodCheckpoint) {
+  const std::string root =
+      (fs::temp_directory_path() / ("pn4d_nan_" + std::to_string(getpid()))).string();
+  fs::remove_all(root);
+  fs::create_directories(root);
+  const std::string data = R"(
+    model: "tiny"
+    data { synth4d { seed: 5 frames: 16 points: 256 train_episodes: 4 val_episodes: 1 } }
+  )";
+  std::ofstream(root + "/good.textproto") << data << "optim { epochs: 1 batch_size: 2 lr: 1e-3 }\n";
+  // Resumed with an absurd learning rate and no clipping: the weights blow up.
+  std::ofstream(root + "/bad.textproto") << data << "optim { epochs: 3 batch_size: 2 lr: 1e30 }\n";
+  RunRequest req;
+  req.config_path = root + "/good.textproto";
+  req.out_dir = root + "/run";
+  req.quiet = true;
+  ASSERT_TRUE(RunTraining(req).ok());
+  const std::string checkpoint = req.out_dir + "/checkpoint.pt";
+  const std::string before = FileBytes(checkpoint);
+  req.config_path = root + "/bad.textproto";
+  req.resume = true;
+  Status s = RunTraining(req);
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("diverged"), std::string::npos) << s.message();
+  EXPECT_NE(s.message().find("epoch 2"), std::string::npos) << s.message();
+  EXPECT_NE(s.message().find(checkpoint), std::string::npos) << s.message();
+  EXPECT_EQ(FileBytes(checkpoint), before);
+  fs::remove_all(root);
+}
+
+}  // namespace
+}  // namespace pn4d::train

@@ -1,0 +1,155 @@
+// pn4d-train: trains PointNet4D with libtorch and exports the engine's model
+// file. `train` runs a configuration (config/train/*.textproto), `export`
+// writes a run's best weights with the engine's test-split metrics, `eval`
+// scores any model file with the engine on a configuration's split.
+#include <ATen/Parallel.h>
+
+#include <CLI/CLI.hpp>
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <memory>
+#include <vector>
+
+#include "engine/model.h"
+#include "train/dataset.h"
+#include "train/evaluate.h"
+#include "train/trainer.h"
+
+namespace {
+
+std::string CommandLine(int argc, char** argv) {
+  std::string s;
+  for (int i = 0; i < argc; ++i) s += (i ? " " : "") + std::string(argv[i]);
+  return s;
+}
+
+struct LatencyFigures {
+  int64_t frames = 0;
+  double median_ms = 0, p90_ms = 0;
+};
+
+// Per-frame engine time over up to 8 episodes: each online Step, or each
+// offline Forward divided by its frames.
+LatencyFigures MeasureLatency(const pn4d::Model& model,
+                              const std::vector<pn4d::datasets::Episode>& episodes, int threads) {
+  using Clock = std::chrono::steady_clock;
+  std::vector<double> ms;
+  pn4d::RunOptions opt;
+  opt.threads = threads;
+  for (size_t e = 0; e < std::min<size_t>(8, episodes.size()); ++e) {
+    const auto& frames = episodes[e].frames;
+    if (model.causal()) {
+      pn4d::OnlineSession session = model.NewSession(0);
+      for (const auto& f : frames) {
+        pn4d::FrameOutput out;
+        const auto t0 = Clock::now();
+        if (!model.Step(&session, f.data(), static_cast<int>(f.rows()), {}, opt, &out).ok()) break;
+        ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+      }
+    } else {
+      pn4d::SequenceOutput out;
+      const auto t0 = Clock::now();
+      if (!model.Forward(frames, {}, opt, &out, 0).ok()) continue;
+      const double per = std::chrono::duration<double, std::milli>(Clock::now() - t0).count() /
+                         static_cast<double>(frames.size());
+      ms.insert(ms.end(), frames.size(), per);
+    }
+  }
+  LatencyFigures f;
+  f.frames = static_cast<int64_t>(ms.size());
+  if (ms.empty()) return f;
+  std::sort(ms.begin(), ms.end());
+  f.median_ms = ms[ms.size() / 2];
+  f.p90_ms = ms[std::min(ms.size() - 1, ms.size() * 9 / 10)];
+  return f;
+}
+
+int Fail(const pn4d::Status& s) {
+  std::fprintf(stderr, "pn4d-train: %s\n", s.ToString().c_str());
+  return 1;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"pn4d-train: train PointNet4D (libtorch) and export the engine's model file"};
+  app.require_subcommand(1);
+
+  pn4d::train::RunRequest run;
+  auto* train = app.add_subcommand("train", "Run a training configuration (supervised or 4DMAP)");
+  train->add_option("--config", run.config_path, "Training config (protobuf text format)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  train->add_option("--out", run.out_dir, "Run folder: checkpoints, log, curves, model files")
+      ->required();
+  train->add_flag("--resume", run.resume, "Continue from the run folder's checkpoint.pt");
+  train->add_flag("--quiet", run.quiet, "No progress bar");
+
+  std::string run_dir, out_path;
+  int threads = 1;
+  auto* exp = app.add_subcommand("export",
+                                 "Write a run's best weights as an engine model file, "
+                                 "with the engine's metrics on the test split");
+  exp->add_option("--run", run_dir, "Run folder written by `pn4d-train train`")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  exp->add_option("--out", out_path, "Model file to write")->required();
+  exp->add_option("--threads", threads, "Threads for data generation and the engine")
+      ->check(CLI::PositiveNumber);
+
+  std::string model_path, config_path, split = "test";
+  auto* eval = app.add_subcommand("eval", "Score a model file with the engine on a config's split");
+  eval->add_option("--model", model_path, "Model file")->required()->check(CLI::ExistingFile);
+  eval->add_option("--config", config_path, "Training config naming the data")
+      ->required()
+      ->check(CLI::ExistingFile);
+  eval->add_option("--split", split, "Split to score")->check(CLI::IsMember({"val", "test"}));
+  eval->add_option("--threads", threads, "Threads")->check(CLI::PositiveNumber);
+  bool latency = false;
+  eval->add_flag("--latency", latency,
+                 "Also time the engine per frame (Step for online models, Forward / T offline)");
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  const std::string command = CommandLine(argc, argv);
+  if (*train) {
+    run.command = command;
+    pn4d::Status s = pn4d::train::RunTraining(run);
+    return s.ok() ? 0 : Fail(s);
+  }
+  if (*exp) {
+    at::set_num_threads(threads);
+    pn4d::Status s = pn4d::train::ExportRun(run_dir, out_path, command, threads);
+    return s.ok() ? 0 : Fail(s);
+  }
+  pn4d::train::TrainConfig config;
+  pn4d::Status s = pn4d::train::LoadTrainConfig(config_path, &config);
+  if (!s.ok()) return Fail(s);
+  std::unique_ptr<pn4d::Model> model;
+  s = pn4d::Model::Load(model_path, &model);
+  if (!s.ok()) return Fail(s);
+  pn4d::train::DataSplits data;
+  s = pn4d::train::LoadSplits(config.data(), model->config().num_points(), threads, {}, &data);
+  if (!s.ok()) return Fail(s);
+  const auto& episodes = split == "val" ? data.val : data.test;
+  if (episodes.empty())
+    return Fail(pn4d::Status::InvalidArgument("split '" + split + "' is empty"));
+  pn4d::datasets::MetricsReport report;
+  s = pn4d::train::EvaluateEngine(*model, episodes, config.task(), threads, &report);
+  if (!s.ok()) return Fail(s);
+  std::printf("%s (%s split, %s)\n\n%s", model_path.c_str(), split.c_str(),
+              data.description.c_str(), report.ToMarkdown().c_str());
+  if (latency) {
+    const LatencyFigures lat = MeasureLatency(*model, episodes, threads);
+    std::printf(
+        "\nengine latency per frame (%s, %d thread(s), %lld frames): median %.3f ms, p90 "
+        "%.3f ms\n",
+        model->causal() ? "Step" : "Forward / T", threads, static_cast<long long>(lat.frames),
+        lat.median_ms, lat.p90_ms);
+  }
+  return 0;
+}

@@ -1,0 +1,139 @@
+#include "train/train_config.h"
+
+#include <google/protobuf/io/tokenizer.h>
+#include <google/protobuf/text_format.h>
+
+#include <fstream>
+#include <sstream>
+
+namespace pn4d::train {
+namespace {
+
+Status Bad(const std::string& field, const std::string& expected, const std::string& got) {
+  return Status::InvalidArgument("train config field '" + field + "': expected " + expected +
+                                 ", got " + got);
+}
+
+template <typename T>
+std::string Str(T v) {
+  std::ostringstream s;
+  s << v;
+  return s.str();
+}
+
+}  // namespace
+
+void FillTrainDefaults(TrainConfig* c) {
+  if (c->model().empty()) c->set_model("tiny");
+  auto* o = c->mutable_optim();
+  if (o->epochs() == 0) o->set_epochs(20);
+  if (o->batch_size() == 0) o->set_batch_size(8);
+  if (o->lr() == 0) o->set_lr(1e-3);
+  if (o->weight_decay() == 0) o->set_weight_decay(0.05);
+  if (o->beta1() == 0) o->set_beta1(0.9);
+  if (o->beta2() == 0) o->set_beta2(0.999);
+  auto* p = c->mutable_pretrain();
+  if (p->mask_ratio() == 0) p->set_mask_ratio(0.5);
+  if (p->tube_length() == 0) p->set_tube_length(4);
+  if (p->decoder_layers() == 0) p->set_decoder_layers(4);
+  if (p->points_per_frame() == 0) p->set_points_per_frame(64);
+  if (c->threads() == 0) c->set_threads(1);
+}
+
+Status ValidateTrainConfig(const TrainConfig& c) {
+  const auto& o = c.optim();
+  if (o.epochs() < 1) return Bad("optim.epochs", ">= 1", Str(o.epochs()));
+  if (o.batch_size() < 1) return Bad("optim.batch_size", ">= 1", Str(o.batch_size()));
+  if (o.clip_frames() < 0) return Bad("optim.clip_frames", ">= 0", Str(o.clip_frames()));
+  if (!(o.lr() > 0)) return Bad("optim.lr", "> 0", Str(o.lr()));
+  if (o.min_lr() < 0 || o.min_lr() > o.lr()) return Bad("optim.min_lr", "0..lr", Str(o.min_lr()));
+  if (o.weight_decay() < 0) return Bad("optim.weight_decay", ">= 0", Str(o.weight_decay()));
+  if (o.warmup_epochs() < 0 || o.warmup_epochs() > o.epochs()) {
+    return Bad("optim.warmup_epochs", "0..epochs", Str(o.warmup_epochs()));
+  }
+  if (o.grad_clip() < 0) return Bad("optim.grad_clip", ">= 0 (0 = off)", Str(o.grad_clip()));
+  if (!(o.beta1() > 0 && o.beta1() < 1)) return Bad("optim.beta1", "in (0, 1)", Str(o.beta1()));
+  if (!(o.beta2() > 0 && o.beta2() < 1)) return Bad("optim.beta2", "in (0, 1)", Str(o.beta2()));
+  const auto& d = c.data();
+  if (d.label_fraction() < 0 || d.label_fraction() > 1) {
+    return Bad("data.label_fraction", "0..1 (0 = all labels)", Str(d.label_fraction()));
+  }
+  if (d.has_synth4d()) {
+    const auto& s = d.synth4d();
+    if (s.train_episodes() < 1)
+      return Bad("data.synth4d.train_episodes", ">= 1", Str(s.train_episodes()));
+    if (s.val_episodes() < 1)
+      return Bad("data.synth4d.val_episodes", ">= 1", Str(s.val_episodes()));
+    if (s.test_episodes() < 0)
+      return Bad("data.synth4d.test_episodes", ">= 0", Str(s.test_episodes()));
+    if (s.frames() < 0) return Bad("data.synth4d.frames", ">= 0", Str(s.frames()));
+    if (s.points() < 0) return Bad("data.synth4d.points", ">= 0", Str(s.points()));
+  } else if (d.has_hoi4d()) {
+    if (d.hoi4d().train_files_size() == 0)
+      return Bad("data.hoi4d.train_files", "at least one file", "none");
+    if (d.hoi4d().val_files_size() == 0)
+      return Bad("data.hoi4d.val_files", "at least one file", "none");
+  } else {
+    return Bad("data", "a source: synth4d { ... } or hoi4d { ... }", "none");
+  }
+  const auto& p = c.pretrain();
+  if (!(p.mask_ratio() > 0 && p.mask_ratio() < 1)) {
+    return Bad("pretrain.mask_ratio", "in (0, 1)", Str(p.mask_ratio()));
+  }
+  if (p.tube_length() < 1) return Bad("pretrain.tube_length", ">= 1", Str(p.tube_length()));
+  if (p.decoder_layers() < 1)
+    return Bad("pretrain.decoder_layers", ">= 1", Str(p.decoder_layers()));
+  if (p.decoder_window() < 0)
+    return Bad("pretrain.decoder_window", ">= 0", Str(p.decoder_window()));
+  if (p.points_per_frame() < 1)
+    return Bad("pretrain.points_per_frame", ">= 1", Str(p.points_per_frame()));
+  if (c.threads() < 1) return Bad("threads", ">= 1", Str(c.threads()));
+  return Status::Ok();
+}
+
+Status ParseTrainConfig(const std::string& text, const std::string& origin, TrainConfig* config) {
+  struct Collector : google::protobuf::io::ErrorCollector {
+    std::string first;
+    void AddError(int line, int column, const std::string& message) override {
+      if (first.empty()) {
+        first = "line " + std::to_string(line + 1) + ", column " + std::to_string(column + 1) +
+                ": " + message;
+      }
+    }
+  } errors;
+  google::protobuf::TextFormat::Parser parser;
+  parser.RecordErrorsTo(&errors);
+  TrainConfig parsed;
+  if (!parser.ParseFromString(text, &parsed)) {
+    return Status::InvalidArgument(origin + ": " + errors.first);
+  }
+  FillTrainDefaults(&parsed);
+  PN4D_RETURN_IF_ERROR(ValidateTrainConfig(parsed).WithContext(origin));
+  *config = parsed;
+  return Status::Ok();
+}
+
+Status LoadTrainConfig(const std::string& path, TrainConfig* config) {
+  std::ifstream in(path);
+  if (!in) return Status::IoError("cannot open train config '" + path + "'");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ParseTrainConfig(ss.str(), path, config);
+}
+
+Status ResolveModelConfig(const TrainConfig& c, int action_classes, int clip_classes,
+                          int point_classes, ModelConfig* model) {
+  ModelConfig m;
+  PN4D_RETURN_IF_ERROR(LoadPreset(c.model(), &m).WithContext("train config field 'model'"));
+  m.set_direction(c.direction());
+  if (c.has_layers()) m.set_layers(c.layers());
+  auto* h = m.mutable_heads();
+  if (action_classes > 0) h->set_action_seg_classes(action_classes);
+  if (clip_classes > 0) h->set_action_rec_classes(clip_classes);
+  if (point_classes > 0) h->set_sem_seg_classes(point_classes);
+  PN4D_RETURN_IF_ERROR(ValidateConfig(m).WithContext("model '" + c.model() + "' for this run"));
+  *model = m;
+  return Status::Ok();
+}
+
+}  // namespace pn4d::train
