@@ -1,5 +1,7 @@
 #include "engine/model.h"
 
+#include <chrono>
+
 #include "engine/extractor.h"
 #include "engine/frame_sampler.h"
 #include "engine/model_file.h"
@@ -102,6 +104,8 @@ Status Model::Step(OnlineSession* session, const float* xyz, int num_points, con
     return Status::InvalidArgument(
         "Step needs a causal (online) model; this model is bidirectional (use Forward)");
   }
+  using Clock = std::chrono::steady_clock;
+  const auto t_start = Clock::now();
   const int64_t t = session->frames_seen();
   PointCloud pts;
   ResampleInfo ri;
@@ -111,6 +115,7 @@ Status Model::Step(OnlineSession* session, const float* xyz, int num_points, con
   Vec feature;
   Extractor::Levels levels;
   extractor_->Forward(pts, opt.threads, &feature, want_points ? &levels : nullptr);
+  const auto t_extracted = Clock::now();
   RowVec h;
   temporal_->Step(feature.transpose(), session, &h);
   session->clip_sum() += h.transpose();
@@ -125,12 +130,18 @@ Status Model::Step(OnlineSession* session, const float* xyz, int num_points, con
     ClipHead(*weights_, session->clip_sum() / static_cast<float>(session->frames_seen()),
              &out->clip_probs, &out->clip_label);
   }
+  const auto t_temporal = Clock::now();
   if (want_points) {
     Mat fp;
     extractor_->PropagateToPoints(levels, opt.threads, &fp);
     out->point_labels = PointLabels(*weights_, fp, out->feature);
     out->sampled_points = std::move(pts);
   }
+  auto ns = [](Clock::duration d) {
+    return std::chrono::duration_cast<std::chrono::nanoseconds>(d).count();
+  };
+  out->temporal_ns = ns(t_temporal - t_extracted);
+  out->extract_ns = ns(t_extracted - t_start) + ns(Clock::now() - t_temporal);
   return Status::Ok();
 }
 

@@ -41,6 +41,8 @@ struct FrameOutput {
   PointCloud sampled_points;      // the N points the labels refer to (only with point_labels)
   int points_in = 0;              // points received
   int points_invalid = 0;         // NaN/Inf points dropped before the model saw them
+  int64_t extract_ns = 0;         // Step only: resample + PointNet++ (+ FP when asked)
+  int64_t temporal_ns = 0;        // Step only: the hybrid stack and the heads
 };
 
 // What an offline (or causal) sequence forward produced.
