@@ -4,8 +4,10 @@
 // the ceiling a service on this engine can reach, so pipeline efficiency =
 // service capacity / this. With --long-stream it also steps one session
 // 10,000 frames and reports step time and process RSS at frame 150 and
-// 10,000 (per-stream cost and memory must stay flat).
+// 10,000 (per-stream cost and memory must stay flat), timed in thread CPU
+// time so that other processes on a shared machine do not count.
 // Prints markdown tables; --json writes a JSON copy.
+#include <time.h>
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
@@ -39,6 +41,12 @@ double RssMiB() {
   long pages_total = 0, pages_rss = 0;
   f >> pages_total >> pages_rss;
   return static_cast<double>(pages_rss) * static_cast<double>(sysconf(_SC_PAGESIZE)) / (1 << 20);
+}
+
+double ThreadCpuMs() {
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return 1e3 * static_cast<double>(ts.tv_sec) + 1e-6 * static_cast<double>(ts.tv_nsec);
 }
 
 double Median(std::vector<double> v) {
@@ -136,14 +144,14 @@ int main(int argc, char** argv) {
     pn4d::FrameOutput out;
     std::vector<double> early, late;
     for (int t = 0; t < long_frames; ++t) {
-      const auto a = Clock::now();
+      const double a = ThreadCpuMs();
       if (!model
                ->Step(&s, frames[static_cast<size_t>(t % 32)].data(), n, {}, pn4d::RunOptions{1},
                       &out)
                .ok()) {
         return Fail("step failed at frame " + std::to_string(t));
       }
-      const double ms = std::chrono::duration<double, std::milli>(Clock::now() - a).count();
+      const double ms = ThreadCpuMs() - a;
       if (t >= 100 && t < 150) early.push_back(ms);
       if (t >= long_frames - 50) late.push_back(ms);
       if (t == 149) rss_150 = RssMiB();
@@ -152,7 +160,8 @@ int main(int argc, char** argv) {
     ms_150 = Median(early);
     ms_long = Median(late);
     std::printf(
-        "one stream, 1 thread: median step of frames 100-149 vs the last 50 of %d; process RSS\n\n",
+        "one stream, 1 thread: median step (thread CPU time) of frames 100-149 vs the last 50 of "
+        "%d; process RSS\n\n",
         long_frames);
     std::printf("| frame | step ms (median of 50) | RSS MiB |\n|---:|---:|---:|\n");
     std::printf("| 150 | %.3f | %.1f |\n| %d | %.3f | %.1f |\n", ms_150, rss_150, long_frames,

@@ -10,10 +10,13 @@
 //     every frame so far (t = 150);
 //   offline 150-frame clip: Model::Forward (bidirectional) against
 //     Extract + Temporal + heads over [1, 150, N, 3].
-// Each case is timed in wall time, median of --reps after a warm-up.
+// Each case is the median of --reps after a warm-up; at 1 thread in this
+// thread's CPU time (other processes on a shared machine do not count, as in
+// pn4d-bench-engine), at more threads in wall time.
 // Prints a markdown table and, with --json, a JSON copy.
 #include <ATen/ATen.h>
 #include <ATen/Parallel.h>
+#include <time.h>
 
 #include <CLI/CLI.hpp>
 #include <algorithm>
@@ -35,14 +38,27 @@ namespace {
 
 using pn4d::Status;
 
+// Milliseconds on this thread's CPU clock (threads == 1) or the wall clock.
+double NowMs(int threads) {
+  if (threads == 1) {
+    timespec ts;
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+    return 1e3 * static_cast<double>(ts.tv_sec) + 1e-6 * static_cast<double>(ts.tv_nsec);
+  }
+  return std::chrono::duration<double, std::milli>(
+             std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+
+int g_threads = 1;  // set once from --threads before any timing
+
 double MedianMs(int reps, const std::function<void()>& fn) {
   fn();  // warm up
   std::vector<double> ms;
   for (int i = 0; i < reps; ++i) {
-    const auto t0 = std::chrono::steady_clock::now();
+    const double t0 = NowMs(g_threads);
     fn();
-    ms.push_back(
-        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    ms.push_back(NowMs(g_threads) - t0);
   }
   std::sort(ms.begin(), ms.end());
   return ms[ms.size() / 2];
@@ -99,6 +115,7 @@ int main(int argc, char** argv) {
   app.add_option("--json", json_path, "Also write the table as JSON here");
   CLI11_PARSE(app, argc, argv);
 
+  g_threads = threads;
   at::set_num_threads(threads);
   at::set_num_interop_threads(1);
   c10::InferenceMode inference;

@@ -23,7 +23,7 @@ trap cleanup EXIT
 domain=$(( 100 + $$ % 100 ))
 
 "$bin/pn4d" init-model --preset small --seed 1 --out "$work/model.pn4d" >/dev/null
-"$bin/pn4d-serve" -c config/serve.textproto -m "$work/model.pn4d" --domain "$domain" \
+"$bin/pn4d-serve" -c config/serve.textproto -m "$work/model.pn4d" --offline-model "$work/model.pn4d" --domain "$domain" \
   --pointcloud2 pn4d/loadgen/points --frame-id-streams --log-level warn >"$work/serve.log" 2>&1 &
 serve_pid=$!
 

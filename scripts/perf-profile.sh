@@ -19,7 +19,8 @@ fi
 mkdir -p "$out"
 domain=$(( 150 + $$ % 50 ))
 "$bin/pn4d" init-model --preset small --seed 1 --out "$out/small.pn4d" >/dev/null
-"$bin/pn4d-serve" -c config/serve.textproto -m "$out/small.pn4d" --domain "$domain" --workers 2 \
+"$bin/pn4d-serve" -c config/serve.textproto -m "$out/small.pn4d" --offline-model "$out/small.pn4d" \
+  --domain "$domain" --workers 2 \
   --log-level warn > "$out/serve.log" 2>&1 &
 serve=$!
 sleep 1

@@ -14,17 +14,19 @@
 # Environment: QUICK=1 shortens every phase (a check of the script, not a
 # measurement); STEP_S (default 10) is the seconds per loadgen step;
 # P99_TARGET_MS (default 25, a quarter of a 10 Hz robot's frame period) is
-# the ramp's latency bound for capacity.
+# the ramp's latency bound for capacity; SERVICE_ONLY=1 reruns phase 4 (and
+# the engine-alone run beside it) into an OUT_DIR that holds phases 1-3.
 set -euo pipefail
 build=${1:-build}
-out=${2:-perf-results/$(date -u +%Y%m%dT%H%M%SZ)}
+out=${2:-$build/perf-results/$(date -u +%Y%m%dT%H%M%SZ)}
 bin=$build/bin
 for b in pn4d pn4d-serve pn4d-bench-capacity pn4d-bench-dds; do
   [ -x "$bin/$b" ] || { echo "perf-service.sh: $bin/$b not built (ninja -C $build $b)" >&2; exit 2; }
 done
 if [ -z "${PN4D_IN_NETNS:-}" ]; then
   PN4D_IN_NETNS=1 exec scripts/netns-exec.sh env PN4D_IN_NETNS=1 QUICK="${QUICK:-}" \
-    STEP_S="${STEP_S:-}" P99_TARGET_MS="${P99_TARGET_MS:-}" "$0" "$build" "$out"
+    STEP_S="${STEP_S:-}" P99_TARGET_MS="${P99_TARGET_MS:-}" \
+    SERVICE_ONLY="${SERVICE_ONLY:-}" "$0" "$build" "$out"
 fi
 mkdir -p "$out"
 step_s=${STEP_S:-10}
@@ -38,13 +40,14 @@ log() { echo "== $*" >&2; }
   echo "host: $(hostname), $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)"
   echo "commit: $(git rev-parse --short HEAD 2>/dev/null || echo unknown)$(git diff --quiet 2>/dev/null || echo -dirty)"
   echo "load average at start: $(cut -d' ' -f1-3 /proc/loadavg)"
-  echo "other processes using >10% CPU at start:"
-  ps -eo pcpu,comm --sort=-pcpu | awk 'NR>1 && $1>10 {print "  " $0}'
-} > "$out/machine.txt"
+  echo "busiest processes at start (top):"
+  top -bn1 | sed -n '8,14p'
+} >> "$out/machine.txt"
 cat "$out/machine.txt" >&2
 
 "$bin/pn4d" init-model --preset small --seed 1 --out "$out/small.pn4d" >/dev/null
 
+if [ -z "${SERVICE_ONLY:-}" ]; then
 log "engine alone: all cores, then one stream over $long_frames frames"
 "$bin/pn4d-bench-capacity" --preset small --seconds "$cap_s" --long-stream --long-frames "$long_frames" \
   --json "$out/engine_capacity.json" | tee "$out/engine_capacity.md"
@@ -52,7 +55,7 @@ log "engine alone: all cores, then one stream over $long_frames frames"
 if [ -x "$bin/pn4d-bench-torch" ]; then
   for t in 1 2; do
     log "libtorch eager vs engine, $t thread(s)"
-    "$bin/pn4d-bench-torch" --preset small --threads "$t" --reps "$reps" --clip-reps 3 \
+    "$bin/pn4d-bench-torch" --preset small --threads "$t" --reps "$reps" --clip-reps 2 \
       --json "$out/torch_t$t.json" | tee "$out/torch_t$t.md"
   done
 fi
@@ -64,10 +67,13 @@ log "the same with the labels' QoS (reliable) both ways"
 "$bin/pn4d-bench-dds" --points 1024 --reps $(( reps * 50 )) --domain "$domain" --reliable \
   --json "$out/dds_rtt_reliable.json" | tee "$out/dds_rtt_reliable.md"
 
+fi
+
 log "pn4d-serve (2 workers) under pn4d loadgen"
-# 128 sessions: the phases' streams (1 + 8 + 8 + 64) stay open until the
+# 128 sessions: the phases' streams (1 + 8 + 8 + up to 64) stay open until the
 # idle timeout and must not push the fleet over the session limit.
 "$bin/pn4d-serve" -c config/serve.textproto -m "$out/small.pn4d" --domain "$domain" --workers 2 \
+  --offline-model "$out/small.pn4d" \
   --max-sessions 128 --log-level warn > "$out/serve.log" 2>&1 &
 serve=$!
 trap 'kill -INT $serve 2>/dev/null || true; wait $serve 2>/dev/null || true' EXIT
@@ -75,6 +81,11 @@ lg() { "$bin/pn4d" loadgen --domain "$domain" "$@"; }
 
 lg --streams 1 --rate 10 --duration "$step_s" --stream-prefix single- \
   --json "$out/single.json" --plots "$out/single" | tee "$out/single.md" || true
+# Engine alone again, next to the ramp: on a shared machine the load of the
+# first measurement may not be the load of this one; the summary takes the
+# higher of the two (the stricter pipeline efficiency).
+"$bin/pn4d-bench-capacity" --preset small --seconds "$cap_s" --json "$out/engine_capacity_2.json" \
+  | tee "$out/engine_capacity_2.md"
 # Capacity: 8 streams, per-stream rate up by 1.25x from 10 Hz until two
 # steps in a row have a drop or p99 over the target.
 lg --streams 8 --ramp --ramp-start 10 --ramp-factor 1.25 --ramp-max 400 \
@@ -84,7 +95,10 @@ lg --streams 8 --ramp --ramp-start 10 --ramp-factor 1.25 --ramp-max 400 \
 half=$(python3 -c "import json; r=json.load(open('$out/ramp.json')); print(max(r['capacity_fps'],8.0)/2/8)")
 lg --streams 8 --rate "$half" --duration "$step_s" --stream-prefix half- \
   --json "$out/half.json" | tee "$out/half.md" || true
-lg --streams 64 --rate 10 --duration "$fleet_s" --stream-prefix fleet- \
+# The fleet target: 64 x 10 Hz if within capacity, else the largest fleet at
+# 10 Hz that is.
+fleet=$(python3 -c "import json; r=json.load(open('$out/ramp.json')); print(max(1, min(64, int(r['capacity_fps'] // 10))))")
+lg --streams "$fleet" --rate 10 --duration "$fleet_s" --stream-prefix fleet- \
   --json "$out/fleet64.json" --plots "$out/fleet64" | tee "$out/fleet64.md" || true
 kill -INT $serve; wait $serve || true; trap - EXIT
 

@@ -21,6 +21,8 @@ def main():
         sys.exit("usage: perf-summary.py OUT_DIR")
     out = sys.argv[1]
     cap = load(out, "engine_capacity.json")
+    cap2 = load(out, "engine_capacity_2.json")
+    engine_fps = max(c["frames_per_s"] for c in (cap, cap2) if c) if (cap or cap2) else None
     dds = load(out, "dds_rtt.json")
     single = load(out, "single.json")
     ramp = load(out, "ramp.json")
@@ -38,10 +40,10 @@ def main():
         rows.append((f"engine offline 150-frame clip vs libtorch eager, {t} thread(s)",
                      f"{clip['speedup']:.2f}x ({clip['engine_ms']:.1f} vs {clip['torch_ms']:.1f} ms)",
                      ">= 2x", verdict(clip["speedup"] >= 2)))
-    if cap and ramp:
-        eff = ramp["capacity_fps"] / cap["frames_per_s"]
+    if engine_fps and ramp:
+        eff = ramp["capacity_fps"] / engine_fps
         rows.append(("service capacity / engine-alone capacity",
-                     f"{100 * eff:.1f}% ({ramp['capacity_fps']:.0f} vs {cap['frames_per_s']:.0f} frames/s, "
+                     f"{100 * eff:.1f}% ({ramp['capacity_fps']:.0f} vs {engine_fps:.0f} frames/s, "
                      f"p99 <= {ramp['p99_target_ms']} ms, no drops)", ">= 85%", verdict(eff >= 0.85)))
     if half and dds:
         h = half["steps"][0]

@@ -1,5 +1,6 @@
 #include "service/frame_processor.h"
 
+#include <algorithm>
 #include <chrono>
 
 namespace pn4d::service {
@@ -82,6 +83,8 @@ bool FrameProcessor::Process(Session* s, const Frame& f, int64_t now_steady_ns,
                                 RunOptions{1}, &out);
   const int64_t step_end = SteadyNs();
   label->latency().step_ns(static_cast<uint64_t>(step_end - step_start));
+  label->latency().extract_ns(static_cast<uint64_t>(std::max<int64_t>(out.extract_ns, 0)));
+  label->latency().temporal_ns(static_cast<uint64_t>(std::max<int64_t>(out.temporal_ns, 0)));
   if (!st.ok()) {
     s->counters.model_errors.fetch_add(1, std::memory_order_relaxed);
     label->status(msg::STATUS_MODEL_ERROR);

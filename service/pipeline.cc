@@ -184,7 +184,8 @@ void Pipeline::RunTurn(std::shared_ptr<Session> s) {
       Publish(s.get(), &label);
       s->latency.queue_wait.Record(label.latency().queue_wait_ns());
       s->latency.decode.Record(label.latency().decode_ns());
-      s->latency.step.Record(label.latency().step_ns());
+      s->latency.extract.Record(label.latency().extract_ns());
+      s->latency.temporal.Record(label.latency().temporal_ns());
       s->latency.end_to_end.Record(static_cast<uint64_t>(SteadyNs() - frame->received_steady_ns));
       if (label.status() != msg::STATUS_MODEL_ERROR) s->Retain(SharedFrame(std::move(frame)));
     } else {
@@ -280,7 +281,8 @@ void Pipeline::RetireCounters(Session* s) {
   keep(&last.end_to_end, &retired_samples_.end_to_end);
   keep(&last.queue_wait, &retired_samples_.queue_wait);
   keep(&last.decode, &retired_samples_.decode);
-  keep(&last.step, &retired_samples_.step);
+  keep(&last.extract, &retired_samples_.extract);
+  keep(&last.temporal, &retired_samples_.temporal);
   keep(&last.publish, &retired_samples_.publish);
 }
 

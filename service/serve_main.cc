@@ -9,6 +9,7 @@
 #include <CLI/CLI.hpp>
 #include <chrono>
 #include <cstdio>
+#include <filesystem>
 #include <memory>
 #include <string>
 
@@ -39,6 +40,20 @@ int64_t WallNs() {
       .count();
 }
 
+// One line naming the config field, the file and what to do: the shipped
+// config points at the trainer's models, which a fresh checkout may lack.
+std::string ModelLoadError(const std::string& field, const std::string& flag,
+                           const std::string& path, const Status& st) {
+  std::string line = "cannot load `" + field + "`: " + st.message();
+  if (!std::filesystem::exists(path)) {
+    line +=
+        " (no such file; the shipped models are written by pn4d-train (train/), "
+        "or pass another model file with " +
+        flag + ")";
+  }
+  return line;
+}
+
 struct Overrides {
   std::string model, offline_model, profiles, profile, log_level, backpressure;
   std::vector<std::string> pointcloud2;
@@ -47,7 +62,13 @@ struct Overrides {
 };
 
 Status ApplyOverrides(const Overrides& o, pn4d::proto::ServeConfig* c) {
-  if (!o.model.empty()) c->set_model(o.model);
+  // The online and offline models are a pair trained together (same class
+  // lists): a --model given without --offline-model replaces the pair, so a
+  // config's offline model is never served next to an unrelated online one.
+  if (!o.model.empty()) {
+    c->set_model(o.model);
+    c->set_offline_model(o.offline_model);
+  }
   if (!o.offline_model.empty()) c->set_offline_model(o.offline_model);
   if (!o.profiles.empty()) c->set_dds_profiles_file(o.profiles);
   if (!o.profile.empty()) c->set_dds_participant_profile(o.profile);
@@ -103,8 +124,11 @@ int main(int argc, char** argv) {
   Overrides o;
   app.add_option("-c,--config", config_path, "Service config (protobuf text format)")
       ->check(CLI::ExistingFile);
-  app.add_option("-m,--model", o.model, "Online (causal) model file; overrides `model`");
-  app.add_option("--offline-model", o.offline_model, "Bidirectional model for the batch endpoint");
+  app.add_option("-m,--model", o.model,
+                 "Online (causal) model file; overrides `model` and, unless --offline-model is "
+                 "given too, clears `offline_model` (batch then uses this model)");
+  app.add_option("--offline-model", o.offline_model,
+                 "Bidirectional model for the batch endpoint; overrides `offline_model`");
   app.add_option("--domain", o.domain, "DDS domain id");
   app.add_option("--dds-profiles", o.profiles, "Fast DDS XML profiles file");
   app.add_option("--dds-profile", o.profile, "Participant profile name in that file");
@@ -137,7 +161,9 @@ int main(int argc, char** argv) {
   spdlog::set_level(spdlog::level::from_str(config.log_level()));
 
   std::unique_ptr<pn4d::Model> model, offline;
-  if (Status st = pn4d::Model::Load(config.model(), &model); !st.ok()) return Fail(st.ToString());
+  if (Status st = pn4d::Model::Load(config.model(), &model); !st.ok()) {
+    return Fail(ModelLoadError("model", "--model", config.model(), st));
+  }
   if (!model->causal()) {
     return Fail("model " + config.model() +
                 " is bidirectional; the online path needs a causal model (offline_model takes "
@@ -145,7 +171,7 @@ int main(int argc, char** argv) {
   }
   if (!config.offline_model().empty()) {
     if (Status st = pn4d::Model::Load(config.offline_model(), &offline); !st.ok()) {
-      return Fail(st.ToString());
+      return Fail(ModelLoadError("offline_model", "--offline-model", config.offline_model(), st));
     }
   }
   const pn4d::Model* batch_model = offline ? offline.get() : model.get();

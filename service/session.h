@@ -54,7 +54,7 @@ struct SessionCounters {
 };
 
 struct SessionLatency {
-  LatencyRecorder end_to_end, queue_wait, decode, step, publish;
+  LatencyRecorder end_to_end, queue_wait, decode, extract, temporal, publish;
 };
 
 struct SessionOptions {

@@ -32,13 +32,14 @@ StreamRow ReadStream(Session* s) {
   s->latency.end_to_end.DrainNew(&r.end_to_end);
   s->latency.queue_wait.DrainNew(&r.queue_wait);
   s->latency.decode.DrainNew(&r.decode);
-  s->latency.step.DrainNew(&r.step);
+  s->latency.extract.DrainNew(&r.extract);
+  s->latency.temporal.DrainNew(&r.temporal);
   s->latency.publish.DrainNew(&r.publish);
   return r;
 }
 
 void MergeRows(std::vector<StreamRow>* rows, msg::StreamTelemetry* total) {
-  std::vector<uint64_t> e2e, queue, decode, step, publish;
+  std::vector<uint64_t> e2e, queue, decode, extract, temporal, publish;
   auto take = [](std::vector<uint64_t>* from, std::vector<uint64_t>* into, msg::LatencyStats* out) {
     into->insert(into->end(), from->begin(), from->end());
     FillLatencyStats(Summarize(from), out);
@@ -57,14 +58,16 @@ void MergeRows(std::vector<StreamRow>* rows, msg::StreamTelemetry* total) {
     take(&r.end_to_end, &e2e, &t.end_to_end());
     take(&r.queue_wait, &queue, &t.queue_wait());
     take(&r.decode, &decode, &t.decode());
-    take(&r.step, &step, &t.step());
+    take(&r.extract, &extract, &t.extract());
+    take(&r.temporal, &temporal, &t.temporal());
     take(&r.publish, &publish, &t.publish());
   }
   total->queue_depth(depth);
   FillLatencyStats(Summarize(&e2e), &total->end_to_end());
   FillLatencyStats(Summarize(&queue), &total->queue_wait());
   FillLatencyStats(Summarize(&decode), &total->decode());
-  FillLatencyStats(Summarize(&step), &total->step());
+  FillLatencyStats(Summarize(&extract), &total->extract());
+  FillLatencyStats(Summarize(&temporal), &total->temporal());
   FillLatencyStats(Summarize(&publish), &total->publish());
 }
 

@@ -15,7 +15,7 @@ namespace pn4d::service {
 
 struct StreamRow {
   msg::StreamTelemetry row;
-  std::vector<uint64_t> end_to_end, queue_wait, decode, step, publish;
+  std::vector<uint64_t> end_to_end, queue_wait, decode, extract, temporal, publish;
 };
 
 // Counters, queue depth and the latency samples recorded since the last read.

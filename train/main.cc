@@ -95,6 +95,8 @@ int main(int argc, char** argv) {
       ->required()
       ->check(CLI::ExistingDirectory);
   exp->add_option("--out", out_path, "Model file to write")->required();
+  std::string notes;
+  exp->add_option("--notes", notes, "Text appended to the model file's notes");
   exp->add_option("--threads", threads, "Threads for data generation and the engine")
       ->check(CLI::PositiveNumber);
 
@@ -123,7 +125,7 @@ int main(int argc, char** argv) {
   }
   if (*exp) {
     at::set_num_threads(threads);
-    pn4d::Status s = pn4d::train::ExportRun(run_dir, out_path, command, threads);
+    pn4d::Status s = pn4d::train::ExportRun(run_dir, out_path, command, threads, notes);
     return s.ok() ? 0 : Fail(s);
   }
   pn4d::train::TrainConfig config;

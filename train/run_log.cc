@@ -55,7 +55,7 @@ Status RunLog::Plot(const std::string& metric) const {
   const int epoch = col("epoch"), loss = col("train_loss"), val_loss = col("val_loss"),
             m = col(metric);
   std::ostringstream gp;
-  gp << "set datafile separator ','\nset terminal png size 800,480\nset grid\n"
+  gp << "set datafile separator ','\nset terminal png size 800,480 noenhanced\nset grid\n"
      << "set xlabel 'epoch'\n";
   gp << "set output '" << dir_ << "/loss.png'\nset ylabel 'loss'\nplot '" << path_
      << "' every ::1 using " << epoch << ":" << loss << " with linespoints title 'train'";

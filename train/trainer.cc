@@ -389,7 +389,7 @@ Status RunTraining(const RunRequest& req) {
 }
 
 Status ExportRun(const std::string& run_dir, const std::string& out_path,
-                 const std::string& command, int threads) {
+                 const std::string& command, int threads, const std::string& notes) {
   TrainConfig config;
   PN4D_RETURN_IF_ERROR(ParseTrainConfig(ReadFile(run_dir + "/config.textproto"),
                                         run_dir + "/config.textproto", &config));
@@ -410,7 +410,8 @@ Status ExportRun(const std::string& run_dir, const std::string& out_path,
   (*meta->mutable_metrics())["epoch"] = epoch;
   meta->set_notes(std::string("metrics: the engine on the ") + (has_test ? "test" : "validation") +
                   " split (" + data.description +
-                  "); weights: the best validation epoch; remake: " + meta->command());
+                  "); weights: the best validation epoch; remake: " + meta->command() +
+                  (notes.empty() ? std::string() : "; " + notes));
   if (!command.empty()) meta->set_command(command);
   PN4D_RETURN_IF_ERROR(WriteModelFile(out_path, file));
   std::fprintf(stderr, "wrote %s (%s split):\n%s", out_path.c_str(),

@@ -26,8 +26,9 @@ Status RunTraining(const RunRequest& request);
 
 // Writes `out_path` from the run folder's best weights (best.pn4d) with the
 // engine's metrics on the run's test split (the validation split when the
-// run has no test split), the class names and the command.
+// run has no test split), the class names and the command; `notes` is
+// appended to the file's notes.
 Status ExportRun(const std::string& run_dir, const std::string& out_path,
-                 const std::string& command, int threads);
+                 const std::string& command, int threads, const std::string& notes = "");
 
 }  // namespace pn4d::train

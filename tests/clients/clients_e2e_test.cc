@@ -24,10 +24,14 @@ TEST(ClientsE2E, ReplayMonitorAndBatchAgainstTheRealService) {
   const std::string offline = service::testing::WriteRandomModel("tiny", true, 5);
   const int domain = service::testing::TestDomain() + 2;
   const std::string profiles = service::testing::ProfilesFile();
+  // The streams of the first replays must outlive every later step: the
+  // monitor lists them and the range request reads robot-1's history. With
+  // the default 10 s idle timeout a loaded machine (ctest -j, slow process
+  // starts and discovery) can evict them first; eviction has its own test.
   service::testing::ServeProcess serve(
       {"--model", online, "--offline-model", offline, "--domain", std::to_string(domain),
        "--dds-profiles", profiles, "--dds-profile", "pn4d_shm", "--telemetry-period-ms", "200",
-       "--pointcloud2", "pn4d/points", "--frame-id-streams"},
+       "--pointcloud2", "pn4d/points", "--frame-id-streams", "--idle-timeout-ms", "600000"},
       dir + "/clients_serve.log");
   const std::vector<std::string> dds = {"--domain", std::to_string(domain), "--dds-profiles",
                                         profiles,   "--dds-profile",        "pn4d_shm"};

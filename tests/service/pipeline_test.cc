@@ -393,9 +393,21 @@ TEST_F(PipelineTest, TelemetryCountsAndLatencies) {
   ASSERT_EQ(t.streams().size(), 2u);
   EXPECT_EQ(t.streams()[0].stream_id(), "x");  // busiest first
   EXPECT_EQ(t.streams()[0].frames_processed(), 6u);
-  EXPECT_EQ(t.streams()[0].step().samples(), 6u);
-  EXPECT_GT(t.streams()[0].step().p50_us(), 0.0f);
-  EXPECT_LE(t.streams()[0].step().p50_us(), t.streams()[0].step().max_us());
+  // The engine's own split of each step, one sample per frame and stage.
+  for (const msg::LatencyStats* st : {&t.streams()[0].extract(), &t.streams()[0].temporal()}) {
+    EXPECT_EQ(st->samples(), 6u);
+    EXPECT_GT(st->p50_us(), 0.0f);
+    EXPECT_LE(st->p50_us(), st->max_us());
+  }
+  EXPECT_EQ(t.total().extract().samples(), 9u);
+  EXPECT_EQ(t.total().temporal().samples(), 9u);
+  // Both parts are timed inside Model::Step, so they fit in the time
+  // measured around the call.
+  for (const auto& l : sink_.Of("x")) {
+    EXPECT_GT(l.latency().extract_ns(), 0u);
+    EXPECT_GT(l.latency().temporal_ns(), 0u);
+    EXPECT_LE(l.latency().extract_ns() + l.latency().temporal_ns(), l.latency().step_ns());
+  }
   EXPECT_EQ(t.total().frames_processed(), 9u);
   EXPECT_EQ(t.total().end_to_end().samples(), 9u);
   msg::Telemetry again;

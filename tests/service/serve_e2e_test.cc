@@ -6,9 +6,11 @@
 #include <signal.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
+#include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <limits>
@@ -18,6 +20,8 @@
 #include <thread>
 
 #include "clients/client.h"
+#include "clients/replay.h"
+#include "datasets/synth4d.h"
 #include "service/session.h"
 #include "tests/service/serve_process.h"
 #include "tests/service/test_model.h"
@@ -210,7 +214,10 @@ TEST_F(ServeE2E, NativeFramesOneLabelEachInOrderEqualToTheEngineAndCleanShutdown
       EXPECT_EQ(labels[s].dropped_queue_full(), 0u);
       ExpectProbs(want[s], labels[s].action_probs());
       EXPECT_EQ(labels[s].points_in(), static_cast<uint32_t>(500 + 37 * s));
-      EXPECT_GT(labels[s].latency().step_ns(), 0u);
+      const auto& lat = labels[s].latency();
+      EXPECT_GT(lat.extract_ns(), 0u);
+      EXPECT_GT(lat.temporal_ns(), 0u);
+      EXPECT_LE(lat.extract_ns() + lat.temporal_ns(), lat.step_ns());
     }
   }
   ASSERT_TRUE(d.labels.Wait("lidar", 1)) << d.process->Log();
@@ -493,6 +500,133 @@ TEST_F(ServeE2E, BatchInlineAndHistoryRangeEqualTheOfflineForward) {
   EXPECT_EQ(Stop(&d), 0);
 }
 
+// Batch work runs on its own niced threads: while a large offline request is
+// in flight, an online stream keeps being labelled in order, its ring never
+// overflows (no frame dropped, so queue wait stays below ring_capacity
+// frames), and labels keep arriving before the batch reply does. Phase 1 is
+// the same stream without batch load, the baseline.
+TEST_F(ServeE2E, BatchWorkDoesNotStarveOnlineStreams) {
+  Daemon d;
+  StartDaemon(&d, R"(
+pipeline { workers: 1 ring_capacity: 16 idle_timeout_ms: 60000 }
+batch { workers: 1 max_frames: 1024 }
+telemetry_period_ms: 200
+)");
+  auto publish_paced = [&](uint64_t seq) {
+    Publish(&d, Frame("online", seq, Points(9000 + static_cast<uint32_t>(seq), 400)));
+    std::this_thread::sleep_for(std::chrono::milliseconds(7));  // ~100 Hz with Publish's 3 ms
+  };
+  constexpr uint64_t kBaseline = 30;
+  for (uint64_t s = 0; s < kBaseline; ++s) publish_paced(s);
+  ASSERT_TRUE(d.labels.Wait("online", kBaseline)) << Diagnose(&d);
+
+  msg::BatchRequest big;
+  for (int t = 0; t < 1024; ++t) {
+    msg::BatchFrame f;
+    f.seq(static_cast<uint64_t>(t));
+    f.xyz(Points(20000 + t, 256));
+    big.frames().push_back(std::move(f));
+  }
+  std::atomic<bool> replied{false};
+  size_t labels_before_reply = 0;
+  Status batch_status;
+  msg::BatchReply reply;
+  std::thread batch([&] {
+    batch_status = d.client->Batch(big, 120000, &reply);
+    labels_before_reply = d.labels.Of("online").size();
+    replied.store(true);
+  });
+  uint64_t seq = kBaseline;
+  // Bounded in case the reply never comes (then the batch assertions fail).
+  while (!replied.load() && seq < kBaseline + 12000) publish_paced(seq++);
+  batch.join();
+  const uint64_t sent = seq;
+
+  ASSERT_TRUE(batch_status.ok()) << batch_status.ToString() << d.process->Log();
+  EXPECT_EQ(reply.status(), msg::BATCH_OK) << reply.status_detail();
+  EXPECT_EQ(reply.frames().size(), 1024u);
+  ASSERT_TRUE(d.labels.Wait("online", sent))
+      << d.labels.Of("online").size() << " of " << sent << " labels; " << Diagnose(&d);
+  const auto labels = d.labels.Of("online");
+  ASSERT_EQ(labels.size(), sent);
+  uint64_t baseline_wait = 0, loaded_wait = 0;
+  for (uint64_t s = 0; s < sent; ++s) {
+    EXPECT_EQ(labels[s].seq(), s);
+    EXPECT_EQ(labels[s].status(), msg::STATUS_OK);
+    EXPECT_EQ(labels[s].dropped_queue_full(), 0u) << "seq " << s;
+    uint64_t& worst = s < kBaseline ? baseline_wait : loaded_wait;
+    worst = std::max(worst, labels[s].latency().queue_wait_ns());
+  }
+  // Online frames sent while the batch ran were labelled before its reply.
+  EXPECT_GT(labels_before_reply, kBaseline) << "sent " << sent;
+  std::printf(
+      "online frames during batch: %llu sent, %zu labelled before the reply; max queue "
+      "wait %.3f ms without batch, %.3f ms with; batch compute %.1f ms\n",
+      static_cast<unsigned long long>(sent - kBaseline), labels_before_reply - kBaseline,
+      baseline_wait / 1e6, loaded_wait / 1e6, reply.compute_ns() / 1e6);
+  EXPECT_EQ(Stop(&d), 0);
+}
+
+// Online accuracy over DDS equals the engine's: `pn4d replay`'s code sends
+// Synth4D episodes through the daemon; per-frame labels, and so the accuracy
+// against ground truth, equal Model::Step on the same frames seeded as the
+// service seeds a stream (StreamSeed(stream id), docs/topics.md).
+TEST_F(ServeE2E, ReplayedSynth4DLabelsAndAccuracyEqualTheEngine) {
+  Daemon d;
+  StartDaemon(&d, kBaseConfig, false, /*domain_offset=*/2);
+  clients::ClientOptions co;
+  co.domain_id = d.domain;
+  co.profiles_file = testing::ProfilesFile();
+  co.profile = "pn4d_shm";
+  std::unique_ptr<Client> robot_client;
+  ASSERT_TRUE(Client::Create(co, &robot_client).ok());
+  clients::ReplayOptions opt;
+  opt.robots = 2;
+  opt.rate_hz = 40;
+  opt.episodes_per_robot = 1;
+  opt.first_episode = 3;
+  opt.stream_prefix = "acc-";
+  opt.synth.frames = 20;
+  opt.synth.points = 512;
+  opt.trailing_wait_ms = 10000;
+  clients::ReplayReport report;
+  ASSERT_TRUE(clients::RunReplay(robot_client.get(), opt, {}, &report).ok()) << d.process->Log();
+  ASSERT_EQ(report.total.frames_sent, 40);
+  ASSERT_EQ(report.total.labelled_ok, 40) << Diagnose(&d);
+
+  std::unique_ptr<datasets::Synth4D> synth;
+  ASSERT_TRUE(datasets::Synth4D::Create(opt.synth, &synth).ok());
+  for (int r = 0; r < opt.robots; ++r) {
+    const std::string id = opt.stream_prefix + std::to_string(r);
+    datasets::Episode ep;
+    ASSERT_TRUE(synth->Generate(opt.first_episode + r, &ep).ok());
+    OnlineSession session = online_->NewSession(StreamSeed(id));
+    ASSERT_TRUE(d.labels.Wait(id, ep.frames.size()));
+    const auto labels = d.labels.Of(id);
+    int64_t correct = 0;
+    for (size_t t = 0; t < ep.frames.size(); ++t) {
+      FrameOutput out;
+      ASSERT_TRUE(online_
+                      ->Step(&session, ep.frames[t].data(), static_cast<int>(ep.frames[t].rows()),
+                             {}, {1}, &out)
+                      .ok());
+      correct += out.action_label == ep.action_labels[t];
+      ASSERT_EQ(labels[t].seq(), t);
+      EXPECT_EQ(labels[t].action_label(), out.action_label) << id << " frame " << t;
+      ExpectProbs(std::vector<float>(out.action_probs.data(),
+                                     out.action_probs.data() + out.action_probs.size()),
+                  labels[t].action_probs());
+    }
+    const auto row =
+        std::find_if(report.streams.begin(), report.streams.end(),
+                     [&](const clients::StreamReplayStats& s) { return s.stream_id == id; });
+    ASSERT_NE(row, report.streams.end());
+    EXPECT_EQ(row->correct, correct) << id;
+    EXPECT_EQ(row->labelled_ok, static_cast<int64_t>(ep.frames.size()));
+  }
+  EXPECT_EQ(Stop(&d), 0);
+}
+
 TEST_F(ServeE2E, RosNamingServesRosTopicsAndTypeNames) {
   Daemon d;
   StartDaemon(&d, kBaseConfig, /*ros_naming=*/true, /*domain_offset=*/1);
@@ -502,6 +636,48 @@ TEST_F(ServeE2E, RosNamingServesRosTopicsAndTypeNames) {
   ASSERT_TRUE(d.labels.Wait("ros-robot", 1)) << d.process->Log();
   EXPECT_EQ(d.labels.Of("ros-robot")[0].status(), msg::STATUS_OK);
   EXPECT_EQ(Stop(&d), 0);
+}
+
+// The shipped config names the trainer's models, which a checkout may lack:
+// a model that cannot be loaded exits 2 with one line naming the config
+// field and the file. `--model` replaces the online/offline pair, so the
+// config's (here missing) offline model is not loaded next to it.
+TEST_F(ServeE2E, MissingModelIsNamedAndModelFlagReplacesThePair) {
+  const std::string dir = ::testing::TempDir();
+  const std::string cfg = dir + "/missing_models.textproto";
+  std::ofstream(cfg) << "model: \"" << dir << "/no_online.pn4d\"\noffline_model: \"" << dir
+                     << "/no_offline.pn4d\"\ndds_profiles_file: \"" << testing::ProfilesFile()
+                     << "\"\ndds_participant_profile: \"pn4d_shm\"\ndomain_id: "
+                     << testing::TestDomain() + 3 << "\n";
+  {
+    testing::ServeProcess p({"--config", cfg}, dir + "/missing_model.log");
+    for (int i = 0; i < 500 && p.running(); ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    ASSERT_FALSE(p.running());
+    EXPECT_EQ(p.exit_code(), 2);
+    const std::string log = p.Log();
+    EXPECT_NE(log.find("`model`"), std::string::npos) << log;
+    EXPECT_NE(log.find(dir + "/no_online.pn4d"), std::string::npos) << log;
+    EXPECT_NE(log.find("no such file"), std::string::npos) << log;
+  }
+  {
+    testing::ServeProcess p(
+        {"--config", cfg, "--offline-model", dir + "/no_offline.pn4d", "--model", *online_path_},
+        dir + "/missing_offline.log");
+    for (int i = 0; i < 500 && p.running(); ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    ASSERT_FALSE(p.running());
+    EXPECT_EQ(p.exit_code(), 2);
+    EXPECT_NE(p.Log().find("`offline_model`"), std::string::npos) << p.Log();
+  }
+  testing::ServeProcess p({"--config", cfg, "--model", *online_path_}, dir + "/pair.log");
+  bool ready = false;
+  for (int i = 0; i < 1500 && p.running() && !ready; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    ready = p.Log().find("ready") != std::string::npos;
+  }
+  ASSERT_TRUE(ready) << p.Log();
+  EXPECT_EQ(p.Stop(SIGINT, 15000), 0) << p.Log();
 }
 
 TEST_F(ServeE2E, InvalidConfigExitsNonZeroNamingTheField) {

@@ -2,5 +2,7 @@
 int64 received_ns
 uint64 decode_ns
 uint64 queue_wait_ns
+uint64 extract_ns
+uint64 temporal_ns
 uint64 step_ns
 uint64 publish_ns

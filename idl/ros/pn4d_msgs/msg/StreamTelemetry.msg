@@ -15,5 +15,6 @@ float32 last_confidence
 LatencyStats end_to_end
 LatencyStats queue_wait
 LatencyStats decode
-LatencyStats step
+LatencyStats extract
+LatencyStats temporal
 LatencyStats publish
