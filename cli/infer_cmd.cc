@@ -29,7 +29,7 @@ struct InferArgs {
 std::string DefaultModel(const std::string& mode) {
   namespace fs = std::filesystem;
   const std::string name =
-      mode == "online" ? "action_seg_online_small.pn4d" : "action_seg_offline_small.pn4d";
+      mode == "online" ? "synth4d_tiny_online.pn4d" : "synth4d_tiny_offline.pn4d";
   for (const fs::path& root : {fs::path(PN4D_SOURCE_DIR) / "models", fs::path("models")}) {
     if (fs::exists(root / name)) return (root / name).string();
   }

@@ -1,8 +1,13 @@
 #!/usr/bin/env bash
 # Sets up pn4d and runs its main job: installs the Debian packages, builds
-# (Release), generates a held-out Synth4D split and runs `pn4d infer` over it
-# with the shipped online action-segmentation model, printing labels,
-# per-frame timing and the metrics.
+# (Release), then
+#  1. `pn4d infer` over a held-out Synth4D split with the shipped online
+#     model: labels per episode, per-frame step time, the metrics;
+#  2. the service demo inside a private network namespace: `pn4d-serve` on
+#     the shipped model, four robots replaying the same split over DDS, the
+#     live `pn4d monitor` table, the replay's online accuracy per robot, and
+#     a clean SIGINT shutdown.
+# PN4D_MODEL overrides the online model file.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$root/scripts/install-deps.sh"
@@ -10,12 +15,36 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bin="${PN4D_BUILD_DIR:-$root/build}/bin"
 out="$root/out"
 mkdir -p "$out"
-data="$out/synth4d_demo.h5"
-model="$root/models/action_seg_online_small.pn4d"
+cd "$root"
+
+model="${PN4D_MODEL:-$root/models/synth4d_tiny_online.pn4d}"
 if [ ! -f "$model" ]; then
   echo "run.sh: no shipped model at $model; using an untrained one (labels are meaningless)"
-  model="$out/untrained_small.pn4d"
-  "$bin/pn4d" init-model --preset small --out "$model"
+  model="$out/untrained_tiny.pn4d"
+  "$bin/pn4d" init-model --preset tiny --out "$model"
 fi
-"$bin/pn4d" synth --out "$data" --episodes 4 --frames 150 --points 1024 --seed 20261213
+# The held-out test split of the shipped models (docs/results.md): Synth4D
+# seed 2026, episodes from 344 on, 64 frames of 256 points.
+split=(--seed 2026 --first-episode 344 --frames 64 --points 256)
+data="$out/synth4d_heldout.h5"
+"$bin/pn4d" synth --out "$data" --episodes 8 "${split[@]}"
+
+echo
+echo "== pn4d infer: online, frame by frame =="
 "$bin/pn4d" infer --model "$model" --data "$data" --mode online
+
+echo
+echo "== service demo: pn4d-serve, 4 robots replaying over DDS, pn4d monitor =="
+"$root/scripts/netns-exec.sh" bash -c '
+  set -euo pipefail
+  bin="$1"; model="$2"; shift 2
+  P=(--dds-profiles config/dds/pn4d_profiles.xml --dds-profile pn4d_shm)
+  "$bin/pn4d-serve" -c config/serve.textproto -m "$model" "${P[@]}" --log-level warn & serve=$!
+  "$bin/pn4d" replay --robots 4 --rate 15 --episodes 2 "$@" "${P[@]}" >out/replay.md 2>out/replay.log & replay=$!
+  "$bin/pn4d" monitor --count 6 "${P[@]}"
+  wait "$replay"
+  cat out/replay.md
+  kill -INT "$serve"
+  wait "$serve"
+  echo "pn4d-serve exited cleanly"
+' demo "$bin" "$model" "${split[@]}"
