@@ -1,12 +1,9 @@
 #include "engine/model_config.h"
 
-#include <google/protobuf/io/tokenizer.h>
-#include <google/protobuf/text_format.h>
-
 #include <cmath>
 #include <filesystem>
-#include <fstream>
-#include <sstream>
+
+#include "engine/text_proto.h"
 
 namespace pn4d {
 namespace {
@@ -162,21 +159,8 @@ Status ValidateConfig(const ModelConfig& c) {
 }
 
 Status ParseConfigText(const std::string& text, const std::string& origin, ModelConfig* config) {
-  struct Collector : google::protobuf::io::ErrorCollector {
-    std::string first;
-    void AddError(int line, int column, const std::string& message) override {
-      if (first.empty()) {
-        first = "line " + std::to_string(line + 1) + ", column " + std::to_string(column + 1) +
-                ": " + message;
-      }
-    }
-  } errors;
-  google::protobuf::TextFormat::Parser parser;
-  parser.RecordErrorsTo(&errors);
   ModelConfig parsed;
-  if (!parser.ParseFromString(text, &parsed)) {
-    return Status::InvalidArgument(origin + ": " + errors.first);
-  }
+  PN4D_RETURN_IF_ERROR(ParseTextProto(text, origin, &parsed));
   FillConfigDefaults(&parsed);
   PN4D_RETURN_IF_ERROR(ValidateConfig(parsed).WithContext(origin));
   *config = parsed;
@@ -184,11 +168,9 @@ Status ParseConfigText(const std::string& text, const std::string& origin, Model
 }
 
 Status LoadConfigText(const std::string& path, ModelConfig* config) {
-  std::ifstream in(path);
-  if (!in) return Status::IoError("cannot open model config '" + path + "'");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ParseConfigText(ss.str(), path, config);
+  std::string text;
+  PN4D_RETURN_IF_ERROR(ReadTextFile(path, "model config", &text));
+  return ParseConfigText(text, path, config);
 }
 
 Status LoadPreset(const std::string& name, ModelConfig* config) {

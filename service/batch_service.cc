@@ -6,16 +6,9 @@
 
 #include <chrono>
 
+#include "service/clock.h"
+
 namespace pn4d::service {
-namespace {
-
-int64_t SteadyNs() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(
-             std::chrono::steady_clock::now().time_since_epoch())
-      .count();
-}
-
-}  // namespace
 
 BatchService::BatchService(const Model* model, const BatchOptions& opt, Pipeline* history,
                            BatchReplySink* sink, RateLimitedLog* log)

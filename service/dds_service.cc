@@ -11,25 +11,16 @@
 #include "pn4d_labelsPubSubTypes.h"
 #include "pn4d_telemetryPubSubTypes.h"
 #include "sensor_msgs_pointcloud2PubSubTypes.h"
+#include "service/clock.h"
 #include "service/dds_participant.h"
 #include "service/dds_qos.h"
 #include "service/pointcloud2_decoder.h"
 
 namespace pn4d::service {
+
 namespace dds = eprosima::fastdds::dds;
 
 namespace {
-
-int64_t WallNs() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(
-             std::chrono::system_clock::now().time_since_epoch())
-      .count();
-}
-int64_t SteadyNs() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(
-             std::chrono::steady_clock::now().time_since_epoch())
-      .count();
-}
 
 // Lost and rejected samples are DDS's own drops (a best-effort fragment that
 // never came, a reader resource limit): counted and logged, never silent.

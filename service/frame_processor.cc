@@ -3,16 +3,9 @@
 #include <algorithm>
 #include <chrono>
 
+#include "service/clock.h"
+
 namespace pn4d::service {
-namespace {
-
-int64_t SteadyNs() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(
-             std::chrono::steady_clock::now().time_since_epoch())
-      .count();
-}
-
-}  // namespace
 
 FrameProcessor::FrameProcessor(const Model& model, const ProcessorOptions& opt)
     : model_(model), options_(opt) {}

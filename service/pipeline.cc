@@ -5,16 +5,12 @@
 #include <algorithm>
 #include <chrono>
 
+#include "service/clock.h"
 #include "service/telemetry_report.h"
 
 namespace pn4d::service {
-namespace {
 
-int64_t SteadyNs() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(
-             std::chrono::steady_clock::now().time_since_epoch())
-      .count();
-}
+namespace {
 
 // Bytes a queued frame of `max_points` points can hold at most.
 size_t MaxFrameBytes(int max_points, int max_id) {

@@ -1,31 +1,10 @@
 #include "service/serve_config.h"
 
-#include <google/protobuf/io/tokenizer.h>
-#include <google/protobuf/text_format.h>
-
-#include <fstream>
-#include <sstream>
-
+#include "engine/text_proto.h"
 #include "service/dds_qos.h"
 
 namespace pn4d::service {
 namespace {
-
-// Collects the parser's first complaint with its line and column.
-class ErrorCollector : public google::protobuf::io::ErrorCollector {
- public:
-  void AddError(int line, google::protobuf::io::ColumnNumber column,
-                const std::string& message) override {
-    if (first_.empty()) {
-      first_ =
-          "line " + std::to_string(line + 1) + ":" + std::to_string(column + 1) + ": " + message;
-    }
-  }
-  const std::string& first() const { return first_; }
-
- private:
-  std::string first_;
-};
 
 Status Range(const std::string& field, int64_t value, int64_t lo, int64_t hi) {
   if (value < lo || value > hi) {
@@ -39,21 +18,13 @@ Status Range(const std::string& field, int64_t value, int64_t lo, int64_t hi) {
 
 Status ParseServeConfig(const std::string& text, const std::string& origin,
                         proto::ServeConfig* config) {
-  google::protobuf::TextFormat::Parser parser;
-  ErrorCollector errors;
-  parser.RecordErrorsTo(&errors);
-  if (!parser.ParseFromString(text, config)) {
-    return Status::InvalidArgument(origin + ": " + errors.first());
-  }
-  return Status::Ok();
+  return ParseTextProto(text, origin, config);
 }
 
 Status LoadServeConfig(const std::string& path, proto::ServeConfig* config) {
-  std::ifstream in(path);
-  if (!in) return Status::NotFound("service config " + path + ": cannot be opened");
-  std::stringstream text;
-  text << in.rdbuf();
-  return ParseServeConfig(text.str(), path, config);
+  std::string text;
+  PN4D_RETURN_IF_ERROR(ReadTextFile(path, "service config", &text));
+  return ParseServeConfig(text, path, config);
 }
 
 void FillServeDefaults(proto::ServeConfig* c) {

@@ -15,11 +15,15 @@
 
 #include "engine/model.h"
 #include "service/batch_service.h"
+#include "service/clock.h"
 #include "service/dds_service.h"
 #include "service/pipeline.h"
 #include "service/serve_config.h"
 
 namespace {
+
+using pn4d::service::SteadyNs;
+using pn4d::service::WallNs;
 
 using pn4d::Status;
 namespace svc = pn4d::service;
@@ -27,17 +31,6 @@ namespace svc = pn4d::service;
 int Fail(const std::string& message) {
   std::fprintf(stderr, "pn4d-serve: %s\n", message.c_str());
   return 2;
-}
-
-int64_t SteadyNs() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(
-             std::chrono::steady_clock::now().time_since_epoch())
-      .count();
-}
-int64_t WallNs() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(
-             std::chrono::system_clock::now().time_since_epoch())
-      .count();
 }
 
 // One line naming the config field, the file and what to do: the shipped

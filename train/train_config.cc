@@ -1,10 +1,8 @@
 #include "train/train_config.h"
 
-#include <google/protobuf/io/tokenizer.h>
-#include <google/protobuf/text_format.h>
-
-#include <fstream>
 #include <sstream>
+
+#include "engine/text_proto.h"
 
 namespace pn4d::train {
 namespace {
@@ -92,21 +90,8 @@ Status ValidateTrainConfig(const TrainConfig& c) {
 }
 
 Status ParseTrainConfig(const std::string& text, const std::string& origin, TrainConfig* config) {
-  struct Collector : google::protobuf::io::ErrorCollector {
-    std::string first;
-    void AddError(int line, int column, const std::string& message) override {
-      if (first.empty()) {
-        first = "line " + std::to_string(line + 1) + ", column " + std::to_string(column + 1) +
-                ": " + message;
-      }
-    }
-  } errors;
-  google::protobuf::TextFormat::Parser parser;
-  parser.RecordErrorsTo(&errors);
   TrainConfig parsed;
-  if (!parser.ParseFromString(text, &parsed)) {
-    return Status::InvalidArgument(origin + ": " + errors.first);
-  }
+  PN4D_RETURN_IF_ERROR(ParseTextProto(text, origin, &parsed));
   FillTrainDefaults(&parsed);
   PN4D_RETURN_IF_ERROR(ValidateTrainConfig(parsed).WithContext(origin));
   *config = parsed;
@@ -114,11 +99,9 @@ Status ParseTrainConfig(const std::string& text, const std::string& origin, Trai
 }
 
 Status LoadTrainConfig(const std::string& path, TrainConfig* config) {
-  std::ifstream in(path);
-  if (!in) return Status::IoError("cannot open train config '" + path + "'");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ParseTrainConfig(ss.str(), path, config);
+  std::string text;
+  PN4D_RETURN_IF_ERROR(ReadTextFile(path, "train config", &text));
+  return ParseTrainConfig(text, path, config);
 }
 
 Status ResolveModelConfig(const TrainConfig& c, int action_classes, int clip_classes,
