@@ -2,6 +2,13 @@
 
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/dds/domain/qos/DomainParticipantQos.hpp>
+#include <fastdds/dds/topic/TypeSupport.hpp>
+
+#include "pn4d_batchPubSubTypes.h"
+#include "pn4d_framesPubSubTypes.h"
+#include "pn4d_labelsPubSubTypes.h"
+#include "pn4d_telemetryPubSubTypes.h"
+#include "sensor_msgs_pointcloud2PubSubTypes.h"
 
 namespace pn4d::service {
 namespace dds = eprosima::fastdds::dds;
@@ -34,6 +41,22 @@ Status CreateParticipant(const ParticipantOptions& opt, dds::DomainParticipant**
                            std::to_string(opt.domain_id) + " (see Fast DDS log above)");
   }
   *out = p;
+  return Status::Ok();
+}
+
+Status RegisterTypes(dds::DomainParticipant* participant, const ServiceNames& names) {
+  auto reg = [&](dds::TopicDataType* t, const std::string& name, bool keyed = false) {
+    if (!keyed) t->m_isGetKeyDefined = false;
+    return dds::TypeSupport(t).register_type(participant, name) == ReturnCode_t::RETCODE_OK;
+  };
+  if (!reg(new msg::PointFramePubSubType(), names.frames.type, names.frames.keyed) ||
+      !reg(new msg::FrameLabelsPubSubType(), names.labels.type, names.labels.keyed) ||
+      !reg(new msg::TelemetryPubSubType(), names.telemetry.type) ||
+      !reg(new msg::BatchRequestPubSubType(), names.batch_request.type) ||
+      !reg(new msg::BatchReplyPubSubType(), names.batch_reply.type) ||
+      !reg(new sensor_msgs::msg::dds_::PointCloud2_PubSubType(), kPointCloud2TypeName)) {
+    return Status::IoError("cannot register the pn4d DDS types");
+  }
   return Status::Ok();
 }
 

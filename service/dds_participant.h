@@ -10,6 +10,7 @@
 #include <string>
 
 #include "engine/status.h"
+#include "service/topic_names.h"
 
 namespace pn4d::service {
 
@@ -22,6 +23,12 @@ struct ParticipantOptions {
 
 Status CreateParticipant(const ParticipantOptions& opt,
                          eprosima::fastdds::dds::DomainParticipant** out);
+
+// Registers every pn4d type (and ROS 2's PointCloud2) under the names in
+// `names`; frames and labels are keyed only where `names` says so (ROS
+// naming registers them unkeyed, as a ROS 2 node does).
+Status RegisterTypes(eprosima::fastdds::dds::DomainParticipant* participant,
+                     const ServiceNames& names);
 
 // Deletes every entity the participant holds, then the participant.
 void DeleteParticipant(eprosima::fastdds::dds::DomainParticipant* participant);

@@ -186,18 +186,7 @@ Status DdsService::OpenWriters() {
   po.name = config_.service_id();
   PN4D_RETURN_IF_ERROR(CreateParticipant(po, &participant_));
 
-  auto reg = [&](dds::TopicDataType* t, const std::string& name, bool keyed = false) {
-    if (!keyed) t->m_isGetKeyDefined = false;
-    return dds::TypeSupport(t).register_type(participant_, name) == ReturnCode_t::RETCODE_OK;
-  };
-  if (!reg(new msg::PointFramePubSubType(), names_.frames.type, names_.frames.keyed) ||
-      !reg(new msg::FrameLabelsPubSubType(), names_.labels.type, names_.labels.keyed) ||
-      !reg(new msg::TelemetryPubSubType(), names_.telemetry.type) ||
-      !reg(new msg::BatchRequestPubSubType(), names_.batch_request.type) ||
-      !reg(new msg::BatchReplyPubSubType(), names_.batch_reply.type) ||
-      !reg(new sensor_msgs::msg::dds_::PointCloud2_PubSubType(), kPointCloud2TypeName)) {
-    return Status::IoError("cannot register the pn4d DDS types");
-  }
+  PN4D_RETURN_IF_ERROR(RegisterTypes(participant_, names_));
   publisher_ = participant_->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
   subscriber_ = participant_->create_subscriber(dds::SUBSCRIBER_QOS_DEFAULT);
   if (publisher_ == nullptr || subscriber_ == nullptr) {
