@@ -19,6 +19,7 @@
 #include <memory>
 #include <random>
 
+#include "bench/median_table_reporter.h"
 #include "engine/extractor.h"
 #include "engine/init.h"
 #include "engine/model.h"
@@ -216,38 +217,21 @@ BENCHMARK_CAPTURE(BM_OfflineClip, small, std::string("small"))
 // Prints Google Benchmark's console table as it runs, then one markdown table
 // (median of the repetitions when there are several) with the machine and
 // build, ready for docs/performance.md.
-class MarkdownReporter : public benchmark::ConsoleReporter {
- public:
-  void ReportRuns(const std::vector<Run>& runs) override {
-    ConsoleReporter::ReportRuns(runs);
-    for (const Run& r : runs) {
-      const bool aggregate = r.run_type == Run::RT_Aggregate;
-      if (aggregate && r.aggregate_name != "median") continue;
-      if (!aggregate && r.repetitions > 1) continue;
-      rows_.push_back(r);
-    }
-  }
-  void Finalize() override {
-    ConsoleReporter::Finalize();
-    auto counter = [](const Run& r, const char* name) {
-      auto it = r.counters.find(name);
-      return it == r.counters.end() ? 0.0 : static_cast<double>(it->second);
-    };
+class MarkdownReporter : public pn4d::bench::MedianTableReporter {
+ protected:
+  void PrintTable(const std::vector<Run>& rows) override {
     std::printf("\n| case | ms/iter | GFLOP/s | SGEMM GFLOP/s | %% of SGEMM | FLOPs/frame |\n");
     std::printf("|---|---:|---:|---:|---:|---:|\n");
-    for (const Run& r : rows_) {
+    for (const Run& r : rows) {
       std::printf("| %s | %.3f | %.1f | %.1f | %.1f | %.1fM |\n", r.benchmark_name().c_str(),
-                  counter(r, "ms_per_iter"), counter(r, "GFLOPs_per_s"),
-                  counter(r, "SGEMM_GFLOPs_per_s"), counter(r, "pct_of_SGEMM"),
-                  counter(r, "flops_per_frame") / 1e6);
+                  Counter(r, "ms_per_iter"), Counter(r, "GFLOPs_per_s"),
+                  Counter(r, "SGEMM_GFLOPs_per_s"), Counter(r, "pct_of_SGEMM"),
+                  Counter(r, "flops_per_frame") / 1e6);
     }
     std::printf("\nms/iter: thread CPU time for threads:1 cases, wall time otherwise.\n");
     std::printf("build: %s, Eigen %d.%d.%d, OpenMP %d\n", __VERSION__, EIGEN_WORLD_VERSION,
                 EIGEN_MAJOR_VERSION, EIGEN_MINOR_VERSION, _OPENMP);
   }
-
- private:
-  std::vector<Run> rows_;
 };
 
 int main(int argc, char** argv) {

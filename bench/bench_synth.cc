@@ -15,6 +15,7 @@
 #include <filesystem>
 #include <map>
 
+#include "bench/median_table_reporter.h"
 #include "datasets/hoi4d_h5.h"
 #include "datasets/synth4d.h"
 #include "datasets/synth4d_scene.h"
@@ -176,36 +177,22 @@ BENCHMARK(BM_Hoi4dRead)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 // Google Benchmark's console table as it runs, then one markdown table with
 // the same-run references, ready for docs/design/datasets.md.
-class MarkdownReporter : public benchmark::ConsoleReporter {
- public:
-  void ReportRuns(const std::vector<Run>& runs) override {
-    ConsoleReporter::ReportRuns(runs);
-    for (const Run& r : runs) {
-      const bool aggregate = r.run_type == Run::RT_Aggregate;
-      if (aggregate && r.aggregate_name != "median") continue;
-      if (!aggregate && r.repetitions > 1) continue;
-      rows_.push_back(r);
-    }
-  }
-  void Finalize() override {
-    ConsoleReporter::Finalize();
-    auto counter = [](const Run& r, const char* name) {
-      auto it = r.counters.find(name);
-      return it == r.counters.end() ? 0.0 : static_cast<double>(it->second);
-    };
+class MarkdownReporter : public pn4d::bench::MedianTableReporter {
+ protected:
+  void PrintTable(const std::vector<Run>& rows) override {
     std::printf(
         "\n| case | points/frame | frames/s (1 core) | sensor-only frames/s | %% of sensor-only | "
         "%% of 2,000 goal |\n");
     std::printf("|---|---:|---:|---:|---:|---:|\n");
     std::map<int, double> sensor_only;
-    for (const Run& r : rows_) {
+    for (const Run& r : rows) {
       if (r.benchmark_name().rfind("BM_DepthSensorOnly", 0) == 0) {
-        sensor_only[static_cast<int>(counter(r, "points"))] = counter(r, "frames_per_s");
+        sensor_only[static_cast<int>(Counter(r, "points"))] = Counter(r, "frames_per_s");
       }
     }
-    for (const Run& r : rows_) {
-      const double fps = counter(r, "frames_per_s");
-      const int points = static_cast<int>(counter(r, "points"));
+    for (const Run& r : rows) {
+      const double fps = Counter(r, "frames_per_s");
+      const int points = static_cast<int>(Counter(r, "points"));
       if (r.benchmark_name().rfind("BM_Synth4DDepth", 0) == 0 && sensor_only.count(points)) {
         const double sensor = sensor_only[points];
         std::printf(
@@ -223,9 +210,6 @@ class MarkdownReporter : public benchmark::ConsoleReporter {
     std::printf("\nbuild: %s, Eigen %d.%d.%d; one thread per case\n", __VERSION__,
                 EIGEN_WORLD_VERSION, EIGEN_MAJOR_VERSION, EIGEN_MINOR_VERSION);
   }
-
- private:
-  std::vector<Run> rows_;
 };
 
 int main(int argc, char** argv) {
