@@ -33,6 +33,7 @@
 #include "engine/model.h"
 #include "train/model_io.h"
 #include "train/network.h"
+#include "train/runtime.h"
 
 namespace {
 
@@ -116,7 +117,10 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
 
   g_threads = threads;
-  at::set_num_threads(threads);
+  // The baseline gets the same runtime settings as the trainer: a fair
+  // libtorch, not one slowed by a second BLAS pool or page faults.
+  pn4d::train::UseCachingAllocator();
+  pn4d::train::SetComputeThreads(threads);
   at::set_num_interop_threads(1);
   c10::InferenceMode inference;
 

@@ -21,7 +21,8 @@ add_library(pn4d_train STATIC
   schedule.cc
   progress.cc
   run_log.cc
-  trainer.cc)
+  trainer.cc
+  runtime.cc)
 target_include_directories(pn4d_train PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(pn4d_train PUBLIC pn4d_engine pn4d_datasets torch)
 

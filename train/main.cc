@@ -14,6 +14,7 @@
 #include "engine/model.h"
 #include "train/dataset.h"
 #include "train/evaluate.h"
+#include "train/runtime.h"
 #include "train/trainer.h"
 
 namespace {
@@ -73,6 +74,7 @@ int Fail(const pn4d::Status& s) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  pn4d::train::UseCachingAllocator();
   CLI::App app{"pn4d-train: train PointNet4D (libtorch) and export the engine's model file"};
   app.require_subcommand(1);
 
@@ -124,7 +126,7 @@ int main(int argc, char** argv) {
     return s.ok() ? 0 : Fail(s);
   }
   if (*exp) {
-    at::set_num_threads(threads);
+    pn4d::train::SetComputeThreads(threads);
     pn4d::Status s = pn4d::train::ExportRun(run_dir, out_path, command, threads, notes);
     return s.ok() ? 0 : Fail(s);
   }

@@ -25,6 +25,7 @@
 #include "train/pretrain.h"
 #include "train/progress.h"
 #include "train/run_log.h"
+#include "train/runtime.h"
 #include "train/schedule.h"
 
 namespace pn4d::train {
@@ -179,7 +180,7 @@ Status RunTraining(const RunRequest& req) {
   PN4D_RETURN_IF_ERROR(LoadTrainConfig(req.config_path, &config));
   const Task task = config.task();
   const bool pretrain = task == proto::TrainConfig::TASK_PRETRAIN_4DMAP;
-  at::set_num_threads(config.threads());
+  SetComputeThreads(config.threads());
   std::error_code ec;
   fs::create_directories(req.out_dir, ec);
   if (ec)

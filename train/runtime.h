@@ -1,0 +1,23 @@
+// Process-wide settings that decide how fast libtorch trains on a CPU:
+// intra-op threads, the BLAS library's own thread pool, and glibc's
+// allocator. Measured on the 2-core dev VM (docs/design/train.md): the
+// defaults left OpenBLAS spinning in sched_yield on a second pool and
+// glibc returning every large activation to the kernel, so each step paid
+// page faults for memory it had just freed; together they halved the
+// training throughput.
+#pragma once
+
+namespace pn4d::train {
+
+// Uses `threads` for libtorch's intra-op pool and, when the BLAS in the
+// process is OpenBLAS, for its pool too (instead of one thread per core on
+// top of libtorch's). Safe to call more than once.
+void SetComputeThreads(int threads);
+
+// Makes libtorch allocate CPU tensors from a cache: blocks of 1 MiB and more
+// are mapped once on transparent huge pages and reused by size, so a
+// training step does not page-fault its activations in again. Call once,
+// before the first tensor is allocated.
+void UseCachingAllocator();
+
+}  // namespace pn4d::train
