@@ -168,7 +168,14 @@ int Run(const InferArgs& a) {
         std::snprintf(buf, sizeof(buf), "%.3f", ep_ms[i]);
         std::cout << (i ? ", " : "") << buf;
       }
-      std::cout << "]" << (truth ? ", \"accuracy\": " + std::to_string(acc) : "") << "}";
+      std::cout << "]";
+      if (truth) {
+        std::cout << ", \"truth\": [";
+        for (size_t i = 0; i < labels.size(); ++i)
+          std::cout << (i ? ", " : "") << ep.action_labels[i];
+        std::cout << "], \"accuracy\": " << acc;
+      }
+      std::cout << "}";
     } else if (!a.quiet) {
       std::printf("episode %lld (%zu frames): %s\n", static_cast<long long>(ep.id), labels.size(),
                   Runs(labels, model->action_classes()).c_str());

@@ -3,8 +3,10 @@
 #include <CLI/CLI.hpp>
 
 #include "cli/commands.h"
+#include "engine/process_memory.h"
 
 int main(int argc, char** argv) {
+  pn4d::KeepFreedMemory();
   CLI::App app{"pn4d: real-time 4D perception (PointNet4D) for robot fleets"};
   app.require_subcommand(1);
   app.set_help_all_flag("--help-all", "Help for every subcommand");

@@ -13,7 +13,8 @@ add_library(pn4d_engine STATIC
   attention.cc
   temporal.cc
   session_state.cc
-  model.cc)
+  model.cc
+  process_memory.cc)
 target_include_directories(pn4d_engine PUBLIC ${CMAKE_SOURCE_DIR})
 target_compile_definitions(pn4d_engine PUBLIC PN4D_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
                                               EIGEN_DONT_PARALLELIZE)

@@ -7,6 +7,9 @@
 #   3. raw Fast DDS PointFrame ping-pong of the loadgen's frame size;
 #   4. pn4d-serve under `pn4d loadgen`: one stream (the single-frame
 #      latency), a capacity ramp, half capacity, and 64 streams x 10 Hz;
+#   5. the other inputs at load: ROS 2 PointCloud2 at half capacity, and
+#      LiDAR-size frames (50k-130k points), native and PointCloud2 (with the
+#      raw DDS ping-pong of a LiDAR-size frame in phase 3);
 # then the ratios against the issue's targets (summary.md).
 # Everything runs inside a private network namespace (re-executes itself
 # under scripts/netns-exec.sh). Run from the repository root:
@@ -67,6 +70,10 @@ log "the same with the labels' QoS (reliable) both ways"
 "$bin/pn4d-bench-dds" --points 1024 --reps $(( reps * 50 )) --domain "$domain" --reliable \
   --json "$out/dds_rtt_reliable.json" | tee "$out/dds_rtt_reliable.md"
 
+log "raw Fast DDS PointFrame ping-pong, LiDAR size (124,000 points, 1.5 MB)"
+"$bin/pn4d-bench-dds" --points 124000 --reps $(( reps * 5 )) --domain "$domain" \
+  --json "$out/dds_rtt_lidar.json" | tee "$out/dds_rtt_lidar.md"
+
 fi
 
 log "pn4d-serve (2 workers) under pn4d loadgen"
@@ -74,7 +81,8 @@ log "pn4d-serve (2 workers) under pn4d loadgen"
 # idle timeout and must not push the fleet over the session limit.
 "$bin/pn4d-serve" -c config/serve.textproto -m "$out/small.pn4d" --domain "$domain" --workers 2 \
   --offline-model "$out/small.pn4d" \
-  --max-sessions 128 --log-level warn > "$out/serve.log" 2>&1 &
+  --max-sessions 128 --pointcloud2 pn4d/loadgen/points --frame-id-streams \
+  --log-level warn > "$out/serve.log" 2>&1 &
 serve=$!
 trap 'kill -INT $serve 2>/dev/null || true; wait $serve 2>/dev/null || true' EXIT
 lg() { "$bin/pn4d" loadgen --domain "$domain" "$@"; }
@@ -100,6 +108,14 @@ lg --streams 8 --rate "$half" --duration "$step_s" --stream-prefix half- \
 fleet=$(python3 -c "import json; r=json.load(open('$out/ramp.json')); print(max(1, min(64, int(r['capacity_fps'] // 10))))")
 lg --streams "$fleet" --rate 10 --duration "$fleet_s" --stream-prefix fleet- \
   --json "$out/fleet64.json" --plots "$out/fleet64" | tee "$out/fleet64.md" || true
+log "other inputs: PointCloud2 at half capacity, LiDAR-size frames native and PointCloud2"
+lg --streams 8 --rate "$half" --format pointcloud2 --duration "$step_s" --stream-prefix pc2- \
+  --json "$out/pc2_half.json" | tee "$out/pc2_half.md" || true
+# Four LiDARs at 10 Hz: 60 MB/s of points into the service.
+lg --streams 4 --rate 10 --lidar --pool-frames 16 --duration "$step_s" --stream-prefix lidar- \
+  --json "$out/lidar.json" | tee "$out/lidar.md" || true
+lg --streams 4 --rate 10 --lidar --pool-frames 16 --format pointcloud2 --duration "$step_s" \
+  --stream-prefix lidar-pc2- --json "$out/lidar_pc2.json" | tee "$out/lidar_pc2.md" || true
 kill -INT $serve; wait $serve || true; trap - EXIT
 
 echo "load average at end: $(cut -d" " -f1-3 /proc/loadavg)" >> "$out/machine.txt"

@@ -33,10 +33,13 @@ def main():
         torch = load(out, f"torch_t{t}.json")
         if not torch:
             continue
-        on, _, clip = torch["rows"]
+        on, exact, clip = torch["rows"]
         rows.append((f"engine online step vs libtorch eager (window), {t} thread(s)",
                      f"{on['speedup']:.2f}x ({on['engine_ms']:.3f} vs {on['torch_ms']:.3f} ms)",
                      ">= 10x", verdict(on["speedup"] >= 10)))
+        rows.append((f"engine online step vs libtorch eager (exact, history of 150), {t} thread(s)",
+                     f"{exact['speedup']:.2f}x ({exact['engine_ms']:.3f} vs {exact['torch_ms']:.3f} ms)",
+                     ">= 10x", verdict(exact["speedup"] >= 10)))
         rows.append((f"engine offline 150-frame clip vs libtorch eager, {t} thread(s)",
                      f"{clip['speedup']:.2f}x ({clip['engine_ms']:.1f} vs {clip['torch_ms']:.1f} ms)",
                      ">= 2x", verdict(clip["speedup"] >= 2)))
@@ -70,6 +73,26 @@ def main():
     print("| ratio | measured | target | |\n|---|---|---|---|")
     for r in rows:
         print("| " + " | ".join(r) + " |")
+    inputs = [(name, load(out, f)) for name, f in (
+        ("1024 points, native (half capacity)", "half.json"),
+        ("1024 points, PointCloud2 (half capacity)", "pc2_half.json"),
+        ("LiDAR 50k-130k points, native, 4 x 10 Hz", "lidar.json"),
+        ("LiDAR 50k-130k points, PointCloud2, 4 x 10 Hz", "lidar_pc2.json"))]
+    inputs = [(n, r["steps"][0]) for n, r in inputs if r]
+    if inputs:
+        print("\n| input | frames/s | e2e p50 ms | e2e p99 ms | decode p50 ms | transport in p50 ms "
+              "| step p50 ms | sent | labelled | dropped | lost |\n"
+              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+        for n, st in inputs:
+            lat = st["latency"]
+            print(f"| {n} | {st['offered_fps']:.0f} | {lat['end_to_end']['p50_ms']:.3f} | "
+                  f"{lat['end_to_end']['p99_ms']:.3f} | {lat['decode']['p50_ms']:.3f} | "
+                  f"{lat['transport_in']['p50_ms']:.3f} | {lat['step']['p50_ms']:.3f} | "
+                  f"{st['sent']} | {st['labelled']} | {st['dropped_queue_full']} | {st['lost']} |")
+    lidar_dds = load(out, "dds_rtt_lidar.json")
+    if lidar_dds and dds:
+        print(f"\nRaw DDS round trip p50: {dds['rtt_p50_ms']:.3f} ms at 1024 points, "
+              f"{lidar_dds['rtt_p50_ms']:.3f} ms at {lidar_dds.get('points', 124000)} points.")
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@
 #include <string>
 
 #include "engine/model.h"
+#include "engine/process_memory.h"
 #include "service/batch_service.h"
 #include "service/clock.h"
 #include "service/dds_service.h"
@@ -112,6 +113,7 @@ void Report(const pn4d::proto::ServeConfig& c, svc::Pipeline& pipeline, svc::Bat
 }  // namespace
 
 int main(int argc, char** argv) {
+  pn4d::KeepFreedMemory();
   CLI::App app{"pn4d-serve: real-time PointNet4D labels for robot point cloud streams over DDS"};
   std::string config_path;
   Overrides o;

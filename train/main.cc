@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "engine/model.h"
+#include "engine/process_memory.h"
 #include "train/dataset.h"
 #include "train/evaluate.h"
 #include "train/runtime.h"
@@ -74,6 +75,7 @@ int Fail(const pn4d::Status& s) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  pn4d::KeepFreedMemory();
   pn4d::train::UseCachingAllocator();
   CLI::App app{"pn4d-train: train PointNet4D (libtorch) and export the engine's model file"};
   app.require_subcommand(1);

@@ -16,9 +16,9 @@ namespace pn4d::train {
 namespace {
 
 constexpr size_t kAlignment = 64;
-constexpr size_t kLargeBlock = size_t{1} << 20;     // from here on: cached, 2 MiB granules
-constexpr size_t kGranule = size_t{2} << 20;        // one transparent huge page
-constexpr size_t kCacheLimit = size_t{6} << 30;     // free bytes kept before letting go
+constexpr size_t kLargeBlock = size_t{1} << 20;  // from here on: cached, 2 MiB granules
+constexpr size_t kGranule = size_t{2} << 20;     // one transparent huge page
+constexpr size_t kCacheLimit = size_t{6} << 30;  // free bytes kept before letting go
 
 // Large blocks are mapped once, advised onto huge pages, and kept by size
 // for the next request of that size: a training step asks for the same
@@ -93,7 +93,7 @@ class CachingCpuAllocator final : public c10::Allocator {
   }
 
   std::mutex mutex_;
-  std::map<void*, size_t> size_of_;           // every mapped block, in use or free
+  std::map<void*, size_t> size_of_;            // every mapped block, in use or free
   std::map<size_t, std::vector<void*>> free_;  // free blocks by size
   size_t free_bytes_ = 0;
 };

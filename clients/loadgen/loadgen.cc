@@ -41,8 +41,8 @@ const char* StatusName(msg::LabelStatus s) {
 }  // namespace
 
 const char* LoadStageName(int stage) {
-  static const char* names[kNumStages] = {"end_to_end",  "transport_in", "decode",
-                                          "queue_wait",  "step",         "publish",
+  static const char* names[kNumStages] = {"end_to_end",  "transport_in", "decode",   "queue_wait",
+                                          "step",        "extract",      "temporal", "publish",
                                           "return_path", "non_compute"};
   return stage >= 0 && stage < kNumStages ? names[stage] : "?";
 }
@@ -148,6 +148,8 @@ void LoadGenerator::OnLabel(const msg::FrameLabels& l) {
       r->stages[kDecode].Record(static_cast<int64_t>(b.decode_ns()));
       r->stages[kQueueWait].Record(static_cast<int64_t>(b.queue_wait_ns()));
       r->stages[kStep].Record(static_cast<int64_t>(b.step_ns()));
+      r->stages[kExtract].Record(static_cast<int64_t>(b.extract_ns()));
+      r->stages[kTemporal].Record(static_cast<int64_t>(b.temporal_ns()));
       r->stages[kPublish].Record(static_cast<int64_t>(b.publish_ns()));
       r->stages[kReturnPath].Record(now - service_done);
       r->stages[kNonCompute].Record(now - l.source_stamp_ns() - static_cast<int64_t>(b.step_ns()));

@@ -40,7 +40,9 @@ enum LoadStage {
   kTransportIn,  // publish -> service decoded (received_ns)
   kDecode,
   kQueueWait,
-  kStep,  // engine step
+  kStep,      // the whole engine call
+  kExtract,   // within the step: resample + PointNet++
+  kTemporal,  // within the step: the temporal stack and the heads
   kPublish,
   kReturnPath,  // label published -> label callback here
   kNonCompute,  // end-to-end minus the engine step: transport + service overhead

@@ -1,0 +1,16 @@
+// How a long-running pn4d process keeps the memory it frees. glibc by
+// default maps every block over a moving threshold (128 KiB at start) with
+// a fresh mmap and trims the heap behind it, so a process that allocates
+// and frees a 1.5 MB LiDAR frame (or a training step's activations) pays a
+// kernel page fault per 4 KiB on every use: measured 9 us each on the dev
+// VM, 3.4 ms per LiDAR frame. Called at the top of main() by pn4d-serve,
+// pn4d (its clients and load generator) and pn4d-train.
+#pragma once
+
+namespace pn4d {
+
+// Serves blocks up to 32 MiB (glibc's largest threshold) from one heap and
+// keeps up to 1 GiB of freed heap mapped. Call before other threads start.
+void KeepFreedMemory();
+
+}  // namespace pn4d
