@@ -101,8 +101,14 @@ lg --streams 8 --ramp --ramp-start 10 --ramp-factor 1.25 --ramp-max 400 \
   --duration "$step_s" --stream-prefix ramp- --json "$out/ramp.json" --plots "$out/ramp" \
   | tee "$out/ramp.md" || true
 half=$(python3 -c "import json; r=json.load(open('$out/ramp.json')); print(max(r['capacity_fps'],8.0)/2/8)")
-lg --streams 8 --rate "$half" --duration "$step_s" --stream-prefix half- \
+# CPU seconds of the service and of the load generator over this phase
+# (utime + stime from /proc), for the per-frame cost beside the engine step.
+cpu_s() { awk -v t="$(getconf CLK_TCK)" '{printf "%.3f", ($14 + $15) / t}' "/proc/$1/stat"; }
+serve_cpu0=$(cpu_s $serve)
+/usr/bin/time -f "%U %S" -o "$out/half_loadgen_cpu.txt" "$bin/pn4d" loadgen --domain "$domain" \
+  --streams 8 --rate "$half" --duration "$step_s" --stream-prefix half- \
   --json "$out/half.json" | tee "$out/half.md" || true
+echo "$serve_cpu0 $(cpu_s $serve)" > "$out/half_serve_cpu.txt"
 # The fleet target: 64 x 10 Hz if within capacity, else the largest fleet at
 # 10 Hz that is.
 fleet=$(python3 -c "import json; r=json.load(open('$out/ramp.json')); print(max(1, min(64, int(r['capacity_fps'] // 10))))")

@@ -89,6 +89,21 @@ def main():
                   f"{lat['end_to_end']['p99_ms']:.3f} | {lat['decode']['p50_ms']:.3f} | "
                   f"{lat['transport_in']['p50_ms']:.3f} | {lat['step']['p50_ms']:.3f} | "
                   f"{st['sent']} | {st['labelled']} | {st['dropped_queue_full']} | {st['lost']} |")
+    # Where the CPU goes at half capacity: per labelled frame, the service
+    # process (engine step included) and the load generator (its frames and
+    # the labels it reads), against the engine step alone.
+    sc, lc = (os.path.join(out, f) for f in ("half_serve_cpu.txt", "half_loadgen_cpu.txt"))
+    if half and single and os.path.exists(sc) and os.path.exists(lc):
+        h = half["steps"][0]
+        a, b = (float(v) for v in open(sc).read().split())
+        u, k = (float(v) for v in open(lc).read().split()[-2:])
+        n = max(1, h["labelled"])
+        step = single["steps"][0]["latency"]["step"]["p50_ms"]
+        serve_ms, lg_ms = 1e3 * (b - a) / n, 1e3 * (u + k) / n
+        print(f"\nCPU per labelled frame at half capacity ({n} frames): pn4d-serve "
+              f"{serve_ms:.3f} ms (engine step p50 {step:.3f} ms, so {serve_ms - step:.3f} ms "
+              f"for DDS, decode, queues and publish); pn4d loadgen {lg_ms:.3f} ms (its start-up, frames "
+              "and the labels it reads, on the same two cores).")
     lidar_dds = load(out, "dds_rtt_lidar.json")
     if lidar_dds and dds:
         print(f"\nRaw DDS round trip p50: {dds['rtt_p50_ms']:.3f} ms at 1024 points, "
