@@ -38,9 +38,10 @@ Extractor::Extractor(const ModelConfig& c, const Weights& w) {
   }
 }
 
-void Extractor::RunMlp(const std::vector<Dense>& mlp, Mat* x) const {
+void Extractor::RunMlp(const std::vector<Dense>& mlp, Mat* x, size_t first) const {
   Mat y;
-  for (const Dense& d : mlp) {
+  for (size_t j = first; j < mlp.size(); ++j) {
+    const Dense& d = mlp[j];
     y.resize(x->rows(), d.out());
     y.noalias() = *x * d.wt;
     y.rowwise() += d.b;
@@ -72,6 +73,17 @@ void Extractor::Forward(const PointCloud& points, int threads, Vec* feature, Lev
     const int m = level.npoint, ns = level.nsample;
     std::vector<int> nbr(static_cast<size_t>(m) * ns);
     const int c_out = level.mlp.back().out();
+    // The first layer is linear in its input [p_j - c, f_j], so it splits
+    // into a term per point and a term per centroid:
+    //   (p_j - c) Wx + f_j Wf + b = (p_j Wx + f_j Wf) - (c Wx - b).
+    // Computed once per point instead of once per (centroid, neighbour)
+    // pair: nsample * npoint / N times fewer FLOPs for that layer (8x at
+    // the small preset), and no gathered copy of the input features.
+    const Dense& first = level.mlp.front();
+    Mat point_term = xyz * first.wt.topRows<3>();
+    if (feat.cols()) point_term.noalias() += feat * first.wt.bottomRows(feat.cols());
+    Mat centroid_term = centroids * first.wt.topRows<3>();
+    if (first.b.size()) centroid_term.rowwise() -= first.b;
     Mat pooled(m, c_out);
     const int blocks = (m + kCentroidBlock - 1) / kCentroidBlock;
 #pragma omp parallel for num_threads(threads) if (threads > 1) schedule(dynamic)
@@ -79,16 +91,14 @@ void Extractor::Forward(const PointCloud& points, int threads, Vec* feature, Lev
       const int c0 = b * kCentroidBlock;
       const int nc = std::min(kCentroidBlock, m - c0);
       std::vector<int> idx = BallQuery(xyz, centroids.middleRows(c0, nc), level.radius, ns);
-      Mat x(static_cast<int>(nc) * ns, c_in);
+      Mat x(static_cast<int>(nc) * ns, first.out());
       for (int c = 0; c < nc; ++c) {
         for (int s = 0; s < ns; ++s) {
           const int j = idx[static_cast<size_t>(c) * ns + s];
-          const int row = c * ns + s;
-          x.row(row).head<3>() = xyz.row(j) - centroids.row(c0 + c);
-          if (feat.cols()) x.row(row).tail(feat.cols()) = feat.row(j);
+          x.row(c * ns + s) = (point_term.row(j) - centroid_term.row(c0 + c)).cwiseMax(0.0f);
         }
       }
-      RunMlp(level.mlp, &x);
+      RunMlp(level.mlp, &x, /*first=*/1);
       for (int c = 0; c < nc; ++c) {
         pooled.row(c0 + c) = x.middleRows(c * ns, ns).colwise().maxCoeff();
       }
