@@ -250,8 +250,15 @@ double ExtractorFlopsPerFrame(const ModelConfig& c) {
     const auto& sa = c.sa(i);
     int64_t rows = sa.global() ? points : int64_t(sa.npoint()) * sa.nsample();
     int64_t in = SaInDim(c, i);
-    for (int w : sa.mlp()) {
-      macs += double(rows) * in * w;
+    for (int j = 0; j < sa.mlp_size(); ++j) {
+      const int w = sa.mlp(j);
+      if (j == 0 && !sa.global()) {
+        // Split as the engine runs it (docs/design/engine.md): once per
+        // source point, plus the xyz part once per centroid.
+        macs += double(points) * in * w + double(sa.npoint()) * 3 * w;
+      } else {
+        macs += double(rows) * in * w;
+      }
       in = w;
     }
     if (!sa.global()) {

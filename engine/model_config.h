@@ -51,7 +51,8 @@ struct TensorSpec {
 std::vector<TensorSpec> ExpectedTensors(const ModelConfig& config);
 
 // Multiply-accumulates x2 per frame for the online step (extract + temporal
-// + heads), the figure benchmarks report as flops_per_frame.
+// + heads) as the engine computes it, the figure benchmarks report as
+// flops_per_frame.
 double OnlineFlopsPerFrame(const ModelConfig& config);
 double ExtractorFlopsPerFrame(const ModelConfig& config);
 double TemporalFlopsPerFrame(const ModelConfig& config);
