@@ -34,28 +34,42 @@ std::vector<int> BallQuery(const PointCloud& points, const PointCloud& centroids
   std::vector<int> index(static_cast<size_t>(m) * nsample, 0);
   const Eigen::ArrayXf x = points.col(0), y = points.col(1), z = points.col(2);
   // Distances are computed a chunk at a time (vectorised), then scanned in
-  // index order, stopping once nsample are found.
+  // index order without branches, stopping once nsample are found.
   constexpr int kChunk = 128;
   Eigen::Array<float, kChunk, 1> d;
+  int hits[kChunk];
   for (int c = 0; c < m; ++c) {
     int* out = index.data() + static_cast<size_t>(c) * nsample;
     const float cx = centroids(c, 0), cy = centroids(c, 1), cz = centroids(c, 2);
     int found = 0;
-    int nearest = 0;
-    float nearest_d = std::numeric_limits<float>::infinity();
     for (int i0 = 0; i0 < n && found < nsample; i0 += kChunk) {
       const int len = std::min(kChunk, n - i0);
       d.head(len) = (x.segment(i0, len) - cx).square() + (y.segment(i0, len) - cy).square() +
                     (z.segment(i0, len) - cz).square();
-      for (int j = 0; j < len && found < nsample; ++j) {
-        if (d[j] < r2) out[found++] = i0 + j;
-        if (d[j] < nearest_d) {
-          nearest_d = d[j];
-          nearest = i0 + j;
+      int k = 0;
+      for (int j = 0; j < len; ++j) {
+        hits[k] = i0 + j;
+        k += d[j] < r2 ? 1 : 0;
+      }
+      const int take = std::min(k, nsample - found);
+      std::copy(hits, hits + take, out + found);
+      found += take;
+    }
+    if (found == 0) {
+      // Nothing within the radius (every point was scanned): the nearest
+      // point, the first of equals, stands in.
+      int nearest = 0;
+      float nearest_d = std::numeric_limits<float>::infinity();
+      for (int i = 0; i < n; ++i) {
+        const float di =
+            (x[i] - cx) * (x[i] - cx) + (y[i] - cy) * (y[i] - cy) + (z[i] - cz) * (z[i] - cz);
+        if (di < nearest_d) {
+          nearest_d = di;
+          nearest = i;
         }
       }
+      out[found++] = nearest;
     }
-    if (found == 0) out[found++] = nearest;
     for (int k = found; k < nsample; ++k) out[k] = out[0];
   }
   return index;
