@@ -220,6 +220,10 @@ Registration reg([](CLI::App& app) {
                   "Ramp: consecutive failing steps that end it")
       ->check(CLI::Range(1, 100))
       ->capture_default_str();
+  cmd->add_option("--ramp-refine", a->ramp.refine_steps,
+                  "Steps that bisect between the highest passing and lowest failing rate")
+      ->check(CLI::Range(0, 20))
+      ->capture_default_str();
   cmd->add_option("--json", a->json_path, "Write the JSON report here");
   cmd->add_option("--plots", a->plots_dir, "Write gnuplot data, script and PNGs to this folder");
   cmd->callback([a]() {

@@ -95,9 +95,10 @@ lg --streams 1 --rate 10 --duration "$step_s" --stream-prefix single- \
 "$bin/pn4d-bench-capacity" --preset small --seconds "$cap_s" --json "$out/engine_capacity_2.json" \
   | tee "$out/engine_capacity_2.md"
 # Capacity: 8 streams, per-stream rate up by 1.25x from 10 Hz until two
-# steps in a row have a drop or p99 over the target.
+# steps in a row have a drop or p99 over the target, then three steps that
+# bisect between the highest passing and the lowest failing rate.
 lg --streams 8 --ramp --ramp-start 10 --ramp-factor 1.25 --ramp-max 400 \
-  --p99-target-ms "${P99_TARGET_MS:-25}" --failures-to-stop 2 \
+  --p99-target-ms "${P99_TARGET_MS:-25}" --failures-to-stop 2 --ramp-refine 3 \
   --duration "$step_s" --stream-prefix ramp- --json "$out/ramp.json" --plots "$out/ramp" \
   | tee "$out/ramp.md" || true
 half=$(python3 -c "import json; r=json.load(open('$out/ramp.json')); print(max(r['capacity_fps'],8.0)/2/8)")

@@ -320,8 +320,8 @@ Status LoadGenerator::RunRamp(const RampOptions& ramp, const LoadProgress& progr
         "loadgen ramp: expected start > 0, factor > 1, max >= start, p99 target > 0");
   }
   *result = RampResult();
-  int failures = 0;
-  for (double hz = ramp.start_hz; hz <= ramp.max_hz * (1 + 1e-9); hz *= ramp.factor) {
+  // Runs one step at `hz` per stream; true when it passes.
+  auto run = [&](double hz, bool* passed) -> Status {
     StepResult step;
     const std::string phase = "ramp " + std::to_string(static_cast<int>(result->steps.size() + 1));
     PN4D_RETURN_IF_ERROR(RunStep(
@@ -332,13 +332,32 @@ Status LoadGenerator::RunRamp(const RampOptions& ramp, const LoadProgress& progr
         &step));
     result->steps.push_back(std::move(step));
     const StepResult& r = result->steps.back();
-    if (StepPasses(r, ramp.p99_target_ms)) {
-      failures = 0;
+    *passed = StepPasses(r, ramp.p99_target_ms);
+    if (*passed && r.offered_hz > result->capacity_hz) {
       result->capacity_step = static_cast<int>(result->steps.size()) - 1;
       result->capacity_hz = r.offered_hz;
-    } else if (++failures >= ramp.failures_to_stop) {
-      break;
     }
+    return Status::Ok();
+  };
+  int failures = 0;
+  double pass_hz = 0, fail_hz = 0;  // per stream: highest passing, lowest failing above it
+  for (double hz = ramp.start_hz; hz <= ramp.max_hz * (1 + 1e-9); hz *= ramp.factor) {
+    bool passed = false;
+    PN4D_RETURN_IF_ERROR(run(hz, &passed));
+    if (passed) {
+      failures = 0;
+      pass_hz = hz;
+      fail_hz = 0;
+    } else {
+      if (fail_hz == 0) fail_hz = hz;
+      if (++failures >= ramp.failures_to_stop) break;
+    }
+  }
+  for (int i = 0; i < ramp.refine_steps && pass_hz > 0 && fail_hz > pass_hz; ++i) {
+    const double hz = std::sqrt(pass_hz * fail_hz);
+    bool passed = false;
+    PN4D_RETURN_IF_ERROR(run(hz, &passed));
+    (passed ? pass_hz : fail_hz) = hz;
   }
   return Status::Ok();
 }

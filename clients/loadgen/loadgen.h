@@ -101,6 +101,10 @@ struct RampOptions {
   double max_hz = 1000;
   double p99_target_ms = 25;
   int failures_to_stop = 1;  // consecutive failing steps that end the ramp
+  // Then this many steps bisect (geometrically) between the highest passing
+  // rate and the lowest failing one above it, so capacity is not read off a
+  // grid of factor-sized steps: 3 steps narrow 1.25x to 2.8%.
+  int refine_steps = 0;
 };
 
 struct RampResult {

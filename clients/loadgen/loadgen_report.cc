@@ -1,5 +1,6 @@
 #include "clients/loadgen/loadgen_report.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -166,7 +167,14 @@ Status WritePlots(const std::string& dir, const RampResult& run) {
   if (load_plot) {
     std::ofstream load(dir + "/load.dat");
     load << "# offered_fps p50_ms p99_ms dropped lost labelled_fps\n";
-    for (const StepResult& r : run.steps) {
+    // By offered load: a refined ramp runs its last steps between earlier ones.
+    std::vector<const StepResult*> by_load;
+    for (const StepResult& r : run.steps) by_load.push_back(&r);
+    std::stable_sort(by_load.begin(), by_load.end(), [](const StepResult* a, const StepResult* b) {
+      return a->offered_hz < b->offered_hz;
+    });
+    for (const StepResult* step : by_load) {
+      const StepResult& r = *step;
       const LatencyHistogram& e = r.stages[kEndToEnd];
       load << r.offered_hz << " " << Ms(e.ValueAtQuantile(0.5)) << " "
            << Ms(e.ValueAtQuantile(0.99)) << " " << r.dropped_total() << " " << r.lost << " "
