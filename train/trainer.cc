@@ -95,13 +95,16 @@ Status LoadCheckpoint(const std::string& path, ParamStore* net, ParamStore* aux,
     torch::serialize::InputArchive opt_archive;
     archive.read("optimizer", opt_archive);
     optimizer.load(opt_archive);
-    at::Tensor t;
-    archive.read("next_epoch", t, true);
-    state->next_epoch = static_cast<int>(t.item<int64_t>());
-    archive.read("best_metric", t, true);
-    state->best_metric = t.item<double>();
-    archive.read("best_epoch", t, true);
-    state->best_epoch = static_cast<int>(t.item<int64_t>());
+    // A fresh tensor per value: reading into a defined tensor keeps its
+    // dtype and reinterprets the stored bytes (a double read into the int64
+    // of next_epoch came back as 4.6e18, and no later epoch beat it).
+    at::Tensor next_epoch, best_metric, best_epoch;
+    archive.read("next_epoch", next_epoch, true);
+    archive.read("best_metric", best_metric, true);
+    archive.read("best_epoch", best_epoch, true);
+    state->next_epoch = static_cast<int>(next_epoch.item<int64_t>());
+    state->best_metric = best_metric.item<double>();
+    state->best_epoch = static_cast<int>(best_epoch.item<int64_t>());
   } catch (const std::exception& e) {
     return Status::Corrupt("checkpoint '" + path + "' does not fit this run: " + e.what());
   }

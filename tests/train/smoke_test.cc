@@ -2,7 +2,9 @@
 // tiny preset on a few generated Synth4D episodes) must lower its training
 // loss, and the exported model file, run by the engine on the held-out test
 // split, must beat chance. Also resumes from the run's checkpoint.
+#include <google/protobuf/text_format.h>
 #include <gtest/gtest.h>
+#include <torch/serialize.h>
 
 #include <cmath>
 #include <filesystem>
@@ -38,16 +40,54 @@ TEST(SmokeTest, TrainingLowersTheLossAndTheExportBeatsChance) {
   const std::string out =
       (fs::temp_directory_path() / ("pn4d_smoke_" + std::to_string(getpid()))).string();
   fs::remove_all(out);
+  // Trained in two parts: 2 epochs, then resumed to the config's 4, so the
+  // checkpoint carries the run (and its best epoch) across an interruption.
+  fs::create_directories(out);
+  TrainConfig half;
+  ASSERT_TRUE(LoadTrainConfig("config/train/smoke.textproto", &half).ok());
+  ASSERT_EQ(half.optim().epochs(), 4);
+  half.mutable_optim()->set_epochs(2);
+  {
+    std::string text;
+    ASSERT_TRUE(google::protobuf::TextFormat::PrintToString(half, &text));
+    std::ofstream(out + "/first_half.textproto") << text;
+  }
   RunRequest req;
-  req.config_path = "config/train/smoke.textproto";
+  req.config_path = out + "/first_half.textproto";
   req.out_dir = out;
   req.quiet = true;
   req.command = "smoke_test";
   Status s = RunTraining(req);
   ASSERT_TRUE(s.ok()) << s.ToString();
+  ASSERT_EQ(ReadCsv(out + "/log.csv").size(), 2u);
+  req.config_path = "config/train/smoke.textproto";
+  req.resume = true;
+  s = RunTraining(req);
+  ASSERT_TRUE(s.ok()) << s.ToString();
 
   const auto rows = ReadCsv(out + "/log.csv");
-  ASSERT_GE(rows.size(), 2u);
+  ASSERT_EQ(rows.size(), 4u);
+  // The exported weights are those of the best validation epoch over both
+  // parts (column 5: val_acc; the first of equals wins).
+  size_t best = 0;
+  for (size_t i = 1; i < rows.size(); ++i) best = rows[i][5] > rows[best][5] ? i : best;
+  {
+    std::unique_ptr<Model> best_model;
+    ASSERT_TRUE(Model::Load(out + "/best.pn4d", &best_model).ok());
+    EXPECT_EQ(best_model->metadata().metrics().at("epoch"), static_cast<double>(best + 1));
+    EXPECT_NEAR(best_model->metadata().metrics().at("acc"), rows[best][5], 1e-3);
+  }
+  {
+    // And the checkpoint carries that best on (a resumed run compares each
+    // new epoch against it).
+    torch::serialize::InputArchive archive;
+    archive.load_from(out + "/checkpoint.pt");
+    at::Tensor best_metric, best_epoch;
+    archive.read("best_metric", best_metric, true);
+    archive.read("best_epoch", best_epoch, true);
+    EXPECT_NEAR(best_metric.item<double>(), rows[best][5], 1e-3);
+    EXPECT_EQ(best_epoch.item<int64_t>(), static_cast<int64_t>(best + 1));
+  }
   const double first_loss = rows.front()[2], last_loss = rows.back()[2];
   EXPECT_LT(last_loss, 0.9 * first_loss) << "train loss " << first_loss << " -> " << last_loss;
 
@@ -69,7 +109,6 @@ TEST(SmokeTest, TrainingLowersTheLossAndTheExportBeatsChance) {
   EXPECT_NEAR(model->metadata().metrics().at("acc"), report.frame_accuracy, 1e-9);
 
   // Resuming a finished run does no further epoch and exports the same weights.
-  req.resume = true;
   s = RunTraining(req);
   ASSERT_TRUE(s.ok()) << s.ToString();
   EXPECT_EQ(ReadCsv(out + "/log.csv").size(), rows.size());
