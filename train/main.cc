@@ -103,6 +103,12 @@ int main(int argc, char** argv) {
   exp->add_option("--notes", notes, "Text appended to the model file's notes");
   exp->add_option("--threads", threads, "Threads for data generation and the engine")
       ->check(CLI::PositiveNumber);
+  std::string weights = "best";
+  exp->add_option("--weights", weights,
+                  "best: the best validation epoch (best.pn4d); last: the last finished epoch "
+                  "(checkpoint.pt)")
+      ->check(CLI::IsMember({"best", "last"}))
+      ->capture_default_str();
 
   std::string model_path, config_path, split = "test";
   auto* eval = app.add_subcommand("eval", "Score a model file with the engine on a config's split");
@@ -129,7 +135,9 @@ int main(int argc, char** argv) {
   }
   if (*exp) {
     pn4d::train::SetComputeThreads(threads);
-    pn4d::Status s = pn4d::train::ExportRun(run_dir, out_path, command, threads, notes);
+    pn4d::Status s = pn4d::train::ExportRun(
+        run_dir, out_path, command, threads, notes,
+        weights == "last" ? pn4d::train::ExportWeights::kLast : pn4d::train::ExportWeights::kBest);
     return s.ok() ? 0 : Fail(s);
   }
   pn4d::train::TrainConfig config;

@@ -392,13 +392,43 @@ Status RunTraining(const RunRequest& req) {
   return ExportRun(req.out_dir, req.out_dir + "/model.pn4d", req.command, config.threads());
 }
 
+// Replaces the weights of `file` (best.pn4d: same config, names, classes)
+// with the checkpoint's, and its epoch with the checkpoint's.
+Status TakeCheckpointWeights(const std::string& path, proto::ModelFile* file) {
+  try {
+    torch::serialize::InputArchive archive;
+    archive.load_from(path);
+    for (proto::Tensor& t : *file->mutable_tensors()) {
+      at::Tensor value;
+      archive.read("net/" + t.name(), value, true);
+      value = value.to(at::kFloat).contiguous();
+      if (value.sizes().vec() != std::vector<int64_t>(t.shape().begin(), t.shape().end())) {
+        return Status::Corrupt("checkpoint '" + path + "': tensor '" + t.name() + "' has shape " +
+                               ShapeString(value.sizes().vec()) + ", the model file expects " +
+                               ShapeString({t.shape().begin(), t.shape().end()}));
+      }
+      t.set_data(value.data_ptr<float>(), sizeof(float) * value.numel());
+    }
+    at::Tensor next_epoch;
+    archive.read("next_epoch", next_epoch, true);
+    (*file->mutable_metadata()->mutable_metrics())["epoch"] =
+        static_cast<double>(next_epoch.item<int64_t>());
+  } catch (const std::exception& e) {
+    return Status::Corrupt("checkpoint '" + path + "' cannot be exported: " + e.what());
+  }
+  return Status::Ok();
+}
+
 Status ExportRun(const std::string& run_dir, const std::string& out_path,
-                 const std::string& command, int threads, const std::string& notes) {
+                 const std::string& command, int threads, const std::string& notes,
+                 ExportWeights weights) {
   TrainConfig config;
   PN4D_RETURN_IF_ERROR(ParseTrainConfig(ReadFile(run_dir + "/config.textproto"),
                                         run_dir + "/config.textproto", &config));
   proto::ModelFile file;
   PN4D_RETURN_IF_ERROR(ReadModelFile(run_dir + "/best.pn4d", &file));
+  const bool last = weights == ExportWeights::kLast;
+  if (last) PN4D_RETURN_IF_ERROR(TakeCheckpointWeights(run_dir + "/checkpoint.pt", &file));
   std::unique_ptr<Model> engine;
   PN4D_RETURN_IF_ERROR(Model::FromModelFile(file, &engine).WithContext(run_dir + "/best.pn4d"));
   DataSplits data;
@@ -413,9 +443,9 @@ Status ExportRun(const std::string& run_dir, const std::string& out_path,
   for (const auto& [k, v] : MetricsMap(report, config.task())) (*meta->mutable_metrics())[k] = v;
   (*meta->mutable_metrics())["epoch"] = epoch;
   meta->set_notes(std::string("metrics: the engine on the ") + (has_test ? "test" : "validation") +
-                  " split (" + data.description +
-                  "); weights: the best validation epoch; remake: " + meta->command() +
-                  (notes.empty() ? std::string() : "; " + notes));
+                  " split (" + data.description + "); weights: " +
+                  (last ? "the last epoch (checkpoint.pt)" : "the best validation epoch") +
+                  "; remake: " + meta->command() + (notes.empty() ? std::string() : "; " + notes));
   if (!command.empty()) meta->set_command(command);
   PN4D_RETURN_IF_ERROR(WriteModelFile(out_path, file));
   std::fprintf(stderr, "wrote %s (%s split):\n%s", out_path.c_str(),

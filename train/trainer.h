@@ -24,11 +24,18 @@ struct RunRequest {
 
 Status RunTraining(const RunRequest& request);
 
-// Writes `out_path` from the run folder's best weights (best.pn4d) with the
-// engine's metrics on the run's test split (the validation split when the
-// run has no test split), the class names and the command; `notes` is
-// appended to the file's notes.
+// Which weights of a run folder to export.
+enum class ExportWeights {
+  kBest,  // best.pn4d: the best validation epoch
+  kLast,  // checkpoint.pt: the last finished epoch
+};
+
+// Writes `out_path` from the run folder's weights (the best validation
+// epoch, or the last checkpoint) with the engine's metrics on the run's
+// test split (the validation split when the run has no test split), the
+// class names and the command; `notes` is appended to the file's notes.
 Status ExportRun(const std::string& run_dir, const std::string& out_path,
-                 const std::string& command, int threads, const std::string& notes = "");
+                 const std::string& command, int threads, const std::string& notes = "",
+                 ExportWeights weights = ExportWeights::kBest);
 
 }  // namespace pn4d::train
