@@ -108,6 +108,16 @@ TEST(SmokeTest, TrainingLowersTheLossAndTheExportBeatsChance) {
   // The file records what the engine measures on the test split.
   EXPECT_NEAR(model->metadata().metrics().at("acc"), report.frame_accuracy, 1e-9);
 
+  // The last epoch's weights export too, and say so.
+  s = ExportRun(out, out + "/last.pn4d", "smoke_test", 1, "", ExportWeights::kLast);
+  ASSERT_TRUE(s.ok()) << s.ToString();
+  {
+    std::unique_ptr<Model> last;
+    ASSERT_TRUE(Model::Load(out + "/last.pn4d", &last).ok());
+    EXPECT_EQ(last->metadata().metrics().at("epoch"), 4.0);
+    EXPECT_NE(last->metadata().notes().find("the last epoch"), std::string::npos);
+  }
+
   // Resuming a finished run does no further epoch and exports the same weights.
   s = RunTraining(req);
   ASSERT_TRUE(s.ok()) << s.ToString();
