@@ -29,7 +29,7 @@ struct InferArgs {
 std::string DefaultModel(const std::string& mode) {
   namespace fs = std::filesystem;
   const std::string name =
-      mode == "online" ? "synth4d_tiny_online.pn4d" : "synth4d_tiny_offline.pn4d";
+      mode == "online" ? "synth4d_small_online.pn4d" : "synth4d_small_offline.pn4d";
   for (const fs::path& root : {fs::path(PN4D_SOURCE_DIR) / "models", fs::path("models")}) {
     if (fs::exists(root / name)) return (root / name).string();
   }

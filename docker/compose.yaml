@@ -14,8 +14,8 @@ services:
   serve:
     <<: *pn4d
     command: ["--config", "config/serve.textproto", "--dds-profile", "pn4d_shm",
-              "--model", "models/synth4d_tiny_online.pn4d",
-              "--offline-model", "models/synth4d_tiny_offline.pn4d"]
+              "--model", "models/synth4d_small_online.pn4d",
+              "--offline-model", "models/synth4d_small_offline.pn4d"]
     stop_signal: SIGTERM
     stop_grace_period: 10s
 

@@ -17,15 +17,15 @@ out="$root/out"
 mkdir -p "$out"
 cd "$root"
 
-model="${PN4D_MODEL:-$root/models/synth4d_tiny_online.pn4d}"
+model="${PN4D_MODEL:-$root/models/synth4d_small_online.pn4d}"
 if [ ! -f "$model" ]; then
   echo "run.sh: no shipped model at $model; using an untrained one (labels are meaningless)"
-  model="$out/untrained_tiny.pn4d"
-  "$bin/pn4d" init-model --preset tiny --out "$model"
+  model="$out/untrained_small.pn4d"
+  "$bin/pn4d" init-model --preset small --out "$model"
 fi
-# The held-out test split of the shipped models (docs/results.md): Synth4D
-# seed 2026, episodes from 344 on, 64 frames of 256 points.
-split=(--seed 2026 --first-episode 344 --frames 64 --points 256)
+# The held-out test split of the shipped small models (docs/results.md):
+# Synth4D seed 2026, episodes from 504 on, 128 frames of 1024 points.
+split=(--seed 2026 --first-episode 504 --frames 128 --points 1024)
 data="$out/synth4d_heldout.h5"
 "$bin/pn4d" synth --out "$data" --episodes 8 "${split[@]}"
 

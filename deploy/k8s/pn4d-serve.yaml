@@ -2,7 +2,7 @@
 # (UDPv4, pn4d_default profile); robots on the same network reach it by
 # multicast discovery, or point both sides at a Fast DDS discovery server.
 # The config comes from a ConfigMap made from config/serve.textproto; its
-# model paths (models/synth4d_tiny_{online,offline}.pn4d) are relative to
+# model paths (models/synth4d_small_{online,offline}.pn4d) are relative to
 # the image's /opt/pn4d, where docker/Dockerfile copies models/.
 #   kubectl create configmap pn4d-serve-config --from-file=serve.textproto=config/serve.textproto
 apiVersion: apps/v1
