@@ -98,7 +98,7 @@ def main():
         a, b = (float(v) for v in open(sc).read().split())
         u, k = (float(v) for v in open(lc).read().split()[-2:])
         n = max(1, h["labelled"])
-        step = single["steps"][0]["latency"]["step"]["p50_ms"]
+        step = h["latency"]["step"]["p50_ms"]  # this phase's own step (warm caches)
         serve_ms, lg_ms = 1e3 * (b - a) / n, 1e3 * (u + k) / n
         print(f"\nCPU per labelled frame at half capacity ({n} frames): pn4d-serve "
               f"{serve_ms:.3f} ms (engine step p50 {step:.3f} ms, so {serve_ms - step:.3f} ms "
