@@ -34,13 +34,7 @@ class Replies : public BatchReplySink {
   std::vector<msg::BatchReply> replies;
 };
 
-std::vector<float> Points(uint32_t seed, int n) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
-  std::vector<float> xyz(3 * n);
-  for (float& v : xyz) v = u(rng);
-  return xyz;
-}
+using testing::RandomPoints;
 
 class BatchServiceTest : public ::testing::Test {
  protected:
@@ -87,7 +81,7 @@ TEST_F(BatchServiceTest, InlineFramesEqualTheOfflineForward) {
   req.request_id("r1");
   std::vector<std::vector<float>> frames;
   for (uint32_t t = 0; t < 6; ++t) {
-    frames.push_back(Points(t, 200 + 10 * t));
+    frames.push_back(RandomPoints(t, 200 + 10 * t));
     msg::BatchFrame f;
     f.seq(100 + t);
     f.xyz(frames.back());
@@ -112,7 +106,7 @@ TEST_F(BatchServiceTest, HistoryRangeEqualsTheOfflineForwardOnThoseFrames) {
     auto f = std::make_unique<Frame>();
     f->stream_id = "robot";
     f->seq = s;
-    f->xyz = Points(50 + s, 300);
+    f->xyz = RandomPoints(50 + s, 300);
     sent.push_back(f->xyz);
     pipeline.Submit(std::move(f));
   }

@@ -78,13 +78,7 @@ class CollectingSink : public LabelSink {
   int overlaps_ = 0;
 };
 
-std::vector<float> RandomPoints(uint64_t seed, int n) {
-  std::mt19937 rng(static_cast<uint32_t>(seed));
-  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
-  std::vector<float> xyz(3 * n);
-  for (float& v : xyz) v = u(rng);
-  return xyz;
-}
+using testing::RandomPoints;
 
 FramePtr MakeFrame(const std::string& id, uint64_t seq, uint64_t episode = 0, int n = 300) {
   auto f = std::make_unique<Frame>();
@@ -92,7 +86,8 @@ FramePtr MakeFrame(const std::string& id, uint64_t seq, uint64_t episode = 0, in
   f->seq = seq;
   f->episode_id = episode;
   f->source_stamp_ns = static_cast<int64_t>(seq) * 1000;
-  f->xyz = RandomPoints(std::hash<std::string>()(id) * 131 + seq * 7 + episode, n);
+  f->xyz = RandomPoints(
+      static_cast<uint32_t>(std::hash<std::string>()(id) * 131 + seq * 7 + episode), n);
   f->received_steady_ns = SteadyNs();
   return f;
 }

@@ -32,13 +32,7 @@ namespace {
 using clients::Client;
 using Cloud = sensor_msgs::msg::dds_::PointCloud2_;
 
-std::vector<float> Points(uint32_t seed, int n) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
-  std::vector<float> xyz(3 * n);
-  for (float& v : xyz) v = u(rng);
-  return xyz;
-}
+using testing::RandomPoints;
 
 class Labels {
  public:
@@ -195,12 +189,12 @@ TEST_F(ServeE2E, NativeFramesOneLabelEachInOrderEqualToTheEngineAndCleanShutdown
   std::map<std::string, std::vector<std::vector<float>>> sent;
   for (int s = 0; s < kFrames; ++s) {
     for (size_t i = 0; i < ids.size(); ++i) {
-      sent[ids[i]].push_back(Points(static_cast<uint32_t>(1000 * i + s), 500 + 37 * s));
+      sent[ids[i]].push_back(RandomPoints(static_cast<uint32_t>(1000 * i + s), 500 + 37 * s));
       Publish(&d, Frame(ids[i], s, sent[ids[i]].back()));
     }
   }
   // One LiDAR-sized frame: 120k points (1.4 MB) through the same path.
-  sent["lidar"].push_back(Points(77, 120000));
+  sent["lidar"].push_back(RandomPoints(77, 120000));
   Publish(&d, Frame("lidar", 0, sent["lidar"].back()));
   for (const auto& id : ids) {
     ASSERT_TRUE(d.labels.Wait(id, kFrames))
@@ -289,7 +283,7 @@ TEST_F(ServeE2E, PointCloud2LayoutsGiveTheSameLabelsAsNativeFrames) {
   StartDaemon(&d, std::string(kBaseConfig) + "topics { pointcloud2: \"lidar/front\" }");
   ASSERT_TRUE(d.client->WaitForCloudReader("lidar/front", 15000));
   std::vector<std::vector<float>> frames;
-  for (int t = 0; t < 4; ++t) frames.push_back(Points(500 + t, 24 * 16));
+  for (int t = 0; t < 4; ++t) frames.push_back(RandomPoints(500 + t, 24 * 16));
   const float nan = std::numeric_limits<float>::quiet_NaN();
   for (int i : {0, 5, 17, 100})
     frames[3][3 * i] = frames[3][3 * i + 1] = frames[3][3 * i + 2] = nan;
@@ -329,7 +323,7 @@ TEST_F(ServeE2E, BadInputEachGetsAStatusAndOtherStreamsAreUnchanged) {
   std::vector<std::vector<float>> good;
   int good_seq = 0;
   auto good_frame = [&] {
-    good.push_back(Points(900 + good_seq, 300));
+    good.push_back(RandomPoints(900 + good_seq, 300));
     Publish(&d, Frame("good", good_seq++, good.back()));
   };
   good_frame();
@@ -342,16 +336,16 @@ TEST_F(ServeE2E, BadInputEachGetsAStatusAndOtherStreamsAreUnchanged) {
       {"nan", std::vector<float>(30, nan), "finite"},
       {"inf", {inf, 0, 0, 0, -inf, 0}, "finite"},
       {"empty", {}, "no point"},
-      {"too-many", Points(1, 2001), "at most 2000"},
-      {"", Points(2, 10), "stream id is empty"},
-      {"a-stream-id-longer-than-16", Points(3, 10), "at most 16"},
+      {"too-many", RandomPoints(1, 2001), "at most 2000"},
+      {"", RandomPoints(2, 10), "stream id is empty"},
+      {"a-stream-id-longer-than-16", RandomPoints(3, 10), "at most 16"},
   };
   for (const Bad& b : bad) {
     Publish(&d, Frame(b.id, 0, b.xyz));
     good_frame();
   }
   // A frame with some NaN points is accepted; the NaN points are counted.
-  auto partly = Points(4, 100);
+  auto partly = RandomPoints(4, 100);
   for (int i = 0; i < 10; ++i) partly[3 * i] = nan;
   Publish(&d, Frame("partly-nan", 0, partly));
   for (const Bad& b : bad) {
@@ -367,7 +361,7 @@ TEST_F(ServeE2E, BadInputEachGetsAStatusAndOtherStreamsAreUnchanged) {
 
   // Malformed PointCloud2, stream id = topic "bad/cloud".
   std::vector<Cloud> clouds;
-  const auto pts = Points(5, 64);
+  const auto pts = RandomPoints(5, 64);
   int64_t stamp = 1'000'000'000;
   auto cloud = [&] { return MakeCloud(pts, 64, 1, 16, 0, false, stamp += 1000, "f"); };
   Cloud no_z = cloud();
@@ -395,7 +389,7 @@ TEST_F(ServeE2E, BadInputEachGetsAStatusAndOtherStreamsAreUnchanged) {
     EXPECT_NE(cl[i].status_detail().find(expect[i]), std::string::npos) << cl[i].status_detail();
   }
   // Duplicate and out-of-order seq on a stream of its own.
-  for (uint64_t s : {0, 1, 1, 2, 0}) Publish(&d, Frame("dup", s, Points(7, 50)));
+  for (uint64_t s : {0, 1, 1, 2, 0}) Publish(&d, Frame("dup", s, RandomPoints(7, 50)));
   ASSERT_TRUE(d.labels.Wait("dup", 4));
   const auto dup = d.labels.Of("dup");
   EXPECT_EQ(dup[2].seq(), 2u);
@@ -421,10 +415,11 @@ TEST_F(ServeE2E, BadInputEachGetsAStatusAndOtherStreamsAreUnchanged) {
 TEST_F(ServeE2E, SessionCapFloodAndIdleEviction) {
   Daemon d;
   StartDaemon(&d, "pipeline { max_sessions: 3 idle_timeout_ms: 700 }\ntelemetry_period_ms: 100");
-  Publish(&d, Frame("keep", 0, Points(1, 100)));
+  Publish(&d, Frame("keep", 0, RandomPoints(1, 100)));
   // A flood of new stream ids: two fit under the cap, the rest are refused.
-  for (int i = 0; i < 40; ++i) Publish(&d, Frame("flood-" + std::to_string(i), 0, Points(i, 50)));
-  Publish(&d, Frame("keep", 1, Points(2, 100)));
+  for (int i = 0; i < 40; ++i)
+    Publish(&d, Frame("flood-" + std::to_string(i), 0, RandomPoints(i, 50)));
+  Publish(&d, Frame("keep", 1, RandomPoints(2, 100)));
   ASSERT_TRUE(d.labels.Wait("keep", 2)) << d.process->Log();
   int accepted = 0, refused = 0;
   for (int i = 0; i < 40; ++i) {
@@ -441,7 +436,7 @@ TEST_F(ServeE2E, SessionCapFloodAndIdleEviction) {
   EXPECT_EQ(d.labels.Of("keep")[2].status(), msg::STATUS_END_OF_SESSION_IDLE);
   EXPECT_EQ(d.labels.Of("keep")[2].seq(), 1u);
   // Slots are free again: a new stream is accepted.
-  Publish(&d, Frame("late", 0, Points(3, 100)));
+  Publish(&d, Frame("late", 0, RandomPoints(3, 100)));
   ASSERT_TRUE(d.labels.Wait("late", 1));
   EXPECT_EQ(d.labels.Of("late")[0].status(), msg::STATUS_OK);
   EXPECT_EQ(Stop(&d), 0);
@@ -452,7 +447,7 @@ TEST_F(ServeE2E, BatchInlineAndHistoryRangeEqualTheOfflineForward) {
   StartDaemon(&d, kBaseConfig);
   std::vector<std::vector<float>> frames;
   for (int s = 0; s < 8; ++s) {
-    frames.push_back(Points(300 + s, 400));
+    frames.push_back(RandomPoints(300 + s, 400));
     Publish(&d, Frame("hist", s, frames.back()));
   }
   ASSERT_TRUE(d.labels.Wait("hist", 8));
@@ -513,7 +508,7 @@ batch { workers: 1 max_frames: 1024 }
 telemetry_period_ms: 200
 )");
   auto publish_paced = [&](uint64_t seq) {
-    Publish(&d, Frame("online", seq, Points(9000 + static_cast<uint32_t>(seq), 400)));
+    Publish(&d, Frame("online", seq, RandomPoints(9000 + static_cast<uint32_t>(seq), 400)));
     std::this_thread::sleep_for(std::chrono::milliseconds(7));  // ~100 Hz with Publish's 3 ms
   };
   constexpr uint64_t kBaseline = 30;
@@ -524,7 +519,7 @@ telemetry_period_ms: 200
   for (int t = 0; t < 1024; ++t) {
     msg::BatchFrame f;
     f.seq(static_cast<uint64_t>(t));
-    f.xyz(Points(20000 + t, 256));
+    f.xyz(RandomPoints(20000 + t, 256));
     big.frames().push_back(std::move(f));
   }
   std::atomic<bool> replied{false};
@@ -632,7 +627,7 @@ TEST_F(ServeE2E, RosNamingServesRosTopicsAndTypeNames) {
   StartDaemon(&d, kBaseConfig, /*ros_naming=*/true, /*domain_offset=*/1);
   EXPECT_EQ(d.client->names().labels.topic, "rt/pn4d/labels");
   EXPECT_EQ(d.client->names().labels.type, "pn4d_msgs::msg::dds_::FrameLabels_");
-  Publish(&d, Frame("ros-robot", 0, Points(1, 200)));
+  Publish(&d, Frame("ros-robot", 0, RandomPoints(1, 200)));
   ASSERT_TRUE(d.labels.Wait("ros-robot", 1)) << d.process->Log();
   EXPECT_EQ(d.labels.Of("ros-robot")[0].status(), msg::STATUS_OK);
   EXPECT_EQ(Stop(&d), 0);

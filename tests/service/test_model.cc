@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <filesystem>
+#include <random>
 
 #include "engine/init.h"
 #include "engine/model_file.h"
@@ -28,6 +29,14 @@ std::unique_ptr<Model> LoadModel(const std::string& path) {
   const Status st = Model::Load(path, &m);
   EXPECT_TRUE(st.ok()) << st.ToString();
   return m;
+}
+
+std::vector<float> RandomPoints(uint32_t seed, int n) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  std::vector<float> xyz(3 * static_cast<size_t>(n));
+  for (float& v : xyz) v = u(rng);
+  return xyz;
 }
 
 }  // namespace pn4d::service::testing

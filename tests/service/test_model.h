@@ -1,4 +1,4 @@
-// Test helper: a small random causal (or bidirectional) model written to a
+// Test helpers: random points, and a small random causal (or bidirectional) model written to a
 // temporary file and loaded, so tests exercise the real engine without a
 // trained model. Each call writes its own file; thread-compatible.
 #pragma once
@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "engine/model.h"
 
@@ -16,5 +17,8 @@ namespace pn4d::service::testing {
 std::string WriteRandomModel(const std::string& preset, bool bidirectional, uint64_t seed);
 
 std::unique_ptr<Model> LoadModel(const std::string& path);
+
+// n points (3n floats) uniform in [-1, 1)^3, the same for the same seed.
+std::vector<float> RandomPoints(uint32_t seed, int n);
 
 }  // namespace pn4d::service::testing

@@ -21,13 +21,7 @@
 namespace pn4d::service {
 namespace {
 
-std::vector<float> Points(uint32_t seed, int n) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
-  std::vector<float> xyz(3 * n);
-  for (float& v : xyz) v = u(rng);
-  return xyz;
-}
+using testing::RandomPoints;
 
 TEST(CycloneInterop, RosStylePointCloud2InAndFrameLabelsOut) {
   const std::string model_path = testing::WriteRandomModel("tiny", false, 21);
@@ -93,7 +87,7 @@ TEST(CycloneInterop, RosStylePointCloud2InAndFrameLabelsOut) {
     fields[k].count = 1;
   }
   for (int t = 0; t < kFrames; ++t) {
-    frames.push_back(Points(40 + t, 2000));
+    frames.push_back(RandomPoints(40 + t, 2000));
     std::vector<uint8_t> data(2000 * 16, 0);
     for (int i = 0; i < 2000; ++i) std::memcpy(&data[16 * i + 4], &frames.back()[3 * i], 12);
     sensor_msgs_msg_dds__PointCloud2_ msg{};
