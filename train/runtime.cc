@@ -30,11 +30,11 @@ class CachingCpuAllocator final : public c10::Allocator {
     if (n < kLargeBlock) {
       void* p = std::aligned_alloc(kAlignment, (n + kAlignment - 1) / kAlignment * kAlignment);
       if (p == nullptr && n > 0) throw std::bad_alloc();
-      return {p, p, &Free, c10::Device(c10::DeviceType::CPU)};
+      return {p, p, &FreeSmall, c10::Device(c10::DeviceType::CPU)};
     }
     const size_t size = (n + kGranule - 1) / kGranule * kGranule;
     void* p = Instance().Take(size);
-    return {p, p, &Free, c10::Device(c10::DeviceType::CPU)};
+    return {p, p, &FreeLarge, c10::Device(c10::DeviceType::CPU)};
   }
 
   c10::DeleterFnPtr raw_deleter() const override { return &Free; }
@@ -45,7 +45,11 @@ class CachingCpuAllocator final : public c10::Allocator {
   }
 
  private:
-  // One deleter for both kinds (libtorch's raw_deallocate needs one).
+  // Tensors carry the deleter of their kind, so freeing one of the many
+  // small blocks takes no lock. raw_deallocate needs one deleter for both:
+  // `Free` asks the cache whose block it is.
+  static void FreeSmall(void* p) { std::free(p); }
+  static void FreeLarge(void* p) { Instance().Give(p); }
   static void Free(void* p) {
     if (p != nullptr && !Instance().Give(p)) std::free(p);
   }
