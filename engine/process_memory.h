@@ -3,8 +3,9 @@
 // a fresh mmap and trims the heap behind it, so a process that allocates
 // and frees a 1.5 MB LiDAR frame (or a training step's activations) pays a
 // kernel page fault per 4 KiB on every use: ~370 faults per LiDAR frame,
-// at the 9 us a fault measured on the dev VM about 3.4 ms. Called at the top of main() by
-// pn4d-serve, pn4d (its clients and load generator) and pn4d-train.
+// about 3.4 ms at the 9 us a fault measured on the dev VM. Called at the
+// top of main() by pn4d-serve, pn4d (its clients and load generator) and
+// pn4d-train.
 #pragma once
 
 namespace pn4d {
