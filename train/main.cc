@@ -75,6 +75,7 @@ int Fail(const pn4d::Status& s) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  pn4d::train::RerunWithPassiveOpenMpWait(argv);
   pn4d::KeepFreedMemory();
   pn4d::train::UseCachingAllocator();
   CLI::App app{"pn4d-train: train PointNet4D (libtorch) and export the engine's model file"};

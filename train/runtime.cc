@@ -5,8 +5,12 @@
 #include <c10/core/CPUAllocator.h>
 #include <dlfcn.h>
 #include <sys/mman.h>
+#include <unistd.h>
 
+#include <cerrno>
+#include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <map>
 #include <mutex>
 #include <new>
@@ -113,6 +117,22 @@ void SetComputeThreads(int threads) {
   if (void* fn = dlsym(RTLD_DEFAULT, "openblas_set_num_threads")) {
     reinterpret_cast<SetThreads>(fn)(threads);
   }
+}
+
+void RerunWithPassiveOpenMpWait(char** argv) {
+  if (std::getenv("OMP_WAIT_POLICY") != nullptr) return;
+  setenv("OMP_WAIT_POLICY", "PASSIVE", /*overwrite=*/1);
+  execv("/proc/self/exe", argv);
+  std::fprintf(stderr,
+               "warning: could not re-run with OMP_WAIT_POLICY=PASSIVE (%s); training on more "
+               "than one thread will be slower. Set it in the environment instead.\n",
+               std::strerror(errno));
+  unsetenv("OMP_WAIT_POLICY");
+}
+
+const char* OpenMpWaitPolicy() {
+  const char* policy = std::getenv("OMP_WAIT_POLICY");
+  return policy != nullptr ? policy : "default";
 }
 
 void UseCachingAllocator() {

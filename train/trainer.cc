@@ -226,6 +226,19 @@ Status RunTraining(const RunRequest& req) {
                                      "' shares no extractor or temporal tensor with this model");
     }
     std::fprintf(stderr, "init: %d encoder tensors from %s\n", copied, config.init_from().c_str());
+    if (config.init_heads()) {
+      const int heads = net.params().CopyFrom(init->params(), "heads.");
+      if (heads == 0) {
+        return Status::InvalidArgument(
+            "train config field 'init_heads': '" + config.init_from() +
+            "' has no head tensor of this model's task and shape; expected a model trained "
+            "for the same task and classes");
+      }
+      std::fprintf(stderr, "init: %d head tensors from %s\n", heads, config.init_from().c_str());
+    }
+  } else if (config.init_heads()) {
+    return Status::InvalidArgument(
+        "train config field 'init_heads': set, but 'init_from' is empty; expected a model file");
   }
   std::unique_ptr<MaskedPretraining> mapre;
   if (pretrain) {
@@ -234,6 +247,8 @@ Status RunTraining(const RunRequest& req) {
   std::fprintf(stderr, "model: %s, layers '%s', %s, %lld parameters\n", model.name().c_str(),
                model.layers().c_str(), net.bidirectional() ? "offline" : "online",
                static_cast<long long>(net.params().ParameterCount()));
+  std::fprintf(stderr, "threads: %d, OpenMP wait policy %s\n", std::max(1, config.threads()),
+               OpenMpWaitPolicy());
 
   // Few-label runs: only the first label_fraction of a fixed shuffle keep labels.
   std::vector<int64_t> labelled(data.train.size());

@@ -14,6 +14,8 @@
 #include "engine/model.h"
 #include "train/dataset.h"
 #include "train/evaluate.h"
+#include "train/model_io.h"
+#include "train/network.h"
 #include "train/trainer.h"
 
 namespace pn4d::train {
@@ -168,6 +170,49 @@ TEST(SmokeTest, EveryTaskTrainsAndFineTuningLoadsThePretrainedEncoder) {
     ASSERT_EQ(rows.size(), 1u);
     EXPECT_TRUE(std::isfinite(rows[0][2]));
   }
+
+  // Continuing the fine-tuned model, at a learning rate too small to move a
+  // weight: with init_heads it keeps the model's head, without it starts a
+  // fresh one.
+  auto head_after = [&](bool init_heads) {
+    const std::string name = init_heads ? "continue_heads" : "continue_fresh";
+    const std::string config = root + "/" + name + ".textproto";
+    std::ofstream(config) << "model: \"tiny\" task: TASK_ACTION_SEGMENTATION\n"
+                          << "data { synth4d { seed: 5 frames: 16 points: 256 "
+                             "train_episodes: 4 val_episodes: 2 } }\n"
+                          << "optim { epochs: 1 batch_size: 2 clip_frames: 12 lr: 1e-12 "
+                             "min_lr: 1e-12 weight_decay: 0 }\n"
+                          << "init_heads: " << (init_heads ? "true" : "false") << "\n"
+                          << "init_from: \"" << root << "/finetune/model.pn4d\"\n";
+    RunRequest req;
+    req.config_path = config;
+    req.out_dir = root + "/" + name;
+    req.quiet = true;
+    Status s = RunTraining(req);
+    EXPECT_TRUE(s.ok()) << s.ToString();
+    std::unique_ptr<Network> net;
+    s = LoadNetwork(req.out_dir + "/model.pn4d", &net, nullptr);
+    EXPECT_TRUE(s.ok()) << s.ToString();
+    return net ? net->params().Get("heads.action_seg.weight").clone() : at::Tensor();
+  };
+  std::unique_ptr<Network> source;
+  ASSERT_TRUE(LoadNetwork(root + "/finetune/model.pn4d", &source, nullptr).ok());
+  const at::Tensor head = source->params().Get("heads.action_seg.weight");
+  const at::Tensor kept = head_after(true), fresh = head_after(false);
+  ASSERT_TRUE(kept.defined() && fresh.defined());
+  EXPECT_LT((kept - head).abs().max().item<double>(), 1e-6);
+  EXPECT_GT((fresh - head).abs().max().item<double>(), 1e-2);
+
+  // init_heads without a model to take them from names both fields.
+  RunRequest req;
+  req.config_path = root + "/no_source.textproto";
+  req.out_dir = root + "/no_source";
+  req.quiet = true;
+  std::ofstream(req.config_path) << common << "init_heads: true\n";
+  const Status s = RunTraining(req);
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("init_heads"), std::string::npos) << s.message();
+  EXPECT_NE(s.message().find("init_from"), std::string::npos) << s.message();
   fs::remove_all(root);
 }
 
