@@ -20,9 +20,11 @@ ServeProcess::ServeProcess(const std::string& binary, const std::vector<std::str
     : log_path_(log_path) {
   std::vector<std::string> argv_s = {binary};
   argv_s.insert(argv_s.end(), args.begin(), args.end());
+  // Truncated here, not in the child: a caller that polls Log() for a line
+  // must never read a previous run's log before the child has opened it.
+  const int fd = open(log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   pid_ = fork();
   if (pid_ == 0) {
-    const int fd = open(log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
     if (fd >= 0) {
       dup2(fd, 1);
       dup2(fd, 2);
@@ -33,6 +35,7 @@ ServeProcess::ServeProcess(const std::string& binary, const std::vector<std::str
     execv(argv[0], argv.data());
     _exit(127);
   }
+  if (fd >= 0) close(fd);
 }
 
 ServeProcess::~ServeProcess() {
