@@ -6,13 +6,9 @@ set -euo pipefail
 bin=$1 expected=$2 user=${3:-}
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
-if [[ -z $user ]]; then
-  log=$(env -u OMP_WAIT_POLICY "$bin" train --quiet --config tests/train/data/one_step.textproto \
-    --out "$out/run" 2>&1) || { echo "$log"; echo "FAIL: pn4d-train exited non-zero"; exit 1; }
-else
-  log=$(OMP_WAIT_POLICY=$user "$bin" train --quiet --config tests/train/data/one_step.textproto \
-    --out "$out/run" 2>&1) || { echo "$log"; echo "FAIL: pn4d-train exited non-zero"; exit 1; }
-fi
+if [[ -z $user ]]; then policy=(-u OMP_WAIT_POLICY); else policy=("OMP_WAIT_POLICY=$user"); fi
+log=$(env "${policy[@]}" "$bin" train --quiet --config tests/train/data/one_step.textproto \
+  --out "$out/run" 2>&1) || { echo "$log"; echo "FAIL: pn4d-train exited non-zero"; exit 1; }
 echo "$log"
 if ! grep -q "OpenMP wait policy $expected\$" <<<"$log"; then
   echo "FAIL: expected the log line 'OpenMP wait policy $expected'"
