@@ -16,6 +16,7 @@ add_library(pn4d_train STATIC
   train_config.cc
   dataset.cc
   batch.cc
+  class_weights.cc
   evaluate.cc
   pretrain.cc
   schedule.cc

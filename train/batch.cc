@@ -6,8 +6,6 @@
 #include <cmath>
 #include <random>
 
-#include "datasets/augment.h"
-
 namespace pn4d::train {
 
 Status MakeBatch(const std::vector<datasets::Episode>& episodes, const std::vector<int64_t>& index,
@@ -38,7 +36,7 @@ Status MakeBatch(const std::vector<datasets::Episode>& episodes, const std::vect
     }
     clip.action_labels.assign(source.action_labels.begin() + offset,
                               source.action_labels.begin() + offset + steps);
-    if (options.augment) datasets::AugmentEpisode(datasets::AugmentOptions(), rng(), &clip);
+    if (options.augment) datasets::AugmentEpisode(options.augment_options, rng(), &clip);
     float* dst = out.points[b].data_ptr<float>();
     int64_t* labels = with_points ? out.point_labels[b].data_ptr<int64_t>() : nullptr;
     int64_t* frame_labels = out.frame_labels[b].data_ptr<int64_t>();

@@ -10,6 +10,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "datasets/augment.h"
 #include "datasets/episode.h"
 #include "engine/status.h"
 
@@ -26,6 +27,7 @@ struct BatchOptions {
   int num_points = 0;   // N
   int clip_frames = 0;  // T (0 or more than an episode holds: the shortest episode's length)
   bool augment = false;
+  datasets::AugmentOptions augment_options;  // with augment
 };
 
 // Episodes `episodes[index[b]]`, with crop offsets, augmentation and

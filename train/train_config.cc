@@ -21,6 +21,16 @@ std::string Str(T v) {
 
 }  // namespace
 
+datasets::AugmentOptions AugmentOptionsOf(const proto::AugmentConfig& a) {
+  datasets::AugmentOptions o;
+  if (a.has_flip_probability()) o.flip_probability = a.flip_probability();
+  if (a.has_jitter_sigma()) o.jitter_sigma = a.jitter_sigma();
+  if (a.has_jitter_clip()) o.jitter_clip = a.jitter_clip();
+  if (a.has_scale_min()) o.scale_min = a.scale_min();
+  if (a.has_scale_max()) o.scale_max = a.scale_max();
+  return o;
+}
+
 void FillTrainDefaults(TrainConfig* c) {
   if (c->model().empty()) c->set_model("tiny");
   auto* o = c->mutable_optim();
@@ -52,7 +62,25 @@ Status ValidateTrainConfig(const TrainConfig& c) {
   if (o.grad_clip() < 0) return Bad("optim.grad_clip", ">= 0 (0 = off)", Str(o.grad_clip()));
   if (!(o.beta1() > 0 && o.beta1() < 1)) return Bad("optim.beta1", "in (0, 1)", Str(o.beta1()));
   if (!(o.beta2() > 0 && o.beta2() < 1)) return Bad("optim.beta2", "in (0, 1)", Str(o.beta2()));
+  if (o.class_weight_power() < 0) {
+    return Bad("optim.class_weight_power", ">= 0 (0 = unweighted)", Str(o.class_weight_power()));
+  }
   const auto& d = c.data();
+  const auto& a = d.augmentation();
+  if (a.has_flip_probability() && !(a.flip_probability() >= 0 && a.flip_probability() <= 1)) {
+    return Bad("data.augmentation.flip_probability", "0..1", Str(a.flip_probability()));
+  }
+  if (a.has_jitter_sigma() && !(a.jitter_sigma() >= 0)) {
+    return Bad("data.augmentation.jitter_sigma", ">= 0 metres (0 = none)", Str(a.jitter_sigma()));
+  }
+  if (a.has_jitter_clip() && !(a.jitter_clip() >= 0)) {
+    return Bad("data.augmentation.jitter_clip", ">= 0 metres", Str(a.jitter_clip()));
+  }
+  const datasets::AugmentOptions augment = AugmentOptionsOf(a);
+  if (!(augment.scale_min > 0 && augment.scale_min <= augment.scale_max)) {
+    return Bad("data.augmentation.scale_min, scale_max", "0 < scale_min <= scale_max",
+               Str(augment.scale_min) + ", " + Str(augment.scale_max));
+  }
   if (d.label_fraction() < 0 || d.label_fraction() > 1) {
     return Bad("data.label_fraction", "0..1 (0 = all labels)", Str(d.label_fraction()));
   }

@@ -6,6 +6,7 @@
 
 #include <string>
 
+#include "datasets/augment.h"
 #include "engine/model_config.h"
 #include "engine/status.h"
 #include "pn4d/proto/train_config.pb.h"
@@ -22,6 +23,9 @@ Status LoadTrainConfig(const std::string& path, TrainConfig* config);
 void FillTrainDefaults(TrainConfig* config);
 // Range checks; the message names the field and the expected range.
 Status ValidateTrainConfig(const TrainConfig& config);
+
+// datasets/augment.h's options with the config's set fields applied.
+datasets::AugmentOptions AugmentOptionsOf(const proto::AugmentConfig& augmentation);
 
 // The model preset with the run's direction and layer order applied and the
 // heads sized to the dataset's class counts (0 = keep the preset's).

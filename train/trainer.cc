@@ -18,6 +18,7 @@
 #include "engine/model.h"
 #include "engine/model_file.h"
 #include "train/batch.h"
+#include "train/class_weights.h"
 #include "train/dataset.h"
 #include "train/evaluate.h"
 #include "train/model_io.h"
@@ -130,7 +131,9 @@ double ClipGradNorm(const std::vector<at::Tensor>& params, double max_norm) {
 }
 
 // The supervised loss of a batch and the fraction of correct predictions.
-at::Tensor SupervisedLoss(const Network& net, const Batch& batch, Task task, double* accuracy) {
+// `class_weights` (undefined = unweighted) weights the cross-entropy per class.
+at::Tensor SupervisedLoss(const Network& net, const Batch& batch, Task task,
+                          const at::Tensor& class_weights, double* accuracy) {
   const bool points = task == proto::TrainConfig::TASK_SEMANTIC_SEGMENTATION;
   Network::Frames f = net.Extract(batch.points, true, points);
   at::Tensor h = net.Temporal(f.features);
@@ -148,7 +151,7 @@ at::Tensor SupervisedLoss(const Network& net, const Batch& batch, Task task, dou
     labels = batch.frame_labels.reshape({-1});
   }
   *accuracy = logits.detach().argmax(1).eq(labels).to(at::kDouble).mean().item<double>();
-  return at::cross_entropy_loss(logits, labels);
+  return at::cross_entropy_loss(logits, labels, class_weights);
 }
 
 std::string ReadFile(const std::string& path) {
@@ -292,6 +295,29 @@ Status RunTraining(const RunRequest& req) {
   bo.num_points = model.num_points();
   bo.clip_frames = o.clip_frames();
   bo.augment = config.data().augment();
+  bo.augment_options = AugmentOptionsOf(config.data().augmentation());
+  if (bo.augment) {
+    const datasets::AugmentOptions& a = bo.augment_options;
+    std::fprintf(stderr,
+                 "augment: flip %.2f, jitter sigma %.3g m (clip %.3g m), scale %.2f..%.2f\n",
+                 a.flip_probability, a.jitter_sigma, a.jitter_clip, a.scale_min, a.scale_max);
+  }
+  at::Tensor class_weights;
+  if (!pretrain && o.class_weight_power() > 0) {
+    const LabelKind kind =
+        task == proto::TrainConfig::TASK_SEMANTIC_SEGMENTATION ? LabelKind::kPoint
+        : task == proto::TrainConfig::TASK_ACTION_RECOGNITION  ? LabelKind::kClip
+                                                               : LabelKind::kFrame;
+    const int classes = kind == LabelKind::kPoint  ? data.point_classes
+                        : kind == LabelKind::kClip ? data.clip_classes
+                                                   : data.action_classes;
+    const std::vector<double> w =
+        ClassWeights(CountLabels(data.train, labelled, kind, classes), o.class_weight_power());
+    class_weights = at::tensor(w, at::kDouble).to(at::kFloat);
+    std::string text;
+    for (double v : w) text += (text.empty() ? "" : " ") + Fmt("%.2f", v);
+    std::fprintf(stderr, "class weights (power %g): %s\n", o.class_weight_power(), text.c_str());
+  }
 
   for (int epoch = state.next_epoch; epoch < o.epochs(); ++epoch) {
     const auto start = std::chrono::steady_clock::now();
@@ -317,7 +343,7 @@ Status RunTraining(const RunRequest& req) {
               ? mapre->Loss(net, batch.points,
                             mapre->DrawMask(batch.points.size(0), batch.points.size(1), step_seed),
                             true)
-              : SupervisedLoss(net, batch, task, &acc);
+              : SupervisedLoss(net, batch, task, class_weights, &acc);
       const double value = loss.item<double>();
       if (!std::isfinite(value)) {
         if (!req.quiet) bar.Finish("loss " + Fmt("%.4g", value));

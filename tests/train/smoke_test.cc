@@ -138,27 +138,29 @@ TEST(SmokeTest, EveryTaskTrainsAndFineTuningLoadsThePretrainedEncoder) {
     model: "tiny"
     seed: 3
     data { synth4d { seed: 5 frames: 16 points: 256 train_episodes: 4 val_episodes: 2 } }
-    optim { epochs: 1 batch_size: 2 clip_frames: 12 lr: 1e-3 grad_clip: 1 }
   )";
+  const std::string optim =
+      "optim { epochs: 1 batch_size: 2 clip_frames: 12 lr: 1e-3 grad_clip: 1 ";
   struct Case {
-    std::string name, extra, product;
+    std::string name, extra, product,
+        optim_extra;  // each supervised task with a class-weighted loss
   };
   const std::vector<Case> cases = {
-      {"semseg", "task: TASK_SEMANTIC_SEGMENTATION", "model.pn4d"},
+      {"semseg", "task: TASK_SEMANTIC_SEGMENTATION", "model.pn4d", "class_weight_power: 0.5"},
       {"recognition", "task: TASK_ACTION_RECOGNITION direction: DIRECTION_BIDIRECTIONAL",
-       "model.pn4d"},
+       "model.pn4d", "class_weight_power: 1"},
       {"pretrain",
        "task: TASK_PRETRAIN_4DMAP pretrain { strategy: STRATEGY_TUBE decoder_window: 4 "
        "points_per_frame: 32 loss: LOSS_CHAMFER_L1 }",
-       "encoder.pn4d"},
+       "encoder.pn4d", ""},
       {"finetune",
        "task: TASK_ACTION_SEGMENTATION init_from: \"" + root + "/pretrain/encoder.pn4d\"",
-       "model.pn4d"},
+       "model.pn4d", "class_weight_power: 0.5"},
   };
   for (const Case& c : cases) {
     SCOPED_TRACE(c.name);
     const std::string config = root + "/" + c.name + ".textproto";
-    std::ofstream(config) << common << c.extra << "\n";
+    std::ofstream(config) << common << optim << c.optim_extra << " }\n" << c.extra << "\n";
     RunRequest req;
     req.config_path = config;
     req.out_dir = root + "/" + c.name;

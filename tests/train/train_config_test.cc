@@ -57,6 +57,42 @@ TEST(TrainConfigTest, AnOutOfRangeValueNamesTheField) {
   EXPECT_NE(s.message().find("'data'"), std::string::npos) << s.message();
 }
 
+TEST(TrainConfigTest, AugmentationKeepsTheDefaultsOfUnsetFieldsAndHonoursAZero) {
+  TrainConfig c;
+  Status s = ParseTrainConfig(
+      "data { synth4d { train_episodes: 4 val_episodes: 2 } augment: true "
+      "augmentation { jitter_sigma: 0 scale_max: 1.5 } }",
+      "t", &c);
+  ASSERT_TRUE(s.ok()) << s.ToString();
+  const datasets::AugmentOptions defaults;
+  const datasets::AugmentOptions o = AugmentOptionsOf(c.data().augmentation());
+  EXPECT_FLOAT_EQ(o.jitter_sigma, 0.0f);
+  EXPECT_FLOAT_EQ(o.scale_max, 1.5f);
+  EXPECT_FLOAT_EQ(o.flip_probability, defaults.flip_probability);
+  EXPECT_FLOAT_EQ(o.jitter_clip, defaults.jitter_clip);
+  EXPECT_FLOAT_EQ(o.scale_min, defaults.scale_min);
+}
+
+TEST(TrainConfigTest, BadAugmentationAndClassWeightsNameTheField) {
+  const std::pair<const char*, const char*> cases[] = {
+      {"data { synth4d { train_episodes: 4 val_episodes: 2 } augmentation { flip_probability: 2 } "
+       "}",
+       "data.augmentation.flip_probability"},
+      {"data { synth4d { train_episodes: 4 val_episodes: 2 } augmentation { jitter_sigma: -1 } }",
+       "data.augmentation.jitter_sigma"},
+      {"data { synth4d { train_episodes: 4 val_episodes: 2 } augmentation { scale_min: 1.3 } }",
+       "scale_min <= scale_max"},
+      {"data { synth4d { train_episodes: 4 val_episodes: 2 } } optim { class_weight_power: -0.5 }",
+       "optim.class_weight_power"},
+  };
+  for (const auto& [text, field] : cases) {
+    TrainConfig c;
+    Status s = ParseTrainConfig(text, "t", &c);
+    ASSERT_FALSE(s.ok()) << text;
+    EXPECT_NE(s.message().find(field), std::string::npos) << s.message();
+  }
+}
+
 TEST(TrainConfigTest, TheModelIsThePresetWithTheRunsOverrides) {
   TrainConfig c;
   ASSERT_TRUE(
