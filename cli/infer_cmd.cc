@@ -105,9 +105,13 @@ int Run(const InferArgs& a) {
   std::vector<double> clip_ms;
   RunOptions opt;
   opt.threads = a.threads;
-  if (a.json)
+  if (a.json) {
     std::cout << "{\"model\": " << JsonString(model_path) << ", \"mode\": \"" << a.mode
-              << "\", \"episodes\": [";
+              << "\", \"classes\": [";
+    for (size_t c = 0; c < model->action_classes().size(); ++c)
+      std::cout << (c ? ", " : "") << JsonString(model->action_classes()[c]);
+    std::cout << "], \"episodes\": [";
+  }
   for (int64_t e = 0; e < n; ++e) {
     datasets::Episode ep;
     s = reader->Read(e, &ep);

@@ -18,12 +18,17 @@ for mode in online offline; do
 import json, sys
 r = json.load(open(sys.argv[1]))
 assert len(r["episodes"]) == 2, r
+assert len(r["classes"]) == 12 and all(isinstance(c, str) and c for c in r["classes"]), r
 for e in r["episodes"]:
     assert len(e["labels"]) == 20 and len(e["frame_ms"]) == 20, e
     assert all(0 <= l < 12 for l in e["labels"]), e
     assert 0 <= e["accuracy"] <= 100
 assert set(r["metrics"]) == {"acc", "edit", "f1@10", "f1@25", "f1@50"}, r
 PY
+  # The error breakdown reads that output and names the classes.
+  analysis="$(python3 "$(dirname "$0")/../../scripts/error-analysis.py" "$tmp/$mode.json")"
+  grep -q "frames since the true boundary" <<<"$analysis" || { echo "$analysis"; exit 1; }
+  grep -q "| class_0 |" <<<"$analysis" || { echo "no class names in: $analysis"; exit 1; }  # init-model's names
 done
 
 expect_fail() {
@@ -35,4 +40,5 @@ expect_fail "needs a bidirectional" "$pn4d" infer --model "$tmp/online.pn4d" --d
 expect_fail "cannot open model file" "$pn4d" infer --model "$tmp/none.pn4d" --data "$tmp/d.h5"
 head -c 100 "$tmp/online.pn4d" > "$tmp/cut.pn4d"
 expect_fail "truncated" "$pn4d" infer --model "$tmp/cut.pn4d" --data "$tmp/d.h5"
+expect_fail "has no episode with true labels" python3 "$(dirname "$0")/../../scripts/error-analysis.py" <(echo '{"episodes": []}')
 echo "infer CLI: ok"
