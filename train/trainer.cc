@@ -308,12 +308,13 @@ Status RunTraining(const RunRequest& req) {
         task == proto::TrainConfig::TASK_SEMANTIC_SEGMENTATION ? LabelKind::kPoint
         : task == proto::TrainConfig::TASK_ACTION_RECOGNITION  ? LabelKind::kClip
                                                                : LabelKind::kFrame;
-    const int classes = kind == LabelKind::kPoint  ? data.point_classes
-                        : kind == LabelKind::kClip ? data.clip_classes
-                                                   : data.action_classes;
+    // The head's width, so that the weights always match the logits.
+    const int classes = kind == LabelKind::kPoint  ? model.heads().sem_seg_classes()
+                        : kind == LabelKind::kClip ? model.heads().action_rec_classes()
+                                                   : model.heads().action_seg_classes();
     const std::vector<double> w =
         ClassWeights(CountLabels(data.train, labelled, kind, classes), o.class_weight_power());
-    class_weights = at::tensor(w, at::kDouble).to(at::kFloat);
+    if (!w.empty()) class_weights = at::tensor(w, at::kDouble).to(at::kFloat);
     std::string text;
     for (double v : w) text += (text.empty() ? "" : " ") + Fmt("%.2f", v);
     std::fprintf(stderr, "class weights (power %g): %s\n", o.class_weight_power(), text.c_str());
