@@ -304,14 +304,17 @@ Status RunTraining(const RunRequest& req) {
   }
   at::Tensor class_weights;
   if (!pretrain && o.class_weight_power() > 0) {
-    const LabelKind kind =
-        task == proto::TrainConfig::TASK_SEMANTIC_SEGMENTATION ? LabelKind::kPoint
-        : task == proto::TrainConfig::TASK_ACTION_RECOGNITION  ? LabelKind::kClip
-                                                               : LabelKind::kFrame;
-    // The head's width, so that the weights always match the logits.
-    const int classes = kind == LabelKind::kPoint  ? model.heads().sem_seg_classes()
-                        : kind == LabelKind::kClip ? model.heads().action_rec_classes()
-                                                   : model.heads().action_seg_classes();
+    // The labels the task learns, counted up to the head's width so that
+    // the weights always match the logits.
+    LabelKind kind = LabelKind::kFrame;
+    int classes = model.heads().action_seg_classes();
+    if (task == proto::TrainConfig::TASK_SEMANTIC_SEGMENTATION) {
+      kind = LabelKind::kPoint;
+      classes = model.heads().sem_seg_classes();
+    } else if (task == proto::TrainConfig::TASK_ACTION_RECOGNITION) {
+      kind = LabelKind::kClip;
+      classes = model.heads().action_rec_classes();
+    }
     const std::vector<double> w =
         ClassWeights(CountLabels(data.train, labelled, kind, classes), o.class_weight_power());
     if (!w.empty()) class_weights = at::tensor(w, at::kDouble).to(at::kFloat);

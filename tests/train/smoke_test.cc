@@ -141,9 +141,9 @@ TEST(SmokeTest, EveryTaskTrainsAndFineTuningLoadsThePretrainedEncoder) {
   )";
   const std::string optim =
       "optim { epochs: 1 batch_size: 2 clip_frames: 12 lr: 1e-3 grad_clip: 1 ";
+  // Each supervised task trains with a class-weighted loss (optim_extra).
   struct Case {
-    std::string name, extra, product,
-        optim_extra;  // each supervised task with a class-weighted loss
+    std::string name, extra, product, optim_extra;
   };
   const std::vector<Case> cases = {
       {"semseg", "task: TASK_SEMANTIC_SEGMENTATION", "model.pn4d", "class_weight_power: 0.5"},
@@ -223,6 +223,35 @@ std::string FileBytes(const std::string& path) {
   std::stringstream ss;
   ss << in.rdbuf();
   return ss.str();
+}
+
+// The class weights reach the loss: the same run, weighted and not, logs a
+// different training loss (validation loss is unweighted in both).
+TEST(SmokeTest, ClassWeightsChangeTheTrainingLoss) {
+  const std::string root =
+      (fs::temp_directory_path() / ("pn4d_weights_" + std::to_string(getpid()))).string();
+  fs::remove_all(root);
+  fs::create_directories(root);
+  auto train_loss = [&](double power) {
+    const std::string name = "power_" + std::to_string(power);
+    std::ofstream(root + "/" + name + ".textproto")
+        << "model: \"tiny\" seed: 3\n"
+        << "data { synth4d { seed: 5 frames: 16 points: 256 train_episodes: 4 val_episodes: 1 } }\n"
+        << "optim { epochs: 1 batch_size: 2 clip_frames: 12 lr: 1e-3 class_weight_power: " << power
+        << " }\n";
+    RunRequest req;
+    req.config_path = root + "/" + name + ".textproto";
+    req.out_dir = root + "/" + name;
+    req.quiet = true;
+    Status s = RunTraining(req);
+    EXPECT_TRUE(s.ok()) << s.ToString();
+    const auto rows = ReadCsv(req.out_dir + "/log.csv");
+    return rows.size() == 1 ? rows[0][2] : std::nan("");
+  };
+  const double plain = train_loss(0), weighted = train_loss(1);
+  ASSERT_TRUE(std::isfinite(plain) && std::isfinite(weighted));
+  EXPECT_GT(std::abs(plain - weighted), 1e-3 * plain) << plain << " vs " << weighted;
+  fs::remove_all(root);
 }
 
 // A run that diverges stops with a message naming the step and the last good
