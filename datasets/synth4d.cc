@@ -1,6 +1,7 @@
 #include "datasets/synth4d.h"
 
 #include <algorithm>
+#include <cstdio>
 #include <string>
 
 #include "datasets/rng.h"
@@ -24,11 +25,17 @@ enum Stream : uint64_t {
 
 constexpr int kMaxScriptLength = 9;
 
+// Shortest form of a number ("9", "0.5"), for messages.
+std::string Num(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "%g", v);
+  return buf;
+}
+
 Status Range(const char* field, double value, double lo, double hi) {
   if (value < lo || value > hi) {
-    return Status::InvalidArgument("Synth4D config: " + std::string(field) + " is " +
-                                   std::to_string(value) + ", expected [" + std::to_string(lo) +
-                                   ", " + std::to_string(hi) + "]");
+    return Status::InvalidArgument("Synth4D config: " + std::string(field) + " is " + Num(value) +
+                                   ", expected [" + Num(lo) + ", " + Num(hi) + "]");
   }
   return Status::Ok();
 }

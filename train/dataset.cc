@@ -19,7 +19,8 @@ Status GenerateSynth4D(const proto::Synth4DData& d, int model_points, int thread
   sc.tasks.assign(d.tasks().begin(), d.tasks().end());
   std::unique_ptr<datasets::Synth4D> gen;
   PN4D_RETURN_IF_ERROR(datasets::Synth4D::Create(sc, &gen).WithContext("data.synth4d"));
-  const int64_t total = d.train_episodes() + d.val_episodes() + d.test_episodes();
+  const int64_t held_end = d.train_episodes() + d.val_episodes() + d.test_episodes();
+  const int64_t total = held_end + d.extra_train_episodes();
   std::vector<datasets::Episode> all(total);
   std::vector<Status> errors(total);
   std::atomic<int64_t> next{0}, done{0};
@@ -48,6 +49,7 @@ Status GenerateSynth4D(const proto::Synth4DData& d, int model_points, int thread
   take(0, d.train_episodes(), &out->train);
   take(d.train_episodes(), d.val_episodes(), &out->val);
   take(d.train_episodes() + d.val_episodes(), d.test_episodes(), &out->test);
+  take(held_end, d.extra_train_episodes(), &out->train);
   out->classes = gen->classes();
   out->action_classes = static_cast<int>(out->classes.action.size());
   out->clip_classes = static_cast<int>(out->classes.clip.size());
@@ -57,7 +59,11 @@ Status GenerateSynth4D(const proto::Synth4DData& d, int model_points, int thread
       std::to_string(sc.points) + ", episodes train [0, " + std::to_string(d.train_episodes()) +
       ") val [" + std::to_string(d.train_episodes()) + ", " +
       std::to_string(d.train_episodes() + d.val_episodes()) + ") test [" +
-      std::to_string(d.train_episodes() + d.val_episodes()) + ", " + std::to_string(total) + ")";
+      std::to_string(d.train_episodes() + d.val_episodes()) + ", " + std::to_string(held_end) +
+      ")" +
+      (d.extra_train_episodes() > 0
+           ? " extra train [" + std::to_string(held_end) + ", " + std::to_string(total) + ")"
+           : std::string());
   return Status::Ok();
 }
 

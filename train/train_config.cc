@@ -65,6 +65,9 @@ Status ValidateTrainConfig(const TrainConfig& c) {
   if (o.class_weight_power() < 0) {
     return Bad("optim.class_weight_power", ">= 0 (0 = unweighted)", Str(o.class_weight_power()));
   }
+  if (!(o.ema_decay() >= 0 && o.ema_decay() < 1)) {
+    return Bad("optim.ema_decay", "in [0, 1) (0 = off)", Str(o.ema_decay()));
+  }
   const auto& d = c.data();
   const auto& a = d.augmentation();
   if (a.has_flip_probability() && !(a.flip_probability() >= 0 && a.flip_probability() <= 1)) {
@@ -92,6 +95,8 @@ Status ValidateTrainConfig(const TrainConfig& c) {
       return Bad("data.synth4d.val_episodes", ">= 1", Str(s.val_episodes()));
     if (s.test_episodes() < 0)
       return Bad("data.synth4d.test_episodes", ">= 0", Str(s.test_episodes()));
+    if (s.extra_train_episodes() < 0)
+      return Bad("data.synth4d.extra_train_episodes", ">= 0", Str(s.extra_train_episodes()));
     if (s.frames() < 0) return Bad("data.synth4d.frames", ">= 0", Str(s.frames()));
     if (s.points() < 0) return Bad("data.synth4d.points", ">= 0", Str(s.points()));
   } else if (d.has_hoi4d()) {

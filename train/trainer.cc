@@ -28,6 +28,7 @@
 #include "train/run_log.h"
 #include "train/runtime.h"
 #include "train/schedule.h"
+#include "train/weight_average.h"
 
 namespace pn4d::train {
 namespace {
@@ -41,8 +42,8 @@ std::string Fmt(const char* format, double v) {
   return buf;
 }
 
-// Everything a resumed run needs: weights, decoder, optimiser state and
-// where the run was.
+// Everything a resumed run needs: weights, decoder, weight average,
+// optimiser state and where the run was.
 struct CheckpointState {
   int next_epoch = 0;
   double best_metric = -1e300;
@@ -50,13 +51,18 @@ struct CheckpointState {
 };
 
 Status SaveCheckpoint(const std::string& path, const ParamStore& net, const ParamStore* aux,
-                      torch::optim::Optimizer& optimizer, const CheckpointState& state) {
+                      const ParamStore* average, torch::optim::Optimizer& optimizer,
+                      const CheckpointState& state) {
   try {
     torch::serialize::OutputArchive archive;
     for (const std::string& n : net.names()) archive.write("net/" + n, net.Get(n).detach(), true);
     if (aux) {
       for (const std::string& n : aux->names())
         archive.write("aux/" + n, aux->Get(n).detach(), true);
+    }
+    if (average) {
+      for (const std::string& n : average->names())
+        archive.write("ema/" + n, average->Get(n).detach(), true);
     }
     torch::serialize::OutputArchive opt_archive;
     optimizer.save(opt_archive);
@@ -73,8 +79,11 @@ Status SaveCheckpoint(const std::string& path, const ParamStore& net, const Para
   return Status::Ok();
 }
 
+// `average`: the weight average, read from the checkpoint's or, for a
+// checkpoint of a run without one, started at its weights.
 Status LoadCheckpoint(const std::string& path, ParamStore* net, ParamStore* aux,
-                      torch::optim::Optimizer& optimizer, CheckpointState* state) {
+                      ParamStore* average, torch::optim::Optimizer& optimizer,
+                      CheckpointState* state) {
   try {
     torch::serialize::InputArchive archive;
     archive.load_from(path);
@@ -93,6 +102,14 @@ Status LoadCheckpoint(const std::string& path, ParamStore* net, ParamStore* aux,
     };
     read_into(net, "net/");
     if (aux) read_into(aux, "aux/");
+    if (average) {
+      at::Tensor probe;
+      if (archive.try_read("ema/" + average->names().front(), probe, true)) {
+        read_into(average, "ema/");
+      } else {
+        average->CopyFrom(*net, "");
+      }
+    }
     torch::serialize::InputArchive opt_archive;
     archive.read("optimizer", opt_archive);
     optimizer.load(opt_archive);
@@ -272,11 +289,17 @@ Status RunTraining(const RunRequest& req) {
                                                 .betas({o.beta1(), o.beta2()})
                                                 .weight_decay(o.weight_decay()));
 
+  std::unique_ptr<WeightAverage> average;
+  if (o.ema_decay() > 0) {
+    average = std::make_unique<WeightAverage>(net.params(), o.ema_decay());
+    std::fprintf(stderr, "weight average: decay %g (validated and exported)\n", o.ema_decay());
+  }
   const std::string checkpoint = req.out_dir + "/checkpoint.pt";
   CheckpointState state;
   if (req.resume && fs::exists(checkpoint)) {
-    PN4D_RETURN_IF_ERROR(LoadCheckpoint(checkpoint, &net.params(),
-                                        mapre ? &mapre->params() : nullptr, optimizer, &state));
+    PN4D_RETURN_IF_ERROR(
+        LoadCheckpoint(checkpoint, &net.params(), mapre ? &mapre->params() : nullptr,
+                       average ? &average->mutable_average() : nullptr, optimizer, &state));
     std::fprintf(stderr, "resume: %s at epoch %d\n", checkpoint.c_str(), state.next_epoch + 1);
   }
   const std::string metric_name = SelectionMetricName(task);
@@ -362,6 +385,7 @@ Status RunTraining(const RunRequest& req) {
       loss.backward();
       if (o.grad_clip() > 0) ClipGradNorm(parameters, o.grad_clip());
       optimizer.step();
+      if (average) average->Update(net.params(), global_step);
       loss_sum += value;
       acc_sum += acc;
       if (!req.quiet) {
@@ -370,7 +394,13 @@ Status RunTraining(const RunRequest& req) {
         bar.Update(s + 1, figures + " lr " + Fmt("%.2e", lr));
       }
     }
-    // Validation.
+    // Validation, of the weight average when there is one: the raw weights
+    // step aside until the checkpoint is written.
+    ParamStore raw;
+    if (average) {
+      raw = net.params().Clone();
+      net.params().CopyFrom(average->average(), "");
+    }
     double val_loss = 0;
     datasets::MetricsReport report;
     if (pretrain) {
@@ -420,9 +450,11 @@ Status RunTraining(const RunRequest& req) {
       info.notes = "validation metrics at the best epoch";
       PN4D_RETURN_IF_ERROR(ExportModel(net, info, req.out_dir + "/best.pn4d"));
     }
+    if (average) net.params().CopyFrom(raw, "");
     state.next_epoch = epoch + 1;
     PN4D_RETURN_IF_ERROR(SaveCheckpoint(checkpoint, net.params(),
-                                        mapre ? &mapre->params() : nullptr, optimizer, state));
+                                        mapre ? &mapre->params() : nullptr,
+                                        average ? &average->average() : nullptr, optimizer, state));
   }
   std::fprintf(stderr, "best %s %.4g at epoch %d\n", metric_name.c_str(),
                pretrain ? -state.best_metric : state.best_metric, state.best_epoch);
@@ -438,14 +470,20 @@ Status RunTraining(const RunRequest& req) {
 }
 
 // Replaces the weights of `file` (best.pn4d: same config, names, classes)
-// with the checkpoint's, and its epoch with the checkpoint's.
+// with the checkpoint's (its weight average's when it has one: the weights
+// that validation scored), and its epoch with the checkpoint's.
 Status TakeCheckpointWeights(const std::string& path, proto::ModelFile* file) {
   try {
     torch::serialize::InputArchive archive;
     archive.load_from(path);
+    at::Tensor probe;
+    const std::string prefix =
+        file->tensors_size() > 0 && archive.try_read("ema/" + file->tensors(0).name(), probe, true)
+            ? "ema/"
+            : "net/";
     for (proto::Tensor& t : *file->mutable_tensors()) {
       at::Tensor value;
-      archive.read("net/" + t.name(), value, true);
+      archive.read(prefix + t.name(), value, true);
       value = value.to(at::kFloat).contiguous();
       if (value.sizes().vec() != std::vector<int64_t>(t.shape().begin(), t.shape().end())) {
         return Status::Corrupt("checkpoint '" + path + "': tensor '" + t.name() + "' has shape " +

@@ -226,7 +226,8 @@ TEST(Synth4D, RejectsBadConfig) {
   std::unique_ptr<Synth4D> g;
   Status s = Synth4D::Create(c, &g);
   EXPECT_FALSE(s.ok());
-  EXPECT_NE(s.message().find("frames is 4"), std::string::npos);
+  EXPECT_NE(s.message().find("frames is 4, expected [9, 100000]"), std::string::npos)
+      << s.message();
   c = Synth4DConfig();
   c.points = 0;  // only LiDAR may keep a variable count
   EXPECT_FALSE(Synth4D::Create(c, &g).ok());

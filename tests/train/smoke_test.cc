@@ -9,6 +9,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <sstream>
 
 #include "engine/model.h"
@@ -251,6 +252,87 @@ TEST(SmokeTest, ClassWeightsChangeTheTrainingLoss) {
   const double plain = train_loss(0), weighted = train_loss(1);
   ASSERT_TRUE(std::isfinite(plain) && std::isfinite(weighted));
   EXPECT_GT(std::abs(plain - weighted), 1e-3 * plain) << plain << " vs " << weighted;
+  fs::remove_all(root);
+}
+
+// Every tensor `prefix` + name of a checkpoint, for the names of `like`.
+std::map<std::string, at::Tensor> CheckpointTensors(const std::string& path,
+                                                    const std::string& prefix,
+                                                    const ParamStore& like) {
+  torch::serialize::InputArchive archive;
+  archive.load_from(path);
+  std::map<std::string, at::Tensor> out;
+  for (const std::string& n : like.names()) archive.read(prefix + n, out[n], true);
+  return out;
+}
+
+double MaxDifference(const std::map<std::string, at::Tensor>& a, const ParamStore& b) {
+  double d = 0;
+  for (const auto& [n, t] : a) d = std::max(d, (t - b.Get(n)).abs().max().item<double>());
+  return d;
+}
+
+// With optim.ema_decay, the weight average is what validation scores, what
+// best.pn4d and a last-epoch export hold, and what a resumed run carries on.
+TEST(SmokeTest, TheWeightAverageIsValidatedExportedAndResumed) {
+  const std::string root =
+      (fs::temp_directory_path() / ("pn4d_ema_" + std::to_string(getpid()))).string();
+  fs::remove_all(root);
+  fs::create_directories(root);
+  auto write_config = [&](const std::string& name, int epochs) {
+    std::ofstream(root + "/" + name + ".textproto")
+        << "model: \"tiny\" seed: 3\n"
+        << "data { synth4d { seed: 5 frames: 16 points: 256 train_episodes: 4 val_episodes: 2 } }\n"
+        << "optim { epochs: " << epochs
+        << " batch_size: 2 clip_frames: 12 lr: 3e-3 min_lr: 3e-3 ema_decay: 0.9 }\n";
+  };
+  // A constant learning rate, so that the one-epoch run's first epoch is the
+  // two-epoch run's.
+  write_config("one", 1);
+  write_config("two", 2);
+  auto train = [&](const std::string& config, const std::string& run, bool resume) {
+    RunRequest req;
+    req.config_path = root + "/" + config + ".textproto";
+    req.out_dir = root + "/" + run;
+    req.quiet = true;
+    req.resume = resume;
+    Status s = RunTraining(req);
+    EXPECT_TRUE(s.ok()) << s.ToString();
+  };
+  train("one", "split", false);  // epoch 1: best.pn4d is this epoch's
+  std::unique_ptr<Network> best;
+  ASSERT_TRUE(LoadNetwork(root + "/split/best.pn4d", &best, nullptr).ok());
+  const std::string checkpoint = root + "/split/checkpoint.pt";
+  const auto ema = CheckpointTensors(checkpoint, "ema/", best->params());
+  const auto raw = CheckpointTensors(checkpoint, "net/", best->params());
+  EXPECT_LT(MaxDifference(ema, best->params()), 1e-7);
+  EXPECT_GT(MaxDifference(raw, best->params()), 1e-4);  // the average is not the raw weights
+  // The logged validation loss is the average's.
+  TrainConfig config;
+  ASSERT_TRUE(LoadTrainConfig(root + "/one.textproto", &config).ok());
+  DataSplits data;
+  ASSERT_TRUE(LoadSplits(config.data(), 256, 1, {}, &data).ok());
+  EvalResult r;
+  ASSERT_TRUE(EvaluateNetwork(*best, data.val, config.task(), &r).ok());
+  const auto rows = ReadCsv(root + "/split/log.csv");
+  ASSERT_EQ(rows.size(), 1u);
+  EXPECT_NEAR(rows[0][4], r.loss, 1e-4 * r.loss);
+
+  // Resumed to two epochs, the average ends where an uninterrupted run's does.
+  train("two", "split", true);
+  train("two", "whole", false);
+  const auto split = CheckpointTensors(checkpoint, "ema/", best->params());
+  const auto whole = CheckpointTensors(root + "/whole/checkpoint.pt", "ema/", best->params());
+  double d = 0;
+  for (const auto& [n, t] : split) d = std::max(d, (t - whole.at(n)).abs().max().item<double>());
+  EXPECT_LT(d, 1e-5);
+  // A last-epoch export holds the average.
+  ASSERT_TRUE(
+      ExportRun(root + "/whole", root + "/last.pn4d", "smoke_test", 1, "", ExportWeights::kLast)
+          .ok());
+  std::unique_ptr<Network> last;
+  ASSERT_TRUE(LoadNetwork(root + "/last.pn4d", &last, nullptr).ok());
+  EXPECT_LT(MaxDifference(whole, last->params()), 1e-7);
   fs::remove_all(root);
 }
 

@@ -84,6 +84,10 @@ TEST(TrainConfigTest, BadAugmentationAndClassWeightsNameTheField) {
        "scale_min <= scale_max"},
       {"data { synth4d { train_episodes: 4 val_episodes: 2 } } optim { class_weight_power: -0.5 }",
        "optim.class_weight_power"},
+      {"data { synth4d { train_episodes: 4 val_episodes: 2 } } optim { ema_decay: 1 }",
+       "optim.ema_decay"},
+      {"data { synth4d { train_episodes: 4 val_episodes: 2 extra_train_episodes: -1 } }",
+       "data.synth4d.extra_train_episodes"},
   };
   for (const auto& [text, field] : cases) {
     TrainConfig c;
