@@ -39,13 +39,19 @@ std::vector<std::vector<double>> ReadCsv(const std::string& path) {
   return rows;
 }
 
+// An empty folder of this process under the temp directory.
+std::string FreshDir(const std::string& prefix) {
+  const std::string dir =
+      (fs::temp_directory_path() / (prefix + std::to_string(getpid()))).string();
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir;
+}
+
 TEST(SmokeTest, TrainingLowersTheLossAndTheExportBeatsChance) {
-  const std::string out =
-      (fs::temp_directory_path() / ("pn4d_smoke_" + std::to_string(getpid()))).string();
-  fs::remove_all(out);
+  const std::string out = FreshDir("pn4d_smoke_");
   // Trained in two parts: 2 epochs, then resumed to the config's 4, so the
   // checkpoint carries the run (and its best epoch) across an interruption.
-  fs::create_directories(out);
   TrainConfig half;
   ASSERT_TRUE(LoadTrainConfig("config/train/smoke.textproto", &half).ok());
   ASSERT_EQ(half.optim().epochs(), 4);
@@ -131,10 +137,7 @@ TEST(SmokeTest, TrainingLowersTheLossAndTheExportBeatsChance) {
 // One short epoch of every other task, then fine-tuning from the 4DMAP
 // encoder: each must finish and write its files.
 TEST(SmokeTest, EveryTaskTrainsAndFineTuningLoadsThePretrainedEncoder) {
-  const std::string root =
-      (fs::temp_directory_path() / ("pn4d_tasks_" + std::to_string(getpid()))).string();
-  fs::remove_all(root);
-  fs::create_directories(root);
+  const std::string root = FreshDir("pn4d_tasks_");
   const std::string common = R"(
     model: "tiny"
     seed: 3
@@ -229,10 +232,7 @@ std::string FileBytes(const std::string& path) {
 // The class weights reach the loss: the same run, weighted and not, logs a
 // different training loss (validation loss is unweighted in both).
 TEST(SmokeTest, ClassWeightsChangeTheTrainingLoss) {
-  const std::string root =
-      (fs::temp_directory_path() / ("pn4d_weights_" + std::to_string(getpid()))).string();
-  fs::remove_all(root);
-  fs::create_directories(root);
+  const std::string root = FreshDir("pn4d_weights_");
   auto train_loss = [&](double power) {
     const std::string name = "power_" + std::to_string(power);
     std::ofstream(root + "/" + name + ".textproto")
@@ -266,19 +266,24 @@ std::map<std::string, at::Tensor> CheckpointTensors(const std::string& path,
   return out;
 }
 
-double MaxDifference(const std::map<std::string, at::Tensor>& a, const ParamStore& b) {
+// The largest elementwise difference between `a`'s tensors and `b`'s of the same names.
+double MaxDifference(const std::map<std::string, at::Tensor>& a,
+                     const std::map<std::string, at::Tensor>& b) {
   double d = 0;
-  for (const auto& [n, t] : a) d = std::max(d, (t - b.Get(n)).abs().max().item<double>());
+  for (const auto& [n, t] : a) d = std::max(d, (t - b.at(n)).abs().max().item<double>());
   return d;
+}
+
+double MaxDifference(const std::map<std::string, at::Tensor>& a, const ParamStore& b) {
+  std::map<std::string, at::Tensor> same_names;
+  for (const auto& [n, t] : a) same_names[n] = b.Get(n);
+  return MaxDifference(a, same_names);
 }
 
 // With optim.ema_decay, the weight average is what validation scores, what
 // best.pn4d and a last-epoch export hold, and what a resumed run carries on.
 TEST(SmokeTest, TheWeightAverageIsValidatedExportedAndResumed) {
-  const std::string root =
-      (fs::temp_directory_path() / ("pn4d_ema_" + std::to_string(getpid()))).string();
-  fs::remove_all(root);
-  fs::create_directories(root);
+  const std::string root = FreshDir("pn4d_ema_");
   auto write_config = [&](const std::string& name, int epochs) {
     std::ofstream(root + "/" + name + ".textproto")
         << "model: \"tiny\" seed: 3\n"
@@ -323,9 +328,7 @@ TEST(SmokeTest, TheWeightAverageIsValidatedExportedAndResumed) {
   train("two", "whole", false);
   const auto split = CheckpointTensors(checkpoint, "ema/", best->params());
   const auto whole = CheckpointTensors(root + "/whole/checkpoint.pt", "ema/", best->params());
-  double d = 0;
-  for (const auto& [n, t] : split) d = std::max(d, (t - whole.at(n)).abs().max().item<double>());
-  EXPECT_LT(d, 1e-5);
+  EXPECT_LT(MaxDifference(split, whole), 1e-5);
   // A last-epoch export holds the average.
   ASSERT_TRUE(
       ExportRun(root + "/whole", root + "/last.pn4d", "smoke_test", 1, "", ExportWeights::kLast)
@@ -339,10 +342,7 @@ TEST(SmokeTest, TheWeightAverageIsValidatedExportedAndResumed) {
 // A run that diverges stops with a message naming the step and the last good
 // checkpoint, and leaves that checkpoint as it was.
 TEST(SmokeTest, ADivergingRunStopsAndKeepsTheLastGoodCheckpoint) {
-  const std::string root =
-      (fs::temp_directory_path() / ("pn4d_nan_" + std::to_string(getpid()))).string();
-  fs::remove_all(root);
-  fs::create_directories(root);
+  const std::string root = FreshDir("pn4d_nan_");
   const std::string data = R"(
     model: "tiny"
     data { synth4d { seed: 5 frames: 16 points: 256 train_episodes: 4 val_episodes: 1 } }
