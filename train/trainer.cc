@@ -42,6 +42,13 @@ std::string Fmt(const char* format, double v) {
   return buf;
 }
 
+// Whether a checkpoint holds a weight average (`ema/` tensors beside `net/`);
+// `first` is the name of the network's first tensor.
+bool HoldsAverage(torch::serialize::InputArchive& archive, const std::string& first) {
+  at::Tensor probe;
+  return archive.try_read("ema/" + first, probe, true);
+}
+
 // Everything a resumed run needs: weights, decoder, weight average,
 // optimiser state and where the run was.
 struct CheckpointState {
@@ -103,8 +110,7 @@ Status LoadCheckpoint(const std::string& path, ParamStore* net, ParamStore* aux,
     read_into(net, "net/");
     if (aux) read_into(aux, "aux/");
     if (average) {
-      at::Tensor probe;
-      if (archive.try_read("ema/" + average->names().front(), probe, true)) {
+      if (HoldsAverage(archive, average->names().front())) {
         read_into(average, "ema/");
       } else {
         average->CopyFrom(*net, "");
@@ -476,11 +482,9 @@ Status TakeCheckpointWeights(const std::string& path, proto::ModelFile* file) {
   try {
     torch::serialize::InputArchive archive;
     archive.load_from(path);
-    at::Tensor probe;
     const std::string prefix =
-        file->tensors_size() > 0 && archive.try_read("ema/" + file->tensors(0).name(), probe, true)
-            ? "ema/"
-            : "net/";
+        file->tensors_size() > 0 && HoldsAverage(archive, file->tensors(0).name()) ? "ema/"
+                                                                                   : "net/";
     for (proto::Tensor& t : *file->mutable_tensors()) {
       at::Tensor value;
       archive.read(prefix + t.name(), value, true);

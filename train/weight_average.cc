@@ -17,7 +17,7 @@ void WeightAverage::Update(const ParamStore& source, int64_t step) {
   at::NoGradGuard no_grad;
   const double d = DecayAt(decay_, step);
   for (const std::string& n : average_.names()) {
-    average_.Mutable(n).mul_(d).add_(source.Get(n).detach(), 1.0 - d);
+    average_.Mutable(n).lerp_(source.Get(n).detach(), 1.0 - d);  // d * avg + (1 - d) * w
   }
 }
 

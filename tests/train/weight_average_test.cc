@@ -44,8 +44,8 @@ TEST(WeightAverageTest, FollowsTheRecurrenceForParametersAndBuffers) {
   EXPECT_NEAR(avg.average().Get("layer.weight").min().item<double>(), w, 1e-4);
   EXPECT_NEAR(avg.average().Get("layer.bn.running_mean").mean().item<double>(), bn, 1e-4);
   // The average lags the last weights (29) and leaves them untouched.
-  EXPECT_LT(w, 28.0);
-  EXPECT_GT(w, 20.0);
+  EXPECT_LT(avg.average().Get("layer.weight").max().item<double>(), 28.0);
+  EXPECT_GT(avg.average().Get("layer.weight").min().item<double>(), 20.0);
   EXPECT_FLOAT_EQ(net.Get("layer.weight").max().item<float>(), 29.0f);
 }
 
