@@ -31,8 +31,8 @@
 #include "clients/loadgen/latency_histogram.h"
 #include "pn4d_frames.h"
 #include "pn4d_framesPubSubTypes.h"
-#include "service/dds_participant.h"
-#include "service/dds_qos.h"
+#include "wire/participant.h"
+#include "wire/qos.h"
 
 namespace {
 
@@ -66,10 +66,10 @@ struct Endpoint {
 
 // `reliable`: both directions with the service's labels QoS instead of its
 // frames input QoS (best effort), to split the two paths' costs.
-pn4d::Status Open(const pn4d::service::ParticipantOptions& po, bool reliable,
+pn4d::Status Open(const pn4d::wire::ParticipantOptions& po, bool reliable,
                   const std::string& out_topic, const std::string& in_topic,
                   std::function<void(const pn4d::msg::PointFrame&)> cb, Endpoint* e) {
-  PN4D_RETURN_IF_ERROR(pn4d::service::CreateParticipant(po, &e->participant));
+  PN4D_RETURN_IF_ERROR(pn4d::wire::CreateParticipant(po, &e->participant));
   dds::TypeSupport type(new pn4d::msg::PointFramePubSubType());
   type.register_type(e->participant, "pn4d::msg::PointFrame");
   dds::Topic* out =
@@ -80,10 +80,10 @@ pn4d::Status Open(const pn4d::service::ParticipantOptions& po, bool reliable,
   dds::Subscriber* sub = e->participant->create_subscriber(dds::SUBSCRIBER_QOS_DEFAULT);
   if (!out || !in || !pub || !sub) return pn4d::Status::IoError("cannot create DDS topics");
   const pn4d::proto::DdsQos qos =
-      reliable ? pn4d::service::DefaultLabelsQos() : pn4d::service::DefaultInputQos();
-  e->writer = pub->create_datawriter(out, pn4d::service::WriterQos(qos, 1));
+      reliable ? pn4d::wire::DefaultLabelsQos() : pn4d::wire::DefaultInputQos();
+  e->writer = pub->create_datawriter(out, pn4d::wire::WriterQos(qos, 1));
   e->listener = std::make_unique<FrameListener>(std::move(cb));
-  e->reader = sub->create_datareader(in, pn4d::service::ReaderQos(qos, 1), e->listener.get());
+  e->reader = sub->create_datareader(in, pn4d::wire::ReaderQos(qos, 1), e->listener.get());
   if (!e->writer || !e->reader) return pn4d::Status::IoError("cannot create DDS writer/reader");
   return pn4d::Status::Ok();
 }
@@ -102,7 +102,7 @@ bool WaitMatched(const Endpoint& e, int timeout_ms) {
 }
 
 // The child: echoes every frame back until the stop frame (or 120 s).
-int Pong(const pn4d::service::ParticipantOptions& po, bool reliable) {
+int Pong(const pn4d::wire::ParticipantOptions& po, bool reliable) {
   Endpoint e;
   std::mutex mu;
   std::condition_variable cv;
@@ -126,7 +126,7 @@ int Pong(const pn4d::service::ParticipantOptions& po, bool reliable) {
   std::unique_lock lock(mu);
   cv.wait_for(lock, std::chrono::seconds(120), [&] { return stop; });
   lock.unlock();
-  pn4d::service::DeleteParticipant(e.participant);
+  pn4d::wire::DeleteParticipant(e.participant);
   return 0;
 }
 
@@ -152,7 +152,7 @@ int main(int argc, char** argv) {
                "Both ways with the labels' QoS (reliable) instead of the frames'");
   CLI11_PARSE(app, argc, argv);
 
-  pn4d::service::ParticipantOptions po;
+  pn4d::wire::ParticipantOptions po;
   po.domain_id = domain;
   po.profiles_file = profiles;
   po.profile = profile;
@@ -209,7 +209,7 @@ int main(int argc, char** argv) {
   for (int i = 0; i < 3; ++i) e.writer->write(&f);  // best effort: say it more than once
   int status = 0;
   waitpid(child, &status, 0);
-  pn4d::service::DeleteParticipant(e.participant);
+  pn4d::wire::DeleteParticipant(e.participant);
 
   auto ms = [](int64_t ns) { return 1e-6 * static_cast<double>(ns); };
   std::printf(

@@ -21,8 +21,8 @@
 
 #include "bench/median_table_reporter.h"
 #include "engine/extractor.h"
-#include "engine/init.h"
 #include "engine/model.h"
+#include "engine/random_model.h"
 #include "engine/temporal.h"
 
 namespace pn4d {

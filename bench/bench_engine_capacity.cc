@@ -21,8 +21,8 @@
 #include <thread>
 #include <vector>
 
-#include "engine/init.h"
 #include "engine/model.h"
+#include "engine/random_model.h"
 
 namespace {
 

@@ -29,8 +29,8 @@
 #include <random>
 #include <vector>
 
-#include "engine/init.h"
 #include "engine/model.h"
+#include "engine/random_model.h"
 #include "train/model_io.h"
 #include "train/network.h"
 #include "train/runtime.h"

@@ -1,20 +1,13 @@
-# The pn4d binary. Command files register themselves (cli/commands.h); each
-# component's commands are linked in when that component is built.
-set(PN4D_CLI_SOURCES main.cc commands.cc infer_cmd.cc init_model_cmd.cc)
+# The pn4d binary. Command files register themselves (cli/commands.h); the
+# client commands are linked in when the service and clients are built.
+set(PN4D_CLI_SOURCES main.cc commands.cc infer_cmd.cc init_model_cmd.cc synth_cmd.cc view_cmd.cc)
 set(PN4D_CLI_LIBS pn4d_engine pn4d_datasets CLI11::CLI11)
-foreach(f synth_cmd.cc view_cmd.cc)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${f})
-    list(APPEND PN4D_CLI_SOURCES ${f})
-  endif()
-endforeach()
-if(TARGET pn4d_clients)
-  file(GLOB PN4D_CLIENT_CMDS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/client_*_cmd.cc)
-  list(APPEND PN4D_CLI_SOURCES ${PN4D_CLIENT_CMDS})
-  list(APPEND PN4D_CLI_LIBS pn4d_clients)
-  if(TARGET pn4d_loadgen)
-    list(APPEND PN4D_CLI_LIBS pn4d_loadgen)
-  endif()
+if(PN4D_BUILD_SERVICE)
+  list(APPEND PN4D_CLI_SOURCES client_batch_cmd.cc client_loadgen_cmd.cc client_monitor_cmd.cc
+       client_replay_cmd.cc)
+  list(APPEND PN4D_CLI_LIBS pn4d_clients pn4d_loadgen)
 endif()
 add_executable(pn4d ${PN4D_CLI_SOURCES})
 target_include_directories(pn4d PRIVATE ${CMAKE_SOURCE_DIR})
 target_link_libraries(pn4d PRIVATE ${PN4D_CLI_LIBS})
+install(TARGETS pn4d)

@@ -4,11 +4,12 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
-#include <filesystem>
 #include <iostream>
 #include <sstream>
 
 #include "cli/commands.h"
+#include "common/data_path.h"
+#include "common/format.h"
 #include "datasets/hoi4d_h5.h"
 #include "datasets/metrics.h"
 #include "engine/model.h"
@@ -27,20 +28,8 @@ struct InferArgs {
 };
 
 std::string DefaultModel(const std::string& mode) {
-  namespace fs = std::filesystem;
-  const std::string name =
-      mode == "online" ? "synth4d_small_online.pn4d" : "synth4d_small_offline.pn4d";
-  for (const fs::path& root : {fs::path(PN4D_SOURCE_DIR) / "models", fs::path("models")}) {
-    if (fs::exists(root / name)) return (root / name).string();
-  }
-  return "";
-}
-
-double Percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  size_t i = static_cast<size_t>(std::min<double>(v.size() - 1, q * (v.size() - 1) + 0.5));
-  return v[i];
+  return FindDataFile(mode == "online" ? "models/synth4d_small_online.pn4d"
+                                       : "models/synth4d_small_offline.pn4d");
 }
 
 // Run-length form of a label sequence: "reach x12, grasp x5, ...".
@@ -58,20 +47,11 @@ std::string Runs(const std::vector<int>& labels, const std::vector<std::string>&
   return os.str();
 }
 
-std::string JsonString(const std::string& s) {
-  std::string out = "\"";
-  for (char c : s) {
-    if (c == '"' || c == '\\') out += '\\';
-    out += c;
-  }
-  return out + "\"";
-}
-
 int Run(const InferArgs& a) {
   std::string model_path = a.model.empty() ? DefaultModel(a.mode) : a.model;
   if (model_path.empty()) {
-    std::cerr << "pn4d infer: no --model given and no shipped model in models/ for mode '" << a.mode
-              << "'\n";
+    std::cerr << "pn4d infer: no --model given and no shipped model models/synth4d_small_" << a.mode
+              << ".pn4d under " << DescribeDataSearchPath() << "\n";
     return 2;
   }
   std::unique_ptr<Model> model;
@@ -185,15 +165,16 @@ int Run(const InferArgs& a) {
                   Runs(labels, model->action_classes()).c_str());
       if (truth) {
         std::printf("  truth: %s\n", Runs(ep.action_labels, model->action_classes()).c_str());
-        std::printf("  frame accuracy %.1f%%, median %.2f ms/frame\n", acc, Percentile(ep_ms, 0.5));
+        std::printf("  frame accuracy %.1f%%, median %.2f ms/frame\n", acc,
+                    NearestRankPercentile(ep_ms, 0.5));
       }
     }
   }
   datasets::MetricsReport report = eval.Report();
   if (a.json) {
-    std::cout << "], \"timing_ms\": {\"p50\": " << Percentile(frame_ms, 0.5)
-              << ", \"p90\": " << Percentile(frame_ms, 0.9)
-              << ", \"max\": " << Percentile(frame_ms, 1.0) << "}";
+    std::cout << "], \"timing_ms\": {\"p50\": " << NearestRankPercentile(frame_ms, 0.5)
+              << ", \"p90\": " << NearestRankPercentile(frame_ms, 0.9)
+              << ", \"max\": " << NearestRankPercentile(frame_ms, 1.0) << "}";
     if (have_truth && n > 0) {
       std::cout << ", \"metrics\": {\"acc\": " << report.frame_accuracy
                 << ", \"edit\": " << report.edit << ", \"f1@10\": " << report.f1_10
@@ -206,10 +187,11 @@ int Run(const InferArgs& a) {
               frame_ms.size(), a.mode.c_str(), a.threads);
   if (online) {
     std::printf("per-frame step: p50 %.2f ms, p90 %.2f ms, max %.2f ms\n",
-                Percentile(frame_ms, 0.5), Percentile(frame_ms, 0.9), Percentile(frame_ms, 1.0));
+                NearestRankPercentile(frame_ms, 0.5), NearestRankPercentile(frame_ms, 0.9),
+                NearestRankPercentile(frame_ms, 1.0));
   } else {
-    std::printf("per-clip forward: p50 %.1f ms (%.2f ms/frame)\n", Percentile(clip_ms, 0.5),
-                Percentile(frame_ms, 0.5));
+    std::printf("per-clip forward: p50 %.1f ms (%.2f ms/frame)\n",
+                NearestRankPercentile(clip_ms, 0.5), NearestRankPercentile(frame_ms, 0.5));
   }
   if (have_truth && n > 0) std::printf("\n%s", report.ToMarkdown().c_str());
   return 0;

@@ -3,8 +3,8 @@
 #include <iostream>
 
 #include "cli/commands.h"
-#include "engine/init.h"
 #include "engine/model_file.h"
+#include "engine/random_model.h"
 
 namespace pn4d::cli {
 namespace {

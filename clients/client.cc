@@ -15,8 +15,8 @@
 #include "pn4d_labelsPubSubTypes.h"
 #include "pn4d_telemetryPubSubTypes.h"
 #include "sensor_msgs_pointcloud2PubSubTypes.h"
-#include "service/dds_participant.h"
-#include "service/dds_qos.h"
+#include "wire/participant.h"
+#include "wire/qos.h"
 
 namespace pn4d::clients {
 namespace dds = eprosima::fastdds::dds;
@@ -88,7 +88,7 @@ Client::~Client() {
   for (dds::DataReader* r : {labels_reader_, telemetry_reader_, reply_reader_}) {
     if (r != nullptr) r->set_listener(nullptr);
   }
-  service::DeleteParticipant(participant_);
+  wire::DeleteParticipant(participant_);
 }
 
 dds::Topic* Client::GetTopic(const std::string& name, const std::string& type) {
@@ -101,18 +101,18 @@ dds::Topic* Client::GetTopic(const std::string& name, const std::string& type) {
 
 Status Client::Init(const ClientOptions& opt) {
   options_ = opt;
-  if (options_.frames_qos.depth() == 0) options_.frames_qos = service::DefaultInputQos();
+  if (options_.frames_qos.depth() == 0) options_.frames_qos = wire::DefaultInputQos();
   // Replies are matched by client_id: make it unique per process.
   options_.name.append("-").append(std::to_string(getpid()));
   options_.name.append("-").append(std::to_string(reinterpret_cast<uintptr_t>(this) & 0xffff));
-  names_ = service::ResolveNames(opt.topics);
-  service::ParticipantOptions po;
+  names_ = wire::ResolveNames(opt.topics);
+  wire::ParticipantOptions po;
   po.domain_id = opt.domain_id;
   po.profiles_file = opt.profiles_file;
   po.profile = opt.profile;
   po.name = options_.name;
-  PN4D_RETURN_IF_ERROR(service::CreateParticipant(po, &participant_));
-  PN4D_RETURN_IF_ERROR(service::RegisterTypes(participant_, names_));
+  PN4D_RETURN_IF_ERROR(wire::CreateParticipant(po, &participant_));
+  PN4D_RETURN_IF_ERROR(wire::RegisterTypes(participant_, names_));
   publisher_ = participant_->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
   subscriber_ = participant_->create_subscriber(dds::SUBSCRIBER_QOS_DEFAULT);
   dds::Topic* frames = GetTopic(names_.frames.topic, names_.frames.type);
@@ -120,8 +120,8 @@ Status Client::Init(const ClientOptions& opt) {
     return Status::IoError("cannot create DDS publisher, subscriber or topic " +
                            names_.frames.topic);
   }
-  frames_writer_ = publisher_->create_datawriter(
-      frames, service::WriterQos(options_.frames_qos, kClientInstances));
+  frames_writer_ =
+      publisher_->create_datawriter(frames, wire::WriterQos(options_.frames_qos, kClientInstances));
   if (frames_writer_ == nullptr) {
     return Status::IoError("cannot create a DDS writer on " + names_.frames.topic);
   }
@@ -138,13 +138,13 @@ Status Client::PublishFrame(const msg::PointFrame& frame) {
 
 dds::DataWriter* Client::CloudWriter(const std::string& ros_topic, Status* st) {
   std::lock_guard lock(mu_);
-  const std::string name = service::RosTopicName(ros_topic);
+  const std::string name = wire::RosTopicName(ros_topic);
   auto it = cloud_writers_.find(name);
   if (it != cloud_writers_.end()) return it->second;
-  dds::Topic* t = GetTopic(name, service::kPointCloud2TypeName);
+  dds::Topic* t = GetTopic(name, wire::kPointCloud2TypeName);
   dds::DataWriter* w =
       t == nullptr ? nullptr
-                   : publisher_->create_datawriter(t, service::WriterQos(options_.frames_qos, 1));
+                   : publisher_->create_datawriter(t, wire::WriterQos(options_.frames_qos, 1));
   if (w == nullptr) {
     *st = Status::IoError("cannot create a PointCloud2 writer on " + name);
     return nullptr;
@@ -166,12 +166,12 @@ Status Client::PublishCloud(const std::string& ros_topic,
 
 Status Client::SubscribeLabels(LabelCallback cb) {
   dds::Topic* t = GetTopic(names_.labels.topic, names_.labels.type);
-  proto::DdsQos q = service::DefaultLabelsQos();
+  proto::DdsQos q = wire::DefaultLabelsQos();
   q.set_depth(options_.labels_depth);
   auto listener = std::make_unique<LabelListener>(std::move(cb));
   labels_reader_ = t == nullptr ? nullptr
                                 : subscriber_->create_datareader(
-                                      t, service::ReaderQos(q, kClientInstances), listener.get());
+                                      t, wire::ReaderQos(q, kClientInstances), listener.get());
   if (labels_reader_ == nullptr)
     return Status::IoError("cannot subscribe to " + names_.labels.topic);
   listeners_.push_back(std::move(listener));
@@ -188,10 +188,10 @@ void Client::UnsubscribeLabels() {
 Status Client::SubscribeTelemetry(TelemetryCallback cb) {
   dds::Topic* t = GetTopic(names_.telemetry.topic, names_.telemetry.type);
   auto listener = std::make_unique<TelemetryListener>(std::move(cb));
-  telemetry_reader_ =
-      t == nullptr ? nullptr
-                   : subscriber_->create_datareader(
-                         t, service::ReaderQos(service::DefaultTelemetryQos(), 1), listener.get());
+  telemetry_reader_ = t == nullptr
+                          ? nullptr
+                          : subscriber_->create_datareader(
+                                t, wire::ReaderQos(wire::DefaultTelemetryQos(), 1), listener.get());
   if (telemetry_reader_ == nullptr) {
     return Status::IoError("cannot subscribe to " + names_.telemetry.topic);
   }
@@ -208,9 +208,9 @@ Status Client::Batch(msg::BatchRequest request, int timeout_ms, msg::BatchReply*
       auto listener = std::make_unique<ReplyListener>(this);
       if (req != nullptr && rep != nullptr) {
         reply_reader_ = subscriber_->create_datareader(
-            rep, service::ReaderQos(service::DefaultBatchQos(), 1), listener.get());
+            rep, wire::ReaderQos(wire::DefaultBatchQos(), 1), listener.get());
         request_writer_ =
-            publisher_->create_datawriter(req, service::WriterQos(service::DefaultBatchQos(), 1));
+            publisher_->create_datawriter(req, wire::WriterQos(wire::DefaultBatchQos(), 1));
       }
       if (reply_reader_ == nullptr || request_writer_ == nullptr) {
         return Status::IoError("cannot open the batch endpoint " + names_.batch_request.topic);

@@ -21,14 +21,14 @@
 #include <string>
 #include <vector>
 
-#include "engine/status.h"
-#include "pn4d/proto/serve_config.pb.h"
+#include "common/status.h"
+#include "pn4d/proto/wire_config.pb.h"
 #include "pn4d_batch.h"
 #include "pn4d_frames.h"
 #include "pn4d_labels.h"
 #include "pn4d_telemetry.h"
 #include "sensor_msgs_pointcloud2.h"
-#include "service/topic_names.h"
+#include "wire/topic_names.h"
 
 namespace pn4d::clients {
 
@@ -71,7 +71,7 @@ class Client {
   // Same for a PointCloud2 topic written with PublishCloud.
   bool WaitForCloudReader(const std::string& ros_topic, int timeout_ms);
 
-  const service::ServiceNames& names() const { return names_; }
+  const wire::ServiceNames& names() const { return names_; }
 
   class LabelListener;
   class TelemetryListener;
@@ -84,7 +84,7 @@ class Client {
   eprosima::fastdds::dds::Topic* GetTopic(const std::string& name, const std::string& type);
 
   ClientOptions options_;
-  service::ServiceNames names_;
+  wire::ServiceNames names_;
   eprosima::fastdds::dds::DomainParticipant* participant_ = nullptr;
   eprosima::fastdds::dds::Publisher* publisher_ = nullptr;
   eprosima::fastdds::dds::Subscriber* subscriber_ = nullptr;

@@ -10,6 +10,8 @@
 #include <sstream>
 #include <thread>
 
+#include "common/format.h"
+
 namespace pn4d::clients {
 namespace {
 
@@ -79,13 +81,6 @@ Status ToEpisode(const std::vector<datasets::RecordedFrame>& frames, datasets::E
 
 }  // namespace
 
-double PercentileMs(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  size_t r = static_cast<size_t>(std::ceil(q * static_cast<double>(v.size())));
-  return v[std::clamp<size_t>(r, 1, v.size()) - 1];
-}
-
 std::string ReplayReport::ToMarkdown() const {
   std::ostringstream os;
   os << "| stream | sent | labelled | dropped | refused | accuracy % | p50 ms | p99 ms |\n"
@@ -96,8 +91,8 @@ std::string ReplayReport::ToMarkdown() const {
     std::snprintf(buf, sizeof(buf), "| %s | %lld | %lld | %lld | %lld | %.1f | %.2f | %.2f |\n",
                   s.stream_id.c_str(), static_cast<long long>(s.frames_sent),
                   static_cast<long long>(s.labelled_ok), static_cast<long long>(s.dropped),
-                  static_cast<long long>(s.refused), acc, PercentileMs(s.latency_ms, 0.5),
-                  PercentileMs(s.latency_ms, 0.99));
+                  static_cast<long long>(s.refused), acc, NearestRankPercentile(s.latency_ms, 0.5),
+                  NearestRankPercentile(s.latency_ms, 0.99));
     os << buf;
   };
   for (const auto& s : streams) row(s);

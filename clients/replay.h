@@ -66,6 +66,4 @@ Status RunReplay(Client* client, const ReplayOptions& opt,
                  const std::function<void(int64_t sent, int64_t labels)>& progress,
                  ReplayReport* report);
 
-double PercentileMs(std::vector<double> v, double q);
-
 }  // namespace pn4d::clients

@@ -1,6 +1,6 @@
 # Datasets: the Synth4D generator, HOI4D-layout HDF5 files, stream
-# recordings, augmentations and the evaluation metrics. Engine types only:
-# nothing of DDS or libtorch.
+# recordings, augmentations and the evaluation metrics. On common/ only:
+# nothing of the engine, DDS or libtorch.
 # FindHDF5 probes its C wrapper with a C compile, so C must be enabled.
 enable_language(C)
 find_package(HDF5 REQUIRED COMPONENTS C)
@@ -26,5 +26,5 @@ add_library(pn4d_datasets STATIC
   synth4d_script.cc
   synth4d_sensor.cc)
 target_include_directories(pn4d_datasets PUBLIC ${CMAKE_SOURCE_DIR})
-target_link_libraries(pn4d_datasets PUBLIC pn4d_engine pn4d_proto PRIVATE pn4d_hdf5)
+target_link_libraries(pn4d_datasets PUBLIC pn4d_common pn4d_proto PRIVATE pn4d_hdf5)
 set_target_properties(pn4d_datasets PROPERTIES POSITION_INDEPENDENT_CODE ON)

@@ -12,8 +12,8 @@
 #include <string>
 #include <vector>
 
-#include "engine/status.h"
-#include "engine/tensor.h"
+#include "common/status.h"
+#include "common/tensor.h"
 
 namespace pn4d::datasets {
 

@@ -13,7 +13,7 @@
 #include <utility>
 #include <vector>
 
-#include "engine/status.h"
+#include "common/status.h"
 
 namespace pn4d::datasets {
 

@@ -26,7 +26,7 @@
 #include <string>
 #include <vector>
 
-#include "engine/status.h"
+#include "common/status.h"
 
 namespace pn4d::datasets {
 

@@ -15,8 +15,8 @@
 #include <string>
 #include <vector>
 
+#include "common/status.h"
 #include "datasets/episode.h"
-#include "engine/status.h"
 
 namespace pn4d::datasets {
 

@@ -15,9 +15,9 @@
 #include <string>
 #include <vector>
 
+#include "common/status.h"
 #include "datasets/episode.h"
 #include "datasets/synth4d_classes.h"
-#include "engine/status.h"
 
 namespace pn4d::datasets {
 

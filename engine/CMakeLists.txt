@@ -1,10 +1,9 @@
 # The PointNet4D inference engine: Eigen + OpenMP, no DDS, no libtorch.
 add_library(pn4d_engine STATIC
   model_config.cc
-  text_proto.cc
   weights.cc
   model_file.cc
-  init.cc
+  random_model.cc
   nn.cc
   pointnet2.cc
   frame_sampler.cc
@@ -13,10 +12,8 @@ add_library(pn4d_engine STATIC
   attention.cc
   temporal.cc
   session_state.cc
-  model.cc
-  process_memory.cc)
+  model.cc)
 target_include_directories(pn4d_engine PUBLIC ${CMAKE_SOURCE_DIR})
-target_compile_definitions(pn4d_engine PUBLIC PN4D_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
-                                              EIGEN_DONT_PARALLELIZE)
-target_link_libraries(pn4d_engine PUBLIC pn4d_proto Eigen3::Eigen OpenMP::OpenMP_CXX)
+target_compile_definitions(pn4d_engine PUBLIC EIGEN_DONT_PARALLELIZE)
+target_link_libraries(pn4d_engine PUBLIC pn4d_common pn4d_proto Eigen3::Eigen OpenMP::OpenMP_CXX)
 set_target_properties(pn4d_engine PROPERTIES POSITION_INDEPENDENT_CODE ON)

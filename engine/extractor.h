@@ -6,9 +6,9 @@
 
 #include <vector>
 
+#include "common/tensor.h"
 #include "engine/model_config.h"
 #include "engine/nn.h"
-#include "engine/tensor.h"
 
 namespace pn4d {
 

@@ -7,8 +7,8 @@
 
 #include <cstdint>
 
-#include "engine/status.h"
-#include "engine/tensor.h"
+#include "common/status.h"
+#include "common/tensor.h"
 
 namespace pn4d {
 

@@ -52,7 +52,7 @@ void MambaBlock::Branch(const Mat& xs, bool backward_weights, Mat* y) const {
       const int src = t - K + 1 + k;
       if (src >= 0) acc.array() += dir.conv_w.col(k).transpose().array() * xs.row(src).array();
     }
-    u.row(t) = (acc.array() / (1.f + (-acc.array()).exp())).matrix();
+    u.row(t) = Silu(acc.array()).matrix();
   }
   Mat dbc, dt;
   DenseForward(dir.x_proj, u, &dbc, 1);
@@ -74,7 +74,7 @@ void MambaBlock::Branch(const Mat& xs, bool backward_weights, Mat* y) const {
 }
 
 void MambaBlock::Finish(const Mat& x, const Mat& y, const Mat& z, int threads, Mat* out) const {
-  Mat gated = y.array() * z.array() / (1.f + (-z.array()).exp());
+  Mat gated = y.array() * Silu(z.array());
   DenseForward(out_proj_, gated, out, threads);
   *out += x;
 }
@@ -108,7 +108,7 @@ void MambaBlock::Step(const RowVec& x, OnlineSession::MambaState* st, RowVec* y)
     for (int k = 0; k + 1 < K - 1; ++k) st->conv.col(k) = st->conv.col(k + 1);
     st->conv.col(K - 2) = xs.transpose();
   }
-  RowVec u = (acc.array() / (1.f + (-acc.array()).exp())).matrix();
+  RowVec u = Silu(acc.array()).matrix();
   RowVec dbc, dt;
   DenseRow(fwd_.x_proj, u, &dbc);
   DenseRow(fwd_.dt_proj, RowVec(dbc.head(dt_rank_)), &dt);
@@ -120,7 +120,7 @@ void MambaBlock::Step(const RowVec& x, OnlineSession::MambaState* st, RowVec* y)
       ((dtc * ut).matrix() * dbc.segment(dt_rank_, d_state_)).array();
   const Eigen::VectorXf cc = dbc.segment(dt_rank_ + d_state_, d_state_).transpose();
   const Eigen::ArrayXf z = xz.tail(d_inner_).transpose().array();
-  const Eigen::ArrayXf gate = z / (1.f + (-z).exp());
+  const Eigen::ArrayXf gate = Silu(z);
   RowVec out =
       (((h.matrix() * cc).array() + fwd_.d.transpose().array() * ut) * gate).matrix().transpose();
   DenseRow(out_proj_, out, y);

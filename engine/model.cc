@@ -46,19 +46,6 @@ OnlineSession Model::NewSession(uint64_t sample_seed) const {
   return OnlineSession(config_, sample_seed);
 }
 
-Status Model::ExtractFrame(const float* xyz, int num_points, uint64_t seed, const RunOptions& opt,
-                           Vec* feature, FrameOutput* info) const {
-  PointCloud pts;
-  ResampleInfo ri;
-  PN4D_RETURN_IF_ERROR(ResampleFrame(xyz, num_points, config_.num_points(), seed, &pts, &ri));
-  extractor_->Forward(pts, opt.threads, feature, nullptr);
-  if (info) {
-    info->points_in = ri.points_in;
-    info->points_invalid = ri.points_invalid;
-  }
-  return Status::Ok();
-}
-
 void Model::RunHeads(const Vec& feature, FrameOutput* out) const {
   const auto& h = config_.heads();
   if (h.action_seg_classes() > 0) {

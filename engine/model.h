@@ -13,10 +13,10 @@
 #include <string>
 #include <vector>
 
+#include "common/status.h"
+#include "common/tensor.h"
 #include "engine/model_config.h"
 #include "engine/session_state.h"
-#include "engine/status.h"
-#include "engine/tensor.h"
 #include "pn4d/proto/model_file.pb.h"
 
 namespace pn4d {
@@ -90,9 +90,6 @@ class Model {
                  const RunOptions& opt, SequenceOutput* out, uint64_t sample_seed = 0) const;
 
   // Building blocks, exposed for benchmarks and tests.
-  // Resamples to N points and extracts the frame feature (d_model).
-  Status ExtractFrame(const float* xyz, int num_points, uint64_t seed, const RunOptions& opt,
-                      Vec* feature, FrameOutput* info) const;
   const TemporalStack& temporal() const { return *temporal_; }
   const Extractor& extractor() const { return *extractor_; }
 

@@ -3,7 +3,8 @@
 #include <cmath>
 #include <filesystem>
 
-#include "engine/text_proto.h"
+#include "common/data_path.h"
+#include "common/text_proto.h"
 
 namespace pn4d {
 namespace {
@@ -174,17 +175,12 @@ Status LoadConfigText(const std::string& path, ModelConfig* config) {
 }
 
 Status LoadPreset(const std::string& name, ModelConfig* config) {
-  namespace fs = std::filesystem;
-  std::vector<fs::path> roots = {fs::path(PN4D_SOURCE_DIR) / "config/models",
-                                 fs::path("/usr/share/pn4d/config/models"),
-                                 fs::path("config/models")};
-  for (const auto& r : roots) {
-    fs::path p = r / (name + ".textproto");
-    if (fs::exists(p)) return LoadConfigText(p.string(), config);
-  }
-  if (fs::exists(name)) return LoadConfigText(name, config);
-  return Status::NotFound("model preset '" + name +
-                          "': expected config/models/<name>.textproto or a path to one");
+  const std::string found = FindDataFile("config/models/" + name + ".textproto");
+  if (!found.empty()) return LoadConfigText(found, config);
+  if (std::filesystem::exists(name)) return LoadConfigText(name, config);
+  return Status::NotFound("model preset '" + name + "': expected config/models/" + name +
+                          ".textproto under one of " + DescribeDataSearchPath() +
+                          " (--data-dir or PN4D_DATA_PATH add roots), or a path to a file");
 }
 
 std::vector<TensorSpec> ExpectedTensors(const ModelConfig& c) {

@@ -9,7 +9,7 @@
 #include <string>
 #include <vector>
 
-#include "engine/status.h"
+#include "common/status.h"
 #include "pn4d/proto/model_file.pb.h"
 
 namespace pn4d {

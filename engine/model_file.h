@@ -7,8 +7,8 @@
 
 #include <string>
 
+#include "common/status.h"
 #include "engine/model_config.h"
-#include "engine/status.h"
 #include "engine/weights.h"
 #include "pn4d/proto/model_file.pb.h"
 

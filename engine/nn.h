@@ -6,7 +6,7 @@
 #include <cmath>
 #include <string>
 
-#include "engine/tensor.h"
+#include "common/tensor.h"
 
 namespace pn4d {
 
@@ -40,9 +40,16 @@ void DenseRow(const Dense& d, const RowVec& x, RowVec* y);
 void LayerNormRows(const Norm& n, const Mat& x, Mat* y);
 void LayerNormRow(const Norm& n, const RowVec& x, RowVec* y);
 
-inline float Silu(float v) { return v / (1.f + std::exp(-v)); }
 inline float Gelu(float v) { return 0.5f * v * (1.f + std::erf(v * 0.70710678118654752f)); }
 inline float Softplus(float v) { return v > 20.f ? v : std::log1p(std::exp(v)); }
+
+// SiLU, x * sigmoid(x), over an Eigen array expression: vectorised (Eigen's
+// SIMD exp). The result is an expression; evaluate it in the caller's
+// statement.
+template <typename Derived>
+auto Silu(const Eigen::ArrayBase<Derived>& x) {
+  return x / (1.f + (-x).exp());
+}
 
 template <typename Derived>
 void ReluInPlace(Eigen::MatrixBase<Derived>& m) {

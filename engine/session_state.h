@@ -10,9 +10,9 @@
 #include <string>
 #include <vector>
 
+#include "common/status.h"
+#include "common/tensor.h"
 #include "engine/model_config.h"
-#include "engine/status.h"
-#include "engine/tensor.h"
 
 namespace pn4d {
 

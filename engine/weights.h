@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include "engine/tensor.h"
+#include "common/tensor.h"
 
 namespace pn4d {
 

@@ -2,7 +2,7 @@
 set(PN4D_PROTO_OUT ${CMAKE_CURRENT_BINARY_DIR}/pn4d/proto)
 file(MAKE_DIRECTORY ${PN4D_PROTO_OUT})
 
-set(PN4D_PROTOS model_file.proto serve_config.proto recording.proto train_config.proto)
+set(PN4D_PROTOS model_file.proto wire_config.proto serve_config.proto recording.proto train_config.proto)
 set(PN4D_PROTO_SRCS)
 foreach(proto ${PN4D_PROTOS})
   get_filename_component(stem ${proto} NAME_WE)

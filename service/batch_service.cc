@@ -6,7 +6,7 @@
 
 #include <chrono>
 
-#include "service/clock.h"
+#include "common/clock.h"
 
 namespace pn4d::service {
 

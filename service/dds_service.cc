@@ -6,15 +6,15 @@
 
 #include <chrono>
 
+#include "common/clock.h"
 #include "pn4d_batchPubSubTypes.h"
 #include "pn4d_framesPubSubTypes.h"
 #include "pn4d_labelsPubSubTypes.h"
 #include "pn4d_telemetryPubSubTypes.h"
 #include "sensor_msgs_pointcloud2PubSubTypes.h"
-#include "service/clock.h"
-#include "service/dds_participant.h"
-#include "service/dds_qos.h"
 #include "service/pointcloud2_decoder.h"
+#include "wire/participant.h"
+#include "wire/qos.h"
 
 namespace pn4d::service {
 
@@ -99,7 +99,7 @@ class DdsService::Cloud2Listener : public CountingListener {
   Cloud2Listener(DdsService* svc, const std::string& dds_topic)
       : CountingListener(&svc->samples_lost_, &svc->samples_rejected_, svc->log_, dds_topic),
         svc_(svc),
-        topic_stream_id_(StreamIdFromRosTopic(dds_topic)) {}
+        topic_stream_id_(wire::StreamIdFromRosTopic(dds_topic)) {}
 
   void on_data_available(dds::DataReader* reader) override {
     sensor_msgs::msg::dds_::PointCloud2_ cloud;
@@ -161,7 +161,7 @@ class DdsService::BatchListener : public CountingListener {
 };
 
 DdsService::DdsService(const proto::ServeConfig& config, RateLimitedLog* log)
-    : config_(config), log_(log), names_(ResolveNames(config.topics())) {
+    : config_(config), log_(log), names_(wire::ResolveNames(config.topics())) {
   limits_.max_points = config.pipeline().max_points();
   limits_.max_stream_id_length = config.pipeline().max_stream_id_length();
   // Streams the DDS endpoints track: the live sessions plus room for the
@@ -171,7 +171,7 @@ DdsService::DdsService(const proto::ServeConfig& config, RateLimitedLog* log)
 
 DdsService::~DdsService() {
   CloseReaders();
-  DeleteParticipant(participant_);
+  wire::DeleteParticipant(participant_);
 }
 
 dds::Topic* DdsService::MakeTopic(const std::string& name, const std::string& type) {
@@ -179,24 +179,24 @@ dds::Topic* DdsService::MakeTopic(const std::string& name, const std::string& ty
 }
 
 Status DdsService::OpenWriters() {
-  ParticipantOptions po;
+  wire::ParticipantOptions po;
   po.domain_id = config_.domain_id();
   po.profiles_file = config_.dds_profiles_file();
   po.profile = config_.dds_participant_profile();
   po.name = config_.service_id();
-  PN4D_RETURN_IF_ERROR(CreateParticipant(po, &participant_));
+  PN4D_RETURN_IF_ERROR(wire::CreateParticipant(po, &participant_));
 
-  PN4D_RETURN_IF_ERROR(RegisterTypes(participant_, names_));
+  PN4D_RETURN_IF_ERROR(wire::RegisterTypes(participant_, names_));
   publisher_ = participant_->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
   subscriber_ = participant_->create_subscriber(dds::SUBSCRIBER_QOS_DEFAULT);
   if (publisher_ == nullptr || subscriber_ == nullptr) {
     return Status::IoError("cannot create the DDS publisher/subscriber");
   }
-  auto writer = [&](const EndpointNames& n, const proto::DdsQos& q, int instances,
+  auto writer = [&](const wire::EndpointNames& n, const proto::DdsQos& q, int instances,
                     dds::DataWriter** out) -> Status {
     dds::Topic* topic = MakeTopic(n.topic, n.type);
     if (topic == nullptr) return Status::IoError("cannot create DDS topic " + n.topic);
-    *out = publisher_->create_datawriter(topic, WriterQos(q, instances));
+    *out = publisher_->create_datawriter(topic, wire::WriterQos(q, instances));
     if (*out == nullptr) return Status::IoError("cannot create a DDS writer on " + n.topic);
     return Status::Ok();
   };
@@ -217,7 +217,7 @@ Status DdsService::OpenReaders(Pipeline* pipeline, BatchService* batch) {
     dds::StatusMask mask = dds::StatusMask::data_available()
                            << dds::StatusMask::sample_lost() << dds::StatusMask::sample_rejected();
     dds::DataReader* r =
-        subscriber_->create_datareader(topic, ReaderQos(q, instances), listener.get(), mask);
+        subscriber_->create_datareader(topic, wire::ReaderQos(q, instances), listener.get(), mask);
     if (r == nullptr) return Status::IoError("cannot create a DDS reader on " + topic_name);
     readers_.push_back(r);
     listeners_.push_back(std::move(listener));
@@ -228,8 +228,8 @@ Status DdsService::OpenReaders(Pipeline* pipeline, BatchService* batch) {
                               max_instances_,
                               std::make_unique<FrameListener>(this, names_.frames.topic)));
   for (const std::string& ros : config_.topics().pointcloud2()) {
-    const std::string t = RosTopicName(ros);
-    PN4D_RETURN_IF_ERROR(reader(t, kPointCloud2TypeName, config_.input_qos(), 1,
+    const std::string t = wire::RosTopicName(ros);
+    PN4D_RETURN_IF_ERROR(reader(t, wire::kPointCloud2TypeName, config_.input_qos(), 1,
                                 std::make_unique<Cloud2Listener>(this, t)));
   }
   PN4D_RETURN_IF_ERROR(reader(names_.batch_request.topic, names_.batch_request.type,

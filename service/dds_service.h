@@ -28,7 +28,7 @@
 #include "service/label_sink.h"
 #include "service/pipeline.h"
 #include "service/rate_limited_log.h"
-#include "service/topic_names.h"
+#include "wire/topic_names.h"
 
 namespace pn4d::service {
 
@@ -52,7 +52,7 @@ class DdsService : public LabelSink, public BatchReplySink {
 
   uint64_t samples_lost() const { return samples_lost_.load(); }
   uint64_t samples_rejected() const { return samples_rejected_.load(); }
-  const ServiceNames& names() const { return names_; }
+  const wire::ServiceNames& names() const { return names_; }
 
   class FrameListener;
   class Cloud2Listener;
@@ -67,7 +67,7 @@ class DdsService : public LabelSink, public BatchReplySink {
 
   const proto::ServeConfig& config_;
   RateLimitedLog* log_;
-  ServiceNames names_;
+  wire::ServiceNames names_;
   FrameLimits limits_;
   int max_instances_;
   Pipeline* pipeline_ = nullptr;

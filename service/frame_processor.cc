@@ -3,7 +3,7 @@
 #include <algorithm>
 #include <chrono>
 
-#include "service/clock.h"
+#include "common/clock.h"
 
 namespace pn4d::service {
 

@@ -7,7 +7,7 @@
 #include <cstddef>
 #include <string>
 
-#include "engine/status.h"
+#include "common/status.h"
 
 namespace pn4d::service {
 

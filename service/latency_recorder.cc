@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "common/format.h"
+
 namespace pn4d::service {
 
 void LatencyRecorder::DrainNew(std::vector<uint64_t>* out) {
@@ -20,16 +22,11 @@ LatencySummary Summarize(std::vector<uint64_t>* ns) {
   if (ns->empty()) return s;
   std::sort(ns->begin(), ns->end());
   const size_t n = ns->size();
-  // Nearest rank: the smallest sample with at least p% of samples at or below it.
-  auto rank = [&](double p) {
-    size_t r = static_cast<size_t>(std::ceil(p / 100.0 * static_cast<double>(n)));
-    r = std::clamp<size_t>(r, 1, n);
-    return static_cast<float>((*ns)[r - 1]) / 1000.0f;
-  };
+  auto us_at = [&](double q) { return static_cast<float>((*ns)[NearestRank(n, q) - 1]) / 1000.0f; };
   s.samples = static_cast<uint32_t>(n);
-  s.p50_us = rank(50);
-  s.p90_us = rank(90);
-  s.p99_us = rank(99);
+  s.p50_us = us_at(0.50);
+  s.p90_us = us_at(0.90);
+  s.p99_us = us_at(0.99);
   s.max_us = static_cast<float>(ns->back()) / 1000.0f;
   return s;
 }

@@ -5,7 +5,7 @@
 #include <algorithm>
 #include <chrono>
 
-#include "service/clock.h"
+#include "common/clock.h"
 #include "service/telemetry_report.h"
 
 namespace pn4d::service {

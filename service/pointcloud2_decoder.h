@@ -9,7 +9,7 @@
 #include <cstdint>
 #include <vector>
 
-#include "engine/status.h"
+#include "common/status.h"
 #include "sensor_msgs_pointcloud2.h"
 
 namespace pn4d::service {

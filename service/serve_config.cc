@@ -1,7 +1,7 @@
 #include "service/serve_config.h"
 
-#include "engine/text_proto.h"
-#include "service/dds_qos.h"
+#include "common/text_proto.h"
+#include "wire/qos.h"
 
 namespace pn4d::service {
 namespace {
@@ -47,10 +47,10 @@ void FillServeDefaults(proto::ServeConfig* c) {
   if (c->telemetry_period_ms() == 0) c->set_telemetry_period_ms(1000);
   if (c->telemetry_max_streams() == 0) c->set_telemetry_max_streams(64);
   if (c->drain_timeout_ms() == 0) c->set_drain_timeout_ms(2000);
-  if (!c->has_input_qos()) *c->mutable_input_qos() = DefaultInputQos();
-  if (!c->has_labels_qos()) *c->mutable_labels_qos() = DefaultLabelsQos();
-  if (!c->has_telemetry_qos()) *c->mutable_telemetry_qos() = DefaultTelemetryQos();
-  if (!c->has_batch_qos()) *c->mutable_batch_qos() = DefaultBatchQos();
+  if (!c->has_input_qos()) *c->mutable_input_qos() = wire::DefaultInputQos();
+  if (!c->has_labels_qos()) *c->mutable_labels_qos() = wire::DefaultLabelsQos();
+  if (!c->has_telemetry_qos()) *c->mutable_telemetry_qos() = wire::DefaultTelemetryQos();
+  if (!c->has_batch_qos()) *c->mutable_batch_qos() = wire::DefaultBatchQos();
   if (c->log_interval_ms() == 0) c->set_log_interval_ms(1000);
   if (c->log_level().empty()) c->set_log_level("info");
 }
@@ -82,10 +82,10 @@ Status ValidateServeConfig(const proto::ServeConfig& c) {
   PN4D_RETURN_IF_ERROR(Range("telemetry_max_streams", c.telemetry_max_streams(), 0, 100000));
   PN4D_RETURN_IF_ERROR(Range("drain_timeout_ms", c.drain_timeout_ms(), 1, 600'000));
   PN4D_RETURN_IF_ERROR(Range("log_interval_ms", c.log_interval_ms(), 1, 3'600'000));
-  PN4D_RETURN_IF_ERROR(ValidateQos(c.input_qos(), "input_qos"));
-  PN4D_RETURN_IF_ERROR(ValidateQos(c.labels_qos(), "labels_qos"));
-  PN4D_RETURN_IF_ERROR(ValidateQos(c.telemetry_qos(), "telemetry_qos"));
-  PN4D_RETURN_IF_ERROR(ValidateQos(c.batch_qos(), "batch_qos"));
+  PN4D_RETURN_IF_ERROR(wire::ValidateQos(c.input_qos(), "input_qos"));
+  PN4D_RETURN_IF_ERROR(wire::ValidateQos(c.labels_qos(), "labels_qos"));
+  PN4D_RETURN_IF_ERROR(wire::ValidateQos(c.telemetry_qos(), "telemetry_qos"));
+  PN4D_RETURN_IF_ERROR(wire::ValidateQos(c.batch_qos(), "batch_qos"));
   static const char* kLevels[] = {"trace", "debug", "info", "warn", "error", "critical", "off"};
   bool level_ok = false;
   for (const char* l : kLevels) level_ok |= c.log_level() == l;

@@ -6,7 +6,7 @@
 
 #include <string>
 
-#include "engine/status.h"
+#include "common/status.h"
 #include "pn4d/proto/serve_config.pb.h"
 
 namespace pn4d::service {

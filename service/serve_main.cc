@@ -13,18 +13,18 @@
 #include <memory>
 #include <string>
 
+#include "common/clock.h"
+#include "common/process_memory.h"
 #include "engine/model.h"
-#include "engine/process_memory.h"
 #include "service/batch_service.h"
-#include "service/clock.h"
 #include "service/dds_service.h"
 #include "service/pipeline.h"
 #include "service/serve_config.h"
 
 namespace {
 
-using pn4d::service::SteadyNs;
-using pn4d::service::WallNs;
+using pn4d::SteadyNs;
+using pn4d::WallNs;
 
 using pn4d::Status;
 namespace svc = pn4d::service;

@@ -20,9 +20,9 @@
 #include <string>
 #include <vector>
 
+#include "common/status.h"
 #include "concurrentqueue/concurrentqueue.h"
 #include "engine/session_state.h"
-#include "engine/status.h"
 #include "service/bounded_ring.h"
 #include "service/frame.h"
 #include "service/latency_recorder.h"

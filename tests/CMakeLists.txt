@@ -29,8 +29,10 @@ function(pn4d_add_netns_test)
   endif()
 endfunction()
 
-foreach(component engine datasets train service clients)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${component}/CMakeLists.txt AND TARGET pn4d_${component})
+# A component's tests are built when the component is (PN4D_BUILD_TRAIN,
+# PN4D_BUILD_SERVICE, PN4D_ENGINE_ONLY switch some off).
+foreach(component common engine datasets train service clients)
+  if(TARGET pn4d_${component})
     add_subdirectory(${component})
   endif()
 endforeach()
@@ -39,3 +41,6 @@ endforeach()
 if(TARGET pn4d)
   add_test(NAME infer_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli/infer_cli_test.sh $<TARGET_FILE:pn4d>)
 endif()
+
+# The folder boundaries (docs/design.md): the CI check holds them.
+add_test(NAME layout_check COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli/layout_check_test.sh)

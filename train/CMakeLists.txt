@@ -8,9 +8,9 @@ find_package(Torch REQUIRED GLOBAL)
 
 add_library(pn4d_train STATIC
   params.cc
-  extractor.cc
-  mamba.cc
-  attention.cc
+  torch_extractor.cc
+  torch_mamba.cc
+  torch_attention.cc
   network.cc
   model_io.cc
   train_config.cc
@@ -27,6 +27,9 @@ add_library(pn4d_train STATIC
   runtime.cc)
 target_include_directories(pn4d_train PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(pn4d_train PUBLIC pn4d_engine pn4d_datasets torch)
+# The export records the source commit (git, at run time) of the tree it was built from.
+target_compile_definitions(pn4d_train PRIVATE PN4D_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 
 add_executable(pn4d-train main.cc)
 target_link_libraries(pn4d-train PRIVATE pn4d_train CLI11::CLI11)
+install(TARGETS pn4d-train)

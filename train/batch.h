@@ -10,9 +10,9 @@
 #include <cstdint>
 #include <vector>
 
+#include "common/status.h"
 #include "datasets/augment.h"
 #include "datasets/episode.h"
-#include "engine/status.h"
 
 namespace pn4d::train {
 

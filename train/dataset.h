@@ -10,8 +10,8 @@
 #include <string>
 #include <vector>
 
+#include "common/status.h"
 #include "datasets/episode.h"
-#include "engine/status.h"
 #include "pn4d/proto/train_config.pb.h"
 
 namespace pn4d::train {

@@ -2,7 +2,7 @@
 
 #include <ATen/ATen.h>
 
-#include "train/extractor.h"
+#include "train/torch_extractor.h"
 
 namespace pn4d::train {
 namespace {

@@ -8,10 +8,10 @@
 
 #include <vector>
 
+#include "common/status.h"
 #include "datasets/episode.h"
 #include "datasets/metrics.h"
 #include "engine/model.h"
-#include "engine/status.h"
 #include "pn4d/proto/train_config.pb.h"
 #include "train/network.h"
 

@@ -11,8 +11,9 @@
 #include <memory>
 #include <vector>
 
+#include "common/data_path.h"
+#include "common/process_memory.h"
 #include "engine/model.h"
-#include "engine/process_memory.h"
 #include "train/dataset.h"
 #include "train/evaluate.h"
 #include "train/runtime.h"
@@ -80,6 +81,10 @@ int main(int argc, char** argv) {
   pn4d::train::UseCachingAllocator();
   CLI::App app{"pn4d-train: train PointNet4D (libtorch) and export the engine's model file"};
   app.require_subcommand(1);
+  app.add_option_function<std::vector<std::string>>(
+      "--data-dir", [](const std::vector<std::string>& dirs) { pn4d::SetDataDirs(dirs); },
+      "Folder holding config/models/ (model presets), searched before $PN4D_DATA_PATH, the "
+      "install prefix and the source tree (repeatable; before the subcommand)");
 
   pn4d::train::RunRequest run;
   auto* train = app.add_subcommand("train", "Run a training configuration (supervised or 4DMAP)");

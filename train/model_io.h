@@ -11,7 +11,7 @@
 #include <string>
 #include <vector>
 
-#include "engine/status.h"
+#include "common/status.h"
 #include "pn4d/proto/model_file.pb.h"
 #include "train/network.h"
 

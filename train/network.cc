@@ -2,8 +2,8 @@
 
 #include <ATen/ATen.h>
 
-#include "train/attention.h"
-#include "train/mamba.h"
+#include "train/torch_attention.h"
+#include "train/torch_mamba.h"
 
 namespace pn4d::train {
 namespace {

@@ -12,8 +12,8 @@
 #include <cstdint>
 
 #include "engine/model_config.h"
-#include "train/extractor.h"
 #include "train/params.h"
+#include "train/torch_extractor.h"
 
 namespace pn4d::train {
 

@@ -13,8 +13,8 @@
 #include <string>
 #include <vector>
 
+#include "common/status.h"
 #include "engine/model_config.h"
-#include "engine/status.h"
 
 namespace pn4d::train {
 

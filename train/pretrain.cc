@@ -7,7 +7,7 @@
 #include <random>
 
 #include "engine/pointnet2.h"
-#include "train/attention.h"
+#include "train/torch_attention.h"
 
 namespace pn4d::train {
 namespace {

@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include "engine/status.h"
+#include "common/status.h"
 
 namespace pn4d::train {
 

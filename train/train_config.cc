@@ -2,7 +2,7 @@
 
 #include <sstream>
 
-#include "engine/text_proto.h"
+#include "common/text_proto.h"
 
 namespace pn4d::train {
 namespace {

@@ -6,9 +6,9 @@
 
 #include <string>
 
+#include "common/status.h"
 #include "datasets/augment.h"
 #include "engine/model_config.h"
-#include "engine/status.h"
 #include "pn4d/proto/train_config.pb.h"
 
 namespace pn4d::train {

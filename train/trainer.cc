@@ -15,6 +15,7 @@
 #include <random>
 #include <sstream>
 
+#include "common/format.h"
 #include "engine/model.h"
 #include "engine/model_file.h"
 #include "train/batch.h"
@@ -35,12 +36,6 @@ namespace {
 
 namespace fs = std::filesystem;
 using Task = proto::TrainConfig::Task;
-
-std::string Fmt(const char* format, double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof(buf), format, v);
-  return buf;
-}
 
 // Whether a checkpoint holds a weight average (`ema/` tensors beside `net/`);
 // `first` is the name of the network's first tensor.
@@ -348,7 +343,7 @@ Status RunTraining(const RunRequest& req) {
         ClassWeights(CountLabels(data.train, labelled, kind, classes), o.class_weight_power());
     if (!w.empty()) class_weights = at::tensor(w, at::kDouble).to(at::kFloat);
     std::string text;
-    for (double v : w) text += (text.empty() ? "" : " ") + Fmt("%.2f", v);
+    for (double v : w) text += (text.empty() ? "" : " ") + FormatNumber("%.2f", v);
     std::fprintf(stderr, "class weights (power %g): %s\n", o.class_weight_power(), text.c_str());
   }
 
@@ -379,11 +374,11 @@ Status RunTraining(const RunRequest& req) {
               : SupervisedLoss(net, batch, task, class_weights, &acc);
       const double value = loss.item<double>();
       if (!std::isfinite(value)) {
-        if (!req.quiet) bar.Finish("loss " + Fmt("%.4g", value));
+        if (!req.quiet) bar.Finish("loss " + FormatNumber("%.4g", value));
         return Status::InvalidArgument(
-            "training diverged: loss is " + Fmt("%g", value) + " at epoch " +
+            "training diverged: loss is " + FormatNumber("%g", value) + " at epoch " +
             std::to_string(epoch + 1) + " step " + std::to_string(s + 1) + " (lr " +
-            Fmt("%.3g", lr) + "); stopped without saving. The last good checkpoint is " +
+            FormatNumber("%.3g", lr) + "); stopped without saving. The last good checkpoint is " +
             (fs::exists(checkpoint) ? checkpoint : std::string("none (first epoch)")) +
             "; lower optim.lr or set optim.grad_clip, then --resume");
       }
@@ -395,9 +390,9 @@ Status RunTraining(const RunRequest& req) {
       loss_sum += value;
       acc_sum += acc;
       if (!req.quiet) {
-        std::string figures = "loss " + Fmt("%.4f", loss_sum / (s + 1));
-        if (!pretrain) figures += " acc " + Fmt("%.1f%%", 100 * acc_sum / (s + 1));
-        bar.Update(s + 1, figures + " lr " + Fmt("%.2e", lr));
+        std::string figures = "loss " + FormatNumber("%.4f", loss_sum / (s + 1));
+        if (!pretrain) figures += " acc " + FormatNumber("%.1f%%", 100 * acc_sum / (s + 1));
+        bar.Update(s + 1, figures + " lr " + FormatNumber("%.2e", lr));
       }
     }
     // Validation, of the weight average when there is one: the raw weights
@@ -431,9 +426,10 @@ Status RunTraining(const RunRequest& req) {
     const double seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     if (!req.quiet) {
-      bar.Finish("loss " + Fmt("%.4f", loss_sum / steps_per_epoch) + " | val loss " +
-                 Fmt("%.4f", val_loss) +
-                 (pretrain ? std::string() : " " + metric_name + " " + Fmt("%.2f", metric)));
+      bar.Finish(
+          "loss " + FormatNumber("%.4f", loss_sum / steps_per_epoch) + " | val loss " +
+          FormatNumber("%.4f", val_loss) +
+          (pretrain ? std::string() : " " + metric_name + " " + FormatNumber("%.2f", metric)));
     }
     PN4D_RETURN_IF_ERROR(
         log.Append({double(epoch + 1), lr, loss_sum / steps_per_epoch,

@@ -9,7 +9,7 @@
 
 #include <string>
 
-#include "engine/status.h"
+#include "common/status.h"
 #include "train/train_config.h"
 
 namespace pn4d::train {

@@ -6,6 +6,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "common/format.h"
+
 namespace pn4d::clients {
 
 LatencyHistogram::LatencyHistogram(int sub_bits, int64_t max_value)
@@ -80,10 +82,7 @@ void LatencyHistogram::Reset() {
 
 int64_t LatencyHistogram::ValueAtQuantile(double q) const {
   if (count_ == 0) return 0;
-  q = std::clamp(q, 0.0, 1.0);
-  // The tolerance keeps 0.99 * 100 (= 99.000000000000014 in binary) at rank 99.
-  const uint64_t rank = std::max<uint64_t>(
-      1, static_cast<uint64_t>(std::ceil(q * static_cast<double>(count_) - 1e-7)));
+  const uint64_t rank = NearestRank(count_, q);
   uint64_t seen = 0;
   for (size_t i = 0; i < counts_.size(); ++i) {
     seen += counts_[i];

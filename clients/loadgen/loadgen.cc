@@ -5,16 +5,12 @@
 #include <cmath>
 #include <thread>
 
+#include "common/clock.h"
+
 namespace pn4d::clients {
 namespace {
 
 using SteadyClock = std::chrono::steady_clock;
-
-int64_t WallNs() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(
-             std::chrono::system_clock::now().time_since_epoch())
-      .count();
-}
 
 const char* StatusName(msg::LabelStatus s) {
   switch (s) {

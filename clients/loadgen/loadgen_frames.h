@@ -12,7 +12,7 @@
 #include <string>
 #include <vector>
 
-#include "engine/status.h"
+#include "common/status.h"
 #include "pn4d_frames.h"
 #include "sensor_msgs_pointcloud2.h"
 

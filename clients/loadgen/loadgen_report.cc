@@ -7,33 +7,12 @@
 #include <fstream>
 #include <sstream>
 
+#include "common/format.h"
+
 namespace pn4d::clients {
 namespace {
 
 double Ms(int64_t ns) { return 1e-6 * static_cast<double>(ns); }
-
-std::string Fmt(const char* f, double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof(buf), f, v);
-  return buf;
-}
-
-std::string JsonString(const std::string& s) {
-  std::string o = "\"";
-  for (char c : s) {
-    if (c == '"' || c == '\\') {
-      o += '\\';
-      o += c;
-    } else if (static_cast<unsigned char>(c) < 0x20) {
-      char buf[8];
-      std::snprintf(buf, sizeof(buf), "\\u%04x", c);
-      o += buf;
-    } else {
-      o += c;
-    }
-  }
-  return o + "\"";
-}
 
 const double kQuantiles[] = {0.5, 0.9, 0.99, 0.999};
 const char* kQuantileNames[] = {"p50", "p90", "p99", "p99_9"};
@@ -43,10 +22,10 @@ std::string HistogramJson(const LatencyHistogram& h) {
   o << "{\"samples\": " << h.count();
   for (int q = 0; q < 4; ++q) {
     o << ", \"" << kQuantileNames[q]
-      << "_ms\": " << Fmt("%.4f", Ms(h.ValueAtQuantile(kQuantiles[q])));
+      << "_ms\": " << FormatNumber("%.4f", Ms(h.ValueAtQuantile(kQuantiles[q])));
   }
-  o << ", \"max_ms\": " << Fmt("%.4f", Ms(h.max()))
-    << ", \"mean_ms\": " << Fmt("%.4f", 1e-6 * h.mean()) << "}";
+  o << ", \"max_ms\": " << FormatNumber("%.4f", Ms(h.max()))
+    << ", \"mean_ms\": " << FormatNumber("%.4f", 1e-6 * h.mean()) << "}";
   return o.str();
 }
 
@@ -59,14 +38,16 @@ std::string StepsMarkdown(const std::vector<StepResult>& steps) {
     << "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
   for (const StepResult& r : steps) {
     const LatencyHistogram& e = r.stages[kEndToEnd];
-    o << "| " << r.streams << " | " << Fmt("%.1f", r.rate_hz) << " | " << Fmt("%.0f", r.offered_hz)
-      << " | " << Fmt("%.0f", r.achieved_send_hz) << " | " << Fmt("%.0f", r.throughput_hz) << " | "
-      << r.sent << " | " << r.labelled << " | "
-      << (r.dropped_queue_full + r.dropped_duplicate + r.dropped_shutdown) << " | "
-      << r.refused_total() << " | " << r.lost << " | " << Fmt("%.2f", Ms(e.ValueAtQuantile(0.5)))
-      << " | " << Fmt("%.2f", Ms(e.ValueAtQuantile(0.9))) << " | "
-      << Fmt("%.2f", Ms(e.ValueAtQuantile(0.99))) << " | "
-      << Fmt("%.2f", Ms(e.ValueAtQuantile(0.999))) << " | " << Fmt("%.2f", Ms(e.max())) << " |\n";
+    o << "| " << r.streams << " | " << FormatNumber("%.1f", r.rate_hz) << " | "
+      << FormatNumber("%.0f", r.offered_hz) << " | " << FormatNumber("%.0f", r.achieved_send_hz)
+      << " | " << FormatNumber("%.0f", r.throughput_hz) << " | " << r.sent << " | " << r.labelled
+      << " | " << (r.dropped_queue_full + r.dropped_duplicate + r.dropped_shutdown) << " | "
+      << r.refused_total() << " | " << r.lost << " | "
+      << FormatNumber("%.2f", Ms(e.ValueAtQuantile(0.5))) << " | "
+      << FormatNumber("%.2f", Ms(e.ValueAtQuantile(0.9))) << " | "
+      << FormatNumber("%.2f", Ms(e.ValueAtQuantile(0.99))) << " | "
+      << FormatNumber("%.2f", Ms(e.ValueAtQuantile(0.999))) << " | "
+      << FormatNumber("%.2f", Ms(e.max())) << " |\n";
   }
   return o.str();
 }
@@ -78,13 +59,13 @@ std::string StagesMarkdown(const StepResult& r) {
   for (int s = 0; s < kNumStages; ++s) {
     const LatencyHistogram& h = r.stages[s];
     o << "| " << LoadStageName(s) << " | " << h.count();
-    for (double q : kQuantiles) o << " | " << Fmt("%.3f", Ms(h.ValueAtQuantile(q)));
-    o << " | " << Fmt("%.3f", Ms(h.max())) << " |\n";
+    for (double q : kQuantiles) o << " | " << FormatNumber("%.3f", Ms(h.ValueAtQuantile(q)));
+    o << " | " << FormatNumber("%.3f", Ms(h.max())) << " |\n";
   }
   if (r.telemetry_reports > 0) {
     o << "\nService telemetry (" << r.telemetry_reports << " reports): label DDS write p50 "
-      << Fmt("%.1f", r.service_label_write_p50_us) << " us, worst window p99 "
-      << Fmt("%.1f", r.service_label_write_p99_us) << " us; DDS samples lost "
+      << FormatNumber("%.1f", r.service_label_write_p50_us) << " us, worst window p99 "
+      << FormatNumber("%.1f", r.service_label_write_p99_us) << " us; DDS samples lost "
       << r.service_dds_samples_lost << "\n";
   }
   return o.str();
@@ -96,24 +77,25 @@ std::string ReportJson(const LoadRunInfo& info, const RampResult& run) {
     << ",\n  \"date_utc\": " << JsonString(info.date_utc)
     << ",\n  \"host\": " << JsonString(info.host) << ",\n  \"format\": " << JsonString(info.format)
     << ",\n  \"source\": " << JsonString(info.source)
-    << ",\n  \"mean_points\": " << Fmt("%.1f", info.mean_points)
+    << ",\n  \"mean_points\": " << FormatNumber("%.1f", info.mean_points)
     << ",\n  \"step_duration_s\": " << info.duration_s
     << ",\n  \"ramp\": " << (info.ramp ? "true" : "false");
   if (info.ramp) {
     o << ",\n  \"p99_target_ms\": " << info.p99_target_ms
-      << ",\n  \"capacity_fps\": " << Fmt("%.2f", run.capacity_hz)
+      << ",\n  \"capacity_fps\": " << FormatNumber("%.2f", run.capacity_hz)
       << ",\n  \"capacity_step\": " << run.capacity_step;
   }
   o << ",\n  \"steps\": [";
   for (size_t i = 0; i < run.steps.size(); ++i) {
     const StepResult& r = run.steps[i];
     o << (i ? ",\n" : "\n") << "    {\"streams\": " << r.streams
-      << ", \"rate_hz\": " << Fmt("%.3f", r.rate_hz)
-      << ", \"offered_fps\": " << Fmt("%.2f", r.offered_hz)
-      << ", \"sent_fps\": " << Fmt("%.2f", r.achieved_send_hz)
-      << ", \"labelled_fps\": " << Fmt("%.2f", r.throughput_hz)
-      << ", \"duration_s\": " << Fmt("%.3f", r.duration_s) << ",\n     \"sent\": " << r.sent
-      << ", \"labelled\": " << r.labelled << ", \"dropped_queue_full\": " << r.dropped_queue_full
+      << ", \"rate_hz\": " << FormatNumber("%.3f", r.rate_hz)
+      << ", \"offered_fps\": " << FormatNumber("%.2f", r.offered_hz)
+      << ", \"sent_fps\": " << FormatNumber("%.2f", r.achieved_send_hz)
+      << ", \"labelled_fps\": " << FormatNumber("%.2f", r.throughput_hz)
+      << ", \"duration_s\": " << FormatNumber("%.3f", r.duration_s)
+      << ",\n     \"sent\": " << r.sent << ", \"labelled\": " << r.labelled
+      << ", \"dropped_queue_full\": " << r.dropped_queue_full
       << ", \"dropped_duplicate\": " << r.dropped_duplicate
       << ", \"dropped_shutdown\": " << r.dropped_shutdown << ", \"refused\": {";
     bool first = true;
@@ -123,11 +105,11 @@ std::string ReportJson(const LoadRunInfo& info, const RampResult& run) {
     }
     o << "}, \"lost\": " << r.lost << ", \"seq_gaps\": " << r.seq_gaps
       << ", \"flush_frames\": " << r.flush_frames
-      << ", \"send_late_max_ms\": " << Fmt("%.3f", Ms(r.send_late_max_ns))
+      << ", \"send_late_max_ms\": " << FormatNumber("%.3f", Ms(r.send_late_max_ns))
       << ", \"streams_with_labels\": " << r.streams_with_labels
       << ",\n     \"telemetry_reports\": " << r.telemetry_reports
-      << ", \"service_label_write_p50_us\": " << Fmt("%.2f", r.service_label_write_p50_us)
-      << ", \"service_label_write_p99_us\": " << Fmt("%.2f", r.service_label_write_p99_us)
+      << ", \"service_label_write_p50_us\": " << FormatNumber("%.2f", r.service_label_write_p50_us)
+      << ", \"service_label_write_p99_us\": " << FormatNumber("%.2f", r.service_label_write_p99_us)
       << ", \"service_dds_samples_lost\": " << r.service_dds_samples_lost
       << ",\n     \"latency\": {";
     for (int s = 0; s < kNumStages; ++s) {
@@ -193,7 +175,8 @@ Status WritePlots(const std::string& dir, const RampResult& run) {
        << "plot ";
     for (size_t i = 0; i < run.steps.size(); ++i) {
       gp << (i ? ", " : "") << "'" << dir << "/latency_cdf.dat' index " << i
-         << " with steps title '" << Fmt("%.0f", run.steps[i].offered_hz) << " frames/s offered'";
+         << " with steps title '" << FormatNumber("%.0f", run.steps[i].offered_hz)
+         << " frames/s offered'";
     }
     gp << "\n";
     if (load_plot) {

@@ -12,11 +12,9 @@ add_dependencies(clients_e2e_test pn4d pn4d-serve)
 # The load generator (clients/loadgen): its histogram against exact
 # percentiles, and the CI smoke check of `pn4d loadgen` against a real
 # pn4d-serve in a private network namespace (lost = 0, every stream labelled).
-if(TARGET pn4d_loadgen)
-  pn4d_add_test(NAME loadgen_histogram_test SOURCES latency_histogram_test.cc LIBS pn4d_loadgen)
-  add_test(NAME loadgen_smoke
-           COMMAND ${CMAKE_SOURCE_DIR}/scripts/netns-exec.sh ${CMAKE_SOURCE_DIR}/scripts/loadgen-smoke.sh
-                   ${CMAKE_BINARY_DIR}/bin
-           WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
-  set_tests_properties(loadgen_smoke PROPERTIES TIMEOUT 60)
-endif()
+pn4d_add_test(NAME loadgen_histogram_test SOURCES latency_histogram_test.cc LIBS pn4d_loadgen)
+add_test(NAME loadgen_smoke
+         COMMAND ${CMAKE_SOURCE_DIR}/scripts/netns-exec.sh ${CMAKE_SOURCE_DIR}/scripts/loadgen-smoke.sh
+                 ${CMAKE_BINARY_DIR}/bin
+         WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+set_tests_properties(loadgen_smoke PROPERTIES TIMEOUT 60)

@@ -7,9 +7,9 @@
 #include <random>
 #include <string>
 
-#include "engine/init.h"
 #include "engine/model.h"
 #include "engine/model_config.h"
+#include "engine/random_model.h"
 
 namespace pn4d::testing {
 

@@ -3,7 +3,8 @@
 # network namespace (pn4d_add_netns_test).
 add_library(pn4d_service_testing STATIC test_model.cc serve_process.cc)
 target_link_libraries(pn4d_service_testing PUBLIC pn4d_engine GTest::gtest)
-target_compile_definitions(pn4d_service_testing PRIVATE PN4D_SERVE_BIN="$<TARGET_FILE:pn4d-serve>")
+target_compile_definitions(pn4d_service_testing PRIVATE PN4D_SERVE_BIN="$<TARGET_FILE:pn4d-serve>"
+                                                     PN4D_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 add_dependencies(pn4d_service_testing pn4d-serve)
 
 pn4d_add_test(NAME service_unit_test

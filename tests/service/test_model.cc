@@ -6,8 +6,8 @@
 #include <filesystem>
 #include <random>
 
-#include "engine/init.h"
 #include "engine/model_file.h"
+#include "engine/random_model.h"
 
 namespace pn4d::service::testing {
 

@@ -12,9 +12,9 @@
 #include "engine/extractor.h"
 #include "engine/model.h"
 #include "tests/train/test_util.h"
-#include "train/extractor.h"
 #include "train/model_io.h"
 #include "train/network.h"
+#include "train/torch_extractor.h"
 
 namespace pn4d::train {
 namespace {

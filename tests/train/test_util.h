@@ -9,8 +9,8 @@
 #include <string>
 #include <vector>
 
+#include "common/tensor.h"
 #include "engine/model_config.h"
-#include "engine/tensor.h"
 #include "train/network.h"
 
 namespace pn4d::train::testing {

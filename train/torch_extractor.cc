@@ -1,4 +1,4 @@
-#include "train/extractor.h"
+#include "train/torch_extractor.h"
 
 #include <ATen/ATen.h>
 #include <ATen/Parallel.h>

@@ -6,9 +6,9 @@
 
 #include <string>
 
-#include "pn4d/proto/serve_config.pb.h"
+#include "pn4d/proto/wire_config.pb.h"
 
-namespace pn4d::service {
+namespace pn4d::wire {
 
 inline constexpr char kPointCloud2TypeName[] = "sensor_msgs::msg::dds_::PointCloud2_";
 inline constexpr char kRosTopicPrefix[] = "rt/";
@@ -40,4 +40,4 @@ std::string RosTopicName(const std::string& ros_name);
 // The ROS topic name a stream id is taken from: "rt/lidar/points" -> "lidar/points".
 std::string StreamIdFromRosTopic(const std::string& dds_topic);
 
-}  // namespace pn4d::service
+}  // namespace pn4d::wire

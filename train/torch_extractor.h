@@ -12,9 +12,9 @@
 #include <cstdint>
 #include <vector>
 
+#include "common/status.h"
+#include "common/tensor.h"
 #include "engine/model_config.h"
-#include "engine/status.h"
-#include "engine/tensor.h"
 #include "train/params.h"
 
 namespace pn4d::train {

@@ -1,4 +1,4 @@
-#include "train/attention.h"
+#include "train/torch_attention.h"
 
 #include <ATen/ATen.h>
 

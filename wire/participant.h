@@ -9,10 +9,10 @@
 #include <fastdds/dds/domain/DomainParticipant.hpp>
 #include <string>
 
-#include "engine/status.h"
-#include "service/topic_names.h"
+#include "common/status.h"
+#include "wire/topic_names.h"
 
-namespace pn4d::service {
+namespace pn4d::wire {
 
 struct ParticipantOptions {
   int domain_id = 0;
@@ -33,4 +33,4 @@ Status RegisterTypes(eprosima::fastdds::dds::DomainParticipant* participant,
 // Deletes every entity the participant holds, then the participant.
 void DeleteParticipant(eprosima::fastdds::dds::DomainParticipant* participant);
 
-}  // namespace pn4d::service
+}  // namespace pn4d::wire

@@ -1,4 +1,4 @@
-#include "service/dds_participant.h"
+#include "wire/participant.h"
 
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/dds/domain/qos/DomainParticipantQos.hpp>
@@ -10,7 +10,7 @@
 #include "pn4d_telemetryPubSubTypes.h"
 #include "sensor_msgs_pointcloud2PubSubTypes.h"
 
-namespace pn4d::service {
+namespace pn4d::wire {
 namespace dds = eprosima::fastdds::dds;
 
 Status CreateParticipant(const ParticipantOptions& opt, dds::DomainParticipant** out) {
@@ -66,4 +66,4 @@ void DeleteParticipant(dds::DomainParticipant* participant) {
   dds::DomainParticipantFactory::get_instance()->delete_participant(participant);
 }
 
-}  // namespace pn4d::service
+}  // namespace pn4d::wire

@@ -1,4 +1,4 @@
-#include "train/mamba.h"
+#include "train/torch_mamba.h"
 
 #include <ATen/ATen.h>
 

@@ -1,8 +1,8 @@
-#include "service/dds_qos.h"
+#include "wire/qos.h"
 
 #include <algorithm>
 
-namespace pn4d::service {
+namespace pn4d::wire {
 namespace dds = eprosima::fastdds::dds;
 
 namespace {
@@ -67,4 +67,4 @@ dds::DataReaderQos ReaderQos(const proto::DdsQos& q, int max_instances) {
   return qos;
 }
 
-}  // namespace pn4d::service
+}  // namespace pn4d::wire

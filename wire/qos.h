@@ -6,10 +6,10 @@
 #include <fastdds/dds/publisher/qos/DataWriterQos.hpp>
 #include <fastdds/dds/subscriber/qos/DataReaderQos.hpp>
 
-#include "engine/status.h"
-#include "pn4d/proto/serve_config.pb.h"
+#include "common/status.h"
+#include "pn4d/proto/wire_config.pb.h"
 
-namespace pn4d::service {
+namespace pn4d::wire {
 
 // ROS 2 sensor-data QoS: best effort, keep last 5, volatile.
 proto::DdsQos DefaultInputQos();
@@ -28,4 +28,4 @@ Status ValidateQos(const proto::DdsQos& qos, const std::string& field);
 eprosima::fastdds::dds::DataWriterQos WriterQos(const proto::DdsQos& qos, int max_instances);
 eprosima::fastdds::dds::DataReaderQos ReaderQos(const proto::DdsQos& qos, int max_instances);
 
-}  // namespace pn4d::service
+}  // namespace pn4d::wire

@@ -1,6 +1,6 @@
-#include "service/topic_names.h"
+#include "wire/topic_names.h"
 
-namespace pn4d::service {
+namespace pn4d::wire {
 namespace {
 
 EndpointNames Resolve(const std::string& configured, const char* default_topic,
@@ -49,4 +49,4 @@ ServiceNames ResolveNames(const proto::ServeTopics& t) {
   return n;
 }
 
-}  // namespace pn4d::service
+}  // namespace pn4d::wire

@@ -6,7 +6,7 @@
 #include <chrono>
 #include <cstdint>
 
-namespace pn4d::service {
+namespace pn4d {
 
 inline int64_t SteadyNs() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(
@@ -20,4 +20,4 @@ inline int64_t WallNs() {
       .count();
 }
 
-}  // namespace pn4d::service
+}  // namespace pn4d

@@ -1,4 +1,4 @@
-#include "engine/init.h"
+#include "engine/random_model.h"
 
 #include <cmath>
 #include <random>

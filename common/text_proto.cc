@@ -1,4 +1,4 @@
-#include "engine/text_proto.h"
+#include "common/text_proto.h"
 
 #include <google/protobuf/io/tokenizer.h>
 #include <google/protobuf/text_format.h>
