@@ -72,6 +72,13 @@ std::string FindDataFile(const std::string& relative) {
   return "";
 }
 
+std::string ResolveDataFile(const std::string& path) {
+  std::error_code ec;
+  if (path.empty() || fs::path(path).is_absolute() || fs::exists(path, ec)) return path;
+  const std::string found = FindDataFile(path);
+  return found.empty() ? path : found;
+}
+
 std::string DescribeDataSearchPath() {
   std::string out;
   for (const std::string& root : DataSearchPath()) out += (out.empty() ? "" : ":") + root;

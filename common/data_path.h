@@ -29,6 +29,13 @@ std::vector<std::string> DataSearchPath();
 // The first existing <root>/<relative>, or "" when no root has it.
 std::string FindDataFile(const std::string& relative);
 
+// `path` itself when it is absolute or names a file from the current
+// directory; otherwise the first <root>/<path> on the search path, or
+// `path` unchanged when none has it (so the caller's error names it). For
+// config fields such as serve.textproto's "models/..." that an installed
+// daemon must find wherever it is started.
+std::string ResolveDataFile(const std::string& path);
+
 // The search path as one line for error messages ("a:b:c").
 std::string DescribeDataSearchPath();
 

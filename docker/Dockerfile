@@ -19,6 +19,8 @@ COPY --from=build /src/build/bin/pn4d-serve /src/build/bin/pn4d /usr/local/bin/
 COPY config /opt/pn4d/config
 COPY models /opt/pn4d/models
 WORKDIR /opt/pn4d
+# Presets, profiles and models: common/data_path.h searches here first.
+ENV PN4D_DATA_PATH=/opt/pn4d
 # Labels, telemetry and batch are DDS; nothing listens on a TCP port.
 USER 65534:65534
 ENTRYPOINT ["pn4d-serve"]

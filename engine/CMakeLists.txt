@@ -1,6 +1,7 @@
 # The PointNet4D inference engine: Eigen + OpenMP, no DDS, no libtorch.
 add_library(pn4d_engine STATIC
   model_config.cc
+  parameter_contract.cc
   weights.cc
   model_file.cc
   random_model.cc

@@ -84,8 +84,8 @@ class Model {
               const RunOptions& opt, FrameOutput* out) const;
 
   // The whole sequence at once. A causal model runs causal Mamba and windowed
-  // causal attention (equal to stepping, invariant 1); a bidirectional model
-  // runs both scans and full attention.
+  // causal attention (equal to stepping: invariant 1 of docs/design/invariants.md); a bidirectional
+  // model runs both scans and full attention.
   Status Forward(const std::vector<PointCloud>& frames, const StepRequest& req,
                  const RunOptions& opt, SequenceOutput* out, uint64_t sample_seed = 0) const;
 

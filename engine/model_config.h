@@ -1,7 +1,5 @@
-// The PointNet4D architecture as configuration: validation, derived sizes,
-// presets, and the list of every tensor a model of a given config must carry
-// (its name and shape). That list is the contract between the engine and the
-// trainer (invariant 6): both build their parameters from it.
+// The PointNet4D architecture as configuration: validation, derived sizes
+// and presets. The tensors a config implies are engine/parameter_contract.h.
 // All functions are pure and safe to call from any thread.
 #pragma once
 
@@ -27,8 +25,8 @@ Status ParseConfigText(const std::string& text, const std::string& origin, Model
 // Fills zero-valued optional fields with their documented defaults.
 void FillConfigDefaults(ModelConfig* config);
 
-// Looks for config/models/<name>.textproto under the source tree, the
-// installed share folder, or the current directory.
+// Looks for config/models/<name>.textproto on the data search path
+// (common/data_path.h), then takes `name` as a path to such a file.
 Status LoadPreset(const std::string& name, ModelConfig* config);
 
 int DInner(const ModelConfig& c);
@@ -39,16 +37,6 @@ bool HasFrameProjection(const ModelConfig& c);  // global feature width != d_mod
 int FpOutDim(const ModelConfig& c);             // width of the last FP MLP (0 if none)
 int SaOutDim(const ModelConfig& c, int level);  // width of SA level `level`'s MLP
 int SaInDim(const ModelConfig& c, int level);   // input width of SA level `level`
-
-struct TensorSpec {
-  std::string name;
-  std::vector<int64_t> shape;
-};
-
-// Every tensor a model file of this config holds, in a fixed order.
-// Shared-MLP layers store linear weight/bias and the BatchNorm statistics
-// (folded by the loader); linear weights are [out, in].
-std::vector<TensorSpec> ExpectedTensors(const ModelConfig& config);
 
 // Multiply-accumulates x2 per frame for the online step (extract + temporal
 // + heads) as the engine computes it, the figure benchmarks report as

@@ -7,6 +7,8 @@
 #include <set>
 #include <sstream>
 
+#include "engine/parameter_contract.h"
+
 namespace pn4d {
 
 Status ReadModelFile(const std::string& path, proto::ModelFile* file) {

@@ -5,6 +5,7 @@
 #include <string>
 
 #include "engine/model_file.h"
+#include "engine/parameter_contract.h"
 
 namespace pn4d {
 namespace {

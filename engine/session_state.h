@@ -1,8 +1,9 @@
 // OnlineSession: all per-stream state of an online PointNet4D stream — the
 // Mamba conv and SSM states of every M layer, the KV ring of every T layer,
 // the running clip pool and the frame count. Its size follows from the model
-// config alone (invariant 5). A session is a plain value: it is owned by the
-// caller, stepped by one thread at a time, and never shared by the engine.
+// config alone (invariant 5, docs/design/invariants.md). A session is a
+// plain value: it is owned by the caller, stepped by one thread at a time,
+// and never shared by the engine.
 #pragma once
 
 #include <cstddef>

@@ -14,6 +14,7 @@
 #include <string>
 
 #include "common/clock.h"
+#include "common/data_path.h"
 #include "common/process_memory.h"
 #include "engine/model.h"
 #include "service/batch_service.h"
@@ -117,8 +118,13 @@ int main(int argc, char** argv) {
   CLI::App app{"pn4d-serve: real-time PointNet4D labels for robot point cloud streams over DDS"};
   std::string config_path;
   Overrides o;
+  std::vector<std::string> data_dirs;
   app.add_option("-c,--config", config_path, "Service config (protobuf text format)")
       ->check(CLI::ExistingFile);
+  app.add_option("--data-dir", data_dirs,
+                 "Folder holding models/ and config/, where the config's relative paths are "
+                 "looked for after the current directory, before $PN4D_DATA_PATH, the install "
+                 "prefix and the source tree (repeatable)");
   app.add_option("-m,--model", o.model,
                  "Online (causal) model file; overrides `model` and, unless --offline-model is "
                  "given too, clears `offline_model` (batch then uses this model)");
@@ -143,6 +149,7 @@ int main(int argc, char** argv) {
     return app.exit(e);
   }
 
+  pn4d::SetDataDirs(data_dirs);
   pn4d::proto::ServeConfig config;
   if (!config_path.empty()) {
     const Status st = svc::LoadServeConfig(config_path, &config);
@@ -154,6 +161,11 @@ int main(int argc, char** argv) {
     return Fail("invalid config: " + st.message());
   }
   spdlog::set_level(spdlog::level::from_str(config.log_level()));
+  // Relative paths in the config name shipped files: found from the current
+  // directory or on the data search path (an installed daemon).
+  config.set_model(pn4d::ResolveDataFile(config.model()));
+  config.set_offline_model(pn4d::ResolveDataFile(config.offline_model()));
+  config.set_dds_profiles_file(pn4d::ResolveDataFile(config.dds_profiles_file()));
 
   std::unique_ptr<pn4d::Model> model, offline;
   if (Status st = pn4d::Model::Load(config.model(), &model); !st.ok()) {

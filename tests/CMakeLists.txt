@@ -44,3 +44,8 @@ endif()
 
 # The folder boundaries (docs/design.md): the CI check holds them.
 add_test(NAME layout_check COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli/layout_check_test.sh)
+
+# An installed pn4d finds its presets and shipped models (common/data_path.h).
+if(TARGET pn4d)
+  add_test(NAME install_data_path COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli/install_test.sh ${CMAKE_BINARY_DIR})
+endif()

@@ -1,8 +1,8 @@
 // ParamStore: every tensor of one PointNet4D network in libtorch, keyed by
 // the engine's names (pn4d::ExpectedTensors) with exactly its shapes, so the
-// trainer and the engine agree on every parameter (invariant 6) by
-// construction. BatchNorm running statistics are buffers (no gradient); all
-// other tensors are trainable parameters.
+// trainer and the engine agree on every parameter by construction
+// (invariant 6 of docs/design/invariants.md). BatchNorm running statistics
+// are buffers (no gradient); all other tensors are trainable parameters.
 // Not thread-safe: one training loop owns a store.
 #pragma once
 
@@ -14,7 +14,7 @@
 #include <vector>
 
 #include "common/status.h"
-#include "engine/model_config.h"
+#include "engine/parameter_contract.h"
 
 namespace pn4d::train {
 

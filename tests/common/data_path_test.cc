@@ -89,5 +89,17 @@ TEST_F(DataPathTest, EmptyEntriesInTheEnvironmentAreSkipped) {
   for (const auto& root : path) EXPECT_FALSE(root.empty());
 }
 
+TEST_F(DataPathTest, RelativeConfigPathsResolveOnTheSearchPath) {
+  Write("env2", "config/models/y.textproto");
+  // Not found anywhere: unchanged, so the caller's error names it.
+  EXPECT_EQ(ResolveDataFile("config/models/y.textproto"), "config/models/y.textproto");
+  setenv("PN4D_DATA_PATH", Root("env2").c_str(), 1);
+  EXPECT_EQ(ResolveDataFile("config/models/y.textproto"),
+            Root("env2") + "/config/models/y.textproto");
+  // Absolute paths and paths that exist from the current directory stay.
+  EXPECT_EQ(ResolveDataFile("/no/such/file.pn4d"), "/no/such/file.pn4d");
+  EXPECT_EQ(ResolveDataFile(""), "");
+}
+
 }  // namespace
 }  // namespace pn4d

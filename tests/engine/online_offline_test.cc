@@ -1,6 +1,6 @@
-// Invariant 1: stepping a session frame by frame equals the causal sequence
-// forward over the same frames, at lengths 1, 7, W and 3W, for every layer
-// order (M only, T only, hybrids, none).
+// Invariant 1 (docs/design/invariants.md): stepping a session frame by frame equals the causal
+// sequence forward over the same frames, at lengths 1, 7, W and 3W, for every layer order (M only,
+// T only, hybrids, none).
 #include <gtest/gtest.h>
 
 #include "tests/engine/test_util.h"
