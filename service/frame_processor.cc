@@ -2,10 +2,161 @@
 
 #include <algorithm>
 #include <chrono>
+#include <utility>
 
 #include "common/clock.h"
 
 namespace pn4d::service {
+
+namespace {
+
+// Where a frame stands against the last frame its stream stepped.
+struct SequenceCheck {
+  bool duplicate = false;                    // same seq again: dropped, no label
+  msg::LabelStatus status = msg::STATUS_OK;  // or the reset the frame causes
+  std::string reset_detail;                  // why the session resets; empty when it does not
+  uint64_t seq_gap = 0;                      // seq numbers skipped before this frame
+};
+
+// The engine call and the steady-clock times around it.
+struct TimedStep {
+  Status status;
+  int64_t start_steady_ns = 0;
+  int64_t end_steady_ns = 0;
+};
+
+SequenceCheck CheckSequence(const Session::WorkerState& worker, const Frame& frame) {
+  SequenceCheck check;
+  if (!worker.has_last) return check;
+  if (frame.episode_id != worker.last_episode) {
+    check.status = msg::STATUS_SESSION_RESET_EPISODE;
+    check.reset_detail = "episode " + std::to_string(worker.last_episode) + " -> " +
+                         std::to_string(frame.episode_id);
+  } else if (frame.seq < worker.last_seq) {
+    check.status = msg::STATUS_SESSION_RESET_SEQ;
+    check.reset_detail =
+        "seq " + std::to_string(worker.last_seq) + " -> " + std::to_string(frame.seq);
+  } else if (frame.seq == worker.last_seq) {
+    check.duplicate = true;
+  } else if (!frame.seq_is_stamp) {
+    check.seq_gap = frame.seq - worker.last_seq - 1;
+  }
+  return check;
+}
+
+// A duplicate gets no label of its own; the stream's next label reports it.
+void CountDuplicate(Session* session) {
+  ++session->worker.pending_dropped_duplicate;
+  session->counters.dropped_duplicate.fetch_add(1, std::memory_order_relaxed);
+}
+
+// Resets the engine state and history if the check says so, counts resets
+// and gaps, and makes `frame` the stream's last frame.
+void AdvanceSequence(Session* session, const Frame& frame, const SequenceCheck& check) {
+  Session::WorkerState& worker = session->worker;
+  if (check.status != msg::STATUS_OK) {
+    worker.engine.Reset();
+    session->ClearHistory();
+    session->counters.session_resets.fetch_add(1, std::memory_order_relaxed);
+  }
+  if (check.seq_gap > 0) {
+    session->counters.seq_gaps.fetch_add(check.seq_gap, std::memory_order_relaxed);
+  }
+  worker.has_last = true;
+  worker.last_seq = frame.seq;
+  worker.last_episode = frame.episode_id;
+  worker.last_source_stamp_ns = frame.source_stamp_ns;
+}
+
+// Starts the label afresh with what is known before the step: the frame's
+// identity, the drops it reports (taken, so the next label starts from
+// zero), and its latency up to the step.
+void FillLabelHeader(Session* session, const Frame& frame, uint64_t seq_gap, int64_t now_steady_ns,
+                     msg::FrameLabels* label) {
+  *label = msg::FrameLabels();
+  label->stream_id(frame.stream_id);
+  label->seq(frame.seq);
+  label->source_stamp_ns(frame.source_stamp_ns);
+  label->episode_id(frame.episode_id);
+  label->seq_gap(seq_gap);
+  label->dropped_queue_full(
+      session->pending_dropped_queue_full.exchange(0, std::memory_order_relaxed));
+  label->dropped_duplicate(session->worker.pending_dropped_duplicate);
+  session->worker.pending_dropped_duplicate = 0;
+  label->latency().received_ns(frame.received_wall_ns);
+  label->latency().decode_ns(frame.decode_ns);
+  const int64_t queue_wait_ns = now_steady_ns - frame.received_steady_ns;
+  label->latency().queue_wait_ns(queue_wait_ns > 0 ? static_cast<uint64_t>(queue_wait_ns) : 0);
+}
+
+TimedStep StepEngine(const Model& model, OnlineSession* engine, const Frame& frame,
+                     bool want_point_labels, FrameOutput* output) {
+  TimedStep step;
+  step.start_steady_ns = SteadyNs();
+  step.status = model.Step(engine, frame.xyz.data(), frame.points(), StepRequest{want_point_labels},
+                           RunOptions{1}, output);
+  step.end_steady_ns = SteadyNs();
+  return step;
+}
+
+// The whole call as the service measured it, and the engine's own split.
+void FillStepLatency(const TimedStep& step, const FrameOutput& output,
+                     msg::LatencyBreakdown* latency) {
+  latency->step_ns(static_cast<uint64_t>(step.end_steady_ns - step.start_steady_ns));
+  latency->extract_ns(static_cast<uint64_t>(std::max<int64_t>(output.extract_ns, 0)));
+  latency->temporal_ns(static_cast<uint64_t>(std::max<int64_t>(output.temporal_ns, 0)));
+}
+
+void FillModelError(Session* session, const Status& step_status, msg::FrameLabels* label) {
+  session->counters.model_errors.fetch_add(1, std::memory_order_relaxed);
+  label->status(msg::STATUS_MODEL_ERROR);
+  label->status_detail(step_status.ToString());
+  label->action_label(-1);
+  label->clip_label(-1);
+}
+
+// The per-frame action head and the running clip head, with their
+// confidences; a head the model lacks leaves its label at -1.
+void FillClassHeads(const Model& model, const FrameOutput& output, msg::FrameLabels* label) {
+  label->frame_index(static_cast<uint64_t>(output.frame_index));
+  label->points_in(static_cast<uint32_t>(output.points_in));
+  label->points_invalid(static_cast<uint32_t>(output.points_invalid));
+  label->action_label(output.action_label);
+  if (output.action_label >= 0) {
+    const std::vector<std::string>& action_names = model.action_classes();
+    if (output.action_label < static_cast<int>(action_names.size())) {
+      label->action_name(action_names[output.action_label]);
+    }
+    label->confidence(output.action_probs[output.action_label]);
+    label->action_probs().assign(output.action_probs.data(),
+                                 output.action_probs.data() + output.action_probs.size());
+  }
+  label->clip_label(output.clip_label);
+  if (output.clip_label >= 0) label->clip_confidence(output.clip_probs[output.clip_label]);
+}
+
+// Per-point labels (with the points they label) and the temporal feature,
+// each only when the frame or the service asked for it.
+void FillRequestedOutputs(const FrameOutput& output, bool want_point_labels, bool want_feature,
+                          msg::FrameLabels* label) {
+  if (want_point_labels && !output.point_labels.empty()) {
+    label->point_labels().assign(output.point_labels.begin(), output.point_labels.end());
+    label->labelled_xyz().assign(output.sampled_points.data(),
+                                 output.sampled_points.data() + output.sampled_points.size());
+  }
+  if (want_feature) {
+    label->feature().assign(output.feature.data(), output.feature.data() + output.feature.size());
+  }
+}
+
+// What telemetry reads of the stream's latest processed frame.
+void RecordProcessed(Session* session, const msg::FrameLabels& label) {
+  session->counters.frames_processed.fetch_add(1, std::memory_order_relaxed);
+  session->last_action_label.store(label.action_label(), std::memory_order_relaxed);
+  session->last_confidence.store(label.confidence(), std::memory_order_relaxed);
+}
+
+}  // namespace
 
 FrameProcessor::FrameProcessor(const Model& model, const ProcessorOptions& opt)
     : model_(model), options_(opt) {}
@@ -24,96 +175,32 @@ void FrameProcessor::FillStatusLabel(const std::string& stream_id, uint64_t seq,
   label->clip_label(-1);
 }
 
-bool FrameProcessor::Process(Session* s, const Frame& f, int64_t now_steady_ns,
+bool FrameProcessor::Process(Session* session, const Frame& frame, int64_t now_steady_ns,
                              msg::FrameLabels* label) const {
-  Session::WorkerState& w = s->worker;
-  msg::LabelStatus status = msg::STATUS_OK;
-  std::string detail;
-  uint64_t gap = 0;
-  if (w.has_last && f.episode_id != w.last_episode) {
-    status = msg::STATUS_SESSION_RESET_EPISODE;
-    detail = "episode " + std::to_string(w.last_episode) + " -> " + std::to_string(f.episode_id);
-  } else if (w.has_last && f.seq < w.last_seq) {
-    status = msg::STATUS_SESSION_RESET_SEQ;
-    detail = "seq " + std::to_string(w.last_seq) + " -> " + std::to_string(f.seq);
-  } else if (w.has_last && f.seq == w.last_seq) {
-    ++w.pending_dropped_duplicate;
-    s->counters.dropped_duplicate.fetch_add(1, std::memory_order_relaxed);
+  SequenceCheck sequence = CheckSequence(session->worker, frame);
+  if (sequence.duplicate) {
+    CountDuplicate(session);
     return false;
-  } else if (w.has_last && !f.seq_is_stamp) {
-    gap = f.seq - w.last_seq - 1;
   }
-  if (status != msg::STATUS_OK) {
-    w.engine.Reset();
-    s->ClearHistory();
-    s->counters.session_resets.fetch_add(1, std::memory_order_relaxed);
-  }
-  if (gap > 0) s->counters.seq_gaps.fetch_add(gap, std::memory_order_relaxed);
-  w.has_last = true;
-  w.last_seq = f.seq;
-  w.last_episode = f.episode_id;
-  w.last_source_stamp_ns = f.source_stamp_ns;
+  AdvanceSequence(session, frame, sequence);
+  FillLabelHeader(session, frame, sequence.seq_gap, now_steady_ns, label);
 
-  *label = msg::FrameLabels();
-  label->stream_id(f.stream_id);
-  label->seq(f.seq);
-  label->source_stamp_ns(f.source_stamp_ns);
-  label->episode_id(f.episode_id);
-  label->seq_gap(gap);
-  label->dropped_queue_full(s->pending_dropped_queue_full.exchange(0, std::memory_order_relaxed));
-  label->dropped_duplicate(w.pending_dropped_duplicate);
-  w.pending_dropped_duplicate = 0;
-  label->latency().received_ns(f.received_wall_ns);
-  label->latency().decode_ns(f.decode_ns);
-  const int64_t wait = now_steady_ns - f.received_steady_ns;
-  label->latency().queue_wait_ns(wait > 0 ? static_cast<uint64_t>(wait) : 0);
-
-  const bool want_points = options_.always_point_labels || f.want_point_labels;
-  const bool want_feature = options_.always_feature || f.want_feature;
-  FrameOutput out;
-  const int64_t step_start = SteadyNs();
-  const Status st = model_.Step(&w.engine, f.xyz.data(), f.points(), StepRequest{want_points},
-                                RunOptions{1}, &out);
-  const int64_t step_end = SteadyNs();
-  label->latency().step_ns(static_cast<uint64_t>(step_end - step_start));
-  label->latency().extract_ns(static_cast<uint64_t>(std::max<int64_t>(out.extract_ns, 0)));
-  label->latency().temporal_ns(static_cast<uint64_t>(std::max<int64_t>(out.temporal_ns, 0)));
-  if (!st.ok()) {
-    s->counters.model_errors.fetch_add(1, std::memory_order_relaxed);
-    label->status(msg::STATUS_MODEL_ERROR);
-    label->status_detail(st.ToString());
-    label->action_label(-1);
-    label->clip_label(-1);
+  const bool want_point_labels = options_.always_point_labels || frame.want_point_labels;
+  const bool want_feature = options_.always_feature || frame.want_feature;
+  FrameOutput output;
+  const TimedStep step =
+      StepEngine(model_, &session->worker.engine, frame, want_point_labels, &output);
+  FillStepLatency(step, output, &label->latency());
+  if (!step.status.ok()) {
+    FillModelError(session, step.status, label);
     return true;
   }
-  label->status(status);
-  label->status_detail(detail);
-  label->frame_index(static_cast<uint64_t>(out.frame_index));
-  label->points_in(static_cast<uint32_t>(out.points_in));
-  label->points_invalid(static_cast<uint32_t>(out.points_invalid));
-  label->action_label(out.action_label);
-  if (out.action_label >= 0) {
-    const auto& names = model_.action_classes();
-    if (out.action_label < static_cast<int>(names.size()))
-      label->action_name(names[out.action_label]);
-    label->confidence(out.action_probs[out.action_label]);
-    label->action_probs().assign(out.action_probs.data(),
-                                 out.action_probs.data() + out.action_probs.size());
-  }
-  label->clip_label(out.clip_label);
-  if (out.clip_label >= 0) label->clip_confidence(out.clip_probs[out.clip_label]);
-  if (want_points && !out.point_labels.empty()) {
-    label->point_labels().assign(out.point_labels.begin(), out.point_labels.end());
-    label->labelled_xyz().assign(out.sampled_points.data(),
-                                 out.sampled_points.data() + out.sampled_points.size());
-  }
-  if (want_feature) {
-    label->feature().assign(out.feature.data(), out.feature.data() + out.feature.size());
-  }
-  s->counters.frames_processed.fetch_add(1, std::memory_order_relaxed);
-  s->last_action_label.store(out.action_label, std::memory_order_relaxed);
-  s->last_confidence.store(label->confidence(), std::memory_order_relaxed);
-  label->latency().publish_ns(static_cast<uint64_t>(SteadyNs() - step_end));
+  label->status(sequence.status);
+  label->status_detail(std::move(sequence.reset_detail));
+  FillClassHeads(model_, output, label);
+  FillRequestedOutputs(output, want_point_labels, want_feature, label);
+  RecordProcessed(session, *label);
+  label->latency().publish_ns(static_cast<uint64_t>(SteadyNs() - step.end_steady_ns));
   return true;
 }
 

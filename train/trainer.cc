@@ -6,6 +6,7 @@
 #include <torch/optim/adamw.h>
 #include <torch/serialize.h>
 
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -197,82 +198,110 @@ std::map<std::string, double> MetricsMap(const datasets::MetricsReport& r, Task 
   return m;
 }
 
-}  // namespace
-
-Status RunTraining(const RunRequest& req) {
+// The state of one run: built by SetUpRun, carried through its epochs.
+struct TrainingRun {
+  bool plot_failure_reported = false;
   TrainConfig config;
-  PN4D_RETURN_IF_ERROR(LoadTrainConfig(req.config_path, &config));
-  const Task task = config.task();
-  const bool pretrain = task == proto::TrainConfig::TASK_PRETRAIN_4DMAP;
-  SetComputeThreads(config.threads());
-  std::error_code ec;
-  fs::create_directories(req.out_dir, ec);
-  if (ec)
-    return Status::IoError("cannot create output folder '" + req.out_dir + "': " + ec.message());
-  {
-    std::string text;
-    google::protobuf::TextFormat::PrintToString(config, &text);
-    std::ofstream(req.out_dir + "/config.textproto") << text;
-  }
-
-  ModelConfig preset;
-  PN4D_RETURN_IF_ERROR(
-      LoadPreset(config.model(), &preset).WithContext("train config field 'model'"));
+  Task task = proto::TrainConfig::TASK_ACTION_SEGMENTATION;
+  bool pretrain = false;  // 4DMAP: no labels, the decoder trains beside the network
   DataSplits data;
-  {
-    std::unique_ptr<ProgressBar> bar;
-    PN4D_RETURN_IF_ERROR(LoadSplits(
-        config.data(), preset.num_points(), config.threads(),
-        [&](int64_t done, int64_t total) {
-          if (req.quiet) return;
-          if (!bar) bar = std::make_unique<ProgressBar>("data", total);
-          bar->Update(done, "episodes");
-        },
-        &data));
-    if (bar) bar->Finish("episodes");
-  }
-  std::fprintf(stderr, "data: %s\n", data.description.c_str());
   ModelConfig model;
-  PN4D_RETURN_IF_ERROR(ResolveModelConfig(config, data.action_classes, data.clip_classes,
-                                          data.point_classes, &model));
-  Network net(model, config.seed());
-  if (!config.init_from().empty()) {
-    std::unique_ptr<Network> init;
-    PN4D_RETURN_IF_ERROR(LoadNetwork(config.init_from(), &init, nullptr)
-                             .WithContext("train config field 'init_from'"));
-    const int copied = net.params().CopyFrom(init->params(), "extractor.") +
-                       net.params().CopyFrom(init->params(), "temporal.");
-    if (copied == 0) {
-      return Status::InvalidArgument("train config field 'init_from': '" + config.init_from() +
-                                     "' shares no extractor or temporal tensor with this model");
-    }
-    std::fprintf(stderr, "init: %d encoder tensors from %s\n", copied, config.init_from().c_str());
-    if (config.init_heads()) {
-      const int heads = net.params().CopyFrom(init->params(), "heads.");
-      if (heads == 0) {
-        return Status::InvalidArgument(
-            "train config field 'init_heads': '" + config.init_from() +
-            "' has no head tensor of this model's task and shape; expected a model trained "
-            "for the same task and classes");
-      }
-      std::fprintf(stderr, "init: %d head tensors from %s\n", heads, config.init_from().c_str());
-    }
-  } else if (config.init_heads()) {
+  std::unique_ptr<Network> net;
+  std::unique_ptr<MaskedPretraining> pretraining;  // 4DMAP's decoder and mask token
+  std::vector<int64_t> labelled;                   // the training episodes whose labels count
+  std::vector<at::Tensor> parameters;              // what the optimiser steps and clips
+  std::unique_ptr<torch::optim::AdamW> optimizer;
+  std::unique_ptr<WeightAverage> average;  // null without optim.ema_decay
+  std::string checkpoint_path;
+  CheckpointState progress;  // the next epoch and the best so far, as checkpointed
+  std::string metric_name;   // the validation metric that picks the best epoch
+  RunLog log;
+  int64_t batch_size = 0;
+  int64_t steps_per_epoch = 0;
+  Schedule schedule;
+  BatchOptions batch_options;
+  at::Tensor class_weights;  // undefined = unweighted
+};
+
+// ExportRun (pn4d-train export) reads the run's recipe from its folder.
+Status WriteRunFolder(const std::string& out_dir, const TrainConfig& config) {
+  std::error_code ec;
+  fs::create_directories(out_dir, ec);
+  if (ec) return Status::IoError("cannot create output folder '" + out_dir + "': " + ec.message());
+  std::string text;
+  google::protobuf::TextFormat::PrintToString(config, &text);
+  std::ofstream(out_dir + "/config.textproto") << text;
+  return Status::Ok();
+}
+
+Status LoadData(const TrainConfig& config, int num_points, bool quiet, DataSplits* data) {
+  // The bar waits for the first report: only then is the total known.
+  std::unique_ptr<ProgressBar> bar;
+  PN4D_RETURN_IF_ERROR(LoadSplits(
+      config.data(), num_points, config.threads(),
+      [&](int64_t done, int64_t total) {
+        if (quiet) return;
+        if (!bar) bar = std::make_unique<ProgressBar>("data", total);
+        bar->Update(done, "episodes");
+      },
+      data));
+  if (bar) bar->Finish("episodes");
+  std::fprintf(stderr, "data: %s\n", data->description.c_str());
+  return Status::Ok();
+}
+
+// Starts `net` from the encoder of the model file `init_from` and, with
+// init_heads, from its heads too.
+Status InitFromModelFile(const TrainConfig& config, Network* net) {
+  if (config.init_from().empty()) {
+    if (!config.init_heads()) return Status::Ok();
     return Status::InvalidArgument(
         "train config field 'init_heads': set, but 'init_from' is empty; expected a model file");
   }
-  std::unique_ptr<MaskedPretraining> mapre;
-  if (pretrain) {
-    mapre = std::make_unique<MaskedPretraining>(model, config.pretrain(), config.seed() + 1);
+  std::unique_ptr<Network> source;
+  PN4D_RETURN_IF_ERROR(LoadNetwork(config.init_from(), &source, nullptr)
+                           .WithContext("train config field 'init_from'"));
+  const int encoder_tensors = net->params().CopyFrom(source->params(), "extractor.") +
+                              net->params().CopyFrom(source->params(), "temporal.");
+  if (encoder_tensors == 0) {
+    return Status::InvalidArgument("train config field 'init_from': '" + config.init_from() +
+                                   "' shares no extractor or temporal tensor with this model");
   }
-  std::fprintf(stderr, "model: %s, layers '%s', %s, %lld parameters\n", model.name().c_str(),
-               model.layers().c_str(), net.bidirectional() ? "offline" : "online",
-               static_cast<long long>(net.params().ParameterCount()));
-  std::fprintf(stderr, "threads: %d, OpenMP wait policy %s\n", std::max(1, config.threads()),
-               OpenMpWaitPolicy());
+  std::fprintf(stderr, "init: %d encoder tensors from %s\n", encoder_tensors,
+               config.init_from().c_str());
+  if (!config.init_heads()) return Status::Ok();
+  const int head_tensors = net->params().CopyFrom(source->params(), "heads.");
+  if (head_tensors == 0) {
+    return Status::InvalidArgument(
+        "train config field 'init_heads': '" + config.init_from() +
+        "' has no head tensor of this model's task and shape; expected a model trained "
+        "for the same task and classes");
+  }
+  std::fprintf(stderr, "init: %d head tensors from %s\n", head_tensors, config.init_from().c_str());
+  return Status::Ok();
+}
 
+// The network (and 4DMAP's decoder), seeded by the config, and where it
+// starts from.
+Status BuildNetwork(TrainingRun* run) {
+  const TrainConfig& config = run->config;
+  run->net = std::make_unique<Network>(run->model, config.seed());
+  PN4D_RETURN_IF_ERROR(InitFromModelFile(config, run->net.get()));
+  if (run->pretrain) {
+    run->pretraining =
+        std::make_unique<MaskedPretraining>(run->model, config.pretrain(), config.seed() + 1);
+  }
+  std::fprintf(stderr, "model: %s, layers '%s', %s, %lld parameters\n", run->model.name().c_str(),
+               run->model.layers().c_str(), run->net->bidirectional() ? "offline" : "online",
+               static_cast<long long>(run->net->params().ParameterCount()));
+  return Status::Ok();
+}
+
+// Indices into the training split, sorted.
+std::vector<int64_t> LabelledEpisodes(const TrainConfig& config, size_t train_episodes,
+                                      bool pretrain) {
   // Few-label runs: only the first label_fraction of a fixed shuffle keep labels.
-  std::vector<int64_t> labelled(data.train.size());
+  std::vector<int64_t> labelled(train_episodes);
   std::iota(labelled.begin(), labelled.end(), 0);
   std::shuffle(labelled.begin(), labelled.end(), std::mt19937_64(config.seed() ^ 0x5eed));
   if (!pretrain && config.data().label_fraction() > 0) {
@@ -280,196 +309,350 @@ Status RunTraining(const RunRequest& req) {
         1, static_cast<size_t>(std::llround(config.data().label_fraction() * labelled.size()))));
   }
   std::sort(labelled.begin(), labelled.end());
+  return labelled;
+}
 
-  std::vector<at::Tensor> parameters = net.params().Parameters();
-  if (mapre) {
-    for (const at::Tensor& t : mapre->params().Parameters()) parameters.push_back(t);
+// AdamW over the network's and the decoder's parameters, and the weight
+// average beside it.
+void BuildOptimizer(TrainingRun* run) {
+  const proto::OptimConfig& optim = run->config.optim();
+  run->parameters = run->net->params().Parameters();
+  if (run->pretraining) {
+    for (const at::Tensor& t : run->pretraining->params().Parameters()) {
+      run->parameters.push_back(t);
+    }
   }
-  const auto& o = config.optim();
-  torch::optim::AdamW optimizer(parameters, torch::optim::AdamWOptions(o.lr())
-                                                .betas({o.beta1(), o.beta2()})
-                                                .weight_decay(o.weight_decay()));
+  run->optimizer = std::make_unique<torch::optim::AdamW>(run->parameters,
+                                                         torch::optim::AdamWOptions(optim.lr())
+                                                             .betas({optim.beta1(), optim.beta2()})
+                                                             .weight_decay(optim.weight_decay()));
+  if (optim.ema_decay() > 0) {
+    run->average = std::make_unique<WeightAverage>(run->net->params(), optim.ema_decay());
+    std::fprintf(stderr, "weight average: decay %g (validated and exported)\n", optim.ema_decay());
+  }
+}
 
-  std::unique_ptr<WeightAverage> average;
-  if (o.ema_decay() > 0) {
-    average = std::make_unique<WeightAverage>(net.params(), o.ema_decay());
-    std::fprintf(stderr, "weight average: decay %g (validated and exported)\n", o.ema_decay());
-  }
-  const std::string checkpoint = req.out_dir + "/checkpoint.pt";
-  CheckpointState state;
-  if (req.resume && fs::exists(checkpoint)) {
-    PN4D_RETURN_IF_ERROR(
-        LoadCheckpoint(checkpoint, &net.params(), mapre ? &mapre->params() : nullptr,
-                       average ? &average->mutable_average() : nullptr, optimizer, &state));
-    std::fprintf(stderr, "resume: %s at epoch %d\n", checkpoint.c_str(), state.next_epoch + 1);
-  }
-  const std::string metric_name = SelectionMetricName(task);
-  RunLog log;
-  PN4D_RETURN_IF_ERROR(
-      RunLog::Open(req.out_dir,
-                   {"epoch", "lr", "train_loss", "train_acc", "val_loss", "val_acc", "val_edit",
-                    "val_f1@50", "val_point_miou", "val_clip_acc", "seconds"},
-                   req.resume, state.next_epoch + 1, &log));
+Status ResumeIfAsked(const RunRequest& request, TrainingRun* run) {
+  if (!request.resume || !fs::exists(run->checkpoint_path)) return Status::Ok();
+  PN4D_RETURN_IF_ERROR(LoadCheckpoint(run->checkpoint_path, &run->net->params(),
+                                      run->pretraining ? &run->pretraining->params() : nullptr,
+                                      run->average ? &run->average->mutable_average() : nullptr,
+                                      *run->optimizer, &run->progress));
+  std::fprintf(stderr, "resume: %s at epoch %d\n", run->checkpoint_path.c_str(),
+               run->progress.next_epoch + 1);
+  return Status::Ok();
+}
 
-  const int64_t batch_size = std::min<int64_t>(o.batch_size(), labelled.size());
-  const int64_t steps_per_epoch = std::max<int64_t>(1, labelled.size() / batch_size);
-  Schedule schedule{o.lr(), o.min_lr(), std::llround(o.warmup_epochs() * steps_per_epoch),
-                    o.epochs() * steps_per_epoch};
-  BatchOptions bo;
-  bo.num_points = model.num_points();
-  bo.clip_frames = o.clip_frames();
-  bo.augment = config.data().augment();
-  bo.augment_options = AugmentOptionsOf(config.data().augmentation());
-  if (bo.augment) {
-    const datasets::AugmentOptions& a = bo.augment_options;
+// Validation batches take these too, without augmentation.
+BatchOptions TrainingBatchOptions(const TrainConfig& config, const ModelConfig& model) {
+  BatchOptions options;
+  options.num_points = model.num_points();
+  options.clip_frames = config.optim().clip_frames();
+  options.augment = config.data().augment();
+  options.augment_options = AugmentOptionsOf(config.data().augmentation());
+  if (options.augment) {
+    const datasets::AugmentOptions& augment = options.augment_options;
     std::fprintf(stderr,
                  "augment: flip %.2f, jitter sigma %.3g m (clip %.3g m), scale %.2f..%.2f\n",
-                 a.flip_probability, a.jitter_sigma, a.jitter_clip, a.scale_min, a.scale_max);
+                 augment.flip_probability, augment.jitter_sigma, augment.jitter_clip,
+                 augment.scale_min, augment.scale_max);
   }
-  at::Tensor class_weights;
-  if (!pretrain && o.class_weight_power() > 0) {
-    // The labels the task learns, counted up to the head's width so that
-    // the weights always match the logits.
-    LabelKind kind = LabelKind::kFrame;
-    int classes = model.heads().action_seg_classes();
-    if (task == proto::TrainConfig::TASK_SEMANTIC_SEGMENTATION) {
-      kind = LabelKind::kPoint;
-      classes = model.heads().sem_seg_classes();
-    } else if (task == proto::TrainConfig::TASK_ACTION_RECOGNITION) {
-      kind = LabelKind::kClip;
-      classes = model.heads().action_rec_classes();
-    }
-    const std::vector<double> w =
-        ClassWeights(CountLabels(data.train, labelled, kind, classes), o.class_weight_power());
-    if (!w.empty()) class_weights = at::tensor(w, at::kDouble).to(at::kFloat);
-    std::string text;
-    for (double v : w) text += (text.empty() ? "" : " ") + FormatNumber("%.2f", v);
-    std::fprintf(stderr, "class weights (power %g): %s\n", o.class_weight_power(), text.c_str());
-  }
+  return options;
+}
 
-  for (int epoch = state.next_epoch; epoch < o.epochs(); ++epoch) {
-    const auto start = std::chrono::steady_clock::now();
-    std::vector<int64_t> order = labelled;
-    std::shuffle(order.begin(), order.end(), std::mt19937_64(config.seed() * 1000003 + epoch));
-    ProgressBar bar("epoch " + std::to_string(epoch + 1) + "/" + std::to_string(o.epochs()),
-                    steps_per_epoch);
-    double loss_sum = 0, acc_sum = 0, lr = 0;
-    for (int64_t s = 0; s < steps_per_epoch; ++s) {
-      const int64_t global_step = epoch * steps_per_epoch + s;
-      lr = LearningRate(schedule, global_step);
-      for (auto& group : optimizer.param_groups()) {
-        static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
-      }
-      std::vector<int64_t> idx(order.begin() + s * batch_size,
-                               order.begin() + (s + 1) * batch_size);
-      const uint64_t step_seed = config.seed() * 0x9e3779b97f4a7c15ull + global_step;
-      Batch batch;
-      PN4D_RETURN_IF_ERROR(MakeBatch(data.train, idx, bo, step_seed, &batch));
-      double acc = 0;
-      at::Tensor loss =
-          pretrain
-              ? mapre->Loss(net, batch.points,
-                            mapre->DrawMask(batch.points.size(0), batch.points.size(1), step_seed),
-                            true)
-              : SupervisedLoss(net, batch, task, class_weights, &acc);
-      const double value = loss.item<double>();
-      if (!std::isfinite(value)) {
-        if (!req.quiet) bar.Finish("loss " + FormatNumber("%.4g", value));
-        return Status::InvalidArgument(
-            "training diverged: loss is " + FormatNumber("%g", value) + " at epoch " +
-            std::to_string(epoch + 1) + " step " + std::to_string(s + 1) + " (lr " +
-            FormatNumber("%.3g", lr) + "); stopped without saving. The last good checkpoint is " +
-            (fs::exists(checkpoint) ? checkpoint : std::string("none (first epoch)")) +
-            "; lower optim.lr or set optim.grad_clip, then --resume");
-      }
-      optimizer.zero_grad();
-      loss.backward();
-      if (o.grad_clip() > 0) ClipGradNorm(parameters, o.grad_clip());
-      optimizer.step();
-      if (average) average->Update(net.params(), global_step);
-      loss_sum += value;
-      acc_sum += acc;
-      if (!req.quiet) {
-        std::string figures = "loss " + FormatNumber("%.4f", loss_sum / (s + 1));
-        if (!pretrain) figures += " acc " + FormatNumber("%.1f%%", 100 * acc_sum / (s + 1));
-        bar.Update(s + 1, figures + " lr " + FormatNumber("%.2e", lr));
-      }
-    }
-    // Validation, of the weight average when there is one: the raw weights
-    // step aside until the checkpoint is written.
-    ParamStore raw;
-    if (average) {
-      raw = net.params().Clone();
-      net.params().CopyFrom(average->average(), "");
-    }
-    double val_loss = 0;
-    datasets::MetricsReport report;
-    if (pretrain) {
-      at::NoGradGuard no_grad;
-      double sum = 0;
-      for (size_t i = 0; i < data.val.size(); ++i) {
-        Batch vb;
-        BatchOptions vo = bo;
-        vo.augment = false;
-        PN4D_RETURN_IF_ERROR(MakeBatch(data.val, {static_cast<int64_t>(i)}, vo, i, &vb));
-        sum += mapre->Loss(net, vb.points, mapre->DrawMask(1, vb.points.size(1), 77 + i), false)
-                   .item<double>();
-      }
-      val_loss = sum / std::max<size_t>(1, data.val.size());
-    } else {
-      EvalResult r;
-      PN4D_RETURN_IF_ERROR(EvaluateNetwork(net, data.val, task, &r).WithContext("validation"));
-      report = r.report;
-      val_loss = r.loss;
-    }
-    const double metric = pretrain ? -val_loss : SelectionMetric(report, task);
-    const double seconds =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    if (!req.quiet) {
-      bar.Finish(
-          "loss " + FormatNumber("%.4f", loss_sum / steps_per_epoch) + " | val loss " +
-          FormatNumber("%.4f", val_loss) +
-          (pretrain ? std::string() : " " + metric_name + " " + FormatNumber("%.2f", metric)));
-    }
-    PN4D_RETURN_IF_ERROR(
-        log.Append({double(epoch + 1), lr, loss_sum / steps_per_epoch,
-                    100 * acc_sum / steps_per_epoch, val_loss, report.frame_accuracy, report.edit,
-                    report.f1_50, report.point_miou, report.clip_accuracy, seconds}));
-    Status plot = log.Plot(metric_name);
-    if (!plot.ok() && epoch == state.next_epoch)
-      std::fprintf(stderr, "%s\n", plot.message().c_str());
-    ExportInfo info;
-    info.action_classes = data.classes.action;
-    info.clip_classes = data.classes.clip;
-    info.point_classes = data.classes.point;
-    info.dataset = data.description;
-    info.command = req.command;
-    if (metric > state.best_metric) {
-      state.best_metric = metric;
-      state.best_epoch = epoch + 1;
-      info.metrics = MetricsMap(report, task);
-      info.metrics["epoch"] = epoch + 1;
-      info.notes = "validation metrics at the best epoch";
-      PN4D_RETURN_IF_ERROR(ExportModel(net, info, req.out_dir + "/best.pn4d"));
-    }
-    if (average) net.params().CopyFrom(raw, "");
-    state.next_epoch = epoch + 1;
-    PN4D_RETURN_IF_ERROR(SaveCheckpoint(checkpoint, net.params(),
-                                        mapre ? &mapre->params() : nullptr,
-                                        average ? &average->average() : nullptr, optimizer, state));
+// The cross-entropy's per-class weights from the labelled episodes' label
+// counts; undefined (unweighted) without optim.class_weight_power.
+at::Tensor TaskClassWeights(const TrainingRun& run) {
+  const double power = run.config.optim().class_weight_power();
+  if (run.pretrain || power <= 0) return at::Tensor();
+  // The labels the task learns, counted up to the head's width so that
+  // the weights always match the logits.
+  LabelKind kind = LabelKind::kFrame;
+  int classes = run.model.heads().action_seg_classes();
+  if (run.task == proto::TrainConfig::TASK_SEMANTIC_SEGMENTATION) {
+    kind = LabelKind::kPoint;
+    classes = run.model.heads().sem_seg_classes();
+  } else if (run.task == proto::TrainConfig::TASK_ACTION_RECOGNITION) {
+    kind = LabelKind::kClip;
+    classes = run.model.heads().action_rec_classes();
   }
-  std::fprintf(stderr, "best %s %.4g at epoch %d\n", metric_name.c_str(),
-               pretrain ? -state.best_metric : state.best_metric, state.best_epoch);
-  if (pretrain) {
-    // The encoder, for fine-tuning with init_from; its heads are untrained.
-    fs::copy_file(req.out_dir + "/best.pn4d", req.out_dir + "/encoder.pn4d",
-                  fs::copy_options::overwrite_existing, ec);
-    if (ec) return Status::IoError("cannot write encoder.pn4d: " + ec.message());
-    std::fprintf(stderr, "wrote %s/encoder.pn4d\n", req.out_dir.c_str());
+  const std::vector<double> weights =
+      ClassWeights(CountLabels(run.data.train, run.labelled, kind, classes), power);
+  at::Tensor class_weights;
+  if (!weights.empty()) class_weights = at::tensor(weights, at::kDouble).to(at::kFloat);
+  std::string text;
+  for (double w : weights) text += (text.empty() ? "" : " ") + FormatNumber("%.2f", w);
+  std::fprintf(stderr, "class weights (power %g): %s\n", power, text.c_str());
+  return class_weights;
+}
+
+// Config, data, network, optimiser, the resumed checkpoint, the log, the
+// schedule and what every batch needs.
+Status SetUpRun(const RunRequest& request, TrainingRun* run) {
+  TrainConfig& config = run->config;
+  PN4D_RETURN_IF_ERROR(LoadTrainConfig(request.config_path, &config));
+  run->task = config.task();
+  run->pretrain = run->task == proto::TrainConfig::TASK_PRETRAIN_4DMAP;
+  SetComputeThreads(config.threads());
+  PN4D_RETURN_IF_ERROR(WriteRunFolder(request.out_dir, config));
+
+  ModelConfig preset;
+  PN4D_RETURN_IF_ERROR(
+      LoadPreset(config.model(), &preset).WithContext("train config field 'model'"));
+  PN4D_RETURN_IF_ERROR(LoadData(config, preset.num_points(), request.quiet, &run->data));
+  PN4D_RETURN_IF_ERROR(ResolveModelConfig(config, run->data.action_classes, run->data.clip_classes,
+                                          run->data.point_classes, &run->model));
+  PN4D_RETURN_IF_ERROR(BuildNetwork(run));
+  std::fprintf(stderr, "threads: %d, OpenMP wait policy %s\n", std::max(1, config.threads()),
+               OpenMpWaitPolicy());
+  run->labelled = LabelledEpisodes(config, run->data.train.size(), run->pretrain);
+
+  BuildOptimizer(run);
+  run->checkpoint_path = request.out_dir + "/checkpoint.pt";
+  PN4D_RETURN_IF_ERROR(ResumeIfAsked(request, run));
+  run->metric_name = SelectionMetricName(run->task);
+  PN4D_RETURN_IF_ERROR(
+      RunLog::Open(request.out_dir,
+                   {"epoch", "lr", "train_loss", "train_acc", "val_loss", "val_acc", "val_edit",
+                    "val_f1@50", "val_point_miou", "val_clip_acc", "seconds"},
+                   request.resume, run->progress.next_epoch + 1, &run->log));
+
+  const proto::OptimConfig& optim = config.optim();
+  run->batch_size = std::min<int64_t>(optim.batch_size(), run->labelled.size());
+  run->steps_per_epoch = std::max<int64_t>(1, run->labelled.size() / run->batch_size);
+  run->schedule = {optim.lr(), optim.min_lr(),
+                   std::llround(optim.warmup_epochs() * run->steps_per_epoch),
+                   optim.epochs() * run->steps_per_epoch};
+  run->batch_options = TrainingBatchOptions(config, run->model);
+  run->class_weights = TaskClassWeights(*run);
+  return Status::Ok();
+}
+
+// What an epoch's training steps add up to, for its progress bar and log row.
+struct EpochTotals {
+  double loss_sum = 0;
+  double accuracy_sum = 0;
+  double lr = 0;  // the last step's
+};
+
+void SetLearningRate(double lr, torch::optim::Optimizer* optimizer) {
+  for (auto& group : optimizer->param_groups()) {
+    static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
+  }
+}
+
+// 4DMAP's loss under a mask drawn from `step_seed`, or the supervised loss
+// (which sets `*accuracy`).
+at::Tensor TrainingLoss(const TrainingRun& run, const Batch& batch, uint64_t step_seed,
+                        double* accuracy) {
+  if (!run.pretrain) {
+    return SupervisedLoss(*run.net, batch, run.task, run.class_weights, accuracy);
+  }
+  const MaskedPretraining& pretraining = *run.pretraining;
+  return pretraining.Loss(
+      *run.net, batch.points,
+      pretraining.DrawMask(batch.points.size(0), batch.points.size(1), step_seed), true);
+}
+
+Status DivergedError(double loss, int epoch, int64_t step, double lr,
+                     const std::string& checkpoint_path) {
+  return Status::InvalidArgument(
+      "training diverged: loss is " + FormatNumber("%g", loss) + " at epoch " +
+      std::to_string(epoch + 1) + " step " + std::to_string(step + 1) + " (lr " +
+      FormatNumber("%.3g", lr) + "); stopped without saving. The last good checkpoint is " +
+      (fs::exists(checkpoint_path) ? checkpoint_path : std::string("none (first epoch)")) +
+      "; lower optim.lr or set optim.grad_clip, then --resume");
+}
+
+// The optimiser steps of 0-based `epoch`, over the labelled episodes in an
+// order drawn from the seed and the epoch.
+Status TrainEpoch(const RunRequest& request, int epoch, TrainingRun* run, ProgressBar* bar,
+                  EpochTotals* totals) {
+  const TrainConfig& config = run->config;
+  std::vector<int64_t> order = run->labelled;
+  std::shuffle(order.begin(), order.end(), std::mt19937_64(config.seed() * 1000003 + epoch));
+  for (int64_t step = 0; step < run->steps_per_epoch; ++step) {
+    const int64_t global_step = epoch * run->steps_per_epoch + step;
+    totals->lr = LearningRate(run->schedule, global_step);
+    SetLearningRate(totals->lr, run->optimizer.get());
+    std::vector<int64_t> batch_episodes(order.begin() + step * run->batch_size,
+                                        order.begin() + (step + 1) * run->batch_size);
+    const uint64_t step_seed = config.seed() * 0x9e3779b97f4a7c15ull + global_step;
+    Batch batch;
+    PN4D_RETURN_IF_ERROR(
+        MakeBatch(run->data.train, batch_episodes, run->batch_options, step_seed, &batch));
+    double accuracy = 0;
+    at::Tensor loss = TrainingLoss(*run, batch, step_seed, &accuracy);
+    const double loss_value = loss.item<double>();
+    if (!std::isfinite(loss_value)) {
+      if (!request.quiet) bar->Finish("loss " + FormatNumber("%.4g", loss_value));
+      return DivergedError(loss_value, epoch, step, totals->lr, run->checkpoint_path);
+    }
+    run->optimizer->zero_grad();
+    loss.backward();
+    if (config.optim().grad_clip() > 0) ClipGradNorm(run->parameters, config.optim().grad_clip());
+    run->optimizer->step();
+    if (run->average) run->average->Update(run->net->params(), global_step);
+    totals->loss_sum += loss_value;
+    totals->accuracy_sum += accuracy;
+    if (!request.quiet) {
+      const int64_t steps_done = step + 1;
+      std::string figures = "loss " + FormatNumber("%.4f", totals->loss_sum / steps_done);
+      if (!run->pretrain) {
+        figures += " acc " + FormatNumber("%.1f%%", 100 * totals->accuracy_sum / steps_done);
+      }
+      bar->Update(steps_done, figures + " lr " + FormatNumber("%.2e", totals->lr));
+    }
+  }
+  return Status::Ok();
+}
+
+// A validation pass of the network's current weights.
+struct Validation {
+  double loss = 0;
+  datasets::MetricsReport report;  // empty for 4DMAP
+  double metric = 0;               // higher is better; 4DMAP's is -loss
+};
+
+// 4DMAP's validation loss: one unaugmented episode per batch, its crop,
+// subsampling and mask drawn from seeds that do not change with the epoch, so
+// that the epochs' losses compare.
+Status MaskedValidationLoss(const TrainingRun& run, double* loss) {
+  at::NoGradGuard no_grad;
+  BatchOptions options = run.batch_options;
+  options.augment = false;
+  double sum = 0;
+  for (size_t i = 0; i < run.data.val.size(); ++i) {
+    Batch batch;
+    PN4D_RETURN_IF_ERROR(MakeBatch(run.data.val, {static_cast<int64_t>(i)}, options, i, &batch));
+    sum += run.pretraining
+               ->Loss(*run.net, batch.points,
+                      run.pretraining->DrawMask(1, batch.points.size(1), 77 + i), false)
+               .item<double>();
+  }
+  *loss = sum / std::max<size_t>(1, run.data.val.size());
+  return Status::Ok();
+}
+
+Status Validate(const TrainingRun& run, Validation* validation) {
+  if (run.pretrain) {
+    PN4D_RETURN_IF_ERROR(MaskedValidationLoss(run, &validation->loss));
+    validation->metric = -validation->loss;
     return Status::Ok();
   }
-  return ExportRun(req.out_dir, req.out_dir + "/model.pn4d", req.command, config.threads());
+  EvalResult result;
+  PN4D_RETURN_IF_ERROR(
+      EvaluateNetwork(*run.net, run.data.val, run.task, &result).WithContext("validation"));
+  validation->report = result.report;
+  validation->loss = result.loss;
+  validation->metric = SelectionMetric(validation->report, run.task);
+  return Status::Ok();
 }
+
+// best.pn4d: the weights just validated, with their validation metrics.
+Status ExportBestEpoch(const RunRequest& request, const TrainingRun& run, int epoch,
+                       const datasets::MetricsReport& report) {
+  ExportInfo info;
+  info.action_classes = run.data.classes.action;
+  info.clip_classes = run.data.classes.clip;
+  info.point_classes = run.data.classes.point;
+  info.dataset = run.data.description;
+  info.command = request.command;
+  info.metrics = MetricsMap(report, run.task);
+  info.metrics["epoch"] = epoch + 1;
+  info.notes = "validation metrics at the best epoch";
+  return ExportModel(*run.net, info, request.out_dir + "/best.pn4d");
+}
+
+// Validates 0-based `epoch`, logs its row, exports it when it is the best
+// so far, and checkpoints the run. `start`: when the epoch began.
+Status ValidateAndSave(const RunRequest& request, int epoch,
+                       std::chrono::steady_clock::time_point start, const EpochTotals& totals,
+                       ProgressBar* bar, TrainingRun* run) {
+  // Validation, of the weight average when there is one: the raw weights
+  // step aside until the checkpoint is written.
+  ParamStore raw;
+  if (run->average) {
+    raw = run->net->params().Clone();
+    run->net->params().CopyFrom(run->average->average(), "");
+  }
+  Validation validation;
+  PN4D_RETURN_IF_ERROR(Validate(*run, &validation));
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double train_loss = totals.loss_sum / run->steps_per_epoch;
+  if (!request.quiet) {
+    bar->Finish("loss " + FormatNumber("%.4f", train_loss) + " | val loss " +
+                FormatNumber("%.4f", validation.loss) +
+                (run->pretrain
+                     ? std::string()
+                     : " " + run->metric_name + " " + FormatNumber("%.2f", validation.metric)));
+  }
+  const datasets::MetricsReport& report = validation.report;
+  PN4D_RETURN_IF_ERROR(run->log.Append(
+      {double(epoch + 1), totals.lr, train_loss, 100 * totals.accuracy_sum / run->steps_per_epoch,
+       validation.loss, report.frame_accuracy, report.edit, report.f1_50, report.point_miou,
+       report.clip_accuracy, seconds}));
+  // A plot that fails (no gnuplot) says so once per run, not every epoch.
+  Status plot = run->log.Plot(run->metric_name);
+  if (!plot.ok() && !run->plot_failure_reported) {
+    std::fprintf(stderr, "%s\n", plot.message().c_str());
+    run->plot_failure_reported = true;
+  }
+  if (validation.metric > run->progress.best_metric) {
+    run->progress.best_metric = validation.metric;
+    run->progress.best_epoch = epoch + 1;
+    PN4D_RETURN_IF_ERROR(ExportBestEpoch(request, *run, epoch, report));
+  }
+  if (run->average) run->net->params().CopyFrom(raw, "");
+  run->progress.next_epoch = epoch + 1;
+  return SaveCheckpoint(run->checkpoint_path, run->net->params(),
+                        run->pretraining ? &run->pretraining->params() : nullptr,
+                        run->average ? &run->average->average() : nullptr, *run->optimizer,
+                        run->progress);
+}
+
+Status RunEpoch(const RunRequest& request, int epoch, TrainingRun* run) {
+  const auto start = std::chrono::steady_clock::now();
+  ProgressBar bar(
+      "epoch " + std::to_string(epoch + 1) + "/" + std::to_string(run->config.optim().epochs()),
+      run->steps_per_epoch);
+  EpochTotals totals;
+  PN4D_RETURN_IF_ERROR(TrainEpoch(request, epoch, run, &bar, &totals));
+  return ValidateAndSave(request, epoch, start, totals, &bar, run);
+}
+
+// After the last epoch: encoder.pn4d for 4DMAP, otherwise model.pn4d with
+// the engine's metrics on the test split.
+Status FinishRun(const RunRequest& request, const TrainingRun& run) {
+  std::fprintf(stderr, "best %s %.4g at epoch %d\n", run.metric_name.c_str(),
+               run.pretrain ? -run.progress.best_metric : run.progress.best_metric,
+               run.progress.best_epoch);
+  if (!run.pretrain) {
+    return ExportRun(request.out_dir, request.out_dir + "/model.pn4d", request.command,
+                     run.config.threads());
+  }
+  // The encoder, for fine-tuning with init_from; its heads are untrained.
+  std::error_code ec;
+  fs::copy_file(request.out_dir + "/best.pn4d", request.out_dir + "/encoder.pn4d",
+                fs::copy_options::overwrite_existing, ec);
+  if (ec) return Status::IoError("cannot write encoder.pn4d: " + ec.message());
+  std::fprintf(stderr, "wrote %s/encoder.pn4d\n", request.out_dir.c_str());
+  return Status::Ok();
+}
+
+}  // namespace
+
+Status RunTraining(const RunRequest& request) {
+  TrainingRun run;
+  PN4D_RETURN_IF_ERROR(SetUpRun(request, &run));
+  for (int epoch = run.progress.next_epoch; epoch < run.config.optim().epochs(); ++epoch) {
+    PN4D_RETURN_IF_ERROR(RunEpoch(request, epoch, &run));
+  }
+  return FinishRun(request, run);
+}
+
+namespace {
 
 // Replaces the weights of `file` (best.pn4d: same config, names, classes)
 // with the checkpoint's (its weight average's when it has one: the weights
@@ -501,6 +684,8 @@ Status TakeCheckpointWeights(const std::string& path, proto::ModelFile* file) {
   }
   return Status::Ok();
 }
+
+}  // namespace
 
 Status ExportRun(const std::string& run_dir, const std::string& out_path,
                  const std::string& command, int threads, const std::string& notes,
