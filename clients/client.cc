@@ -15,6 +15,7 @@
 #include "pn4d_labelsPubSubTypes.h"
 #include "pn4d_telemetryPubSubTypes.h"
 #include "sensor_msgs_pointcloud2PubSubTypes.h"
+#include "wire/fleet_filter.h"
 #include "wire/participant.h"
 #include "wire/qos.h"
 
@@ -113,6 +114,10 @@ Status Client::Init(const ClientOptions& opt) {
   po.name = options_.name;
   PN4D_RETURN_IF_ERROR(wire::CreateParticipant(po, &participant_));
   PN4D_RETURN_IF_ERROR(wire::RegisterTypes(participant_, names_));
+  // With the fleet's filter class known here, this robot's frame writer
+  // evaluates each replica's filter itself and sends a frame only to the
+  // replicas that serve its stream (docs/design/fleet.md).
+  PN4D_RETURN_IF_ERROR(wire::RegisterFleetFilter(participant_));
   publisher_ = participant_->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
   subscriber_ = participant_->create_subscriber(dds::SUBSCRIBER_QOS_DEFAULT);
   dds::Topic* frames = GetTopic(names_.frames.topic, names_.frames.type);

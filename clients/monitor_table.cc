@@ -22,6 +22,10 @@ const char* LabelStatusName(int status) {
       return "ended(shutdown)";
     case msg::STATUS_MODEL_ERROR:
       return "model-error";
+    case msg::STATUS_SESSION_RESET_FAILOVER:
+      return "failover";
+    case msg::STATUS_END_OF_SESSION_MOVED:
+      return "moved";
   }
   return "?";
 }

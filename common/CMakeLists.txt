@@ -2,7 +2,8 @@
 # dense tensor types, protobuf text-format parsing, process memory set-up,
 # the data-file search path, clocks and report helpers. Depends on protobuf
 # and Eigen only.
-add_library(pn4d_common STATIC data_path.cc format.cc process_memory.cc text_proto.cc)
+add_library(pn4d_common STATIC data_path.cc format.cc process_memory.cc rendezvous.cc
+                               text_proto.cc)
 target_include_directories(pn4d_common PUBLIC ${CMAKE_SOURCE_DIR})
 target_compile_definitions(pn4d_common PRIVATE PN4D_INSTALL_DATADIR="${CMAKE_INSTALL_FULL_DATADIR}/pn4d")
 target_link_libraries(pn4d_common PUBLIC protobuf::libprotobuf Eigen3::Eigen)

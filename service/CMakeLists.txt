@@ -3,9 +3,13 @@
 find_path(PN4D_CONCURRENTQUEUE_DIR concurrentqueue/blockingconcurrentqueue.h REQUIRED)
 
 add_library(pn4d_service STATIC
+  stream_ownership.cc
+  fleet_membership.cc
+  fleet_controller.cc
   serve_config.cc
   frame_validator.cc
   pointcloud2_decoder.cc
+  frame_from_wire.cc
   latency_recorder.cc
   session.cc
   frame_processor.cc

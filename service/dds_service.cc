@@ -6,13 +6,14 @@
 
 #include <chrono>
 
-#include "common/clock.h"
 #include "pn4d_batchPubSubTypes.h"
+#include "pn4d_fleetPubSubTypes.h"
 #include "pn4d_framesPubSubTypes.h"
 #include "pn4d_labelsPubSubTypes.h"
 #include "pn4d_telemetryPubSubTypes.h"
 #include "sensor_msgs_pointcloud2PubSubTypes.h"
-#include "service/pointcloud2_decoder.h"
+#include "service/frame_from_wire.h"
+#include "wire/fleet_filter.h"
 #include "wire/participant.h"
 #include "wire/qos.h"
 
@@ -50,6 +51,20 @@ class CountingListener : public dds::DataReaderListener {
   std::string topic_;
 };
 
+// The take loop of the frame readers: takes `reader`'s samples one at a time
+// into one reused sample and hands each that carries data to `on_sample`,
+// with the clocks read just before its take.
+template <typename Sample, typename OnSample>
+void TakeEachSample(dds::DataReader* reader, OnSample on_sample) {
+  Sample sample;
+  dds::SampleInfo info;
+  for (;;) {
+    const SampleArrival arrival = SampleArrival::Now();
+    if (reader->take_next_sample(&sample, &info) != ReturnCode_t::RETCODE_OK) return;
+    if (info.valid_data) on_sample(sample, arrival);
+  }
+}
+
 }  // namespace
 
 class DdsService::FrameListener : public CountingListener {
@@ -59,35 +74,19 @@ class DdsService::FrameListener : public CountingListener {
         svc_(svc) {}
 
   void on_data_available(dds::DataReader* reader) override {
-    msg::PointFrame sample;
-    dds::SampleInfo info;
-    for (;;) {
-      const int64_t wall = WallNs();
-      const int64_t start = SteadyNs();
-      if (reader->take_next_sample(&sample, &info) != ReturnCode_t::RETCODE_OK) break;
-      if (!info.valid_data) continue;
-      Status st = ValidateStreamId(sample.stream_id(), svc_->limits_);
-      if (st.ok()) st = ValidatePoints(sample.xyz().data(), sample.xyz().size(), svc_->limits_);
-      if (!st.ok()) {
-        svc_->pipeline_->RefuseInvalid(sample.stream_id(), sample.seq(), sample.source_stamp_ns(),
-                                       sample.episode_id(), st);
-        continue;
-      }
-      auto frame = std::make_unique<Frame>();
-      frame->stream_id = std::move(sample.stream_id());
-      frame->seq = sample.seq();
-      frame->source_stamp_ns = sample.source_stamp_ns();
-      frame->episode_id = sample.episode_id();
-      frame->xyz = std::move(sample.xyz());
-      frame->want_point_labels = sample.want_point_labels();
-      frame->want_feature = sample.want_feature();
-      frame->source = FrameSource::kNative;
-      frame->received_wall_ns = wall;
-      frame->received_steady_ns = start;
-      frame->decode_ns = static_cast<uint64_t>(SteadyNs() - start);
-      svc_->pipeline_->Submit(std::move(frame));
-      sample = msg::PointFrame();
-    }
+    TakeEachSample<msg::PointFrame>(
+        reader, [this](msg::PointFrame& sample, const SampleArrival& arrival) {
+          if (!svc_->Serves(sample.stream_id(), arrival.steady_ns)) return;
+          FramePtr frame;
+          const Status st = FrameFromPointFrame(&sample, svc_->limits_, arrival, &frame);
+          if (!st.ok()) {
+            svc_->pipeline_->RefuseInvalid(sample.stream_id(), sample.seq(),
+                                           sample.source_stamp_ns(), sample.episode_id(), st);
+            return;
+          }
+          svc_->pipeline_->Submit(std::move(frame));
+          sample = msg::PointFrame();  // its stream id and points were moved out
+        });
   }
 
  private:
@@ -99,46 +98,33 @@ class DdsService::Cloud2Listener : public CountingListener {
   Cloud2Listener(DdsService* svc, const std::string& dds_topic)
       : CountingListener(&svc->samples_lost_, &svc->samples_rejected_, svc->log_, dds_topic),
         svc_(svc),
-        topic_stream_id_(wire::StreamIdFromRosTopic(dds_topic)) {}
+        topic_stream_id_(wire::StreamIdFromRosTopic(dds_topic)),
+        stream_id_from_frame_id_(svc->config_.pointcloud2_stream_id() ==
+                                 proto::STREAM_ID_FROM_FRAME_ID) {}
 
   void on_data_available(dds::DataReader* reader) override {
-    sensor_msgs::msg::dds_::PointCloud2_ cloud;
-    dds::SampleInfo info;
-    for (;;) {
-      const int64_t wall = WallNs();
-      const int64_t start = SteadyNs();
-      if (reader->take_next_sample(&cloud, &info) != ReturnCode_t::RETCODE_OK) break;
-      if (!info.valid_data) continue;
-      const bool from_frame_id =
-          svc_->config_.pointcloud2_stream_id() == proto::STREAM_ID_FROM_FRAME_ID;
-      const std::string& id = from_frame_id ? cloud.header().frame_id() : topic_stream_id_;
-      // No seq in a ROS 2 header: the stamp orders the stream instead.
-      const int64_t stamp = static_cast<int64_t>(cloud.header().stamp().sec()) * 1'000'000'000 +
-                            cloud.header().stamp().nanosec();
-      auto frame = std::make_unique<Frame>();
-      Status st = ValidateStreamId(id, svc_->limits_);
-      if (st.ok()) st = DecodePointCloud2(cloud, svc_->limits_.max_points, &frame->xyz);
-      if (st.ok()) st = ValidatePoints(frame->xyz.data(), frame->xyz.size(), svc_->limits_);
-      if (!st.ok()) {
-        svc_->pipeline_->RefuseInvalid(id, static_cast<uint64_t>(stamp), stamp, 0,
-                                       st.WithContext("topic " + topic_));
-        continue;
-      }
-      frame->stream_id = id;
-      frame->seq = static_cast<uint64_t>(stamp);
-      frame->seq_is_stamp = true;
-      frame->source_stamp_ns = stamp;
-      frame->source = FrameSource::kPointCloud2;
-      frame->received_wall_ns = wall;
-      frame->received_steady_ns = start;
-      frame->decode_ns = static_cast<uint64_t>(SteadyNs() - start);
-      svc_->pipeline_->Submit(std::move(frame));
-    }
+    TakeEachSample<sensor_msgs::msg::dds_::PointCloud2_>(
+        reader,
+        [this](const sensor_msgs::msg::dds_::PointCloud2_& cloud, const SampleArrival& arrival) {
+          const std::string& stream_id =
+              stream_id_from_frame_id_ ? cloud.header().frame_id() : topic_stream_id_;
+          if (!svc_->Serves(stream_id, arrival.steady_ns)) return;
+          FramePtr frame;
+          const Status st = FrameFromPointCloud2(cloud, stream_id, svc_->limits_, arrival, &frame);
+          if (!st.ok()) {
+            const int64_t stamp_ns = PointCloud2StampNs(cloud);
+            svc_->pipeline_->RefuseInvalid(stream_id, static_cast<uint64_t>(stamp_ns), stamp_ns, 0,
+                                           st.WithContext("topic " + topic_));
+            return;
+          }
+          svc_->pipeline_->Submit(std::move(frame));
+        });
   }
 
  private:
   DdsService* svc_;
   const std::string topic_stream_id_;
+  const bool stream_id_from_frame_id_;
 };
 
 class DdsService::BatchListener : public CountingListener {
@@ -153,6 +139,36 @@ class DdsService::BatchListener : public CountingListener {
     while (reader->take_next_sample(&req, &info) == ReturnCode_t::RETCODE_OK) {
       if (info.valid_data) svc_->batch_->Submit(std::move(req));
       req = msg::BatchRequest();
+    }
+  }
+
+ private:
+  DdsService* svc_;
+};
+
+// Streams handed over to this replica (docs/design/fleet.md).
+class DdsService::StateListener : public CountingListener {
+ public:
+  StateListener(DdsService* svc, const std::string& topic)
+      : CountingListener(&svc->samples_lost_, &svc->samples_rejected_, svc->log_, topic),
+        svc_(svc) {}
+
+  void on_data_available(dds::DataReader* reader) override {
+    for (;;) {
+      auto state = std::make_unique<msg::StreamState>();
+      dds::SampleInfo info;
+      if (reader->take_next_sample(state.get(), &info) != ReturnCode_t::RETCODE_OK) return;
+      if (!info.valid_data || state->to_replica() != svc_->ownership_->self()) continue;
+      if (state->model_fingerprint() != svc_->model_fingerprint_) {
+        spdlog::warn(
+            "fleet: state of stream '{}' from replica '{}' refused: it was made by "
+            "another model (fingerprint {:x}, this replica's {:x}); the stream starts "
+            "fresh",
+            state->stream_id(), state->from_replica(), state->model_fingerprint(),
+            svc_->model_fingerprint_);
+        continue;
+      }
+      svc_->pipeline_->Adopt(std::move(state));
     }
   }
 
@@ -202,6 +218,17 @@ Status DdsService::OpenWriters() {
   };
   PN4D_RETURN_IF_ERROR(
       writer(names_.labels, config_.labels_qos(), max_instances_, &labels_writer_));
+  if (ownership_ != nullptr) {
+    PN4D_RETURN_IF_ERROR(wire::RegisterFleetFilter(participant_));
+    // One sample per moving stream, reliable so it always arrives.
+    proto::DdsQos state_qos;
+    state_qos.set_reliable(true);
+    state_qos.set_depth(1);
+    PN4D_RETURN_IF_ERROR(writer(names_.stream_state, state_qos, max_instances_, &state_writer_));
+    membership_ = std::make_unique<FleetMembership>(announce_, config_.fleet().lease_ms());
+    PN4D_RETURN_IF_ERROR(
+        membership_->Start(participant_, publisher_, subscriber_, names_.replicas));
+  }
   PN4D_RETURN_IF_ERROR(writer(names_.telemetry, config_.telemetry_qos(), 1, &telemetry_writer_));
   PN4D_RETURN_IF_ERROR(writer(names_.batch_reply, config_.batch_qos(), 1, &reply_writer_));
   return Status::Ok();
@@ -211,9 +238,22 @@ Status DdsService::OpenReaders(Pipeline* pipeline, BatchService* batch) {
   pipeline_ = pipeline;
   batch_ = batch;
   auto reader = [&](const std::string& topic_name, const std::string& type, const proto::DdsQos& q,
-                    int instances, std::unique_ptr<dds::DataReaderListener> listener) -> Status {
-    dds::Topic* topic = MakeTopic(topic_name, type);
-    if (topic == nullptr) return Status::IoError("cannot create DDS topic " + topic_name);
+                    int instances, std::unique_ptr<dds::DataReaderListener> listener,
+                    bool fleet_filtered = false) -> Status {
+    dds::Topic* related = MakeTopic(topic_name, type);
+    if (related == nullptr) return Status::IoError("cannot create DDS topic " + topic_name);
+    dds::TopicDescription* topic = related;
+    if (fleet_filtered) {
+      // The filter's parameters start empty (serve nothing) and follow the
+      // live set (UpdateFleetFilter).
+      frames_filter_ = participant_->create_contentfilteredtopic(
+          topic_name + "/" + ownership_->self(), related, ownership_->self(),
+          wire::FleetFilterParameters(ownership_->replication(), {}), wire::kFleetFilterClass);
+      if (frames_filter_ == nullptr) {
+        return Status::IoError("cannot create the fleet's content filter on " + topic_name);
+      }
+      topic = frames_filter_;
+    }
     dds::StatusMask mask = dds::StatusMask::data_available()
                            << dds::StatusMask::sample_lost() << dds::StatusMask::sample_rejected();
     dds::DataReader* r =
@@ -224,9 +264,17 @@ Status DdsService::OpenReaders(Pipeline* pipeline, BatchService* batch) {
     spdlog::info("subscribed to {} ({})", topic_name, type);
     return Status::Ok();
   };
-  PN4D_RETURN_IF_ERROR(reader(names_.frames.topic, names_.frames.type, config_.input_qos(),
-                              max_instances_,
-                              std::make_unique<FrameListener>(this, names_.frames.topic)));
+  PN4D_RETURN_IF_ERROR(
+      reader(names_.frames.topic, names_.frames.type, config_.input_qos(), max_instances_,
+             std::make_unique<FrameListener>(this, names_.frames.topic), ownership_ != nullptr));
+  if (ownership_ != nullptr) {
+    proto::DdsQos state_qos;
+    state_qos.set_reliable(true);
+    state_qos.set_depth(1);
+    PN4D_RETURN_IF_ERROR(reader(names_.stream_state.topic, names_.stream_state.type, state_qos,
+                                max_instances_,
+                                std::make_unique<StateListener>(this, names_.stream_state.topic)));
+  }
   for (const std::string& ros : config_.topics().pointcloud2()) {
     const std::string t = wire::RosTopicName(ros);
     PN4D_RETURN_IF_ERROR(reader(t, wire::kPointCloud2TypeName, config_.input_qos(), 1,
@@ -258,6 +306,37 @@ void DdsService::StreamEnded(const std::string& stream_id) {
   key.stream_id(stream_id);
   // Frees the writer's instance slot; labels already written stay queued.
   labels_writer_->unregister_instance(&key, dds::HANDLE_NIL);
+}
+
+void DdsService::EnableFleet(StreamOwnership* ownership, msg::ReplicaAnnounce announce) {
+  ownership_ = ownership;
+  announce_ = std::move(announce);
+  model_fingerprint_ = announce_.model_fingerprint();
+}
+
+bool DdsService::Serves(const std::string& stream_id, int64_t now_ns) {
+  if (ownership_ == nullptr || ownership_->Serves(stream_id, now_ns)) return true;
+  frames_not_served_.fetch_add(1, std::memory_order_relaxed);
+  return false;
+}
+
+void DdsService::UpdateFleetFilter(const std::vector<std::string>& members,
+                                   const std::vector<std::string>& previous_in_grace) {
+  if (frames_filter_ == nullptr) return;
+  std::vector<std::string> params =
+      wire::FleetFilterParameters(ownership_->replication(), members, previous_in_grace);
+  if (params == filter_params_) return;
+  if (frames_filter_->set_expression_parameters(params) != ReturnCode_t::RETCODE_OK) {
+    spdlog::error(
+        "fleet: the frames' content filter refused its parameters; this replica "
+        "still drops the frames of other replicas' streams itself");
+    return;
+  }
+  filter_params_ = std::move(params);
+}
+
+bool DdsService::PublishState(const msg::StreamState& state) {
+  return state_writer_ != nullptr && state_writer_->write(const_cast<msg::StreamState*>(&state));
 }
 
 bool DdsService::PublishReply(const msg::BatchReply& reply) {

@@ -15,6 +15,7 @@
 #include <fastdds/dds/subscriber/DataReader.hpp>
 #include <fastdds/dds/subscriber/DataReaderListener.hpp>
 #include <fastdds/dds/subscriber/Subscriber.hpp>
+#include <fastdds/dds/topic/ContentFilteredTopic.hpp>
 #include <fastdds/dds/topic/Topic.hpp>
 
 #include <atomic>
@@ -25,9 +26,11 @@
 #include "pn4d/proto/serve_config.pb.h"
 #include "pn4d_telemetry.h"
 #include "service/batch_service.h"
+#include "service/fleet_membership.h"
 #include "service/label_sink.h"
 #include "service/pipeline.h"
 #include "service/rate_limited_log.h"
+#include "service/stream_ownership.h"
 #include "wire/topic_names.h"
 
 namespace pn4d::service {
@@ -50,6 +53,19 @@ class DdsService : public LabelSink, public BatchReplySink {
   bool PublishReply(const msg::BatchReply& reply) override;
   bool PublishTelemetry(const msg::Telemetry& report);
 
+  // Fleet (docs/design/fleet.md), before OpenWriters: frames are read
+  // through the fleet's content filter, and only those of streams
+  // `ownership` serves are taken; `announce` is this replica's membership
+  // sample. Both outlive the service.
+  void EnableFleet(StreamOwnership* ownership, msg::ReplicaAnnounce announce);
+  FleetMembership* membership() { return membership_.get(); }
+  // The frames' filter follows the live set (repeats are ignored). Main loop.
+  void UpdateFleetFilter(const std::vector<std::string>& members,
+                         const std::vector<std::string>& previous_in_grace);
+  // A moving stream's state, for its next owner. Any thread.
+  bool PublishState(const msg::StreamState& state);
+  uint64_t frames_not_served() const { return frames_not_served_.load(); }
+
   uint64_t samples_lost() const { return samples_lost_.load(); }
   uint64_t samples_rejected() const { return samples_rejected_.load(); }
   const wire::ServiceNames& names() const { return names_; }
@@ -57,13 +73,17 @@ class DdsService : public LabelSink, public BatchReplySink {
   class FrameListener;
   class Cloud2Listener;
   class BatchListener;
+  class StateListener;
 
  private:
+  friend class StateListener;
   friend class FrameListener;
   friend class Cloud2Listener;
   friend class BatchListener;
 
   eprosima::fastdds::dds::Topic* MakeTopic(const std::string& name, const std::string& type);
+  // Whether this replica serves the stream now; counts the frames it drops.
+  bool Serves(const std::string& stream_id, int64_t now_ns);
 
   const proto::ServeConfig& config_;
   RateLimitedLog* log_;
@@ -78,6 +98,14 @@ class DdsService : public LabelSink, public BatchReplySink {
   eprosima::fastdds::dds::Subscriber* subscriber_ = nullptr;
   eprosima::fastdds::dds::DataWriter* labels_writer_ = nullptr;
   eprosima::fastdds::dds::DataWriter* telemetry_writer_ = nullptr;
+  eprosima::fastdds::dds::DataWriter* state_writer_ = nullptr;
+  eprosima::fastdds::dds::ContentFilteredTopic* frames_filter_ = nullptr;
+  std::vector<std::string> filter_params_;
+  StreamOwnership* ownership_ = nullptr;
+  msg::ReplicaAnnounce announce_;
+  uint64_t model_fingerprint_ = 0;
+  std::unique_ptr<FleetMembership> membership_;
+  std::atomic<uint64_t> frames_not_served_{0};
   eprosima::fastdds::dds::DataWriter* reply_writer_ = nullptr;
   std::vector<eprosima::fastdds::dds::DataReader*> readers_;
   std::vector<std::unique_ptr<eprosima::fastdds::dds::DataReaderListener>> listeners_;

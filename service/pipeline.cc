@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <limits>
 
 #include "common/clock.h"
 #include "service/telemetry_report.h"
@@ -37,6 +38,7 @@ PipelineOptions PipelineOptionsFromConfig(const proto::ServeConfig& c) {
   o.history_max_bytes = static_cast<size_t>(p.history_max_bytes());
   o.processor.always_point_labels = p.point_labels();
   o.processor.always_feature = p.feature();
+  o.replica_id = c.fleet().enabled() ? c.fleet().replica_id() : c.service_id();
   return o;
 }
 
@@ -75,6 +77,11 @@ std::shared_ptr<Session> Pipeline::NewSessionLocked(const std::string& stream_id
   so.history_frames = options_.history_frames;
   so.history_max_bytes = options_.history_max_bytes;
   auto s = std::make_shared<Session>(stream_id, model_.NewSession(StreamSeed(stream_id)), so);
+  if (new_stream_policy_) {
+    NewStream policy = new_stream_policy_(stream_id);
+    s->hold_until_ns.store(policy.hold_until_ns, std::memory_order_relaxed);
+    s->worker.pending_failover = std::move(policy.failover);
+  }
   table_.emplace(stream_id, s);
   return s;
 }
@@ -107,7 +114,7 @@ SubmitOutcome Pipeline::Submit(FramePtr frame) {
     FrameProcessor::FillStatusLabel(frame->stream_id, frame->seq, frame->source_stamp_ns,
                                     frame->episode_id, msg::STATUS_REJECTED_SESSION_LIMIT, detail,
                                     &label);
-    if (!sink_->PublishLabel(label)) totals_.publish_failures.fetch_add(1);
+    if (!SendLabel(&label)) totals_.publish_failures.fetch_add(1);
     sink_->StreamEnded(frame->stream_id);
     return SubmitOutcome::kRejectedSessionLimit;
   }
@@ -171,12 +178,37 @@ void Pipeline::WorkerLoop() {
 
 void Pipeline::RunTurn(std::shared_ptr<Session> s) {
   ServeControl(s.get());
+  if (s->hold_until_ns.load(std::memory_order_acquire) != 0) {
+    // Held for a hand-over: its frames wait. Adopt and ReleaseExpiredHolds
+    // clear the hold, then schedule; if they did so while we held the
+    // session, we see it here and put it back ourselves.
+    s->scheduled.store(false, std::memory_order_seq_cst);
+    std::atomic_thread_fence(std::memory_order_seq_cst);
+    if ((s->control.size_approx() > 0 || s->hold_until_ns.load(std::memory_order_acquire) == 0) &&
+        !s->scheduled.exchange(true, std::memory_order_acq_rel)) {
+      run_queue_.enqueue(std::move(s));
+    }
+    return;
+  }
+  Session::WorkerState& w = s->worker;
   for (int i = 0; i < options_.max_frames_per_turn; ++i) {
     FramePtr frame;
     if (!s->ring.TryPop(&frame)) break;
+    if (w.adopted && frame->episode_id == w.adopted_episode &&
+        frame->seq <= w.adopted_through_seq) {
+      // The replica the stream came from labelled it.
+      continue;
+    }
     msg::FrameLabels label;
     const int64_t now = SteadyNs();
     if (processor_.Process(s.get(), *frame, now, &label)) {
+      if (!w.pending_failover.empty()) {
+        if (label.status() == msg::STATUS_OK) {
+          label.status(msg::STATUS_SESSION_RESET_FAILOVER);
+          label.status_detail(w.pending_failover);
+        }
+        w.pending_failover.clear();
+      }
       Publish(s.get(), &label);
       s->latency.queue_wait.Record(label.latency().queue_wait_ns());
       s->latency.decode.Record(label.latency().decode_ns());
@@ -200,21 +232,129 @@ void Pipeline::RunTurn(std::shared_ptr<Session> s) {
 }
 
 void Pipeline::ServeControl(Session* s) {
-  std::unique_ptr<HistoryRequest> req;
+  ControlRequest req;
   while (s->control.try_dequeue(req)) {
-    req->reply.set_value(s->History(req->first_seq, req->last_seq));
-    req.reset();
+    if (req.history)
+      req.history->reply.set_value(s->History(req.history->first_seq, req.history->last_seq));
+    if (req.adopt) ApplyAdoption(s, *req.adopt);
+    req = ControlRequest{};
   }
+}
+
+void Pipeline::ApplyAdoption(Session* s, const msg::StreamState& state) {
+  Session::WorkerState& w = s->worker;
+  if (w.engine.frames_seen() > 0 || w.adopted) {
+    spdlog::warn(
+        "stream '{}': state from replica '{}' arrived after this replica started the "
+        "stream without it; refused, the stream goes on from its own state",
+        s->stream_id(), state.from_replica());
+    return;
+  }
+  const std::string bytes(reinterpret_cast<const char*>(state.engine_state().data()),
+                          state.engine_state().size());
+  if (Status st = w.engine.Deserialize(bytes); !st.ok()) {
+    spdlog::warn("stream '{}': state from replica '{}' refused: {}; the stream starts fresh",
+                 s->stream_id(), state.from_replica(), st.message());
+    w.pending_failover =
+        "state from replica '" + state.from_replica() + "' refused: " + st.message();
+  } else {
+    w.has_last = state.has_last();
+    w.last_seq = state.last_seq();
+    w.last_episode = state.last_episode();
+    w.last_source_stamp_ns = state.last_source_stamp_ns();
+    w.adopted = state.has_last();
+    w.adopted_through_seq = state.last_seq();
+    w.adopted_episode = state.last_episode();
+    w.pending_failover.clear();
+    totals_.streams_adopted.fetch_add(1, std::memory_order_relaxed);
+    spdlog::info("stream '{}': continues from replica '{}' after seq {} ({} frames of state)",
+                 s->stream_id(), state.from_replica(), state.last_seq(), w.engine.frames_seen());
+  }
+  s->hold_until_ns.store(0, std::memory_order_release);
+}
+
+void Pipeline::SetNewStreamPolicy(std::function<NewStream(const std::string&)> policy) {
+  new_stream_policy_ = std::move(policy);
+}
+
+void Pipeline::Adopt(std::unique_ptr<msg::StreamState> state) {
+  std::unique_lock lock(table_mu_);
+  if (!accepting_.load(std::memory_order_acquire)) return;
+  auto it = table_.find(state->stream_id());
+  std::shared_ptr<Session> s =
+      it != table_.end() ? it->second : NewSessionLocked(state->stream_id());
+  ControlRequest req;
+  req.adopt = std::move(state);
+  s->control.enqueue(std::move(req));
+  // The adoption clears the hold; the turn that serves it runs held frames.
+  s->hold_until_ns.store(0, std::memory_order_release);
+  Schedule(s.get());
+}
+
+void Pipeline::ReleaseExpiredHolds(int64_t now) {
+  std::shared_lock lock(table_mu_);
+  for (const auto& [id, s] : table_) {
+    const int64_t hold = s->hold_until_ns.load(std::memory_order_acquire);
+    if (hold == 0 || now < hold) continue;
+    int64_t expected = hold;
+    if (!s->hold_until_ns.compare_exchange_strong(expected, 0)) continue;
+    // The session's first label says why (NewStream::failover, set when it
+    // was created held).
+    Schedule(s.get());
+  }
+}
+
+Pipeline::HandOverOutcome Pipeline::HandOver(const std::string& stream_id,
+                                             const std::string& detail, msg::StreamState* state) {
+  std::shared_ptr<Session> s;
+  {
+    std::unique_lock lock(table_mu_);
+    auto it = table_.find(stream_id);
+    if (it == table_.end()) return HandOverOutcome::kNotFound;
+    Session* candidate = it->second.get();
+    bool expected = false;
+    // As in EvictIdle: claiming `scheduled` keeps every worker away.
+    if (candidate->ring.SizeApprox() != 0 || candidate->control.size_approx() != 0 ||
+        candidate->hold_until_ns.load() != 0 ||
+        !candidate->scheduled.compare_exchange_strong(expected, true)) {
+      return HandOverOutcome::kBusy;
+    }
+    s = std::move(it->second);
+    table_.erase(it);
+  }
+  const Session::WorkerState& w = s->worker;
+  state->stream_id(stream_id);
+  state->has_last(w.has_last);
+  state->last_seq(w.last_seq);
+  state->last_episode(w.last_episode);
+  state->last_source_stamp_ns(w.last_source_stamp_ns);
+  const std::string bytes = w.engine.Serialize();
+  state->engine_state().assign(bytes.begin(), bytes.end());
+  EndSession(s, msg::STATUS_END_OF_SESSION_MOVED, detail);
+  return HandOverOutcome::kHandedOver;
+}
+
+std::vector<std::string> Pipeline::StreamIds() const {
+  std::shared_lock lock(table_mu_);
+  std::vector<std::string> ids;
+  ids.reserve(table_.size());
+  for (const auto& [id, s] : table_) ids.push_back(id);
+  return ids;
 }
 
 void Pipeline::Publish(Session* s, msg::FrameLabels* label) {
   const int64_t start = SteadyNs();
-  if (!sink_->PublishLabel(*label)) {
+  if (!SendLabel(label)) {
     totals_.publish_failures.fetch_add(1, std::memory_order_relaxed);
     log_->Warn(Problem::kPublish, "stream '" + s->stream_id() + "': label seq " +
                                       std::to_string(label->seq()) + " could not be published");
   }
   s->latency.publish.Record(static_cast<uint64_t>(SteadyNs() - start));
+}
+
+bool Pipeline::SendLabel(msg::FrameLabels* label) {
+  if (!options_.replica_id.empty()) label->served_by(options_.replica_id);
+  return sink_->PublishLabel(*label);
 }
 
 void Pipeline::RefuseInvalid(const std::string& stream_id, uint64_t seq, int64_t stamp_ns,
@@ -234,7 +374,7 @@ void Pipeline::RefuseInvalid(const std::string& stream_id, uint64_t seq, int64_t
   msg::FrameLabels label;
   FrameProcessor::FillStatusLabel(stream_id, seq, stamp_ns, episode, msg::STATUS_INVALID_INPUT,
                                   why.message(), &label);
-  if (!sink_->PublishLabel(label)) totals_.publish_failures.fetch_add(1);
+  if (!SendLabel(&label)) totals_.publish_failures.fetch_add(1);
   // A refused frame of an unknown stream opens nothing: release its instance.
   if (!live) sink_->StreamEnded(stream_id);
 }
@@ -254,12 +394,14 @@ void Pipeline::EndSession(const std::shared_ptr<Session>& s, msg::LabelStatus st
   while (s->ring.TryPop(&frame)) ++left;
   s->counters.dropped_shutdown.fetch_add(left, std::memory_order_relaxed);
   label.dropped_shutdown(left);
-  std::unique_ptr<HistoryRequest> req;
+  ControlRequest req;
   while (s->control.try_dequeue(req)) {
-    req->reply.set_value(HistorySlice{
-        Status::NotFound("stream '" + s->stream_id() + "' ended (" + detail + ")"), {}});
+    if (req.history) {
+      req.history->reply.set_value(HistorySlice{
+          Status::NotFound("stream '" + s->stream_id() + "' ended (" + detail + ")"), {}});
+    }
   }
-  if (!sink_->PublishLabel(label)) totals_.publish_failures.fetch_add(1);
+  if (!SendLabel(&label)) totals_.publish_failures.fetch_add(1);
   sink_->StreamEnded(s->stream_id());
   RetireCounters(s.get());
 }
@@ -315,10 +457,11 @@ int Pipeline::EvictIdle(int64_t now) {
 
 HistorySlice Pipeline::FetchHistory(const std::string& stream_id, uint64_t first_seq,
                                     uint64_t last_seq, int64_t timeout_ns) {
-  auto req = std::make_unique<HistoryRequest>();
-  req->first_seq = first_seq;
-  req->last_seq = last_seq;
-  std::future<HistorySlice> reply = req->reply.get_future();
+  ControlRequest req;
+  req.history = std::make_unique<HistoryRequest>();
+  req.history->first_seq = first_seq;
+  req.history->last_seq = last_seq;
+  std::future<HistorySlice> reply = req.history->reply.get_future();
   {
     std::shared_lock lock(table_mu_);
     auto it = table_.find(stream_id);
@@ -342,6 +485,9 @@ bool Pipeline::Drain(int64_t timeout_ns) {
     std::unique_lock lock(table_mu_);
     accepting_.store(false, std::memory_order_release);
   }
+  // A stream held for a hand-over gets no state now: its frames are
+  // processed like the rest (the first label says RESET_FAILOVER).
+  ReleaseExpiredHolds(std::numeric_limits<int64_t>::max());
   const int64_t deadline = SteadyNs() + timeout_ns;
   bool done = false;
   while (!done) {

@@ -14,6 +14,7 @@
 
 #include <atomic>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <shared_mutex>
@@ -47,6 +48,7 @@ struct PipelineOptions {
   int history_frames = 64;
   size_t history_max_bytes = 16u << 20;
   ProcessorOptions processor;
+  std::string replica_id;  // every label's served_by (fleet.replica_id, or service_id)
 };
 
 // PipelineOptions from a validated ServeConfig.
@@ -95,11 +97,42 @@ class Pipeline {
   // processed in time. Idempotent.
   bool Drain(int64_t timeout_ns);
 
+  // Fleet (docs/design/fleet.md). What a stream new to this pipeline waits
+  // for: `hold_until_ns` > 0 holds its frames for a hand-over until then;
+  // a non-empty `failover` makes its first label RESET_FAILOVER, saying so.
+  struct NewStream {
+    int64_t hold_until_ns = 0;
+    std::string failover;
+  };
+  // Called under the table lock for every new stream; set before Start.
+  void SetNewStreamPolicy(std::function<NewStream(const std::string& stream_id)> policy);
+
+  // Gives a held (or new) stream the state handed over by the replica it
+  // moves from. The worker that next holds it restores it, if it has not
+  // stepped a frame yet. Any thread.
+  void Adopt(std::unique_ptr<msg::StreamState> state);
+
+  // Releases every session whose hold expired by `now`: it starts without
+  // the state, its first label says RESET_FAILOVER. Main loop.
+  void ReleaseExpiredHolds(int64_t now_steady_ns);
+
+  enum class HandOverOutcome { kHandedOver, kBusy, kNotFound };
+  // Moves a stream out: when its ring is empty and no worker holds it,
+  // removes it, fills `state` with its engine state and bookkeeping, and
+  // ends it with END_OF_SESSION_MOVED (detail `detail`). kBusy: frames are
+  // still queued or a worker holds it; try again later. Main loop.
+  HandOverOutcome HandOver(const std::string& stream_id, const std::string& detail,
+                           msg::StreamState* state);
+
+  // The streams with a session now. Any thread.
+  std::vector<std::string> StreamIds() const;
+
   // Fills the per-stream rows (at most max_streams, busiest first), totals,
   // and pipeline-level fields of a telemetry report. One caller at a time.
   void CollectTelemetry(int max_streams, msg::Telemetry* report);
 
   size_t sessions_active() const;
+  uint64_t streams_adopted() const { return totals_.streams_adopted.load(); }
   size_t run_queue_depth() const { return run_queue_.size_approx(); }
   int workers() const { return options_.workers; }
   // Upper bound on the bytes one stream can hold: ring, history, engine state.
@@ -112,19 +145,25 @@ class Pipeline {
     std::atomic<uint64_t> rejected_shutdown{0};
     std::atomic<uint64_t> sessions_evicted{0};
     std::atomic<uint64_t> publish_failures{0};
+    std::atomic<uint64_t> streams_adopted{0};
   };
 
   std::shared_ptr<Session> NewSessionLocked(const std::string& stream_id);
+  // Worker: restores a handed-over state; false (logged) when refused.
+  void ApplyAdoption(Session* s, const msg::StreamState& state);
   SubmitOutcome Enqueue(Session* s, FramePtr frame);
   void Schedule(Session* s);
   void WorkerLoop();
   void RunTurn(std::shared_ptr<Session> s);
   void ServeControl(Session* s);
   void Publish(Session* s, msg::FrameLabels* label);
+  // Every label goes out through here: it names this replica.
+  bool SendLabel(msg::FrameLabels* label);
   void EndSession(const std::shared_ptr<Session>& s, msg::LabelStatus status,
                   const std::string& detail);
   void RetireCounters(Session* s);
 
+  std::function<NewStream(const std::string&)> new_stream_policy_;
   const Model& model_;
   const PipelineOptions options_;
   LabelSink* sink_;

@@ -53,6 +53,13 @@ void FillServeDefaults(proto::ServeConfig* c) {
   if (!c->has_batch_qos()) *c->mutable_batch_qos() = wire::DefaultBatchQos();
   if (c->log_interval_ms() == 0) c->set_log_interval_ms(1000);
   if (c->log_level().empty()) c->set_log_level("info");
+  proto::FleetConfig* f = c->mutable_fleet();
+  if (f->replica_id().empty()) f->set_replica_id(c->service_id());
+  if (f->lease_ms() == 0) f->set_lease_ms(1000);
+  if (f->settle_ms() == 0) f->set_settle_ms(f->lease_ms());
+  if (f->replication() == 0) f->set_replication(1);
+  if (f->handover_grace_ms() == 0) f->set_handover_grace_ms(200);
+  if (f->handover_timeout_ms() == 0) f->set_handover_timeout_ms(500);
 }
 
 Status ValidateServeConfig(const proto::ServeConfig& c) {
@@ -86,6 +93,12 @@ Status ValidateServeConfig(const proto::ServeConfig& c) {
   PN4D_RETURN_IF_ERROR(wire::ValidateQos(c.labels_qos(), "labels_qos"));
   PN4D_RETURN_IF_ERROR(wire::ValidateQos(c.telemetry_qos(), "telemetry_qos"));
   PN4D_RETURN_IF_ERROR(wire::ValidateQos(c.batch_qos(), "batch_qos"));
+  PN4D_RETURN_IF_ERROR(Range("fleet.lease_ms", c.fleet().lease_ms(), 100, 600'000));
+  PN4D_RETURN_IF_ERROR(Range("fleet.settle_ms", c.fleet().settle_ms(), 0, 600'000));
+  PN4D_RETURN_IF_ERROR(Range("fleet.replication", c.fleet().replication(), 1, 1));
+  PN4D_RETURN_IF_ERROR(Range("fleet.handover_grace_ms", c.fleet().handover_grace_ms(), 1, 60'000));
+  PN4D_RETURN_IF_ERROR(
+      Range("fleet.handover_timeout_ms", c.fleet().handover_timeout_ms(), 1, 60'000));
   static const char* kLevels[] = {"trace", "debug", "info", "warn", "error", "critical", "off"};
   bool level_ok = false;
   for (const char* l : kLevels) level_ok |= c.log_level() == l;

@@ -19,6 +19,7 @@
 #include "engine/model.h"
 #include "service/batch_service.h"
 #include "service/dds_service.h"
+#include "service/fleet_controller.h"
 #include "service/pipeline.h"
 #include "service/serve_config.h"
 
@@ -88,7 +89,8 @@ Status ApplyOverrides(const Overrides& o, pn4d::proto::ServeConfig* c) {
 }
 
 void Report(const pn4d::proto::ServeConfig& c, svc::Pipeline& pipeline, svc::BatchService& batch,
-            svc::DdsService& dds, uint64_t index, bool final_report) {
+            svc::DdsService& dds, const svc::StreamOwnership& ownership,
+            const svc::FleetController* fleet, uint64_t index, bool final_report) {
   pn4d::msg::Telemetry t;
   t.service_id(c.service_id());
   t.stamp_ns(WallNs());
@@ -99,6 +101,12 @@ void Report(const pn4d::proto::ServeConfig& c, svc::Pipeline& pipeline, svc::Bat
   t.batch_requests(batch.requests());
   t.dds_samples_lost(dds.samples_lost());
   t.dds_samples_rejected(dds.samples_rejected());
+  if (fleet != nullptr) {
+    t.fleet_members(ownership.members());
+    t.frames_not_served(dds.frames_not_served());
+    t.streams_handed_over(fleet->streams_handed_over());
+    t.streams_adopted(pipeline.streams_adopted());
+  }
   if (!dds.PublishTelemetry(t)) spdlog::warn("telemetry report {} could not be published", index);
   if (final_report) {
     const auto& tot = t.total();
@@ -193,8 +201,44 @@ int main(int argc, char** argv) {
 
   svc::RateLimitedLog log(static_cast<int64_t>(config.log_interval_ms()) * 1'000'000);
   svc::DdsService dds(config, &log);
+  const pn4d::proto::FleetConfig& fleet_config = config.fleet();
+  const int64_t start_ns = SteadyNs();
+  // Outside a fleet this serves every stream; in one, the main loop feeds it
+  // the live set (docs/design/fleet.md).
+  svc::StreamOwnership ownership =
+      fleet_config.enabled()
+          ? svc::StreamOwnership(fleet_config.replica_id(), fleet_config.replication(),
+                                 fleet_config.handover_grace_ms() * int64_t{1'000'000})
+          : svc::StreamOwnership();
+  if (fleet_config.enabled()) {
+    pn4d::msg::ReplicaAnnounce self;
+    self.replica_id(fleet_config.replica_id());
+    char host[256] = {};
+    gethostname(host, sizeof(host) - 1);
+    self.host(host);
+    self.started_ns(WallNs());
+    self.replication(static_cast<uint32_t>(fleet_config.replication()));
+    self.model_fingerprint(pn4d::ConfigFingerprint(model->config()));
+    self.serving(false);
+    dds.EnableFleet(&ownership, self);
+  }
   if (Status st = dds.OpenWriters(); !st.ok()) return Fail(st.message());
   svc::Pipeline pipeline(*model, svc::PipelineOptionsFromConfig(config), &dds, &log);
+  std::unique_ptr<svc::FleetController> fleet;
+  if (fleet_config.enabled()) {
+    svc::FleetController::Outputs outputs;
+    outputs.members_changed = [&dds](const std::vector<std::string>& members,
+                                     const std::vector<std::string>& previous) {
+      dds.UpdateFleetFilter(members, previous);
+    };
+    outputs.publish_state = [&dds](const pn4d::msg::StreamState& s) { return dds.PublishState(s); };
+    fleet = std::make_unique<svc::FleetController>(
+        fleet_config, pn4d::ConfigFingerprint(model->config()), dds.membership(), &ownership,
+        &pipeline, std::move(outputs), start_ns);
+    svc::FleetController* controller = fleet.get();
+    pipeline.SetNewStreamPolicy(
+        [controller](const std::string& id) { return controller->NewStreamPolicy(id); });
+  }
   svc::BatchOptions bo;
   bo.workers = config.batch().workers();
   bo.queue_capacity = config.batch().queue_capacity();
@@ -219,8 +263,10 @@ int main(int argc, char** argv) {
   int signal_number = 0;
   while (signal_number == 0) {
     const int64_t wait_ns = std::max<int64_t>(next_report - SteadyNs(), 1'000'000);
-    // Eviction runs at least every 100 ms so idle timeouts stay accurate.
-    const int64_t tick = std::min<int64_t>(wait_ns, 100'000'000);
+    // Eviction runs at least every 100 ms so idle timeouts stay accurate; a
+    // fleet replica ticks every 20 ms, so that it sees a change of the set
+    // within a few ms of the others.
+    const int64_t tick = std::min<int64_t>(wait_ns, fleet ? 20'000'000 : 100'000'000);
     timespec ts{static_cast<time_t>(tick / 1'000'000'000), static_cast<long>(tick % 1'000'000'000)};
     const int s = sigtimedwait(&signals, nullptr, &ts);
     if (s > 0) {
@@ -228,18 +274,22 @@ int main(int argc, char** argv) {
       break;
     }
     pipeline.EvictIdle(SteadyNs());
+    if (fleet) fleet->Tick(SteadyNs());
     if (SteadyNs() >= next_report) {
-      Report(config, pipeline, batch, dds, report_index++, false);
+      Report(config, pipeline, batch, dds, ownership, fleet.get(), report_index++, false);
       next_report += period_ns;
     }
   }
+  // A replica that stops hands its streams over before it drains: their
+  // next owners continue them from their state (docs/design/fleet.md).
+  if (fleet) fleet->Leave(static_cast<int64_t>(config.drain_timeout_ms()) * 1'000'000);
   spdlog::info("{}: stopping intake, draining (at most {} ms)", strsignal(signal_number),
                config.drain_timeout_ms());
   dds.CloseReaders();
   batch.Stop();
   const bool drained = pipeline.Drain(static_cast<int64_t>(config.drain_timeout_ms()) * 1'000'000);
   if (!drained) spdlog::warn("drain timed out; frames left were counted as dropped_shutdown");
-  Report(config, pipeline, batch, dds, report_index, true);
+  Report(config, pipeline, batch, dds, ownership, fleet.get(), report_index, true);
   // Give reliable readers a moment to acknowledge the last labels and report.
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
   spdlog::info("pn4d-serve stopped");

@@ -23,6 +23,7 @@
 #include "common/status.h"
 #include "concurrentqueue/concurrentqueue.h"
 #include "engine/session_state.h"
+#include "pn4d_fleet.h"
 #include "service/bounded_ring.h"
 #include "service/frame.h"
 #include "service/latency_recorder.h"
@@ -39,6 +40,14 @@ struct HistoryRequest {
   uint64_t first_seq = 0;
   uint64_t last_seq = 0;
   std::promise<HistorySlice> reply;
+};
+
+// Work for the worker that next holds a session, served before its frames:
+// a history request (batch), or a stream's state handed over by the fleet
+// replica that served it before (docs/design/fleet.md).
+struct ControlRequest {
+  std::unique_ptr<HistoryRequest> history;
+  std::unique_ptr<msg::StreamState> adopt;
 };
 
 struct SessionCounters {
@@ -71,7 +80,10 @@ class Session : public std::enable_shared_from_this<Session> {
   const SessionOptions& options() const { return options_; }
 
   BoundedRing<FramePtr> ring;
-  moodycamel::ConcurrentQueue<std::unique_ptr<HistoryRequest>> control;
+  moodycamel::ConcurrentQueue<ControlRequest> control;
+  // Fleet: while non-zero (a steady-clock deadline), the session's frames
+  // wait unprocessed for the state of the replica it moves from.
+  std::atomic<int64_t> hold_until_ns{0};
   // True while the session is on the run queue or held by a worker.
   std::atomic<bool> scheduled{false};
   std::atomic<int64_t> last_input_steady_ns{0};
@@ -91,6 +103,13 @@ class Session : public std::enable_shared_from_this<Session> {
     uint64_t last_episode = 0;
     int64_t last_source_stamp_ns = 0;
     uint32_t pending_dropped_duplicate = 0;
+    // Fleet hand-over: frames up to this seq of this episode were labelled
+    // by the replica the stream came from, and are dropped here unseen.
+    bool adopted = false;
+    uint64_t adopted_through_seq = 0;
+    uint64_t adopted_episode = 0;
+    // Non-empty: the next label is STATUS_SESSION_RESET_FAILOVER, saying this.
+    std::string pending_failover;
     std::deque<SharedFrame> history;
     size_t history_bytes = 0;
   } worker;

@@ -5,6 +5,7 @@
 #include <fastdds/dds/topic/TypeSupport.hpp>
 
 #include "pn4d_batchPubSubTypes.h"
+#include "pn4d_fleetPubSubTypes.h"
 #include "pn4d_framesPubSubTypes.h"
 #include "pn4d_labelsPubSubTypes.h"
 #include "pn4d_telemetryPubSubTypes.h"
@@ -54,6 +55,8 @@ Status RegisterTypes(dds::DomainParticipant* participant, const ServiceNames& na
       !reg(new msg::TelemetryPubSubType(), names.telemetry.type) ||
       !reg(new msg::BatchRequestPubSubType(), names.batch_request.type) ||
       !reg(new msg::BatchReplyPubSubType(), names.batch_reply.type) ||
+      !reg(new msg::ReplicaAnnouncePubSubType(), names.replicas.type, true) ||
+      !reg(new msg::StreamStatePubSubType(), names.stream_state.type, true) ||
       !reg(new sensor_msgs::msg::dds_::PointCloud2_PubSubType(), kPointCloud2TypeName)) {
     return Status::IoError("cannot register the pn4d DDS types");
   }

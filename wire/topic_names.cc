@@ -46,6 +46,14 @@ ServiceNames ResolveNames(const proto::ServeTopics& t) {
                             "pn4d_msgs::msg::dds_::BatchRequest_", ros);
   n.batch_reply = Resolve(t.batch_reply(), "pn4d/batch/reply", "pn4d::msg::BatchReply",
                           "pn4d_msgs::msg::dds_::BatchReply_", ros);
+  // Keyed by replica id even under ROS naming: no ROS node reads it, and
+  // membership is per instance.
+  n.replicas = Resolve(t.replicas(), "pn4d/replicas", "pn4d::msg::ReplicaAnnounce",
+                       "pn4d_msgs::msg::dds_::ReplicaAnnounce_", ros);
+  n.replicas.keyed = true;
+  n.stream_state = Resolve(t.stream_state(), "pn4d/fleet/state", "pn4d::msg::StreamState",
+                           "pn4d_msgs::msg::dds_::StreamState_", ros);
+  n.stream_state.keyed = true;
   return n;
 }
 

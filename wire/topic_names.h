@@ -28,6 +28,8 @@ struct ServiceNames {
   EndpointNames telemetry;
   EndpointNames batch_request;
   EndpointNames batch_reply;
+  EndpointNames replicas;      // fleet membership (docs/design/fleet.md)
+  EndpointNames stream_state;  // fleet state hand-over
 };
 
 // Fills unset topic names with their defaults and applies ROS 2 naming.

@@ -30,6 +30,10 @@ const char* StatusName(msg::LabelStatus s) {
       return "end_of_session_shutdown";
     case msg::STATUS_MODEL_ERROR:
       return "model_error";
+    case msg::STATUS_SESSION_RESET_FAILOVER:
+      return "session_reset_failover";
+    case msg::STATUS_END_OF_SESSION_MOVED:
+      return "end_of_session_moved";
   }
   return "unknown";
 }

@@ -9,6 +9,8 @@ uint32 STATUS_REJECTED_SESSION_LIMIT=4
 uint32 STATUS_END_OF_SESSION_IDLE=5
 uint32 STATUS_END_OF_SESSION_SHUTDOWN=6
 uint32 STATUS_MODEL_ERROR=7
+uint32 STATUS_SESSION_RESET_FAILOVER=8
+uint32 STATUS_END_OF_SESSION_MOVED=9
 
 string stream_id
 uint64 seq
@@ -33,3 +35,4 @@ float32[] feature
 uint32 points_in
 uint32 points_invalid
 LatencyBreakdown latency
+string served_by

@@ -13,3 +13,7 @@ uint64 dds_samples_lost
 uint64 dds_samples_rejected
 StreamTelemetry total
 StreamTelemetry[] streams
+string[] fleet_members
+uint64 frames_not_served
+uint64 streams_handed_over
+uint64 streams_adopted

@@ -1,0 +1,144 @@
+#include "service/fleet_controller.h"
+
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <thread>
+
+#include "common/clock.h"
+
+namespace pn4d::service {
+namespace {
+
+std::string Join(const std::vector<std::string>& ids) {
+  std::string out;
+  for (const auto& id : ids) out += (out.empty() ? "" : ", ") + id;
+  return out.empty() ? "none" : out;
+}
+
+std::vector<std::string> Minus(const std::vector<std::string>& a,
+                               const std::vector<std::string>& b) {
+  std::vector<std::string> out;
+  for (const auto& x : a) {
+    if (std::find(b.begin(), b.end(), x) == b.end()) out.push_back(x);
+  }
+  return out;
+}
+
+constexpr int64_t kMs = 1'000'000;
+
+}  // namespace
+
+FleetController::FleetController(const proto::FleetConfig& config, uint64_t model_fingerprint,
+                                 FleetMembership* membership, StreamOwnership* ownership,
+                                 Pipeline* pipeline, Outputs outputs, int64_t start_ns)
+    : config_(config),
+      model_fingerprint_(model_fingerprint),
+      membership_(membership),
+      ownership_(ownership),
+      pipeline_(pipeline),
+      outputs_(std::move(outputs)),
+      start_ns_(start_ns) {}
+
+void FleetController::Tick(int64_t now) {
+  std::vector<std::string> mismatched;
+  std::vector<std::string> live = membership_->Live(&mismatched);
+  for (const auto& id : mismatched) {
+    if (std::find(mismatched_logged_.begin(), mismatched_logged_.end(), id) !=
+        mismatched_logged_.end()) {
+      continue;
+    }
+    spdlog::warn(
+        "fleet: replica '{}' serves another model (fingerprint differs): streams that "
+        "move between it and '{}' start fresh",
+        id, membership_->replica_id());
+    mismatched_logged_.push_back(id);
+  }
+  const std::string& self = membership_->replica_id();
+  live.erase(std::remove(live.begin(), live.end(), self), live.end());
+  if (!serving_ && !leaving_) {
+    if (now < start_ns_ + config_.settle_ms() * kMs) return;
+    // The fleet as it was before this replica: the streams it takes from
+    // the others are then held for their state (NewStreamPolicy).
+    if (!live.empty()) ownership_->SetMembers(live, now);
+    if (Status st = membership_->StartServing(); !st.ok()) {
+      spdlog::error("fleet: {}", st.message());
+      return;
+    }
+    serving_ = true;
+    spdlog::info("fleet: replica '{}' serving, with {}", self, Join(live));
+  }
+  const std::vector<std::string> before = ownership_->members();
+  if (!leaving_) live.push_back(self);
+  if (ownership_->SetMembers(live, now)) {
+    const std::vector<std::string> after = ownership_->members();
+    spdlog::info("fleet: members {} (joined: {}; left: {})", Join(after),
+                 Join(Minus(after, before)), Join(Minus(before, after)));
+  }
+  if (outputs_.members_changed) {
+    outputs_.members_changed(ownership_->members(), ownership_->PreviousInGrace(now));
+  }
+  HandOverMovedStreams(now);
+  pipeline_->ReleaseExpiredHolds(now);
+}
+
+void FleetController::HandOverMovedStreams(int64_t now) {
+  if (now < ownership_->changed_ns() + ownership_->grace_ns()) return;
+  for (const std::string& stream : pipeline_->StreamIds()) {
+    if (ownership_->ServesNow(stream)) continue;
+    const std::string to = ownership_->OwnerOf(stream);
+    msg::StreamState state;
+    const Pipeline::HandOverOutcome outcome = pipeline_->HandOver(
+        stream, "moved to replica '" + (to.empty() ? std::string("none") : to) + "' with its state",
+        &state);
+    if (outcome != Pipeline::HandOverOutcome::kHandedOver) continue;
+    state.from_replica(membership_->replica_id());
+    state.to_replica(to);
+    state.model_fingerprint(model_fingerprint_);
+    if (to.empty() || !outputs_.publish_state || !outputs_.publish_state(state)) {
+      spdlog::warn("fleet: stream '{}' ended here; its state could not be handed over{}", stream,
+                   to.empty() ? " (no live replica)" : "");
+      continue;
+    }
+    ++handed_over_;
+    spdlog::info("fleet: stream '{}' handed over to '{}' after seq {}", stream, to,
+                 state.last_seq());
+  }
+}
+
+void FleetController::Leave(int64_t timeout_ns) {
+  if (!serving_) return;
+  leaving_ = true;
+  membership_->Leave();
+  const int64_t start = SteadyNs();
+  spdlog::info("fleet: replica '{}' leaving; handing its streams over", membership_->replica_id());
+  for (;;) {
+    const int64_t now = SteadyNs();
+    Tick(now);
+    const bool grace_over = now >= ownership_->changed_ns() + ownership_->grace_ns();
+    if ((grace_over && pipeline_->StreamIds().empty()) || now - start > timeout_ns) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+}
+
+Pipeline::NewStream FleetController::NewStreamPolicy(const std::string& stream_id) const {
+  Pipeline::NewStream policy;
+  StreamOwnership::PreviousOwner previous;
+  if (!ownership_->PreviousOwnerOf(stream_id, &previous)) return policy;
+  const int64_t hold_until =
+      previous.changed_ns + (config_.handover_grace_ms() + config_.handover_timeout_ms()) * kMs;
+  if (SteadyNs() >= hold_until) return policy;  // long after the change: a new stream
+  if (previous.live) {
+    policy.hold_until_ns = hold_until;
+    policy.failover = "replica '" + previous.replica + "' handed no state over within " +
+                      std::to_string(config_.handover_grace_ms() + config_.handover_timeout_ms()) +
+                      " ms; this replica started the stream without its history";
+  } else {
+    policy.failover = "replica '" + previous.replica +
+                      "', which served this stream, left the fleet without handing it over: its "
+                      "history is lost";
+  }
+  return policy;
+}
+
+}  // namespace pn4d::service

@@ -1,0 +1,96 @@
+#include "service/fleet_membership.h"
+
+#include <fastdds/dds/core/LoanableSequence.hpp>
+#include <fastdds/dds/publisher/qos/DataWriterQos.hpp>
+#include <fastdds/dds/subscriber/SampleInfo.hpp>
+#include <fastdds/dds/subscriber/qos/DataReaderQos.hpp>
+
+#include <algorithm>
+
+namespace pn4d::service {
+namespace dds = eprosima::fastdds::dds;
+using eprosima::fastrtps::types::ReturnCode_t;
+
+namespace {
+
+FASTDDS_SEQUENCE(ReplicaSeq, msg::ReplicaAnnounce);
+
+// Reliable, transient local, one sample per replica: a replica that starts
+// late still reads every announcement made before it. The lease is the
+// membership's failure detector; Fast DDS asserts AUTOMATIC liveliness
+// every announcement period, a third of the lease so that one lost
+// assertion does not evict a live replica.
+template <typename Qos>
+void MembershipQos(Qos* q, int lease_ms) {
+  q->reliability().kind = dds::RELIABLE_RELIABILITY_QOS;
+  q->durability().kind = dds::TRANSIENT_LOCAL_DURABILITY_QOS;
+  q->history().kind = dds::KEEP_LAST_HISTORY_QOS;
+  q->history().depth = 1;
+  q->liveliness().kind = dds::AUTOMATIC_LIVELINESS_QOS;
+  q->liveliness().lease_duration = eprosima::fastrtps::Duration_t(lease_ms * 1e-3);
+}
+
+}  // namespace
+
+FleetMembership::FleetMembership(msg::ReplicaAnnounce self, int lease_ms)
+    : self_(std::move(self)), lease_ms_(lease_ms) {}
+
+Status FleetMembership::Start(dds::DomainParticipant* participant, dds::Publisher* publisher,
+                              dds::Subscriber* subscriber, const wire::EndpointNames& names) {
+  dds::Topic* topic = participant->create_topic(names.topic, names.type, dds::TOPIC_QOS_DEFAULT);
+  if (topic == nullptr) return Status::IoError("cannot create DDS topic " + names.topic);
+  dds::DataWriterQos wq = dds::DATAWRITER_QOS_DEFAULT;
+  MembershipQos(&wq, lease_ms_);
+  wq.liveliness().announcement_period = eprosima::fastrtps::Duration_t(lease_ms_ * 1e-3 / 3);
+  writer_ = publisher->create_datawriter(topic, wq);
+  dds::DataReaderQos rq = dds::DATAREADER_QOS_DEFAULT;
+  MembershipQos(&rq, lease_ms_);
+  reader_ = subscriber->create_datareader(topic, rq);
+  if (writer_ == nullptr || reader_ == nullptr) {
+    return Status::IoError("cannot create the fleet membership endpoints on " + names.topic);
+  }
+  if (!writer_->write(&self_)) {
+    return Status::IoError("cannot announce replica '" + self_.replica_id() + "' on " +
+                           names.topic);
+  }
+  return Status::Ok();
+}
+
+std::vector<std::string> FleetMembership::Live(std::vector<std::string>* mismatched) {
+  std::vector<std::string> live;
+  if (mismatched) mismatched->clear();
+  if (reader_ == nullptr) return live;
+  // read, not take: an instance keeps its one sample, and its instance
+  // state says whether its writer is alive. Loaned: nothing copied.
+  ReplicaSeq data;
+  dds::SampleInfoSeq infos;
+  if (reader_->read(data, infos, dds::LENGTH_UNLIMITED, dds::ANY_SAMPLE_STATE, dds::ANY_VIEW_STATE,
+                    dds::ALIVE_INSTANCE_STATE) == ReturnCode_t::RETCODE_OK) {
+    for (dds::LoanableCollection::size_type i = 0; i < infos.length(); ++i) {
+      if (!infos[i].valid_data || !data[i].serving()) continue;
+      live.push_back(data[i].replica_id());
+      if (mismatched && data[i].model_fingerprint() != self_.model_fingerprint()) {
+        mismatched->push_back(data[i].replica_id());
+      }
+    }
+    reader_->return_loan(data, infos);
+  }
+  std::sort(live.begin(), live.end());
+  live.erase(std::unique(live.begin(), live.end()), live.end());
+  return live;
+}
+
+Status FleetMembership::StartServing() {
+  self_.serving(true);
+  if (writer_ == nullptr || !writer_->write(&self_)) {
+    return Status::IoError("cannot announce replica '" + self_.replica_id() + "' as serving");
+  }
+  return Status::Ok();
+}
+
+void FleetMembership::Leave() {
+  if (writer_ == nullptr) return;
+  writer_->dispose(&self_, dds::HANDLE_NIL);
+}
+
+}  // namespace pn4d::service

@@ -1,0 +1,61 @@
+// FleetMembership: this replica's presence on the fleet's membership topic
+// and its view of the others (docs/design/fleet.md). It writes one
+// ReplicaAnnounce instance, keyed by its replica id, whose AUTOMATIC
+// liveliness lease DDS keeps alive while the process runs; it reads every
+// replica's instance and counts as live those DDS reports ALIVE. A killed
+// replica's instance goes NOT_ALIVE_NO_WRITERS when its lease lapses; one
+// that stops disposes its instance first, so the survivors take its streams
+// at once. No coordinator: every replica reads the same topic.
+//
+// Thread-safety: Start, Live and Leave from one thread (the main loop).
+#pragma once
+
+#include <fastdds/dds/domain/DomainParticipant.hpp>
+#include <fastdds/dds/publisher/DataWriter.hpp>
+#include <fastdds/dds/publisher/Publisher.hpp>
+#include <fastdds/dds/subscriber/DataReader.hpp>
+#include <fastdds/dds/subscriber/Subscriber.hpp>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "common/status.h"
+#include "pn4d_fleet.h"
+#include "wire/topic_names.h"
+
+namespace pn4d::service {
+
+class FleetMembership {
+ public:
+  // `self` is written as is (its replica_id must be unique in the fleet).
+  FleetMembership(msg::ReplicaAnnounce self, int lease_ms);
+
+  // Creates the topic, the writer (announcing this replica) and the reader.
+  Status Start(eprosima::fastdds::dds::DomainParticipant* participant,
+               eprosima::fastdds::dds::Publisher* publisher,
+               eprosima::fastdds::dds::Subscriber* subscriber, const wire::EndpointNames& names);
+
+  // From announcing to serving: writes `serving: true` (after settling).
+  Status StartServing();
+
+  // The replica ids DDS reports alive and serving now, sorted (this one
+  // once it serves and its own announcement has come back).
+  // Replicas whose model fingerprint differs from ours are listed in
+  // `mismatched` (they still count: they own streams either way).
+  std::vector<std::string> Live(std::vector<std::string>* mismatched = nullptr);
+
+  // Disposes this replica's instance: the others drop it from their set as
+  // soon as the disposal reaches them, without waiting for the lease.
+  void Leave();
+
+  const std::string& replica_id() const { return self_.replica_id(); }
+
+ private:
+  msg::ReplicaAnnounce self_;
+  int lease_ms_;
+  eprosima::fastdds::dds::DataWriter* writer_ = nullptr;
+  eprosima::fastdds::dds::DataReader* reader_ = nullptr;
+};
+
+}  // namespace pn4d::service

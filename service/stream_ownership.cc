@@ -1,0 +1,76 @@
+#include "service/stream_ownership.h"
+
+#include <algorithm>
+
+#include "common/rendezvous.h"
+
+namespace pn4d::service {
+
+StreamOwnership::StreamOwnership(std::string self, int replication, int64_t grace_ns)
+    : in_fleet_(true), self_(std::move(self)), replication_(replication), grace_ns_(grace_ns) {}
+
+int StreamOwnership::RankIn(std::string_view stream_id, const std::vector<std::string>& set) const {
+  const int rank = RendezvousRank(stream_id, self_, set);
+  return rank >= 0 && rank < replication_ ? rank : -1;
+}
+
+int StreamOwnership::Rank(std::string_view stream_id, int64_t now_ns) const {
+  if (!in_fleet_) return 0;
+  const std::shared_ptr<const View> v = view_.load(std::memory_order_acquire);
+  const int rank = RankIn(stream_id, v->current);
+  if (rank >= 0 || !v->has_previous || now_ns >= v->changed_ns + grace_ns_) return rank;
+  return RankIn(stream_id, v->previous);
+}
+
+bool StreamOwnership::ServesNow(std::string_view stream_id) const {
+  if (!in_fleet_) return true;
+  return RankIn(stream_id, view_.load(std::memory_order_acquire)->current) >= 0;
+}
+
+bool StreamOwnership::PreviousOwnerOf(std::string_view stream_id, PreviousOwner* out) const {
+  if (!in_fleet_) return false;
+  const std::shared_ptr<const View> v = view_.load(std::memory_order_acquire);
+  if (!v->has_previous || v->previous.empty()) return false;
+  const std::string before = RendezvousOrder(stream_id, v->previous)[0];
+  if (before == self_) return false;
+  out->replica = before;
+  out->live = std::find(v->current.begin(), v->current.end(), before) != v->current.end();
+  out->changed_ns = v->changed_ns;
+  return true;
+}
+
+std::string StreamOwnership::OwnerOf(std::string_view stream_id) const {
+  const std::shared_ptr<const View> v = view_.load(std::memory_order_acquire);
+  if (v->current.empty()) return "";
+  return RendezvousOrder(stream_id, v->current)[0];
+}
+
+bool StreamOwnership::SetMembers(std::vector<std::string> members, int64_t now_ns) {
+  std::sort(members.begin(), members.end());
+  const std::shared_ptr<const View> old = view_.load(std::memory_order_acquire);
+  if (old->current == members) return false;
+  auto next = std::make_shared<View>();
+  next->current = std::move(members);
+  next->previous = old->current;
+  // The first set has nothing before it: no stream moves, no grace.
+  next->has_previous = !old->current.empty();
+  next->changed_ns = now_ns;
+  view_.store(std::move(next), std::memory_order_release);
+  return true;
+}
+
+std::vector<std::string> StreamOwnership::PreviousInGrace(int64_t now_ns) const {
+  const std::shared_ptr<const View> v = view_.load(std::memory_order_acquire);
+  if (!v->has_previous || now_ns >= v->changed_ns + grace_ns_) return {};
+  return v->previous;
+}
+
+int64_t StreamOwnership::changed_ns() const {
+  return view_.load(std::memory_order_acquire)->changed_ns;
+}
+
+std::vector<std::string> StreamOwnership::members() const {
+  return view_.load(std::memory_order_acquire)->current;
+}
+
+}  // namespace pn4d::service

@@ -1,0 +1,85 @@
+// StreamOwnership: which streams this replica serves, and at which rank
+// (docs/design/fleet.md). Outside a fleet it serves every stream at rank 0.
+// In a fleet it serves the streams for which its rendezvous rank over the
+// live replica set is below the replication, and nothing until the main
+// loop has given it a settled set. After a change it keeps serving the
+// streams it served before for `grace_ns` more (the overlap that lets a
+// moving stream's new owner start before the old one stops).
+//
+// Thread-safety: SetMembers from one thread (the main loop); everything
+// else from any thread. The view is immutable and swapped atomically, so a
+// reader sees one whole view, old or new.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace pn4d::service {
+
+class StreamOwnership {
+ public:
+  // Every stream, rank 0: a single service.
+  StreamOwnership() = default;
+  // A fleet replica named `self`.
+  StreamOwnership(std::string self, int replication, int64_t grace_ns);
+
+  // This replica's rank for `stream_id` at `now_ns` (steady clock): under
+  // the current set, or during the grace under the previous one; -1 when
+  // it does not serve the stream.
+  int Rank(std::string_view stream_id, int64_t now_ns) const;
+  bool Serves(std::string_view stream_id, int64_t now_ns) const {
+    return Rank(stream_id, now_ns) >= 0;
+  }
+  // Whether it serves `stream_id` under the current set alone.
+  bool ServesNow(std::string_view stream_id) const;
+
+  // Who served `stream_id` before the last change of the set, when that was
+  // another replica: its id, whether it is still live, and when the set
+  // changed (steady ns). False when this replica served it before too, or
+  // before the first set.
+  struct PreviousOwner {
+    std::string replica;
+    bool live = false;
+    int64_t changed_ns = 0;
+  };
+  bool PreviousOwnerOf(std::string_view stream_id, PreviousOwner* out) const;
+
+  // The replica that serves `stream_id` now (rank 0 under the current set),
+  // or "" with an empty set.
+  std::string OwnerOf(std::string_view stream_id) const;
+
+  // Replaces the live set at `now_ns`; returns whether it changed.
+  bool SetMembers(std::vector<std::string> members, int64_t now_ns);
+  std::vector<std::string> members() const;
+  // The set before the last change while that change is in its grace at
+  // `now_ns`, else empty.
+  std::vector<std::string> PreviousInGrace(int64_t now_ns) const;
+  // Steady ns of the last change (0 before the first set).
+  int64_t changed_ns() const;
+
+  bool in_fleet() const { return in_fleet_; }
+  const std::string& self() const { return self_; }
+  int replication() const { return replication_; }
+  int64_t grace_ns() const { return grace_ns_; }
+
+ private:
+  struct View {
+    std::vector<std::string> current;
+    std::vector<std::string> previous;
+    bool has_previous = false;
+    int64_t changed_ns = 0;
+  };
+  int RankIn(std::string_view stream_id, const std::vector<std::string>& set) const;
+
+  bool in_fleet_ = false;
+  std::string self_;
+  int replication_ = 1;
+  int64_t grace_ns_ = 0;
+  std::atomic<std::shared_ptr<const View>> view_{std::make_shared<const View>()};
+};
+
+}  // namespace pn4d::service

@@ -1,0 +1,133 @@
+#include "wire/fleet_filter.h"
+
+#include <fastdds/dds/topic/IContentFilter.hpp>
+#include <fastdds/dds/topic/IContentFilterFactory.hpp>
+
+#include <cstdlib>
+#include <cstring>
+
+#include "common/rendezvous.h"
+
+namespace pn4d::wire {
+namespace dds = eprosima::fastdds::dds;
+using eprosima::fastrtps::types::ReturnCode_t;
+
+namespace {
+
+class FleetRankFilter final : public dds::IContentFilter {
+ public:
+  FleetRankFilter(std::string self, int replication, std::vector<std::string> members,
+                  std::vector<std::string> previous)
+      : self_(std::move(self)),
+        replication_(replication),
+        members_(std::move(members)),
+        previous_(std::move(previous)) {}
+
+  bool evaluate(const SerializedPayload& payload, const FilterSampleInfo&,
+                const GUID_t&) const override {
+    std::string_view stream;
+    if (!LeadingCdrString(payload, &stream)) return true;  // the reader's validator says why
+    return Passes(stream, members_) || (!previous_.empty() && Passes(stream, previous_));
+  }
+
+  const std::string& self() const { return self_; }
+
+ private:
+  bool Passes(std::string_view stream, const std::vector<std::string>& set) const {
+    const int rank = RendezvousRank(stream, self_, set);
+    return rank >= 0 && rank < replication_;
+  }
+
+  std::string self_;
+  int replication_;
+  std::vector<std::string> members_;
+  std::vector<std::string> previous_;
+};
+
+class FleetRankFilterFactory : public dds::IContentFilterFactory {
+ public:
+  ReturnCode_t create_content_filter(const char*, const char*, const dds::TopicDataType*,
+                                     const char* filter_expression,
+                                     const ParameterSeq& filter_parameters,
+                                     dds::IContentFilter*& filter_instance) override {
+    // An update of the parameters alone passes no expression: keep the id.
+    std::string self;
+    if (filter_expression != nullptr) {
+      self = filter_expression;
+    } else if (filter_instance != nullptr) {
+      self = static_cast<FleetRankFilter*>(filter_instance)->self();
+    }
+    if (self.empty() || filter_parameters.length() < 1) return ReturnCode_t::RETCODE_BAD_PARAMETER;
+    char* end = nullptr;
+    const long replication = std::strtol(filter_parameters[0], &end, 10);
+    if (end == filter_parameters[0] || *end != '\0' || replication < 1) {
+      return ReturnCode_t::RETCODE_BAD_PARAMETER;
+    }
+    std::vector<std::string> members, previous;
+    std::vector<std::string>* into = &members;
+    for (ParameterSeq::size_type i = 1; i < filter_parameters.length(); ++i) {
+      if (std::strcmp(filter_parameters[i], "|") == 0) {
+        into = &previous;
+      } else {
+        into->emplace_back(filter_parameters[i]);
+      }
+    }
+    // Only this factory makes the filters it is given back.
+    delete static_cast<FleetRankFilter*>(filter_instance);
+    filter_instance = new FleetRankFilter(self, static_cast<int>(replication), std::move(members),
+                                          std::move(previous));
+    return ReturnCode_t::RETCODE_OK;
+  }
+
+  ReturnCode_t delete_content_filter(const char*, dds::IContentFilter* filter_instance) override {
+    delete static_cast<FleetRankFilter*>(filter_instance);
+    return ReturnCode_t::RETCODE_OK;
+  }
+};
+
+}  // namespace
+
+Status RegisterFleetFilter(dds::DomainParticipant* participant) {
+  // Outlives every participant: Fast DDS keeps the pointer.
+  static FleetRankFilterFactory factory;
+  if (participant->lookup_content_filter_factory(kFleetFilterClass) != nullptr) {
+    return Status::Ok();
+  }
+  if (participant->register_content_filter_factory(kFleetFilterClass, &factory) !=
+      ReturnCode_t::RETCODE_OK) {
+    return Status::IoError(std::string("cannot register the DDS content filter class ") +
+                           kFleetFilterClass);
+  }
+  return Status::Ok();
+}
+
+std::vector<std::string> FleetFilterParameters(int replication,
+                                               const std::vector<std::string>& members,
+                                               const std::vector<std::string>& previous) {
+  std::vector<std::string> p = {std::to_string(replication)};
+  p.insert(p.end(), members.begin(), members.end());
+  if (!previous.empty()) {
+    p.push_back("|");
+    p.insert(p.end(), previous.begin(), previous.end());
+  }
+  return p;
+}
+
+bool LeadingCdrString(const eprosima::fastrtps::rtps::SerializedPayload_t& payload,
+                      std::string_view* out) {
+  // 4 bytes of encapsulation header, then the string: a uint32 length that
+  // counts the terminating NUL, then the bytes.
+  constexpr uint32_t kHeader = 4;
+  if (payload.data == nullptr || payload.length < kHeader + 4) return false;
+  const bool little_endian = payload.data[1] & 1;
+  uint32_t length = 0;
+  const unsigned char* p = payload.data + kHeader;
+  for (int i = 0; i < 4; ++i) {
+    length |= static_cast<uint32_t>(p[little_endian ? i : 3 - i]) << (8 * i);
+  }
+  if (length == 0 || length > payload.length - kHeader - 4) return false;
+  *out = std::string_view(reinterpret_cast<const char*>(p + 4), length - 1);
+  return true;
+}
+
+}  // namespace pn4d::wire

@@ -1,0 +1,47 @@
+// The content filter through which a fleet replica reads only the native
+// frames of the streams it serves (docs/design/fleet.md). A custom Fast DDS
+// filter class: its expression is the replica's id, its parameters the
+// replication and the live replica set; it passes a frame when the
+// replica's rendezvous rank for the frame's stream_id is below the
+// replication. It reads stream_id straight from the serialised sample (the
+// first field of PointFrame), so rejecting a frame costs no decode.
+//
+// Where it runs: always on the replica's reader. On a writer's side too
+// when the writer's participant has the filter class registered, as every
+// pn4d client's does: then a robot sends each frame only to the replicas
+// that serve its stream. A writer without it (a ROS 2 node) sends every
+// frame to every replica, which drops the unowned ones on arrival.
+//
+// Thread-safety: RegisterFleetFilter once per participant before creating
+// the topic; the filter itself is called by Fast DDS from its own threads.
+#pragma once
+
+#include <fastdds/rtps/common/SerializedPayload.h>
+#include <fastdds/dds/domain/DomainParticipant.hpp>
+
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "common/status.h"
+
+namespace pn4d::wire {
+
+inline constexpr char kFleetFilterClass[] = "PN4D_FLEET_RANK";
+
+// Registers the filter class on `participant` (idempotent).
+Status RegisterFleetFilter(eprosima::fastdds::dds::DomainParticipant* participant);
+
+// The filter's parameters: the replication, the live replicas, and, while
+// a change of the set is in its grace, "|" and the set before it (a frame
+// passes when it passes under either).
+std::vector<std::string> FleetFilterParameters(int replication,
+                                               const std::vector<std::string>& members,
+                                               const std::vector<std::string>& previous = {});
+
+// The first CDR string of a serialised sample (PointFrame's stream_id), or
+// false when the payload is too short or malformed.
+bool LeadingCdrString(const eprosima::fastrtps::rtps::SerializedPayload_t& payload,
+                      std::string_view* out);
+
+}  // namespace pn4d::wire
