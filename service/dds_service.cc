@@ -191,6 +191,10 @@ DdsService::~DdsService() {
 }
 
 dds::Topic* DdsService::MakeTopic(const std::string& name, const std::string& type) {
+  // A topic both read and written here (the fleet's state) is made once.
+  if (dds::TopicDescription* known = participant_->lookup_topicdescription(name)) {
+    return dynamic_cast<dds::Topic*>(known);
+  }
   return participant_->create_topic(name, type, dds::TOPIC_QOS_DEFAULT);
 }
 
@@ -200,6 +204,10 @@ Status DdsService::OpenWriters() {
   po.profiles_file = config_.dds_profiles_file();
   po.profile = config_.dds_participant_profile();
   po.name = config_.service_id();
+  // A replica that dies leaves the fleet when its participant's lease
+  // lapses: DDS then unmatches its writers and its membership instance
+  // goes NOT_ALIVE (docs/design/fleet.md).
+  if (ownership_ != nullptr) po.lease_ms = config_.fleet().lease_ms();
   PN4D_RETURN_IF_ERROR(wire::CreateParticipant(po, &participant_));
 
   PN4D_RETURN_IF_ERROR(wire::RegisterTypes(participant_, names_));

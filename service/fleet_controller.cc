@@ -26,6 +26,9 @@ std::vector<std::string> Minus(const std::vector<std::string>& a,
 }
 
 constexpr int64_t kMs = 1'000'000;
+// How much later than this replica another one may see the same change: a
+// main-loop tick (20 ms) and the sample's delivery, with room to spare.
+constexpr int64_t kTickMarginMs = 100;
 
 }  // namespace
 
@@ -41,8 +44,8 @@ FleetController::FleetController(const proto::FleetConfig& config, uint64_t mode
       start_ns_(start_ns) {}
 
 void FleetController::Tick(int64_t now) {
-  std::vector<std::string> mismatched;
-  std::vector<std::string> live = membership_->Live(&mismatched);
+  std::vector<std::string> mismatched, leaving;
+  std::vector<std::string> live = membership_->Live(&mismatched, &leaving);
   for (const auto& id : mismatched) {
     if (std::find(mismatched_logged_.begin(), mismatched_logged_.end(), id) !=
         mismatched_logged_.end()) {
@@ -70,7 +73,7 @@ void FleetController::Tick(int64_t now) {
   }
   const std::vector<std::string> before = ownership_->members();
   if (!leaving_) live.push_back(self);
-  if (ownership_->SetMembers(live, now)) {
+  if (ownership_->SetMembers(live, now, leaving)) {
     const std::vector<std::string> after = ownership_->members();
     spdlog::info("fleet: members {} (joined: {}; left: {})", Join(after),
                  Join(Minus(after, before)), Join(Minus(before, after)));
@@ -125,11 +128,16 @@ Pipeline::NewStream FleetController::NewStreamPolicy(const std::string& stream_i
   Pipeline::NewStream policy;
   StreamOwnership::PreviousOwner previous;
   if (!ownership_->PreviousOwnerOf(stream_id, &previous)) return policy;
-  const int64_t hold_until =
-      previous.changed_ns + (config_.handover_grace_ms() + config_.handover_timeout_ms()) * kMs;
-  if (SteadyNs() >= hold_until) return policy;  // long after the change: a new stream
+  // A stream that was live when the set changed sends its next frame within
+  // the grace (sensors run at 5 Hz or faster), while its old owner still
+  // serves it too. A stream whose first frame comes later than that is new
+  // to the fleet (a paused one is handed over anyway: Adopt opens it).
+  if (SteadyNs() >= previous.changed_ns + (config_.handover_grace_ms() + kTickMarginMs) * kMs) {
+    return policy;
+  }
   if (previous.live) {
-    policy.hold_until_ns = hold_until;
+    policy.hold_until_ns =
+        previous.changed_ns + (config_.handover_grace_ms() + config_.handover_timeout_ms()) * kMs;
     policy.failover = "replica '" + previous.replica + "' handed no state over within " +
                       std::to_string(config_.handover_grace_ms() + config_.handover_timeout_ms()) +
                       " ms; this replica started the stream without its history";

@@ -56,21 +56,34 @@ Status FleetMembership::Start(dds::DomainParticipant* participant, dds::Publishe
   return Status::Ok();
 }
 
-std::vector<std::string> FleetMembership::Live(std::vector<std::string>* mismatched) {
+std::vector<std::string> FleetMembership::Live(std::vector<std::string>* mismatched,
+                                               std::vector<std::string>* leaving) {
   std::vector<std::string> live;
   if (mismatched) mismatched->clear();
+  if (leaving) leaving->clear();
   if (reader_ == nullptr) return live;
   // read, not take: an instance keeps its one sample, and its instance
-  // state says whether its writer is alive. Loaned: nothing copied.
+  // state says whether its writer is alive (ALIVE), stopped cleanly
+  // (NOT_ALIVE_DISPOSED) or died (NOT_ALIVE_NO_WRITERS). Loaned: no copy.
   ReplicaSeq data;
   dds::SampleInfoSeq infos;
   if (reader_->read(data, infos, dds::LENGTH_UNLIMITED, dds::ANY_SAMPLE_STATE, dds::ANY_VIEW_STATE,
-                    dds::ALIVE_INSTANCE_STATE) == ReturnCode_t::RETCODE_OK) {
+                    dds::ANY_INSTANCE_STATE) == ReturnCode_t::RETCODE_OK) {
     for (dds::LoanableCollection::size_type i = 0; i < infos.length(); ++i) {
-      if (!infos[i].valid_data || !data[i].serving()) continue;
-      live.push_back(data[i].replica_id());
-      if (mismatched && data[i].model_fingerprint() != self_.model_fingerprint()) {
-        mismatched->push_back(data[i].replica_id());
+      if (infos[i].instance_state == dds::NOT_ALIVE_DISPOSED_INSTANCE_STATE) {
+        // The disposal replaces the instance's one sample and carries no
+        // data: the id comes from the sample seen before it.
+        auto known = ids_by_instance_.find(infos[i].instance_handle);
+        if (leaving && known != ids_by_instance_.end()) leaving->push_back(known->second);
+        continue;
+      }
+      if (!infos[i].valid_data) continue;
+      const msg::ReplicaAnnounce& r = data[i];
+      ids_by_instance_[infos[i].instance_handle] = r.replica_id();
+      if (infos[i].instance_state != dds::ALIVE_INSTANCE_STATE || !r.serving()) continue;
+      live.push_back(r.replica_id());
+      if (mismatched && r.model_fingerprint() != self_.model_fingerprint()) {
+        mismatched->push_back(r.replica_id());
       }
     }
     reader_->return_loan(data, infos);

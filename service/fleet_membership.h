@@ -17,6 +17,7 @@
 #include <fastdds/dds/subscriber/Subscriber.hpp>
 
 #include <cstdint>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -43,7 +44,10 @@ class FleetMembership {
   // once it serves and its own announcement has come back).
   // Replicas whose model fingerprint differs from ours are listed in
   // `mismatched` (they still count: they own streams either way).
-  std::vector<std::string> Live(std::vector<std::string>* mismatched = nullptr);
+  // Replicas that left by disposing their instance (a clean stop: they hand
+  // their streams over) are listed in `leaving`.
+  std::vector<std::string> Live(std::vector<std::string>* mismatched = nullptr,
+                                std::vector<std::string>* leaving = nullptr);
 
   // Disposes this replica's instance: the others drop it from their set as
   // soon as the disposal reaches them, without waiting for the lease.
@@ -56,6 +60,7 @@ class FleetMembership {
   int lease_ms_;
   eprosima::fastdds::dds::DataWriter* writer_ = nullptr;
   eprosima::fastdds::dds::DataReader* reader_ = nullptr;
+  std::map<eprosima::fastdds::dds::InstanceHandle_t, std::string> ids_by_instance_;
 };
 
 }  // namespace pn4d::service

@@ -34,7 +34,8 @@ bool StreamOwnership::PreviousOwnerOf(std::string_view stream_id, PreviousOwner*
   const std::string before = RendezvousOrder(stream_id, v->previous)[0];
   if (before == self_) return false;
   out->replica = before;
-  out->live = std::find(v->current.begin(), v->current.end(), before) != v->current.end();
+  out->live = std::find(v->current.begin(), v->current.end(), before) != v->current.end() ||
+              std::find(v->leaving.begin(), v->leaving.end(), before) != v->leaving.end();
   out->changed_ns = v->changed_ns;
   return true;
 }
@@ -45,12 +46,14 @@ std::string StreamOwnership::OwnerOf(std::string_view stream_id) const {
   return RendezvousOrder(stream_id, v->current)[0];
 }
 
-bool StreamOwnership::SetMembers(std::vector<std::string> members, int64_t now_ns) {
+bool StreamOwnership::SetMembers(std::vector<std::string> members, int64_t now_ns,
+                                 std::vector<std::string> leaving) {
   std::sort(members.begin(), members.end());
   const std::shared_ptr<const View> old = view_.load(std::memory_order_acquire);
   if (old->current == members) return false;
   auto next = std::make_shared<View>();
   next->current = std::move(members);
+  next->leaving = std::move(leaving);
   next->previous = old->current;
   // The first set has nothing before it: no stream moves, no grace.
   next->has_previous = !old->current.empty();

@@ -43,7 +43,7 @@ class StreamOwnership {
   // before the first set.
   struct PreviousOwner {
     std::string replica;
-    bool live = false;
+    bool live = false;  // or leaving cleanly: either way it hands its streams over
     int64_t changed_ns = 0;
   };
   bool PreviousOwnerOf(std::string_view stream_id, PreviousOwner* out) const;
@@ -53,7 +53,10 @@ class StreamOwnership {
   std::string OwnerOf(std::string_view stream_id) const;
 
   // Replaces the live set at `now_ns`; returns whether it changed.
-  bool SetMembers(std::vector<std::string> members, int64_t now_ns);
+  // `leaving` are replicas that stopped cleanly: they hand their streams
+  // over, as live ones do.
+  bool SetMembers(std::vector<std::string> members, int64_t now_ns,
+                  std::vector<std::string> leaving = {});
   std::vector<std::string> members() const;
   // The set before the last change while that change is in its grace at
   // `now_ns`, else empty.
@@ -70,6 +73,7 @@ class StreamOwnership {
   struct View {
     std::vector<std::string> current;
     std::vector<std::string> previous;
+    std::vector<std::string> leaving;
     bool has_previous = false;
     int64_t changed_ns = 0;
   };

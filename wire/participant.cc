@@ -36,6 +36,12 @@ Status CreateParticipant(const ParticipantOptions& opt, dds::DomainParticipant**
     }
   }
   if (!opt.name.empty()) qos.name(opt.name);
+  if (opt.lease_ms > 0) {
+    auto& discovery = qos.wire_protocol().builtin.discovery_config;
+    discovery.leaseDuration = eprosima::fastrtps::Duration_t(opt.lease_ms * 1e-3);
+    discovery.leaseDuration_announcementperiod =
+        eprosima::fastrtps::Duration_t(opt.lease_ms * 1e-3 / 3);
+  }
   dds::DomainParticipant* p = factory->create_participant(opt.domain_id, qos);
   if (p == nullptr) {
     return Status::IoError("cannot create a DDS participant on domain " +

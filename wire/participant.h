@@ -19,6 +19,10 @@ struct ParticipantOptions {
   std::string profiles_file;  // empty: Fast DDS built-in defaults (UDPv4 + SHM)
   std::string profile;        // participant profile in that file; required with a file
   std::string name;           // participant name, shown by discovery tools
+  // > 0: the participant's discovery lease (announced every third of it),
+  // so that peers drop it, and every endpoint it had, this long after it
+  // dies. The fleet sets it to its lease; 0 keeps the profile's (20 s).
+  int lease_ms = 0;
 };
 
 Status CreateParticipant(const ParticipantOptions& opt,

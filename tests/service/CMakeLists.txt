@@ -16,6 +16,12 @@ pn4d_add_netns_test(NAME serve_e2e_test TIMEOUT 180
   SOURCES serve_e2e_test.cc
   LIBS pn4d_service pn4d_clients pn4d_service_testing)
 
+# The fleet: several real replicas sharing streams, joining, restarting and
+# dying (docs/design/fleet.md).
+pn4d_add_netns_test(NAME fleet_e2e_test TIMEOUT 240
+  SOURCES fleet_e2e_test.cc
+  LIBS pn4d_service pn4d_clients pn4d_service_testing)
+
 # Second-vendor interop (Debian cyclonedds-dev): Cyclone DDS as a ROS 2 node
 # would use it, against the real service over UDP loopback.
 find_package(CycloneDDS QUIET)
@@ -32,3 +38,17 @@ if(CycloneDDS_FOUND)
     SOURCES cyclone/cyclone_interop_test.cc
     LIBS pn4d_cyclone_types CycloneDDS::ddsc pn4d_service_testing pn4d_service)
 endif()
+
+# The fleet's pieces (docs/design/fleet.md): ownership, the frames' filter
+# functions, hand-over and adoption in the pipeline; no DDS participant.
+pn4d_add_test(NAME fleet_unit_test
+  SOURCES fleet_unit_test.cc
+  LIBS pn4d_service pn4d_service_testing)
+
+# The same file with the filter class run inside a real participant (a
+# ContentFilteredTopic), so in a private network namespace; only those tests.
+pn4d_add_netns_test(NAME fleet_filter_netns_test TIMEOUT 60
+  SOURCES fleet_unit_test.cc
+  LIBS pn4d_service pn4d_service_testing)
+target_compile_definitions(fleet_filter_netns_test PRIVATE PN4D_FLEET_FILTER_IN_PARTICIPANT)
+set_tests_properties(fleet_filter_netns_test PROPERTIES ENVIRONMENT "GTEST_FILTER=FleetFilterClass.*")
