@@ -117,7 +117,7 @@ Status Client::Init(const ClientOptions& opt) {
   // With the fleet's filter class known here, this robot's frame writer
   // evaluates each replica's filter itself and sends a frame only to the
   // replicas that serve its stream (docs/design/fleet.md).
-  PN4D_RETURN_IF_ERROR(wire::RegisterFleetFilter(participant_));
+  if (options_.fleet_filter) PN4D_RETURN_IF_ERROR(wire::RegisterFleetFilter(participant_));
   publisher_ = participant_->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
   subscriber_ = participant_->create_subscriber(dds::SUBSCRIBER_QOS_DEFAULT);
   dds::Topic* frames = GetTopic(names_.frames.topic, names_.frames.type);

@@ -40,6 +40,9 @@ struct ClientOptions {
   proto::ServeTopics topics;  // must name topics as the service does
   proto::DdsQos frames_qos;   // depth 0: ROS sensor-data QoS (best effort, keep last 5)
   int labels_depth = 256;     // labels kept per stream until the callback took them
+  // Registers the fleet's filter class, so that frames go only to the
+  // replicas that serve their stream (docs/design/fleet.md).
+  bool fleet_filter = true;
 };
 
 class Client {

@@ -1,6 +1,6 @@
 #include "clients/client_flags.h"
 
-#include <filesystem>
+#include "common/data_path.h"
 
 namespace pn4d::clients {
 
@@ -10,6 +10,9 @@ void AddClientFlags(CLI::App* cmd, ClientFlags* f) {
                   "Fast DDS XML profiles (default: config/dds/pn4d_profiles.xml when present)");
   cmd->add_option("--dds-profile", f->profile, "Participant profile in that file (pn4d_default)");
   cmd->add_flag("--ros-naming", f->ros_naming, "The service runs with ROS 2 naming");
+  cmd->add_flag("--no-fleet-filter", f->no_fleet_filter,
+                "Publish frames as a DDS node without pn4d's fleet filter does (a ROS 2 robot): "
+                "every fleet replica receives every frame (docs/design/fleet.md)");
 }
 
 ClientOptions ClientFlags::ToOptions(const std::string& name) const {
@@ -17,12 +20,11 @@ ClientOptions ClientFlags::ToOptions(const std::string& name) const {
   o.domain_id = domain;
   o.profiles_file = profiles_file;
   o.profile = profile;
-  if (o.profiles_file.empty() && std::filesystem::exists("config/dds/pn4d_profiles.xml")) {
-    o.profiles_file = "config/dds/pn4d_profiles.xml";
-  }
+  if (o.profiles_file.empty()) o.profiles_file = FindDataFile("config/dds/pn4d_profiles.xml");
   if (!o.profiles_file.empty() && o.profile.empty()) o.profile = "pn4d_default";
   o.name = name;
   o.topics.set_ros_naming(ros_naming);
+  o.fleet_filter = !no_fleet_filter;
   return o;
 }
 

@@ -15,6 +15,7 @@ struct ClientFlags {
   std::string profiles_file;
   std::string profile;
   bool ros_naming = false;
+  bool no_fleet_filter = false;
 
   ClientOptions ToOptions(const std::string& name) const;
 };

@@ -47,6 +47,18 @@ std::string FormatMonitorTable(const msg::Telemetry& t,
                 static_cast<unsigned long long>(tot.rejected_invalid()),
                 tot.end_to_end().p50_us() / 1000.0, tot.end_to_end().p99_us() / 1000.0);
   out += line;
+  if (!t.fleet_members().empty()) {
+    // A fleet replica: the set it serves by and the streams that moved.
+    std::string members;
+    for (const auto& m : t.fleet_members()) members += (members.empty() ? "" : ", ") + m;
+    std::snprintf(line, sizeof(line),
+                  "fleet: %s  streams handed over %llu  adopted %llu  frames of other replicas "
+                  "%llu\n",
+                  members.c_str(), static_cast<unsigned long long>(t.streams_handed_over()),
+                  static_cast<unsigned long long>(t.streams_adopted()),
+                  static_cast<unsigned long long>(t.frames_not_served()));
+    out += line;
+  }
   std::snprintf(line, sizeof(line), "%-24s %-20s %6s %9s %9s %7s %7s %9s %9s %5s\n", "stream",
                 "label", "conf", "in", "done", "dropped", "invalid", "p50 ms", "p99 ms", "queue");
   out += line;

@@ -159,6 +159,12 @@ class DdsService::StateListener : public CountingListener {
       dds::SampleInfo info;
       if (reader->take_next_sample(state.get(), &info) != ReturnCode_t::RETCODE_OK) return;
       if (!info.valid_data || state->to_replica() != svc_->ownership_->self()) continue;
+      if (state->snapshot()) {
+        // Kept in case the stream's owner dies (FleetController).
+        std::lock_guard lock(svc_->snapshots_mu_);
+        svc_->snapshots_[state->stream_id()] = std::move(state);
+        continue;
+      }
       if (state->model_fingerprint() != svc_->model_fingerprint_) {
         spdlog::warn(
             "fleet: state of stream '{}' from replica '{}' refused: it was made by "
@@ -247,7 +253,7 @@ Status DdsService::OpenReaders(Pipeline* pipeline, BatchService* batch) {
   batch_ = batch;
   auto reader = [&](const std::string& topic_name, const std::string& type, const proto::DdsQos& q,
                     int instances, std::unique_ptr<dds::DataReaderListener> listener,
-                    bool fleet_filtered = false) -> Status {
+                    bool fleet_filtered = false, bool addressed = false) -> Status {
     dds::Topic* related = MakeTopic(topic_name, type);
     if (related == nullptr) return Status::IoError("cannot create DDS topic " + topic_name);
     dds::TopicDescription* topic = related;
@@ -261,6 +267,16 @@ Status DdsService::OpenReaders(Pipeline* pipeline, BatchService* batch) {
         return Status::IoError("cannot create the fleet's content filter on " + topic_name);
       }
       topic = frames_filter_;
+    } else if (addressed) {
+      // States are addressed to one replica: the addressee filter lets
+      // the writer send each only there.
+      dds::ContentFilteredTopic* to_me = participant_->create_contentfilteredtopic(
+          topic_name + "/to/" + ownership_->self(), related, ownership_->self(), {},
+          wire::kAddresseeFilterClass);
+      if (to_me == nullptr) {
+        return Status::IoError("cannot create the content filter on " + topic_name);
+      }
+      topic = to_me;
     }
     dds::StatusMask mask = dds::StatusMask::data_available()
                            << dds::StatusMask::sample_lost() << dds::StatusMask::sample_rejected();
@@ -279,9 +295,9 @@ Status DdsService::OpenReaders(Pipeline* pipeline, BatchService* batch) {
     proto::DdsQos state_qos;
     state_qos.set_reliable(true);
     state_qos.set_depth(1);
-    PN4D_RETURN_IF_ERROR(reader(names_.stream_state.topic, names_.stream_state.type, state_qos,
-                                max_instances_,
-                                std::make_unique<StateListener>(this, names_.stream_state.topic)));
+    PN4D_RETURN_IF_ERROR(
+        reader(names_.stream_state.topic, names_.stream_state.type, state_qos, max_instances_,
+               std::make_unique<StateListener>(this, names_.stream_state.topic), false, true));
   }
   for (const std::string& ros : config_.topics().pointcloud2()) {
     const std::string t = wire::RosTopicName(ros);
@@ -341,6 +357,15 @@ void DdsService::UpdateFleetFilter(const std::vector<std::string>& members,
     return;
   }
   filter_params_ = std::move(params);
+}
+
+std::unique_ptr<msg::StreamState> DdsService::TakeSnapshot(const std::string& stream_id) {
+  std::lock_guard lock(snapshots_mu_);
+  auto it = snapshots_.find(stream_id);
+  if (it == snapshots_.end()) return nullptr;
+  std::unique_ptr<msg::StreamState> state = std::move(it->second);
+  snapshots_.erase(it);
+  return state;
 }
 
 bool DdsService::PublishState(const msg::StreamState& state) {

@@ -19,7 +19,9 @@
 #include <fastdds/dds/topic/Topic.hpp>
 
 #include <atomic>
+#include <map>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -64,6 +66,9 @@ class DdsService : public LabelSink, public BatchReplySink {
                          const std::vector<std::string>& previous_in_grace);
   // A moving stream's state, for its next owner. Any thread.
   bool PublishState(const msg::StreamState& state);
+  // The latest snapshot of a stream this replica is the standby of, taken
+  // out of the cache; null when none came. Any thread.
+  std::unique_ptr<msg::StreamState> TakeSnapshot(const std::string& stream_id);
   uint64_t frames_not_served() const { return frames_not_served_.load(); }
 
   uint64_t samples_lost() const { return samples_lost_.load(); }
@@ -106,6 +111,10 @@ class DdsService : public LabelSink, public BatchReplySink {
   uint64_t model_fingerprint_ = 0;
   std::unique_ptr<FleetMembership> membership_;
   std::atomic<uint64_t> frames_not_served_{0};
+  // One snapshot per stream: bounded by the streams this replica stands by
+  // for, each StateBytes of the model.
+  std::mutex snapshots_mu_;
+  std::map<std::string, std::unique_ptr<msg::StreamState>> snapshots_;
   eprosima::fastdds::dds::DataWriter* reply_writer_ = nullptr;
   std::vector<eprosima::fastdds::dds::DataReader*> readers_;
   std::vector<std::unique_ptr<eprosima::fastdds::dds::DataReaderListener>> listeners_;

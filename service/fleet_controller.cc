@@ -6,6 +6,7 @@
 #include <thread>
 
 #include "common/clock.h"
+#include "common/rendezvous.h"
 
 namespace pn4d::service {
 namespace {
@@ -141,12 +142,23 @@ Pipeline::NewStream FleetController::NewStreamPolicy(const std::string& stream_i
     policy.failover = "replica '" + previous.replica + "' handed no state over within " +
                       std::to_string(config_.handover_grace_ms() + config_.handover_timeout_ms()) +
                       " ms; this replica started the stream without its history";
+  } else if (outputs_.take_snapshot && (policy.restore = outputs_.take_snapshot(stream_id))) {
+    // Its last snapshot came here: the stream goes on from it.
   } else {
     policy.failover = "replica '" + previous.replica +
                       "', which served this stream, left the fleet without handing it over: its "
                       "history is lost";
   }
   return policy;
+}
+
+void FleetController::PublishSnapshot(msg::StreamState* state) const {
+  const std::vector<std::string> order = RendezvousOrder(state->stream_id(), ownership_->members());
+  if (order.size() < 2 || order[0] != membership_->replica_id()) return;  // no standby
+  state->from_replica(membership_->replica_id());
+  state->to_replica(order[1]);
+  state->model_fingerprint(model_fingerprint_);
+  if (outputs_.publish_state) outputs_.publish_state(*state);
 }
 
 }  // namespace pn4d::service

@@ -32,6 +32,8 @@ class FleetController {
                        const std::vector<std::string>& previous_in_grace)>
         members_changed;
     std::function<bool(const msg::StreamState& state)> publish_state;
+    // The cached snapshot of a stream this replica stood by for, or null.
+    std::function<std::unique_ptr<msg::StreamState>(const std::string& stream_id)> take_snapshot;
   };
 
   FleetController(const proto::FleetConfig& config, uint64_t model_fingerprint,
@@ -46,6 +48,10 @@ class FleetController {
   void Leave(int64_t timeout_ns);
 
   Pipeline::NewStream NewStreamPolicy(const std::string& stream_id) const;
+
+  // A worker's snapshot of a stream: addressed to its standby (the next
+  // replica in rank) and published. Any thread.
+  void PublishSnapshot(msg::StreamState* state) const;
 
   uint64_t streams_handed_over() const { return handed_over_; }
 

@@ -15,6 +15,9 @@ namespace {
 
 FASTDDS_SEQUENCE(ReplicaSeq, msg::ReplicaAnnounce);
 
+// Replicas one fleet can hold (live and departed instances together).
+constexpr int kMaxReplicas = 1024;
+
 // Reliable, transient local, one sample per replica: a replica that starts
 // late still reads every announcement made before it. The lease is the
 // membership's failure detector; Fast DDS asserts AUTOMATIC liveliness
@@ -26,6 +29,11 @@ void MembershipQos(Qos* q, int lease_ms) {
   q->durability().kind = dds::TRANSIENT_LOCAL_DURABILITY_QOS;
   q->history().kind = dds::KEEP_LAST_HISTORY_QOS;
   q->history().depth = 1;
+  // One instance per replica: Fast DDS's default of 10 instances would
+  // hide the 11th replica from some of the others.
+  q->resource_limits().max_instances = kMaxReplicas;
+  q->resource_limits().max_samples_per_instance = 1;
+  q->resource_limits().max_samples = kMaxReplicas;
   q->liveliness().kind = dds::AUTOMATIC_LIVELINESS_QOS;
   q->liveliness().lease_duration = eprosima::fastrtps::Duration_t(lease_ms * 1e-3);
 }

@@ -81,6 +81,11 @@ std::shared_ptr<Session> Pipeline::NewSessionLocked(const std::string& stream_id
     NewStream policy = new_stream_policy_(stream_id);
     s->hold_until_ns.store(policy.hold_until_ns, std::memory_order_relaxed);
     s->worker.pending_failover = std::move(policy.failover);
+    if (policy.restore) {
+      ControlRequest req;
+      req.adopt = std::move(policy.restore);
+      s->control.enqueue(std::move(req));
+    }
   }
   table_.emplace(stream_id, s);
   return s;
@@ -194,10 +199,12 @@ void Pipeline::RunTurn(std::shared_ptr<Session> s) {
   for (int i = 0; i < options_.max_frames_per_turn; ++i) {
     FramePtr frame;
     if (!s->ring.TryPop(&frame)) break;
-    if (w.adopted && frame->episode_id == w.adopted_episode &&
-        frame->seq <= w.adopted_through_seq) {
-      // The replica the stream came from labelled it.
-      continue;
+    if (w.adopted) {
+      // The overlap of a hand-over: the replica the stream came from
+      // labelled these. The first later frame ends it, so that a seq that
+      // steps back afterwards resets as in an uninterrupted session.
+      if (frame->episode_id == w.adopted_episode && frame->seq <= w.adopted_through_seq) continue;
+      w.adopted = false;
     }
     msg::FrameLabels label;
     const int64_t now = SteadyNs();
@@ -208,6 +215,17 @@ void Pipeline::RunTurn(std::shared_ptr<Session> s) {
           label.status_detail(w.pending_failover);
         }
         w.pending_failover.clear();
+      }
+      if (!w.pending_note.empty()) {
+        if (label.status_detail().empty()) label.status_detail(std::move(w.pending_note));
+        w.pending_note.clear();
+      }
+      if (snapshot_sink_ && label.status() != msg::STATUS_MODEL_ERROR &&
+          w.engine.frames_seen() % snapshot_every_frames_ == 0) {
+        msg::StreamState snapshot;
+        FillState(*s, &snapshot);
+        snapshot.snapshot(true);
+        snapshot_sink_(&snapshot);
       }
       Publish(s.get(), &label);
       s->latency.queue_wait.Record(label.latency().queue_wait_ns());
@@ -262,7 +280,15 @@ void Pipeline::ApplyAdoption(Session* s, const msg::StreamState& state) {
     w.last_seq = state.last_seq();
     w.last_episode = state.last_episode();
     w.last_source_stamp_ns = state.last_source_stamp_ns();
-    w.adopted = state.has_last();
+    // A hand-over overlaps: the sender labelled frames this replica holds.
+    // A snapshot does not (its sender died); the frames it missed show as
+    // the next label's seq_gap.
+    w.adopted = state.has_last() && !state.snapshot();
+    if (state.snapshot()) {
+      w.pending_note = "restored from the snapshot replica '" + state.from_replica() +
+                       "' sent after seq " + std::to_string(state.last_seq()) +
+                       "; it left the fleet without handing the stream over";
+    }
     w.adopted_through_seq = state.last_seq();
     w.adopted_episode = state.last_episode();
     w.pending_failover.clear();
@@ -322,16 +348,25 @@ Pipeline::HandOverOutcome Pipeline::HandOver(const std::string& stream_id,
     s = std::move(it->second);
     table_.erase(it);
   }
-  const Session::WorkerState& w = s->worker;
-  state->stream_id(stream_id);
+  FillState(*s, state);
+  EndSession(s, msg::STATUS_END_OF_SESSION_MOVED, detail);
+  return HandOverOutcome::kHandedOver;
+}
+
+void Pipeline::FillState(const Session& s, msg::StreamState* state) {
+  const Session::WorkerState& w = s.worker;
+  state->stream_id(s.stream_id());
   state->has_last(w.has_last);
   state->last_seq(w.last_seq);
   state->last_episode(w.last_episode);
   state->last_source_stamp_ns(w.last_source_stamp_ns);
   const std::string bytes = w.engine.Serialize();
   state->engine_state().assign(bytes.begin(), bytes.end());
-  EndSession(s, msg::STATUS_END_OF_SESSION_MOVED, detail);
-  return HandOverOutcome::kHandedOver;
+}
+
+void Pipeline::SetSnapshotSink(int every_frames, std::function<void(msg::StreamState*)> sink) {
+  snapshot_every_frames_ = every_frames;
+  snapshot_sink_ = every_frames > 0 ? std::move(sink) : nullptr;
 }
 
 std::vector<std::string> Pipeline::StreamIds() const {

@@ -103,9 +103,16 @@ class Pipeline {
   struct NewStream {
     int64_t hold_until_ns = 0;
     std::string failover;
+    // A snapshot to start from (its owner died); the first label says so
+    // in its detail, and its seq_gap counts the frames the snapshot missed.
+    std::unique_ptr<msg::StreamState> restore;
   };
   // Called under the table lock for every new stream; set before Start.
   void SetNewStreamPolicy(std::function<NewStream(const std::string& stream_id)> policy);
+
+  // Every `every_frames` frames of a stream, the worker that stepped the
+  // last one hands `sink` the stream's state (a snapshot). Before Start.
+  void SetSnapshotSink(int every_frames, std::function<void(msg::StreamState* state)> sink);
 
   // Gives a held (or new) stream the state handed over by the replica it
   // moves from. The worker that next holds it restores it, if it has not
@@ -151,6 +158,9 @@ class Pipeline {
   std::shared_ptr<Session> NewSessionLocked(const std::string& stream_id);
   // Worker: restores a handed-over state; false (logged) when refused.
   void ApplyAdoption(Session* s, const msg::StreamState& state);
+  // The stream's engine state and sequence bookkeeping, for a hand-over or
+  // a snapshot. Worker (or the claimer of the session).
+  static void FillState(const Session& s, msg::StreamState* state);
   SubmitOutcome Enqueue(Session* s, FramePtr frame);
   void Schedule(Session* s);
   void WorkerLoop();
@@ -164,6 +174,8 @@ class Pipeline {
   void RetireCounters(Session* s);
 
   std::function<NewStream(const std::string&)> new_stream_policy_;
+  int snapshot_every_frames_ = 0;
+  std::function<void(msg::StreamState*)> snapshot_sink_;
   const Model& model_;
   const PipelineOptions options_;
   LabelSink* sink_;

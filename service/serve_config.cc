@@ -60,6 +60,7 @@ void FillServeDefaults(proto::ServeConfig* c) {
   if (f->replication() == 0) f->set_replication(1);
   if (f->handover_grace_ms() == 0) f->set_handover_grace_ms(200);
   if (f->handover_timeout_ms() == 0) f->set_handover_timeout_ms(500);
+  if (f->snapshot_every_frames() == 0) f->set_snapshot_every_frames(64);
 }
 
 Status ValidateServeConfig(const proto::ServeConfig& c) {
@@ -95,10 +96,16 @@ Status ValidateServeConfig(const proto::ServeConfig& c) {
   PN4D_RETURN_IF_ERROR(wire::ValidateQos(c.batch_qos(), "batch_qos"));
   PN4D_RETURN_IF_ERROR(Range("fleet.lease_ms", c.fleet().lease_ms(), 100, 600'000));
   PN4D_RETURN_IF_ERROR(Range("fleet.settle_ms", c.fleet().settle_ms(), 0, 600'000));
-  PN4D_RETURN_IF_ERROR(Range("fleet.replication", c.fleet().replication(), 1, 1));
+  if (c.fleet().replication() != 1) {
+    return Status::InvalidArgument("fleet.replication: " + std::to_string(c.fleet().replication()) +
+                                   ", expected 1 (a warm standby, replication 2, is not built yet: "
+                                   "docs/design/fleet.md)");
+  }
   PN4D_RETURN_IF_ERROR(Range("fleet.handover_grace_ms", c.fleet().handover_grace_ms(), 1, 60'000));
   PN4D_RETURN_IF_ERROR(
       Range("fleet.handover_timeout_ms", c.fleet().handover_timeout_ms(), 1, 60'000));
+  PN4D_RETURN_IF_ERROR(
+      Range("fleet.snapshot_every_frames", c.fleet().snapshot_every_frames(), -1, 1'000'000));
   static const char* kLevels[] = {"trace", "debug", "info", "warn", "error", "critical", "off"};
   bool level_ok = false;
   for (const char* l : kLevels) level_ok |= c.log_level() == l;

@@ -232,12 +232,16 @@ int main(int argc, char** argv) {
       dds.UpdateFleetFilter(members, previous);
     };
     outputs.publish_state = [&dds](const pn4d::msg::StreamState& s) { return dds.PublishState(s); };
+    outputs.take_snapshot = [&dds](const std::string& id) { return dds.TakeSnapshot(id); };
     fleet = std::make_unique<svc::FleetController>(
         fleet_config, pn4d::ConfigFingerprint(model->config()), dds.membership(), &ownership,
         &pipeline, std::move(outputs), start_ns);
     svc::FleetController* controller = fleet.get();
     pipeline.SetNewStreamPolicy(
         [controller](const std::string& id) { return controller->NewStreamPolicy(id); });
+    pipeline.SetSnapshotSink(
+        fleet_config.snapshot_every_frames(),
+        [controller](pn4d::msg::StreamState* s) { controller->PublishSnapshot(s); });
   }
   svc::BatchOptions bo;
   bo.workers = config.batch().workers();

@@ -110,6 +110,8 @@ class Session : public std::enable_shared_from_this<Session> {
     uint64_t adopted_episode = 0;
     // Non-empty: the next label is STATUS_SESSION_RESET_FAILOVER, saying this.
     std::string pending_failover;
+    // Non-empty: the next label's status_detail (a restore from a snapshot).
+    std::string pending_note;
     std::deque<SharedFrame> history;
     size_t history_bytes = 0;
   } worker;

@@ -44,6 +44,36 @@ class FleetRankFilter final : public dds::IContentFilter {
   std::vector<std::string> previous_;
 };
 
+class AddresseeFilter final : public dds::IContentFilter {
+ public:
+  explicit AddresseeFilter(std::string self) : self_(std::move(self)) {}
+  bool evaluate(const SerializedPayload& payload, const FilterSampleInfo&,
+                const GUID_t&) const override {
+    std::string_view to;
+    return LeadingCdrStringAt(payload, 2, &to) && to == self_;
+  }
+
+ private:
+  std::string self_;
+};
+
+class AddresseeFilterFactory : public dds::IContentFilterFactory {
+ public:
+  ReturnCode_t create_content_filter(const char*, const char*, const dds::TopicDataType*,
+                                     const char* filter_expression, const ParameterSeq&,
+                                     dds::IContentFilter*& filter_instance) override {
+    if (filter_expression == nullptr) return ReturnCode_t::RETCODE_OK;  // no parameters to update
+    if (*filter_expression == '\0') return ReturnCode_t::RETCODE_BAD_PARAMETER;
+    delete static_cast<AddresseeFilter*>(filter_instance);
+    filter_instance = new AddresseeFilter(filter_expression);
+    return ReturnCode_t::RETCODE_OK;
+  }
+  ReturnCode_t delete_content_filter(const char*, dds::IContentFilter* filter_instance) override {
+    delete static_cast<AddresseeFilter*>(filter_instance);
+    return ReturnCode_t::RETCODE_OK;
+  }
+};
+
 class FleetRankFilterFactory : public dds::IContentFilterFactory {
  public:
   ReturnCode_t create_content_filter(const char*, const char*, const dds::TopicDataType*,
@@ -88,15 +118,16 @@ class FleetRankFilterFactory : public dds::IContentFilterFactory {
 }  // namespace
 
 Status RegisterFleetFilter(dds::DomainParticipant* participant) {
-  // Outlives every participant: Fast DDS keeps the pointer.
-  static FleetRankFilterFactory factory;
-  if (participant->lookup_content_filter_factory(kFleetFilterClass) != nullptr) {
-    return Status::Ok();
-  }
-  if (participant->register_content_filter_factory(kFleetFilterClass, &factory) !=
-      ReturnCode_t::RETCODE_OK) {
-    return Status::IoError(std::string("cannot register the DDS content filter class ") +
-                           kFleetFilterClass);
+  // They outlive every participant: Fast DDS keeps the pointers.
+  static FleetRankFilterFactory rank_factory;
+  static AddresseeFilterFactory addressee_factory;
+  const std::pair<const char*, dds::IContentFilterFactory*> classes[] = {
+      {kFleetFilterClass, &rank_factory}, {kAddresseeFilterClass, &addressee_factory}};
+  for (const auto& [name, factory] : classes) {
+    if (participant->lookup_content_filter_factory(name) != nullptr) continue;
+    if (participant->register_content_filter_factory(name, factory) != ReturnCode_t::RETCODE_OK) {
+      return Status::IoError(std::string("cannot register the DDS content filter class ") + name);
+    }
   }
   return Status::Ok();
 }
@@ -115,19 +146,35 @@ std::vector<std::string> FleetFilterParameters(int replication,
 
 bool LeadingCdrString(const eprosima::fastrtps::rtps::SerializedPayload_t& payload,
                       std::string_view* out) {
-  // 4 bytes of encapsulation header, then the string: a uint32 length that
-  // counts the terminating NUL, then the bytes.
+  return LeadingCdrStringAt(payload, 0, out);
+}
+
+bool LeadingCdrStringAt(const eprosima::fastrtps::rtps::SerializedPayload_t& payload, int index,
+                        std::string_view* out) {
+  // 4 bytes of encapsulation header, then the strings: each a uint32 length
+  // (aligned to 4 from the start of the body) that counts the terminating
+  // NUL, then its bytes.
   constexpr uint32_t kHeader = 4;
-  if (payload.data == nullptr || payload.length < kHeader + 4) return false;
+  if (payload.data == nullptr || payload.length < kHeader) return false;
   const bool little_endian = payload.data[1] & 1;
-  uint32_t length = 0;
-  const unsigned char* p = payload.data + kHeader;
-  for (int i = 0; i < 4; ++i) {
-    length |= static_cast<uint32_t>(p[little_endian ? i : 3 - i]) << (8 * i);
+  const uint32_t body = payload.length - kHeader;
+  const unsigned char* base = payload.data + kHeader;
+  uint32_t at = 0;
+  for (int i = 0;; ++i) {
+    at = (at + 3) & ~3u;
+    if (at > body || body - at < 4) return false;
+    uint32_t length = 0;
+    for (int b = 0; b < 4; ++b) {
+      length |= static_cast<uint32_t>(base[at + (little_endian ? b : 3 - b)]) << (8 * b);
+    }
+    at += 4;
+    if (length == 0 || length > body - at) return false;
+    if (i == index) {
+      *out = std::string_view(reinterpret_cast<const char*>(base + at), length - 1);
+      return true;
+    }
+    at += length;
   }
-  if (length == 0 || length > payload.length - kHeader - 4) return false;
-  *out = std::string_view(reinterpret_cast<const char*>(p + 4), length - 1);
-  return true;
 }
 
 }  // namespace pn4d::wire

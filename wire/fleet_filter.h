@@ -28,8 +28,12 @@
 namespace pn4d::wire {
 
 inline constexpr char kFleetFilterClass[] = "PN4D_FLEET_RANK";
+// The filter of the fleet's state topic: expression a replica id, no
+// parameters; it passes a StreamState whose to_replica (its third field) is
+// that replica, so a writer sends each state to its addressee only.
+inline constexpr char kAddresseeFilterClass[] = "PN4D_TO_REPLICA";
 
-// Registers the filter class on `participant` (idempotent).
+// Registers both filter classes on `participant` (idempotent).
 Status RegisterFleetFilter(eprosima::fastdds::dds::DomainParticipant* participant);
 
 // The filter's parameters: the replication, the live replicas, and, while
@@ -43,5 +47,8 @@ std::vector<std::string> FleetFilterParameters(int replication,
 // false when the payload is too short or malformed.
 bool LeadingCdrString(const eprosima::fastrtps::rtps::SerializedPayload_t& payload,
                       std::string_view* out);
+// The `index`-th (from 0) of the strings a serialised sample starts with.
+bool LeadingCdrStringAt(const eprosima::fastrtps::rtps::SerializedPayload_t& payload, int index,
+                        std::string_view* out);
 
 }  // namespace pn4d::wire

@@ -43,5 +43,20 @@ TEST(MonitorTable, OneRowPerStreamWithItsLatestLabel) {
   EXPECT_EQ(std::count(table.begin(), table.end(), '\n'), 4);  // summary, header, 2 rows
 }
 
+TEST(MonitorTable, AFleetReplicaShowsItsSetAndTheStreamsThatMoved) {
+  msg::Telemetry t;
+  t.service_id("r1");
+  EXPECT_EQ(FormatMonitorTable(t, {}).find("fleet:"), std::string::npos) << "a single service";
+  t.fleet_members({"r0", "r1", "r2"});
+  t.streams_handed_over(4);
+  t.streams_adopted(2);
+  t.frames_not_served(17);
+  const std::string table = FormatMonitorTable(t, {});
+  EXPECT_NE(table.find("fleet: r0, r1, r2  streams handed over 4  adopted 2  frames of other "
+                       "replicas 17"),
+            std::string::npos)
+      << table;
+}
+
 }  // namespace
 }  // namespace pn4d::clients

@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <chrono>
 #include <condition_variable>
+#include <cstdlib>
 #include <fstream>
 #include <map>
 #include <memory>
@@ -17,6 +18,8 @@
 #include <thread>
 
 #include "clients/client.h"
+#include "common/clock.h"
+#include "common/format.h"
 #include "common/rendezvous.h"
 #include "engine/model.h"
 #include "service/session.h"
@@ -40,7 +43,18 @@ class LabelLog {
   void Add(const msg::FrameLabels& l) {
     std::lock_guard lock(mu_);
     by_stream_[l.stream_id()].push_back(l);
+    received_ns_[l.stream_id()].push_back(SteadyNs());
     cv_.notify_all();
+  }
+  // When each label of Of(id) arrived here (steady ns).
+  std::vector<int64_t> ReceivedNs(const std::string& id) {
+    std::lock_guard lock(mu_);
+    return received_ns_[id];
+  }
+  void Clear() {
+    std::lock_guard lock(mu_);
+    by_stream_.clear();
+    received_ns_.clear();
   }
   // Waits until every stream in `ids` has a frame label for seq `seq`.
   bool WaitForSeq(const std::vector<std::string>& ids, uint64_t seq, int timeout_ms) {
@@ -64,6 +78,7 @@ class LabelLog {
   std::mutex mu_;
   std::condition_variable cv_;
   std::map<std::string, std::vector<msg::FrameLabels>> by_stream_;
+  std::map<std::string, std::vector<int64_t>> received_ns_;
 };
 
 class FleetE2E : public ::testing::Test {
@@ -101,14 +116,16 @@ class FleetE2E : public ::testing::Test {
     }
   }
 
-  void StartReplica(const std::string& id) {
+  // `fleet_extra`: more fields of the fleet block.
+  void StartReplica(const std::string& id, const std::string& fleet_extra = "") {
     const std::string dir = ::testing::TempDir();
     const std::string cfg = dir + "/fleet_" + std::to_string(domain_) + "_" + id + ".textproto";
     std::ofstream(cfg) << "service_id: \"" << id << "\"\nmodel: \"" << *model_path_
                        << "\"\ndomain_id: " << domain_
                        << "\npipeline { workers: 1 ring_capacity: 32 idle_timeout_ms: 60000 }"
                           "\ntelemetry_period_ms: 100"
-                          "\nfleet { enabled: true lease_ms: 1000 settle_ms: 1000 }\n";
+                          "\nfleet { enabled: true lease_ms: 1000 settle_ms: 1000 "
+                       << fleet_extra << " }\n";
     replicas_[id] = std::make_unique<testing::ServeProcess>(
         std::vector<std::string>{"--config", cfg},
         dir + "/fleet_" + std::to_string(domain_) + "_" + id + ".log");
@@ -265,9 +282,9 @@ TEST_F(FleetE2E, JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical) {
   for (const auto& id : {"r1", "r2"}) EXPECT_EQ(replicas_[id]->Stop(SIGINT, 15000), 0) << Logs();
 }
 
-TEST_F(FleetE2E, AKilledReplicasStreamsResumeAtTheSurvivorsReportedAsFailover) {
+TEST_F(FleetE2E, WithoutSnapshotsAKilledReplicasStreamsResumeFreshReportedAsFailover) {
   const std::vector<std::string> fleet = {"r0", "r1", "r2"};
-  for (const auto& id : fleet) StartReplica(id);
+  for (const auto& id : fleet) StartReplica(id, "snapshot_every_frames: -1");
   ASSERT_TRUE(WaitForMembers(fleet)) << Logs();
   ASSERT_TRUE(robot_->WaitForService(15000));
   int seq = 0;
@@ -301,6 +318,126 @@ TEST_F(FleetE2E, AKilledReplicasStreamsResumeAtTheSurvivorsReportedAsFailover) {
     EXPECT_LT(first->first, 10u + 40u) << id << " resumed more than 2 s after the kill";
   }
   for (const auto& id : survivors) EXPECT_EQ(replicas_[id]->Stop(SIGINT, 15000), 0) << Logs();
+}
+
+TEST_F(FleetE2E, AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheGapReported) {
+  const std::vector<std::string> fleet = {"r0", "r1", "r2"};
+  for (const auto& id : fleet) StartReplica(id, "snapshot_every_frames: 8");
+  ASSERT_TRUE(WaitForMembers(fleet)) << Logs();
+  ASSERT_TRUE(robot_->WaitForService(15000));
+  int seq = 0;
+  for (; seq < 13; ++seq) SendRound(seq);
+  replicas_["r1"]->Stop(SIGKILL, 2000);
+  for (; seq < 70; ++seq) SendRound(seq);
+  ASSERT_TRUE(labels_.WaitForSeq(ids_, seq - 1, 20000)) << Logs();
+
+  const std::vector<std::string> survivors = {"r0", "r2"};
+  int restored = 0;
+  for (const auto& id : ids_) {
+    if (RendezvousOrder(id, fleet)[0] != "r1") continue;
+    // The standby (next in rank) holds the last snapshot and is the heir.
+    const std::string heir = RendezvousOrder(id, survivors)[0];
+    ASSERT_EQ(heir, RendezvousOrder(id, fleet)[1]);
+    const auto by_seq = FrameLabelsOf(id);
+    auto first = std::find_if(by_seq.begin(), by_seq.end(),
+                              [&](const auto& kv) { return kv.second.served_by() == heir; });
+    ASSERT_NE(first, by_seq.end()) << id << " never resumed\n" << Logs();
+    const msg::FrameLabels& resumed = first->second;
+    EXPECT_EQ(resumed.status(), msg::STATUS_OK) << resumed.status_detail();
+    EXPECT_NE(resumed.status_detail().find("snapshot"), std::string::npos)
+        << resumed.status_detail();
+    // Snapshots every 8 frames: the last before the kill was after seq 7
+    // (frames 0..7 make 8); the gap counts every frame it did not see.
+    const uint64_t snapshot_seq = resumed.seq() - resumed.seq_gap() - 1;
+    EXPECT_EQ(snapshot_seq % 8, 7u) << id;
+    EXPECT_LE(snapshot_seq, 12u);
+    ++restored;
+    // An uninterrupted run with the same gap: frames 0..snapshot_seq, then
+    // the resumed ones.
+    OnlineSession s = model_->NewSession(StreamSeed(id));
+    const auto& frames = sent_[id];
+    auto step = [&](size_t k) {
+      FrameOutput out;
+      EXPECT_TRUE(
+          model_->Step(&s, frames[k].data(), static_cast<int>(frames[k].size() / 3), {}, {1}, &out)
+              .ok());
+      return std::vector<float>(out.action_probs.data(),
+                                out.action_probs.data() + out.action_probs.size());
+    };
+    for (uint64_t k = 0; k <= snapshot_seq; ++k) step(k);
+    for (uint64_t k = resumed.seq(); k < static_cast<uint64_t>(seq); ++k) {
+      ASSERT_TRUE(by_seq.count(k)) << id << " seq " << k << " unlabelled after the restore";
+      EXPECT_EQ(std::vector<float>(by_seq.at(k).action_probs().begin(),
+                                   by_seq.at(k).action_probs().end()),
+                step(k))
+          << id << " seq " << k;
+    }
+  }
+  EXPECT_GT(restored, 0);
+  for (const auto& id : survivors) EXPECT_EQ(replicas_[id]->Stop(SIGINT, 15000), 0) << Logs();
+}
+
+// Not a test but the measurement behind docs/performance.md's fleet rows
+// (scripts/perf-fleet.sh runs it): how long a stream goes unlabelled when
+// its replica is killed (kill -9) or stopped (SIGTERM), from the last label
+// of the old owner to the first of the new one, as this subscriber receives
+// them. PN4D_FLEET_MOVES sets the moves per kind (20).
+TEST_F(FleetE2E, DISABLED_MeasureFailoverAndHandOverGaps) {
+  const char* env = std::getenv("PN4D_FLEET_MOVES");
+  const int moves = env ? std::atoi(env) : 20;
+  const std::vector<std::string> fleet = {"r0", "r1", "r2"};
+  std::printf(
+      "| move | kind | streams moved | gap p50 ms | gap max ms |\n|---|---|---:|---:|---:|\n");
+  std::map<std::string, std::vector<double>> all_gaps;
+  for (int m = 0; m < 2 * moves; ++m) {
+    const bool kill = m % 2 == 0;
+    const std::string victim = fleet[m % 3];
+    labels_.Clear();
+    sent_.clear();
+    for (const auto& id : fleet) StartReplica(id);
+    ASSERT_TRUE(WaitForMembers(fleet)) << Logs();
+    ASSERT_TRUE(robot_->WaitForService(15000));
+    int seq = 0;
+    for (; seq < 10; ++seq) SendRound(seq);
+    if (kill) {
+      replicas_[victim]->Stop(SIGKILL, 2000);
+    } else {
+      std::thread([p = replicas_[victim].get()] { p->Stop(SIGTERM, 15000); }).detach();
+    }
+    for (; seq < 50; ++seq) SendRound(seq);
+    labels_.WaitForSeq(ids_, seq - 1, 10000);
+    std::vector<double> gaps;
+    for (const auto& id : ids_) {
+      if (RendezvousOrder(id, fleet)[0] != victim) continue;
+      const auto labels = labels_.Of(id);
+      const auto at = labels_.ReceivedNs(id);
+      int64_t last_old = 0, first_new = 0;
+      for (size_t k = 0; k < labels.size(); ++k) {
+        if (IsNotice(labels[k].status())) continue;
+        if (labels[k].served_by() == victim) last_old = at[k];
+        if (labels[k].served_by() != victim && first_new == 0) first_new = at[k];
+      }
+      if (last_old > 0 && first_new > 0)
+        gaps.push_back(1e-6 * static_cast<double>(first_new - last_old));
+    }
+    const char* kind = kill ? "kill -9" : "SIGTERM";
+    for (double g : gaps) all_gaps[kind].push_back(g);
+    std::printf("| %d | %s | %zu | %.0f | %.0f |\n", m + 1, kind, gaps.size(),
+                NearestRankPercentile(gaps, 0.5), NearestRankPercentile(gaps, 1.0));
+    for (auto& [id, p] : replicas_) {
+      if (p && p->running()) p->Stop(SIGKILL, 2000);
+    }
+    replicas_.clear();
+    std::this_thread::sleep_for(std::chrono::milliseconds(1500));  // the dead ones' leases
+  }
+  std::printf(
+      "\n| kind | moved streams | gap p50 ms | gap p99 ms | gap max ms "
+      "|\n|---|---:|---:|---:|---:|\n");
+  for (const auto& [kind, gaps] : all_gaps) {
+    std::printf("| %s | %zu | %.0f | %.0f | %.0f |\n", kind.c_str(), gaps.size(),
+                NearestRankPercentile(gaps, 0.5), NearestRankPercentile(gaps, 0.99),
+                NearestRankPercentile(gaps, 1.0));
+  }
 }
 
 }  // namespace

@@ -29,6 +29,26 @@ TEST(ServeConfig, ShippedConfigIsValidAndDocumentsTheDefaults) {
   EXPECT_EQ(bare.input_qos().DebugString(), shipped.input_qos().DebugString());
   EXPECT_EQ(bare.labels_qos().DebugString(), shipped.labels_qos().DebugString());
   EXPECT_EQ(bare.telemetry_qos().DebugString(), shipped.telemetry_qos().DebugString());
+  EXPECT_EQ(bare.fleet().DebugString(), shipped.fleet().DebugString());
+}
+
+TEST(ServeConfig, FleetDefaultsAndLimits) {
+  proto::ServeConfig c;
+  ASSERT_TRUE(
+      ParseFillValidate("model: \"m\" service_id: \"box-3\" fleet { enabled: true }", &c).ok());
+  EXPECT_EQ(c.fleet().replica_id(), "box-3");  // the service id names the replica
+  EXPECT_EQ(c.fleet().lease_ms(), 1000);
+  EXPECT_EQ(c.fleet().settle_ms(), 1000);  // the lease
+  EXPECT_EQ(c.fleet().replication(), 1);
+  Status st = ParseFillValidate("model: \"m\" fleet { replication: 2 }", &c);
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("fleet.replication: 2, expected 1 (a warm standby"),
+            std::string::npos)
+      << st.message();
+  st = ParseFillValidate("model: \"m\" fleet { lease_ms: 10 }", &c);
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("fleet.lease_ms: 10, expected 100..600000"), std::string::npos)
+      << st.message();
 }
 
 TEST(ServeConfig, InvalidValueNamesTheField) {
