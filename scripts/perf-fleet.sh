@@ -34,6 +34,8 @@ for i in "${!hosts[@]}"; do
   ip -n "$h" link set lo up
 done
 tmp=$(mktemp -d)
+# No replica outlives the run, whatever stops it.
+trap 'kill -9 $(jobs -p) 2>/dev/null; rm -rf "$tmp"' EXIT
 model="$tmp/tiny.pn4d"
 "$build/bin/pn4d" init-model --preset tiny --out "$model" >/dev/null
 profile=(--dds-profiles "$root/config/dds/pn4d_profiles.xml" --dds-profile pn4d_default)
@@ -62,8 +64,10 @@ CFG
       --points 1024 "${profile[@]}" "${flag[@]}" >"$tmp/replay.md" 2>"$tmp/replay.log"
     after=($(rx r0) $(rx r1) $(rx r2))
     labelled=$(awk -F"|" '$2 ~ /total/ { gsub(/ /, "", $4); print $4 }' "$tmp/replay.md")
-    for p in "${pids[@]}"; do kill -INT "$p"; done
-    wait "${pids[@]}" || true
+    kill -INT "${pids[@]}"
+    for p in "${pids[@]}"; do
+      timeout 10 tail --pid="$p" -f /dev/null || kill -9 "$p" 2>/dev/null || true
+    done
     frames=$((12 * 30))
     d0=$((after[0] - before[0])); d1=$((after[1] - before[1])); d2=$((after[2] - before[2]))
     total=$((d0 + d1 + d2))

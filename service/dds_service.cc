@@ -239,7 +239,7 @@ Status DdsService::OpenWriters() {
     state_qos.set_reliable(true);
     state_qos.set_depth(1);
     PN4D_RETURN_IF_ERROR(writer(names_.stream_state, state_qos, max_instances_, &state_writer_));
-    membership_ = std::make_unique<FleetMembership>(announce_, config_.fleet().lease_ms());
+    membership_ = std::make_unique<FleetMembership>(announce_);
     PN4D_RETURN_IF_ERROR(
         membership_->Start(participant_, publisher_, subscriber_, names_.replicas));
   }

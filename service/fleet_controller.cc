@@ -79,7 +79,10 @@ void FleetController::Tick(int64_t now) {
     spdlog::info("fleet: members {} (joined: {}; left: {})", Join(after),
                  Join(Minus(after, before)), Join(Minus(before, after)));
   }
-  if (outputs_.members_changed) {
+  // Leaving, the filter stays as it was: this replica drops the frames it
+  // no longer serves itself, and a filter update while peers are also
+  // going away can deadlock inside Fast DDS 2.9 (docs/design/fleet.md).
+  if (outputs_.members_changed && !leaving_) {
     outputs_.members_changed(ownership_->members(), ownership_->PreviousInGrace(now));
   }
   HandOverMovedStreams(now);

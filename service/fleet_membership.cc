@@ -19,12 +19,14 @@ FASTDDS_SEQUENCE(ReplicaSeq, msg::ReplicaAnnounce);
 constexpr int kMaxReplicas = 1024;
 
 // Reliable, transient local, one sample per replica: a replica that starts
-// late still reads every announcement made before it. The lease is the
-// membership's failure detector; Fast DDS asserts AUTOMATIC liveliness
-// every announcement period, a third of the lease so that one lost
-// assertion does not evict a live replica.
+// late still reads every announcement made before it. The failure detector
+// is the participant's discovery lease (fleet.lease_ms, wire/participant.h):
+// Fast DDS 2.9 turns an instance NOT_ALIVE when its writer is unmatched,
+// which a lapsed participant lease does, but not when only a writer's
+// liveliness lapses. So the endpoints keep DDS's default (infinite)
+// liveliness and its liveliness protocol stays idle.
 template <typename Qos>
-void MembershipQos(Qos* q, int lease_ms) {
+void MembershipQos(Qos* q) {
   q->reliability().kind = dds::RELIABLE_RELIABILITY_QOS;
   q->durability().kind = dds::TRANSIENT_LOCAL_DURABILITY_QOS;
   q->history().kind = dds::KEEP_LAST_HISTORY_QOS;
@@ -34,25 +36,21 @@ void MembershipQos(Qos* q, int lease_ms) {
   q->resource_limits().max_instances = kMaxReplicas;
   q->resource_limits().max_samples_per_instance = 1;
   q->resource_limits().max_samples = kMaxReplicas;
-  q->liveliness().kind = dds::AUTOMATIC_LIVELINESS_QOS;
-  q->liveliness().lease_duration = eprosima::fastrtps::Duration_t(lease_ms * 1e-3);
 }
 
 }  // namespace
 
-FleetMembership::FleetMembership(msg::ReplicaAnnounce self, int lease_ms)
-    : self_(std::move(self)), lease_ms_(lease_ms) {}
+FleetMembership::FleetMembership(msg::ReplicaAnnounce self) : self_(std::move(self)) {}
 
 Status FleetMembership::Start(dds::DomainParticipant* participant, dds::Publisher* publisher,
                               dds::Subscriber* subscriber, const wire::EndpointNames& names) {
   dds::Topic* topic = participant->create_topic(names.topic, names.type, dds::TOPIC_QOS_DEFAULT);
   if (topic == nullptr) return Status::IoError("cannot create DDS topic " + names.topic);
   dds::DataWriterQos wq = dds::DATAWRITER_QOS_DEFAULT;
-  MembershipQos(&wq, lease_ms_);
-  wq.liveliness().announcement_period = eprosima::fastrtps::Duration_t(lease_ms_ * 1e-3 / 3);
+  MembershipQos(&wq);
   writer_ = publisher->create_datawriter(topic, wq);
   dds::DataReaderQos rq = dds::DATAREADER_QOS_DEFAULT;
-  MembershipQos(&rq, lease_ms_);
+  MembershipQos(&rq);
   reader_ = subscriber->create_datareader(topic, rq);
   if (writer_ == nullptr || reader_ == nullptr) {
     return Status::IoError("cannot create the fleet membership endpoints on " + names.topic);

@@ -1,11 +1,11 @@
 // FleetMembership: this replica's presence on the fleet's membership topic
 // and its view of the others (docs/design/fleet.md). It writes one
-// ReplicaAnnounce instance, keyed by its replica id, whose AUTOMATIC
-// liveliness lease DDS keeps alive while the process runs; it reads every
+// ReplicaAnnounce instance, keyed by its replica id; it reads every
 // replica's instance and counts as live those DDS reports ALIVE. A killed
-// replica's instance goes NOT_ALIVE_NO_WRITERS when its lease lapses; one
-// that stops disposes its instance first, so the survivors take its streams
-// at once. No coordinator: every replica reads the same topic.
+// replica's instance goes NOT_ALIVE_NO_WRITERS when its participant's lease
+// (fleet.lease_ms) lapses; one that stops disposes its instance first, so
+// the survivors take its streams at once. No coordinator: every replica
+// reads the same topic.
 //
 // Thread-safety: Start, Live and Leave from one thread (the main loop).
 #pragma once
@@ -30,7 +30,7 @@ namespace pn4d::service {
 class FleetMembership {
  public:
   // `self` is written as is (its replica_id must be unique in the fleet).
-  FleetMembership(msg::ReplicaAnnounce self, int lease_ms);
+  explicit FleetMembership(msg::ReplicaAnnounce self);
 
   // Creates the topic, the writer (announcing this replica) and the reader.
   Status Start(eprosima::fastdds::dds::DomainParticipant* participant,
@@ -57,7 +57,6 @@ class FleetMembership {
 
  private:
   msg::ReplicaAnnounce self_;
-  int lease_ms_;
   eprosima::fastdds::dds::DataWriter* writer_ = nullptr;
   eprosima::fastdds::dds::DataReader* reader_ = nullptr;
   std::map<eprosima::fastdds::dds::InstanceHandle_t, std::string> ids_by_instance_;

@@ -9,9 +9,11 @@
 #include <CLI/CLI.hpp>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <memory>
 #include <string>
+#include <thread>
 
 #include "common/clock.h"
 #include "common/data_path.h"
@@ -51,7 +53,7 @@ std::string ModelLoadError(const std::string& field, const std::string& flag,
 }
 
 struct Overrides {
-  std::string model, offline_model, profiles, profile, log_level, backpressure;
+  std::string model, offline_model, profiles, profile, log_level, backpressure, replica;
   std::vector<std::string> pointcloud2;
   int domain = -1, workers = 0, max_sessions = 0, idle_timeout_ms = 0, telemetry_period_ms = 0;
   bool ros_naming = false, frame_id_streams = false;
@@ -75,6 +77,12 @@ Status ApplyOverrides(const Overrides& o, pn4d::proto::ServeConfig* c) {
   if (o.idle_timeout_ms > 0) c->mutable_pipeline()->set_idle_timeout_ms(o.idle_timeout_ms);
   if (o.telemetry_period_ms > 0) c->set_telemetry_period_ms(o.telemetry_period_ms);
   if (o.ros_naming) c->mutable_topics()->set_ros_naming(true);
+  if (!o.replica.empty()) {
+    c->mutable_fleet()->set_enabled(true);
+    c->mutable_fleet()->set_replica_id(o.replica);
+    // Telemetry names the replica too, so the monitor tells them apart.
+    c->set_service_id(o.replica);
+  }
   if (o.frame_id_streams) c->set_pointcloud2_stream_id(pn4d::proto::STREAM_ID_FROM_FRAME_ID);
   for (const auto& t : o.pointcloud2) c->mutable_topics()->add_pointcloud2(t);
   if (o.backpressure == "drop-oldest") {
@@ -150,6 +158,9 @@ int main(int argc, char** argv) {
   app.add_flag("--frame-id-streams", o.frame_id_streams,
                "Take PointCloud2 stream ids from header.frame_id instead of the topic");
   app.add_flag("--ros-naming", o.ros_naming, "ROS 2 names (rt/ prefix, pkg::msg::dds_::T_)");
+  app.add_option("--replica", o.replica,
+                 "Join the fleet as this replica id (fleet.enabled, fleet.replica_id and "
+                 "service_id; docs/design/fleet.md)");
   app.add_option("--log-level", o.log_level, "trace|debug|info|warn|error|critical|off");
   try {
     app.parse(argc, argv);
@@ -289,13 +300,24 @@ int main(int argc, char** argv) {
   if (fleet) fleet->Leave(static_cast<int64_t>(config.drain_timeout_ms()) * 1'000'000);
   spdlog::info("{}: stopping intake, draining (at most {} ms)", strsignal(signal_number),
                config.drain_timeout_ms());
-  dds.CloseReaders();
+  // Intake closes in the pipeline (frames that still arrive are counted as
+  // rejected at shutdown); the readers go last, with the rest of DDS.
   batch.Stop();
   const bool drained = pipeline.Drain(static_cast<int64_t>(config.drain_timeout_ms()) * 1'000'000);
   if (!drained) spdlog::warn("drain timed out; frames left were counted as dropped_shutdown");
   Report(config, pipeline, batch, dds, ownership, fleet.get(), report_index, true);
   // Give reliable readers a moment to acknowledge the last labels and report.
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  // Everything a subscriber needs is published. Fast DDS 2.9 can deadlock
+  // deleting endpoints while peers go away at the same moment (three fleet
+  // replicas stopped together, docs/design/fleet.md): a stalled teardown
+  // must not hold up a rolling upgrade.
+  std::thread([] {
+    std::this_thread::sleep_for(std::chrono::seconds(5));
+    std::fprintf(stderr, "pn4d-serve: DDS teardown stalled for 5 s; exiting without it\n");
+    std::_Exit(0);
+  }).detach();
+  dds.CloseReaders();
   spdlog::info("pn4d-serve stopped");
   return 0;
 }

@@ -399,12 +399,14 @@ TEST_F(FleetE2E, DISABLED_MeasureFailoverAndHandOverGaps) {
     ASSERT_TRUE(robot_->WaitForService(15000));
     int seq = 0;
     for (; seq < 10; ++seq) SendRound(seq);
+    std::thread stopper;
     if (kill) {
       replicas_[victim]->Stop(SIGKILL, 2000);
     } else {
-      std::thread([p = replicas_[victim].get()] { p->Stop(SIGTERM, 15000); }).detach();
+      stopper = std::thread([p = replicas_[victim].get()] { p->Stop(SIGTERM, 15000); });
     }
     for (; seq < 50; ++seq) SendRound(seq);
+    if (stopper.joinable()) stopper.join();
     labels_.WaitForSeq(ids_, seq - 1, 10000);
     std::vector<double> gaps;
     for (const auto& id : ids_) {
