@@ -35,7 +35,7 @@ for i in "${!hosts[@]}"; do
 done
 tmp=$(mktemp -d)
 # No replica outlives the run, whatever stops it.
-trap 'kill -9 $(jobs -p) 2>/dev/null; rm -rf "$tmp"' EXIT
+trap 'kill -9 $(jobs -p) 2>/dev/null || true; rm -rf "$tmp"' EXIT
 model="$tmp/tiny.pn4d"
 "$build/bin/pn4d" init-model --preset tiny --out "$model" >/dev/null
 profile=(--dds-profiles "$root/config/dds/pn4d_profiles.xml" --dds-profile pn4d_default)
