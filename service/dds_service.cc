@@ -32,6 +32,7 @@ class CountingListener : public dds::DataReaderListener {
       : lost_(lost), rejected_(rejected), log_(log), topic_(std::move(topic)) {}
   void on_sample_lost(dds::DataReader*, const dds::SampleLostStatus& s) override {
     lost_->fetch_add(static_cast<uint64_t>(s.total_count_change));
+    if (!warn_lost_) return;
     log_->Warn(Problem::kDdsSampleLost, "topic " + topic_ + ": " +
                                             std::to_string(s.total_count_change) +
                                             " sample(s) lost in transport");
@@ -49,6 +50,10 @@ class CountingListener : public dds::DataReaderListener {
   std::atomic<uint64_t>* rejected_;
   RateLimitedLog* log_;
   std::string topic_;
+  // A fleet's best-effort frames reader sees every frame the writer
+  // filtered out for it as a hole in the writer's sequence: counted, but
+  // not worth a warning (docs/design/fleet.md).
+  bool warn_lost_ = true;
 };
 
 // The take loop of the frame readers: takes `reader`'s samples one at a time
@@ -71,7 +76,9 @@ class DdsService::FrameListener : public CountingListener {
  public:
   FrameListener(DdsService* svc, const std::string& topic)
       : CountingListener(&svc->samples_lost_, &svc->samples_rejected_, svc->log_, topic),
-        svc_(svc) {}
+        svc_(svc) {
+    warn_lost_ = svc->ownership_ == nullptr;
+  }
 
   void on_data_available(dds::DataReader* reader) override {
     TakeEachSample<msg::PointFrame>(
