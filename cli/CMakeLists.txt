@@ -3,8 +3,8 @@
 set(PN4D_CLI_SOURCES main.cc commands.cc infer_cmd.cc init_model_cmd.cc synth_cmd.cc view_cmd.cc)
 set(PN4D_CLI_LIBS pn4d_engine pn4d_datasets CLI11::CLI11)
 if(PN4D_BUILD_SERVICE)
-  list(APPEND PN4D_CLI_SOURCES client_batch_cmd.cc client_loadgen_cmd.cc client_monitor_cmd.cc
-       client_replay_cmd.cc)
+  list(APPEND PN4D_CLI_SOURCES client_batch_cmd.cc client_discovery_cmd.cc client_loadgen_cmd.cc
+       client_monitor_cmd.cc client_replay_cmd.cc)
   list(APPEND PN4D_CLI_LIBS pn4d_clients pn4d_loadgen)
 endif()
 add_executable(pn4d ${PN4D_CLI_SOURCES})

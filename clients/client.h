@@ -43,6 +43,7 @@ struct ClientOptions {
   // Registers the fleet's filter class, so that frames go only to the
   // replicas that serve their stream (docs/design/fleet.md).
   bool fleet_filter = true;
+  std::string discovery_servers;  // "IP:PORT;...": discovery servers, not multicast
 };
 
 class Client {

@@ -10,6 +10,9 @@ void AddClientFlags(CLI::App* cmd, ClientFlags* f) {
                   "Fast DDS XML profiles (default: config/dds/pn4d_profiles.xml when present)");
   cmd->add_option("--dds-profile", f->profile, "Participant profile in that file (pn4d_default)");
   cmd->add_flag("--ros-naming", f->ros_naming, "The service runs with ROS 2 naming");
+  cmd->add_option("--discovery-server", f->discovery_servers,
+                  "Discover through these Fast DDS discovery servers (IP:PORT;IP:PORT, as "
+                  "ROS_DISCOVERY_SERVER), not multicast");
   cmd->add_flag("--no-fleet-filter", f->no_fleet_filter,
                 "Publish frames as a DDS node without pn4d's fleet filter does (a ROS 2 robot): "
                 "every fleet replica receives every frame (docs/design/fleet.md)");
@@ -25,6 +28,7 @@ ClientOptions ClientFlags::ToOptions(const std::string& name) const {
   o.name = name;
   o.topics.set_ros_naming(ros_naming);
   o.fleet_filter = !no_fleet_filter;
+  o.discovery_servers = discovery_servers;
   return o;
 }
 

@@ -16,6 +16,7 @@ struct ClientFlags {
   std::string profile;
   bool ros_naming = false;
   bool no_fleet_filter = false;
+  std::string discovery_servers;
 
   ClientOptions ToOptions(const std::string& name) const;
 };

@@ -53,7 +53,8 @@ std::string ModelLoadError(const std::string& field, const std::string& flag,
 }
 
 struct Overrides {
-  std::string model, offline_model, profiles, profile, log_level, backpressure, replica;
+  std::string model, offline_model, profiles, profile, log_level, backpressure, replica,
+      discovery_servers;
   std::vector<std::string> pointcloud2;
   int domain = -1, workers = 0, max_sessions = 0, idle_timeout_ms = 0, telemetry_period_ms = 0;
   bool ros_naming = false, frame_id_streams = false;
@@ -77,6 +78,7 @@ Status ApplyOverrides(const Overrides& o, pn4d::proto::ServeConfig* c) {
   if (o.idle_timeout_ms > 0) c->mutable_pipeline()->set_idle_timeout_ms(o.idle_timeout_ms);
   if (o.telemetry_period_ms > 0) c->set_telemetry_period_ms(o.telemetry_period_ms);
   if (o.ros_naming) c->mutable_topics()->set_ros_naming(true);
+  if (!o.discovery_servers.empty()) c->set_discovery_servers(o.discovery_servers);
   if (!o.replica.empty()) {
     c->mutable_fleet()->set_enabled(true);
     c->mutable_fleet()->set_replica_id(o.replica);
@@ -158,6 +160,9 @@ int main(int argc, char** argv) {
   app.add_flag("--frame-id-streams", o.frame_id_streams,
                "Take PointCloud2 stream ids from header.frame_id instead of the topic");
   app.add_flag("--ros-naming", o.ros_naming, "ROS 2 names (rt/ prefix, pkg::msg::dds_::T_)");
+  app.add_option("--discovery-server", o.discovery_servers,
+                 "Discover through these Fast DDS discovery servers (IP:PORT;IP:PORT, as "
+                 "ROS_DISCOVERY_SERVER), not multicast");
   app.add_option("--replica", o.replica,
                  "Join the fleet as this replica id (fleet.enabled, fleet.replica_id and "
                  "service_id; docs/design/fleet.md)");

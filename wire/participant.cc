@@ -1,8 +1,12 @@
 #include "wire/participant.h"
 
+#include <fastdds/rtps/attributes/ServerAttributes.h>
+#include <fastrtps/utils/IPLocator.h>
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/dds/domain/qos/DomainParticipantQos.hpp>
 #include <fastdds/dds/topic/TypeSupport.hpp>
+
+#include <cstdlib>
 
 #include "pn4d_batchPubSubTypes.h"
 #include "pn4d_fleetPubSubTypes.h"
@@ -36,6 +40,17 @@ Status CreateParticipant(const ParticipantOptions& opt, dds::DomainParticipant**
     }
   }
   if (!opt.name.empty()) qos.name(opt.name);
+  if (!opt.discovery_servers.empty()) {
+    auto& discovery = qos.wire_protocol().builtin.discovery_config;
+    discovery.m_DiscoveryServers.clear();
+    if (!eprosima::fastdds::rtps::load_environment_server_info(opt.discovery_servers,
+                                                               discovery.m_DiscoveryServers) ||
+        discovery.m_DiscoveryServers.empty()) {
+      return Status::InvalidArgument("discovery servers '" + opt.discovery_servers +
+                                     "': expected IP:PORT[;IP:PORT...]");
+    }
+    discovery.discoveryProtocol = eprosima::fastrtps::rtps::DiscoveryProtocol_t::CLIENT;
+  }
   if (opt.lease_ms > 0) {
     auto& discovery = qos.wire_protocol().builtin.discovery_config;
     discovery.leaseDuration = eprosima::fastrtps::Duration_t(opt.lease_ms * 1e-3);
@@ -46,6 +61,38 @@ Status CreateParticipant(const ParticipantOptions& opt, dds::DomainParticipant**
   if (p == nullptr) {
     return Status::IoError("cannot create a DDS participant on domain " +
                            std::to_string(opt.domain_id) + " (see Fast DDS log above)");
+  }
+  *out = p;
+  return Status::Ok();
+}
+
+Status CreateDiscoveryServer(int domain_id, int id, const std::string& listen,
+                             dds::DomainParticipant** out) {
+  const size_t colon = listen.rfind(':');
+  int port = 0;
+  if (colon != std::string::npos) port = std::atoi(listen.c_str() + colon + 1);
+  if (colon == std::string::npos || colon == 0 || port <= 0 || port > 65535) {
+    return Status::InvalidArgument("--listen '" + listen + "': expected IP:PORT");
+  }
+  eprosima::fastrtps::rtps::GuidPrefix_t prefix;
+  if (id < 0 || !eprosima::fastdds::rtps::get_server_client_default_guidPrefix(id, prefix)) {
+    return Status::InvalidArgument("--id " + std::to_string(id) + ": expected 0..255");
+  }
+  eprosima::fastrtps::rtps::Locator_t locator;
+  eprosima::fastrtps::rtps::IPLocator::setIPv4(locator, listen.substr(0, colon));
+  locator.port = static_cast<uint32_t>(port);
+  dds::DomainParticipantQos qos = dds::PARTICIPANT_QOS_DEFAULT;
+  qos.name("pn4d-discovery-" + std::to_string(id));
+  qos.wire_protocol().prefix = prefix;
+  auto& builtin = qos.wire_protocol().builtin;
+  builtin.discovery_config.discoveryProtocol =
+      eprosima::fastrtps::rtps::DiscoveryProtocol_t::SERVER;
+  builtin.metatrafficUnicastLocatorList.push_back(locator);
+  dds::DomainParticipant* p =
+      dds::DomainParticipantFactory::get_instance()->create_participant(domain_id, qos);
+  if (p == nullptr) {
+    return Status::IoError("cannot start a discovery server on " + listen +
+                           " (see Fast DDS log above)");
   }
   *out = p;
   return Status::Ok();

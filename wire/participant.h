@@ -23,7 +23,17 @@ struct ParticipantOptions {
   // so that peers drop it, and every endpoint it had, this long after it
   // dies. The fleet sets it to its lease; 0 keeps the profile's (20 s).
   int lease_ms = 0;
+  // Non-empty: discover through these Fast DDS discovery servers instead of
+  // multicast, "IP:PORT;IP:PORT" as ROS 2's ROS_DISCOVERY_SERVER (the
+  // server at position i has id i). For networks without multicast.
+  std::string discovery_servers;
 };
+
+// A Fast DDS discovery server (`pn4d discovery`): server `id` (its GUID
+// prefix is Fast DDS's default for that id, so ROS_DISCOVERY_SERVER lists
+// name it by position) listening on `listen` ("IP:PORT").
+Status CreateDiscoveryServer(int domain_id, int id, const std::string& listen,
+                             eprosima::fastdds::dds::DomainParticipant** out);
 
 Status CreateParticipant(const ParticipantOptions& opt,
                          eprosima::fastdds::dds::DomainParticipant** out);

@@ -52,3 +52,10 @@ pn4d_add_netns_test(NAME fleet_filter_netns_test TIMEOUT 60
   LIBS pn4d_service pn4d_service_testing)
 target_compile_definitions(fleet_filter_netns_test PRIVATE PN4D_FLEET_FILTER_IN_PARTICIPANT)
 set_tests_properties(fleet_filter_netns_test PROPERTIES ENVIRONMENT "GTEST_FILTER=FleetFilterClass.*")
+
+# Discovery without multicast: two `pn4d discovery` servers, either serves.
+add_test(NAME discovery_server_test
+         COMMAND ${CMAKE_SOURCE_DIR}/scripts/netns-exec.sh
+                 ${CMAKE_CURRENT_SOURCE_DIR}/discovery_server_test.sh ${CMAKE_BINARY_DIR}/bin
+         WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+set_tests_properties(discovery_server_test PROPERTIES TIMEOUT 120)
