@@ -75,6 +75,7 @@ CFG
   done
 done
 INNER
+[ "$moves" -gt 0 ] || exit 0
 echo
 PN4D_FLEET_MOVES="$moves" "$root/scripts/netns-exec.sh" "$build/tests/fleet_e2e_test" \
   --gtest_also_run_disabled_tests --gtest_filter='*MeasureFailoverAndHandOverGaps' 2>/dev/null |

@@ -59,3 +59,9 @@ add_test(NAME discovery_server_test
                  ${CMAKE_CURRENT_SOURCE_DIR}/discovery_server_test.sh ${CMAKE_BINARY_DIR}/bin
          WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
 set_tests_properties(discovery_server_test PROPERTIES TIMEOUT 120)
+
+# The fleet across network-namespace hosts, and writer-side filtering.
+add_test(NAME fleet_hosts_test
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/fleet_hosts_test.sh ${CMAKE_BINARY_DIR}
+         WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+set_tests_properties(fleet_hosts_test PROPERTIES TIMEOUT 180)
