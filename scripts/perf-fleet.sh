@@ -38,7 +38,10 @@ tmp=$(mktemp -d)
 trap 'kill -9 $(jobs -p) 2>/dev/null || true; rm -rf "$tmp"' EXIT
 model="$tmp/tiny.pn4d"
 "$build/bin/pn4d" init-model --preset tiny --out "$model" >/dev/null
-profile=(--dds-profiles "$root/config/dds/pn4d_profiles.xml" --dds-profile pn4d_default)
+# A domain of its own: shared memory is not confined by network namespaces,
+# so another DDS run on this machine must not share the domain.
+profile=(--dds-profiles "$root/config/dds/pn4d_profiles.xml" --dds-profile pn4d_default
+         --domain $((1 + $$ % 200)))
 # Bytes the bridge sent towards host $1 (the transmit side of its veth end).
 rx() { awk -v dev="v-$1:" '$1 == dev { print $10 }' /proc/net/dev; }
 echo "| run | robot filter | frames | labelled | bytes to r0 | bytes to r1 | bytes to r2 | total | per frame |"
