@@ -169,7 +169,15 @@ class DdsService::StateListener : public CountingListener {
       if (state->snapshot()) {
         // Kept in case the stream's owner dies (FleetController).
         std::lock_guard lock(svc_->snapshots_mu_);
-        svc_->snapshots_[state->stream_id()] = std::move(state);
+        auto& cache = svc_->snapshots_;
+        // A standby never learns that a stream ended: past the instance
+        // bound, a snapshot makes room by evicting another (its stream, if it
+        // still lives, sends a fresh one within snapshot_every_frames).
+        if (cache.size() >= static_cast<size_t>(svc_->max_instances_) &&
+            cache.find(state->stream_id()) == cache.end()) {
+          cache.erase(cache.begin());
+        }
+        cache[state->stream_id()] = std::move(state);
         continue;
       }
       if (state->model_fingerprint() != svc_->model_fingerprint_) {

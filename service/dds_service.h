@@ -111,8 +111,8 @@ class DdsService : public LabelSink, public BatchReplySink {
   uint64_t model_fingerprint_ = 0;
   std::unique_ptr<FleetMembership> membership_;
   std::atomic<uint64_t> frames_not_served_{0};
-  // One snapshot per stream: bounded by the streams this replica stands by
-  // for, each StateBytes of the model.
+  // One snapshot per stream this replica stands by for, at most
+  // max_instances_ of them, each StateBytes of the model.
   std::mutex snapshots_mu_;
   std::map<std::string, std::unique_ptr<msg::StreamState>> snapshots_;
   eprosima::fastdds::dds::DataWriter* reply_writer_ = nullptr;
