@@ -58,6 +58,14 @@ std::string FormatMonitorTable(const msg::Telemetry& t,
                   static_cast<unsigned long long>(t.streams_adopted()),
                   static_cast<unsigned long long>(t.frames_not_served()));
     out += line;
+    if (t.streams_taken_over() + t.states_copied() > 0) {
+      std::snprintf(line, sizeof(line),
+                    "standby: streams taken over %llu  labels recovered %llu  states copied %llu\n",
+                    static_cast<unsigned long long>(t.streams_taken_over()),
+                    static_cast<unsigned long long>(t.labels_recovered()),
+                    static_cast<unsigned long long>(t.states_copied()));
+      out += line;
+    }
   }
   std::snprintf(line, sizeof(line), "%-24s %-20s %6s %9s %9s %7s %7s %9s %9s %5s\n", "stream",
                 "label", "conf", "in", "done", "dropped", "invalid", "p50 ms", "p99 ms", "queue");

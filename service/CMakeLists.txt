@@ -4,6 +4,7 @@ find_path(PN4D_CONCURRENTQUEUE_DIR concurrentqueue/blockingconcurrentqueue.h REQ
 
 add_library(pn4d_service STATIC
   stream_ownership.cc
+  label_gate.cc
   fleet_membership.cc
   fleet_controller.cc
   serve_config.cc

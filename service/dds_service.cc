@@ -12,6 +12,7 @@
 #include "pn4d_labelsPubSubTypes.h"
 #include "pn4d_telemetryPubSubTypes.h"
 #include "sensor_msgs_pointcloud2PubSubTypes.h"
+#include "common/clock.h"
 #include "service/frame_from_wire.h"
 #include "wire/fleet_filter.h"
 #include "wire/participant.h"
@@ -154,6 +155,27 @@ class DdsService::BatchListener : public CountingListener {
 };
 
 // Streams handed over to this replica (docs/design/fleet.md).
+// Replication 2: every label on the topic, for the LabelGate to learn what
+// subscribers saw of the streams this replica stands by for.
+class DdsService::LabelsListener : public CountingListener {
+ public:
+  LabelsListener(DdsService* svc, const std::string& topic)
+      : CountingListener(&svc->samples_lost_, &svc->samples_rejected_, svc->log_, topic),
+        svc_(svc) {}
+
+  void on_data_available(dds::DataReader* reader) override {
+    for (;;) {
+      dds::SampleInfo info;
+      if (reader->take_next_sample(&label_, &info) != ReturnCode_t::RETCODE_OK) return;
+      if (info.valid_data) svc_->gate_->Observe(label_, SteadyNs());
+    }
+  }
+
+ private:
+  DdsService* svc_;
+  msg::FrameLabels label_;
+};
+
 class DdsService::StateListener : public CountingListener {
  public:
   StateListener(DdsService* svc, const std::string& topic)
@@ -315,6 +337,11 @@ Status DdsService::OpenReaders(Pipeline* pipeline, BatchService* batch) {
         reader(names_.stream_state.topic, names_.stream_state.type, state_qos, max_instances_,
                std::make_unique<StateListener>(this, names_.stream_state.topic), false, true));
   }
+  if (gate_ != nullptr) {
+    PN4D_RETURN_IF_ERROR(reader(names_.labels.topic, names_.labels.type, config_.labels_qos(),
+                                max_instances_,
+                                std::make_unique<LabelsListener>(this, names_.labels.topic)));
+  }
   for (const std::string& ros : config_.topics().pointcloud2()) {
     const std::string t = wire::RosTopicName(ros);
     PN4D_RETURN_IF_ERROR(reader(t, wire::kPointCloud2TypeName, config_.input_qos(), 1,
@@ -337,10 +364,12 @@ void DdsService::CloseReaders() {
 }
 
 bool DdsService::PublishLabel(const msg::FrameLabels& label) {
+  if (gate_ != nullptr) return gate_->Route(label, SteadyNs());
   return labels_writer_->write(const_cast<msg::FrameLabels*>(&label));
 }
 
 void DdsService::StreamEnded(const std::string& stream_id) {
+  if (gate_ != nullptr) gate_->Forget(stream_id);
   if (!names_.labels.keyed) return;  // no instances to release
   msg::FrameLabels key;
   key.stream_id(stream_id);
@@ -352,6 +381,15 @@ void DdsService::EnableFleet(StreamOwnership* ownership, msg::ReplicaAnnounce an
   ownership_ = ownership;
   announce_ = std::move(announce);
   model_fingerprint_ = announce_.model_fingerprint();
+  const proto::FleetConfig& f = config_.fleet();
+  if (ownership_->replication() >= 2) {
+    gate_ = std::make_unique<LabelGate>(
+        ownership_, static_cast<size_t>(f.standby_retain_frames()),
+        int64_t{1'000'000} * (f.handover_grace_ms() + f.handover_timeout_ms()),
+        [this](const msg::FrameLabels& label) {
+          return labels_writer_->write(const_cast<msg::FrameLabels*>(&label));
+        });
+  }
 }
 
 bool DdsService::Serves(const std::string& stream_id, int64_t now_ns) {

@@ -29,6 +29,7 @@
 #include "pn4d_telemetry.h"
 #include "service/batch_service.h"
 #include "service/fleet_membership.h"
+#include "service/label_gate.h"
 #include "service/label_sink.h"
 #include "service/pipeline.h"
 #include "service/rate_limited_log.h"
@@ -70,6 +71,8 @@ class DdsService : public LabelSink, public BatchReplySink {
   // out of the cache; null when none came. Any thread.
   std::unique_ptr<msg::StreamState> TakeSnapshot(const std::string& stream_id);
   uint64_t frames_not_served() const { return frames_not_served_.load(); }
+  // Replication 2's label arbitration; null otherwise.
+  LabelGate* label_gate() { return gate_.get(); }
 
   uint64_t samples_lost() const { return samples_lost_.load(); }
   uint64_t samples_rejected() const { return samples_rejected_.load(); }
@@ -79,9 +82,11 @@ class DdsService : public LabelSink, public BatchReplySink {
   class Cloud2Listener;
   class BatchListener;
   class StateListener;
+  class LabelsListener;
 
  private:
   friend class StateListener;
+  friend class LabelsListener;
   friend class FrameListener;
   friend class Cloud2Listener;
   friend class BatchListener;
@@ -110,6 +115,7 @@ class DdsService : public LabelSink, public BatchReplySink {
   msg::ReplicaAnnounce announce_;
   uint64_t model_fingerprint_ = 0;
   std::unique_ptr<FleetMembership> membership_;
+  std::unique_ptr<LabelGate> gate_;
   std::atomic<uint64_t> frames_not_served_{0};
   // One snapshot per stream this replica stands by for, at most
   // max_instances_ of them, each StateBytes of the model.

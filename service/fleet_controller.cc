@@ -78,6 +78,7 @@ void FleetController::Tick(int64_t now) {
     const std::vector<std::string> after = ownership_->members();
     spdlog::info("fleet: members {} (joined: {}; left: {})", Join(after),
                  Join(Minus(after, before)), Join(Minus(before, after)));
+    PlanMoves(before, after);
   }
   // Leaving, the filter stays as it was: this replica drops the frames it
   // no longer serves itself, and a filter update while peers are also
@@ -86,7 +87,81 @@ void FleetController::Tick(int64_t now) {
     outputs_.members_changed(ownership_->members(), ownership_->PreviousInGrace(now));
   }
   HandOverMovedStreams(now);
+  SendPlannedCopies(now);
+  if (outputs_.tick_labels) outputs_.tick_labels(now);
   pipeline_->ReleaseExpiredHolds(now);
+}
+
+void FleetController::PlanMoves(const std::vector<std::string>& before,
+                                const std::vector<std::string>& after) {
+  plans_.clear();
+  moving_to_warm_.clear();
+  if (before.empty()) return;
+  const std::string& self = membership_->replica_id();
+  const size_t r = static_cast<size_t>(config_.replication());
+  auto holders = [r](const std::string& stream, const std::vector<std::string>& set) {
+    std::vector<std::string> order = RendezvousOrder(stream, set);
+    order.resize(std::min(order.size(), r));
+    return order;
+  };
+  auto contains = [](const std::vector<std::string>& v, const std::string& x) {
+    return std::find(v.begin(), v.end(), x) != v.end();
+  };
+  for (const std::string& stream : pipeline_->StreamIds()) {
+    const std::vector<std::string> old_holders = holders(stream, before);
+    if (!contains(old_holders, self)) continue;  // it waits for this stream's state itself
+    const std::vector<std::string> new_holders = holders(stream, after);
+    // The state's source: the first replica of the stream, now, that also
+    // served it before (the same rule PreviousOwnerOf applies on the other
+    // side). None: a plain move (HandOverMovedStreams).
+    std::string source;
+    for (const std::string& id : new_holders) {
+      if (contains(old_holders, id)) {
+        source = id;
+        break;
+      }
+    }
+    if (source.empty()) continue;
+    if (!contains(new_holders, self)) {
+      moving_to_warm_.insert(stream);
+      continue;
+    }
+    if (source != self) continue;
+    Plan plan;
+    for (const std::string& id : new_holders) {
+      if (!contains(old_holders, id)) plan.copy_to.push_back(id);
+    }
+    plan.demote = old_holders[0] == self && new_holders[0] != self;
+    if (!plan.copy_to.empty() || plan.demote) plans_[stream] = std::move(plan);
+  }
+}
+
+void FleetController::SendPlannedCopies(int64_t now) {
+  // After the grace, as a hand-over: by then the new replicas admit the
+  // stream's frames, so none falls between the copy and their first.
+  if (plans_.empty() || now < ownership_->changed_ns() + ownership_->grace_ns()) return;
+  for (auto& [stream, plan] : plans_) {
+    auto done = [self = membership_->replica_id(), fingerprint = model_fingerprint_,
+                 publish = outputs_.publish_state, demote = outputs_.demote_labels,
+                 copied = copied_, stream, plan](msg::StreamState* state) {
+      state->from_replica(self);
+      state->model_fingerprint(fingerprint);
+      for (const std::string& to : plan.copy_to) {
+        state->to_replica(to);
+        if (publish && publish(*state)) {
+          copied->fetch_add(1);
+          spdlog::info("fleet: stream '{}' state copied to '{}' after seq {}", stream, to,
+                       state->last_seq());
+        } else {
+          spdlog::warn("fleet: stream '{}': its state could not be copied to '{}'", stream, to);
+        }
+      }
+      // Labels after this frame are the new primary's.
+      if (plan.demote && demote) demote(stream);
+    };
+    pipeline_->RequestState(stream, std::move(done));
+  }
+  plans_.clear();
 }
 
 void FleetController::HandOverMovedStreams(int64_t now) {
@@ -94,17 +169,33 @@ void FleetController::HandOverMovedStreams(int64_t now) {
   for (const std::string& stream : pipeline_->StreamIds()) {
     if (ownership_->ServesNow(stream)) continue;
     const std::string to = ownership_->OwnerOf(stream);
+    const bool warm = moving_to_warm_.count(stream) > 0;
     msg::StreamState state;
     const Pipeline::HandOverOutcome outcome = pipeline_->HandOver(
-        stream, "moved to replica '" + (to.empty() ? std::string("none") : to) + "' with its state",
+        stream,
+        "moved to replica '" + (to.empty() ? std::string("none") : to) +
+            (warm ? "', which stood by for it" : "' with its state"),
         &state);
     if (outcome != Pipeline::HandOverOutcome::kHandedOver) continue;
+    if (warm) {
+      // Its standby stepped every frame too: it needs no state, only this
+      // end of the session (LabelGate promotes it on that label).
+      moving_to_warm_.erase(stream);
+      ++handed_over_;
+      spdlog::info("fleet: stream '{}' handed over to '{}', which stood by for it, after seq {}",
+                   stream, to, state.last_seq());
+      continue;
+    }
     state.from_replica(membership_->replica_id());
     state.to_replica(to);
     state.model_fingerprint(model_fingerprint_);
-    if (to.empty() || !outputs_.publish_state || !outputs_.publish_state(state)) {
-      spdlog::warn("fleet: stream '{}' ended here; its state could not be handed over{}", stream,
-                   to.empty() ? " (no live replica)" : "");
+    if (to.empty()) {
+      spdlog::info("fleet: stream '{}' ended here: no live replica is left to take it", stream);
+      continue;
+    }
+    if (!outputs_.publish_state || !outputs_.publish_state(state)) {
+      spdlog::warn("fleet: stream '{}' ended here; its state could not be handed over to '{}'",
+                   stream, to);
       continue;
     }
     ++handed_over_;

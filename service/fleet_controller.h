@@ -10,7 +10,11 @@
 #pragma once
 
 #include <cstdint>
+#include <atomic>
 #include <functional>
+#include <map>
+#include <memory>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -34,6 +38,11 @@ class FleetController {
     std::function<bool(const msg::StreamState& state)> publish_state;
     // The cached snapshot of a stream this replica stood by for, or null.
     std::function<std::unique_ptr<msg::StreamState>(const std::string& stream_id)> take_snapshot;
+    // Replication 2 (LabelGate): the stream's labels go silent from the
+    // next one on (a worker calls it, at the frame its state was copied
+    // at); and the gate's periodic promotions.
+    std::function<void(const std::string& stream_id)> demote_labels;
+    std::function<void(int64_t now_ns)> tick_labels;
   };
 
   FleetController(const proto::FleetConfig& config, uint64_t model_fingerprint,
@@ -54,9 +63,19 @@ class FleetController {
   void PublishSnapshot(msg::StreamState* state) const;
 
   uint64_t streams_handed_over() const { return handed_over_; }
+  // Replication 2: state copies sent to replicas that started serving a
+  // stream this one kept (a new standby, or a new primary). Any thread.
+  uint64_t states_copied() const { return copied_->load(); }
 
  private:
+  // What this replica owes each of its streams after a change of the set.
+  struct Plan {
+    std::vector<std::string> copy_to;  // new replicas of the stream it is the source for
+    bool demote = false;               // it stops being the stream's primary
+  };
+  void PlanMoves(const std::vector<std::string>& before, const std::vector<std::string>& after);
   void HandOverMovedStreams(int64_t now_ns);
+  void SendPlannedCopies(int64_t now_ns);
 
   const proto::FleetConfig config_;
   const uint64_t model_fingerprint_;
@@ -68,7 +87,11 @@ class FleetController {
   bool serving_ = false;
   bool leaving_ = false;
   uint64_t handed_over_ = 0;
+  std::shared_ptr<std::atomic<uint64_t>> copied_ = std::make_shared<std::atomic<uint64_t>>(0);
   std::vector<std::string> mismatched_logged_;
+  std::map<std::string, Plan> plans_;
+  // Streams whose new primary stood by for them: it has their state.
+  std::set<std::string> moving_to_warm_;
 };
 
 }  // namespace pn4d::service

@@ -255,6 +255,18 @@ void Pipeline::ServeControl(Session* s) {
     if (req.history)
       req.history->reply.set_value(s->History(req.history->first_seq, req.history->last_seq));
     if (req.adopt) ApplyAdoption(s, *req.adopt);
+    if (req.copy_state) {
+      const Session::WorkerState& w = s->worker;
+      if (s->hold_until_ns.load(std::memory_order_acquire) != 0 ||
+          (w.engine.frames_seen() == 0 && !w.has_last)) {
+        spdlog::warn("stream '{}': no state to copy yet (this replica is waiting for it too)",
+                     s->stream_id());
+      } else {
+        msg::StreamState state;
+        FillState(*s, &state);
+        req.copy_state(&state);
+      }
+    }
     req = ControlRequest{};
   }
 }
@@ -315,6 +327,18 @@ void Pipeline::Adopt(std::unique_ptr<msg::StreamState> state) {
   // The adoption clears the hold; the turn that serves it runs held frames.
   s->hold_until_ns.store(0, std::memory_order_release);
   Schedule(s.get());
+}
+
+bool Pipeline::RequestState(const std::string& stream_id,
+                            std::function<void(msg::StreamState*)> done) {
+  std::shared_lock lock(table_mu_);
+  auto it = table_.find(stream_id);
+  if (it == table_.end()) return false;
+  ControlRequest req;
+  req.copy_state = std::move(done);
+  it->second->control.enqueue(std::move(req));
+  Schedule(it->second.get());
+  return true;
 }
 
 void Pipeline::ReleaseExpiredHolds(int64_t now) {

@@ -131,6 +131,11 @@ class Pipeline {
   HandOverOutcome HandOver(const std::string& stream_id, const std::string& detail,
                            msg::StreamState* state);
 
+  // Replication 2: the worker that next holds the stream fills a copy of its
+  // state between two frames and hands it to `done` (on that worker's
+  // thread); false when the stream has no session here. Any thread.
+  bool RequestState(const std::string& stream_id, std::function<void(msg::StreamState*)> done);
+
   // The streams with a session now. Any thread.
   std::vector<std::string> StreamIds() const;
 

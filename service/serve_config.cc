@@ -60,7 +60,10 @@ void FillServeDefaults(proto::ServeConfig* c) {
   if (f->replication() == 0) f->set_replication(1);
   if (f->handover_grace_ms() == 0) f->set_handover_grace_ms(200);
   if (f->handover_timeout_ms() == 0) f->set_handover_timeout_ms(500);
-  if (f->snapshot_every_frames() == 0) f->set_snapshot_every_frames(64);
+  if (f->snapshot_every_frames() == 0) {
+    f->set_snapshot_every_frames(f->replication() >= 2 ? -1 : 64);
+  }
+  if (f->standby_retain_frames() == 0) f->set_standby_retain_frames(128);
 }
 
 Status ValidateServeConfig(const proto::ServeConfig& c) {
@@ -96,11 +99,13 @@ Status ValidateServeConfig(const proto::ServeConfig& c) {
   PN4D_RETURN_IF_ERROR(wire::ValidateQos(c.batch_qos(), "batch_qos"));
   PN4D_RETURN_IF_ERROR(Range("fleet.lease_ms", c.fleet().lease_ms(), 100, 600'000));
   PN4D_RETURN_IF_ERROR(Range("fleet.settle_ms", c.fleet().settle_ms(), 0, 600'000));
-  if (c.fleet().replication() != 1) {
+  if (c.fleet().replication() != 1 && c.fleet().replication() != 2) {
     return Status::InvalidArgument("fleet.replication: " + std::to_string(c.fleet().replication()) +
-                                   ", expected 1 (a warm standby, replication 2, is not built yet: "
-                                   "docs/design/fleet.md)");
+                                   ", expected 1 (one replica per stream) or 2 (and a warm "
+                                   "standby)");
   }
+  PN4D_RETURN_IF_ERROR(
+      Range("fleet.standby_retain_frames", c.fleet().standby_retain_frames(), 1, 100'000));
   PN4D_RETURN_IF_ERROR(Range("fleet.handover_grace_ms", c.fleet().handover_grace_ms(), 1, 60'000));
   PN4D_RETURN_IF_ERROR(
       Range("fleet.handover_timeout_ms", c.fleet().handover_timeout_ms(), 1, 60'000));

@@ -56,7 +56,8 @@ struct Overrides {
   std::string model, offline_model, profiles, profile, log_level, backpressure, replica,
       discovery_servers;
   std::vector<std::string> pointcloud2;
-  int domain = -1, workers = 0, max_sessions = 0, idle_timeout_ms = 0, telemetry_period_ms = 0;
+  int domain = -1, workers = 0, max_sessions = 0, idle_timeout_ms = 0, telemetry_period_ms = 0,
+      replication = 0;
   bool ros_naming = false, frame_id_streams = false;
 };
 
@@ -85,6 +86,7 @@ Status ApplyOverrides(const Overrides& o, pn4d::proto::ServeConfig* c) {
     // Telemetry names the replica too, so the monitor tells them apart.
     c->set_service_id(o.replica);
   }
+  if (o.replication > 0) c->mutable_fleet()->set_replication(o.replication);
   if (o.frame_id_streams) c->set_pointcloud2_stream_id(pn4d::proto::STREAM_ID_FROM_FRAME_ID);
   for (const auto& t : o.pointcloud2) c->mutable_topics()->add_pointcloud2(t);
   if (o.backpressure == "drop-oldest") {
@@ -116,6 +118,11 @@ void Report(const pn4d::proto::ServeConfig& c, svc::Pipeline& pipeline, svc::Bat
     t.frames_not_served(dds.frames_not_served());
     t.streams_handed_over(fleet->streams_handed_over());
     t.streams_adopted(pipeline.streams_adopted());
+    t.states_copied(fleet->states_copied());
+  }
+  if (const svc::LabelGate* gate = dds.label_gate()) {
+    t.streams_taken_over(gate->promotions());
+    t.labels_recovered(gate->labels_recovered());
   }
   if (!dds.PublishTelemetry(t)) spdlog::warn("telemetry report {} could not be published", index);
   if (final_report) {
@@ -166,6 +173,8 @@ int main(int argc, char** argv) {
   app.add_option("--replica", o.replica,
                  "Join the fleet as this replica id (fleet.enabled, fleet.replica_id and "
                  "service_id; docs/design/fleet.md)");
+  app.add_option("--replication", o.replication,
+                 "Replicas per stream: 1, or 2 for a warm standby (fleet.replication)");
   app.add_option("--log-level", o.log_level, "trace|debug|info|warn|error|critical|off");
   try {
     app.parse(argc, argv);
@@ -249,15 +258,22 @@ int main(int argc, char** argv) {
     };
     outputs.publish_state = [&dds](const pn4d::msg::StreamState& s) { return dds.PublishState(s); };
     outputs.take_snapshot = [&dds](const std::string& id) { return dds.TakeSnapshot(id); };
+    if (svc::LabelGate* gate = dds.label_gate()) {
+      outputs.demote_labels = [gate](const std::string& id) { gate->Demote(id); };
+      outputs.tick_labels = [gate](int64_t now) { gate->Tick(now); };
+    }
     fleet = std::make_unique<svc::FleetController>(
         fleet_config, pn4d::ConfigFingerprint(model->config()), dds.membership(), &ownership,
         &pipeline, std::move(outputs), start_ns);
     svc::FleetController* controller = fleet.get();
     pipeline.SetNewStreamPolicy(
         [controller](const std::string& id) { return controller->NewStreamPolicy(id); });
-    pipeline.SetSnapshotSink(
-        fleet_config.snapshot_every_frames(),
-        [controller](pn4d::msg::StreamState* s) { controller->PublishSnapshot(s); });
+    // A warm standby (replication 2) needs no snapshots.
+    if (fleet_config.replication() == 1) {
+      pipeline.SetSnapshotSink(
+          fleet_config.snapshot_every_frames(),
+          [controller](pn4d::msg::StreamState* s) { controller->PublishSnapshot(s); });
+    }
   }
   svc::BatchOptions bo;
   bo.workers = config.batch().workers();

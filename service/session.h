@@ -16,6 +16,7 @@
 #include <cstdint>
 #include <deque>
 #include <future>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -48,6 +49,9 @@ struct HistoryRequest {
 struct ControlRequest {
   std::unique_ptr<HistoryRequest> history;
   std::unique_ptr<msg::StreamState> adopt;
+  // Fleet, replication 2: a copy of the state for a replica that starts
+  // serving the stream, taken between two frames.
+  std::function<void(msg::StreamState* state)> copy_state;
 };
 
 struct SessionCounters {

@@ -27,15 +27,38 @@ bool StreamOwnership::ServesNow(std::string_view stream_id) const {
   return RankIn(stream_id, view_.load(std::memory_order_acquire)->current) >= 0;
 }
 
+int StreamOwnership::RankNow(std::string_view stream_id) const {
+  if (!in_fleet_) return 0;
+  return RankIn(stream_id, view_.load(std::memory_order_acquire)->current);
+}
+
+bool StreamOwnership::Present(const std::string& replica) const {
+  const std::shared_ptr<const View> v = view_.load(std::memory_order_acquire);
+  return std::find(v->current.begin(), v->current.end(), replica) != v->current.end() ||
+         std::find(v->leaving.begin(), v->leaving.end(), replica) != v->leaving.end();
+}
+
 bool StreamOwnership::PreviousOwnerOf(std::string_view stream_id, PreviousOwner* out) const {
   if (!in_fleet_) return false;
   const std::shared_ptr<const View> v = view_.load(std::memory_order_acquire);
   if (!v->has_previous || v->previous.empty()) return false;
-  const std::string before = RendezvousOrder(stream_id, v->previous)[0];
-  if (before == self_) return false;
-  out->replica = before;
-  out->live = std::find(v->current.begin(), v->current.end(), before) != v->current.end() ||
-              std::find(v->leaving.begin(), v->leaving.end(), before) != v->leaving.end();
+  const size_t r = static_cast<size_t>(replication_);
+  std::vector<std::string> before = RendezvousOrder(stream_id, v->previous);
+  before.resize(std::min(before.size(), r));
+  if (std::find(before.begin(), before.end(), self_) != before.end()) return false;
+  std::vector<std::string> now = RendezvousOrder(stream_id, v->current);
+  now.resize(std::min(now.size(), r));
+  for (const std::string& id : now) {
+    if (id != self_ && std::find(before.begin(), before.end(), id) != before.end()) {
+      out->replica = id;
+      out->live = true;
+      out->changed_ns = v->changed_ns;
+      return true;
+    }
+  }
+  out->replica = before[0];
+  out->live = std::find(v->current.begin(), v->current.end(), out->replica) != v->current.end() ||
+              std::find(v->leaving.begin(), v->leaving.end(), out->replica) != v->leaving.end();
   out->changed_ns = v->changed_ns;
   return true;
 }

@@ -36,11 +36,17 @@ class StreamOwnership {
   }
   // Whether it serves `stream_id` under the current set alone.
   bool ServesNow(std::string_view stream_id) const;
+  // Its rank under the current set alone; -1 when it does not serve it.
+  int RankNow(std::string_view stream_id) const;
+  // Whether `replica` is in the current set or leaving it cleanly.
+  bool Present(const std::string& replica) const;
 
-  // Who served `stream_id` before the last change of the set, when that was
-  // another replica: its id, whether it is still live, and when the set
-  // changed (steady ns). False when this replica served it before too, or
-  // before the first set.
+  // Where this replica gets the state of `stream_id` it serves since the
+  // last change of the set: the first of its replicas under the current set
+  // that also served it before (with replication 2, the warm one), or else
+  // the one that was rank 0 before. Its id, whether it is still live, and
+  // when the set changed (steady ns). False when this replica served the
+  // stream before too, or before the first set.
   struct PreviousOwner {
     std::string replica;
     bool live = false;  // or leaving cleanly: either way it hands its streams over

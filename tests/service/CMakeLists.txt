@@ -18,7 +18,7 @@ pn4d_add_netns_test(NAME serve_e2e_test TIMEOUT 180
 
 # The fleet: several real replicas sharing streams, joining, restarting and
 # dying (docs/design/fleet.md).
-pn4d_add_netns_test(NAME fleet_e2e_test TIMEOUT 240
+pn4d_add_netns_test(NAME fleet_e2e_test TIMEOUT 480
   SOURCES fleet_e2e_test.cc
   LIBS pn4d_service pn4d_clients pn4d_service_testing)
 
@@ -42,7 +42,7 @@ endif()
 # The fleet's pieces (docs/design/fleet.md): ownership, the frames' filter
 # functions, hand-over and adoption in the pipeline; no DDS participant.
 pn4d_add_test(NAME fleet_unit_test
-  SOURCES fleet_unit_test.cc
+  SOURCES fleet_unit_test.cc label_gate_test.cc
   LIBS pn4d_service pn4d_service_testing)
 
 # The same file with the filter class run inside a real participant (a

@@ -97,6 +97,7 @@ class FleetE2E : public ::testing::Test {
     clients::ClientOptions co;
     co.domain_id = domain_;
     co.labels_depth = 1024;
+    co.topics.set_ros_naming(ros_naming_);
     ASSERT_TRUE(Client::Create(co, &robot_).ok());
     ASSERT_TRUE(
         robot_->SubscribeLabels([this](const msg::FrameLabels& l) { labels_.Add(l); }).ok());
@@ -124,7 +125,8 @@ class FleetE2E : public ::testing::Test {
                        << "\"\ndomain_id: " << domain_
                        << "\npipeline { workers: 1 ring_capacity: 32 idle_timeout_ms: 60000 }"
                           "\ntelemetry_period_ms: 100"
-                          "\nfleet { enabled: true lease_ms: 1000 settle_ms: 1000 "
+                       << (ros_naming_ ? "\ntopics { ros_naming: true }" : "")
+                       << "\nfleet { enabled: true lease_ms: 1000 settle_ms: 1000 "
                        << fleet_extra << " }\n";
     replicas_[id] = std::make_unique<testing::ServeProcess>(
         std::vector<std::string>{"--config", cfg},
@@ -200,6 +202,7 @@ class FleetE2E : public ::testing::Test {
   static std::string* model_path_;
   static Model* model_;
 
+  bool ros_naming_ = false;  // FleetE2ERos
   int domain_ = 0;
   std::unique_ptr<Client> robot_;
   LabelLog labels_;
@@ -212,6 +215,12 @@ class FleetE2E : public ::testing::Test {
 };
 std::string* FleetE2E::model_path_ = nullptr;
 Model* FleetE2E::model_ = nullptr;
+
+// The same fleet under ROS 2 naming, where labels carry no key.
+class FleetE2ERos : public FleetE2E {
+ protected:
+  FleetE2ERos() { ros_naming_ = true; }
+};
 
 TEST_F(FleetE2E, ThreeReplicasShareTwelveStreamsOneLabelPerFrameFromTheRendezvousOwner) {
   const std::vector<std::string> fleet = {"r0", "r1", "r2"};
@@ -375,6 +384,110 @@ TEST_F(FleetE2E, AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheG
   }
   EXPECT_GT(restored, 0);
   for (const auto& id : survivors) EXPECT_EQ(replicas_[id]->Stop(SIGINT, 15000), 0) << Logs();
+}
+
+TEST_F(FleetE2E, ReplicationTwoKilledPrimariesStreamsGoOnAtTheirWarmStandbysEveryFrameOnce) {
+  const std::vector<std::string> fleet = {"r0", "r1", "r2"};
+  for (const auto& id : fleet) StartReplica(id, "replication: 2");
+  ASSERT_TRUE(WaitForMembers(fleet)) << Logs();
+  ASSERT_TRUE(robot_->WaitForService(15000));
+  int seq = 0;
+  for (; seq < 13; ++seq) SendRound(seq);
+  // r1 dies: its streams go on at their standbys, which label the frames
+  // of the lease too; the streams r1 stood by for get a new standby, seeded
+  // with a copy of the state.
+  replicas_["r1"]->Stop(SIGKILL, 2000);
+  for (; seq < 50; ++seq) SendRound(seq);
+  ASSERT_TRUE(WaitForMembers({"r0", "r2"}, 1000)) << Logs();
+  // Then r0 dies too: r2 serves every stream, each from the state it stepped
+  // itself or was copied after the first kill.
+  replicas_["r0"]->Stop(SIGKILL, 2000);
+  for (; seq < 90; ++seq) SendRound(seq);
+  ASSERT_TRUE(labels_.WaitForSeq(ids_, seq - 1, 20000)) << Logs();
+
+  int taken_over = 0;
+  for (const auto& id : ids_) {
+    const auto by_seq = FrameLabelsOf(id);  // fails on a frame labelled twice
+    ASSERT_EQ(by_seq.size(), static_cast<size_t>(seq)) << id << " has unlabelled frames\n"
+                                                       << Logs();
+    const auto want = Reference(id);
+    std::set<std::string> servers;
+    for (const auto& [q, l] : by_seq) {
+      servers.insert(l.served_by());
+      EXPECT_EQ(l.status(), msg::STATUS_OK) << id << " seq " << q << ": " << l.status_detail();
+      EXPECT_EQ(std::vector<float>(l.action_probs().begin(), l.action_probs().end()), want[q])
+          << id << " seq " << q << " served by " << l.served_by();
+    }
+    // The first owner labels from the start, r2 at the end.
+    EXPECT_EQ(by_seq.begin()->second.served_by(), RendezvousOrder(id, fleet)[0]) << id;
+    EXPECT_EQ(by_seq.rbegin()->second.served_by(), "r2") << id;
+    taken_over += servers.size() > 1;
+  }
+  EXPECT_GT(taken_over, 0);
+  EXPECT_EQ(replicas_["r2"]->Stop(SIGINT, 15000), 0) << Logs();
+}
+
+TEST_F(FleetE2E, ReplicationTwoJoinAndRollingRestartOneLabelPerFrameBitIdentical) {
+  StartReplica("r0", "replication: 2");
+  StartReplica("r1", "replication: 2");
+  ASSERT_TRUE(WaitForMembers({"r0", "r1"})) << Logs();
+  ASSERT_TRUE(robot_->WaitForService(15000));
+  int seq = 0;
+  for (; seq < 15; ++seq) SendRound(seq);
+  // A join: the streams it ranks first or second for are copied to it.
+  StartReplica("r2", "replication: 2");
+  for (; seq < 45; ++seq) SendRound(seq);
+  ASSERT_TRUE(WaitForMembers({"r0", "r1", "r2"}, 1000)) << Logs();
+  // A rolling restart under load: r0 stops (SIGTERM), then r1.
+  for (const char* victim : {"r0", "r1"}) {
+    std::thread stop([&] { EXPECT_EQ(replicas_[victim]->Stop(SIGTERM, 15000), 0); });
+    for (const int end = seq + 30; seq < end; ++seq) SendRound(seq);
+    stop.join();
+  }
+  ASSERT_TRUE(labels_.WaitForSeq(ids_, seq - 1, 20000)) << Logs();
+
+  for (const auto& id : ids_) {
+    const auto by_seq = FrameLabelsOf(id);
+    ASSERT_EQ(by_seq.size(), static_cast<size_t>(seq)) << id << " has unlabelled frames\n"
+                                                       << Logs();
+    const auto want = Reference(id);
+    for (const auto& [q, l] : by_seq) {
+      EXPECT_EQ(l.status(), msg::STATUS_OK) << id << " seq " << q << ": " << l.status_detail();
+      EXPECT_EQ(std::vector<float>(l.action_probs().begin(), l.action_probs().end()), want[q])
+          << id << " seq " << q << " served by " << l.served_by();
+    }
+    EXPECT_EQ(by_seq.rbegin()->second.served_by(), "r2") << id;
+  }
+  EXPECT_EQ(replicas_["r2"]->Stop(SIGINT, 15000), 0) << Logs();
+}
+
+TEST_F(FleetE2ERos, ReplicationTwoUnderRosNamingAKilledPrimarysStreamsGoOnEveryFrameOnce) {
+  // Unkeyed labels: DDS ownership would be arbitrated per topic; the
+  // standby's gate keys on stream_id instead.
+  const std::vector<std::string> fleet = {"r0", "r1"};
+  for (const auto& id : fleet) StartReplica(id, "replication: 2");
+  ASSERT_TRUE(WaitForMembers(fleet)) << Logs();
+  ASSERT_TRUE(robot_->WaitForService(15000));
+  int seq = 0;
+  for (; seq < 13; ++seq) SendRound(seq);
+  replicas_["r0"]->Stop(SIGKILL, 2000);
+  for (; seq < 60; ++seq) SendRound(seq);
+  ASSERT_TRUE(labels_.WaitForSeq(ids_, seq - 1, 20000)) << Logs();
+  int taken_over = 0;
+  for (const auto& id : ids_) {
+    const auto by_seq = FrameLabelsOf(id);
+    ASSERT_EQ(by_seq.size(), static_cast<size_t>(seq)) << id << " has unlabelled frames\n"
+                                                       << Logs();
+    const auto want = Reference(id);
+    for (const auto& [q, l] : by_seq) {
+      EXPECT_EQ(l.status(), msg::STATUS_OK) << id << " seq " << q << ": " << l.status_detail();
+      EXPECT_EQ(std::vector<float>(l.action_probs().begin(), l.action_probs().end()), want[q])
+          << id << " seq " << q << " served by " << l.served_by();
+    }
+    taken_over += RendezvousOrder(id, fleet)[0] == "r0";
+  }
+  EXPECT_GT(taken_over, 0);
+  EXPECT_EQ(replicas_["r1"]->Stop(SIGINT, 15000), 0) << Logs();
 }
 
 // Not a test but the measurement behind docs/performance.md's fleet rows

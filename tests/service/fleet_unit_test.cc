@@ -234,6 +234,44 @@ TEST(StreamOwnership, PreviousOwnerOfNamesTheReplicaThatServedTheStreamBefore) {
   EXPECT_GT(own, 0);
 }
 
+TEST(StreamOwnership, WithReplicationTwoTheStateComesFromAReplicaThatServedTheStreamBefore) {
+  // replica-d joins and replica-a leaves; replica-d takes streams it now
+  // ranks first or second for.
+  const Change c;
+  StreamOwnership replica("replica-d", 2, c.grace);
+  ASSERT_TRUE(replica.SetMembers(c.before, c.t0));
+  ASSERT_TRUE(replica.SetMembers(c.after, c.t1));
+  int from_warm = 0, from_gone = 0;
+  for (const std::string& id : StreamIds(900)) {
+    if (replica.RankNow(id) < 0) continue;
+    std::vector<std::string> before = RendezvousOrder(id, c.before);
+    before.resize(2);
+    std::vector<std::string> now = RendezvousOrder(id, c.after);
+    now.resize(2);
+    // Brute force: the first of its replicas now that served it before.
+    std::string want;
+    for (const auto& r : now) {
+      if (r != "replica-d" && Contains(before, r) && want.empty()) want = r;
+    }
+    StreamOwnership::PreviousOwner previous;
+    ASSERT_TRUE(replica.PreviousOwnerOf(id, &previous)) << id;
+    if (want.empty()) {
+      // Both replicas it had are gone or no longer serve it (a and the
+      // other moved out): the old primary is the only one with the state.
+      EXPECT_EQ(previous.replica, before[0]) << id;
+      ++from_gone;
+    } else {
+      EXPECT_EQ(previous.replica, want) << id;
+      EXPECT_TRUE(previous.live) << id;
+      ++from_warm;
+    }
+  }
+  EXPECT_GT(from_warm, 0);
+  // One join and one leave at once: rendezvous keeps the order of the
+  // replicas that stay, so one of a stream's two always stays with it.
+  EXPECT_EQ(from_gone, 0);
+}
+
 TEST(StreamOwnership, AReplicaLeavingCleanlyCountsAsLiveForItsStreams) {
   // It disposed its announcement: out of the set, but it hands its streams
   // over, so their new owners wait for the state.

@@ -40,9 +40,14 @@ TEST(ServeConfig, FleetDefaultsAndLimits) {
   EXPECT_EQ(c.fleet().lease_ms(), 1000);
   EXPECT_EQ(c.fleet().settle_ms(), 1000);  // the lease
   EXPECT_EQ(c.fleet().replication(), 1);
-  Status st = ParseFillValidate("model: \"m\" fleet { replication: 2 }", &c);
+  EXPECT_EQ(c.fleet().snapshot_every_frames(), 64);
+  EXPECT_EQ(c.fleet().standby_retain_frames(), 128);
+  // A warm standby needs no snapshots.
+  ASSERT_TRUE(ParseFillValidate("model: \"m\" fleet { replication: 2 }", &c).ok());
+  EXPECT_EQ(c.fleet().snapshot_every_frames(), -1);
+  Status st = ParseFillValidate("model: \"m\" fleet { replication: 3 }", &c);
   ASSERT_FALSE(st.ok());
-  EXPECT_NE(st.message().find("fleet.replication: 2, expected 1 (a warm standby"),
+  EXPECT_NE(st.message().find("fleet.replication: 3, expected 1 (one replica per stream) or 2"),
             std::string::npos)
       << st.message();
   st = ParseFillValidate("model: \"m\" fleet { lease_ms: 10 }", &c);

@@ -17,3 +17,6 @@ string[] fleet_members
 uint64 frames_not_served
 uint64 streams_handed_over
 uint64 streams_adopted
+uint64 streams_taken_over
+uint64 labels_recovered
+uint64 states_copied
