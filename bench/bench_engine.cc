@@ -180,6 +180,48 @@ void BM_OfflineClip(benchmark::State& state, const std::string& preset) {
   state.counters["ms_per_frame"] = 1e3 * seconds / static_cast<double>(state.iterations()) / 150;
 }
 
+// A fleet snapshot (docs/design/fleet.md): a session's state serialised
+// after 64 frames, as a replica sends it to the stream's standby, and
+// restored, as the standby does. Its cost per frame at a snapshot period P
+// is ms_per_iter / P, beside BM_OnlineStep of the same run.
+void BM_SessionSnapshot(benchmark::State& state, const std::string& preset) {
+  const Model& model = GetModel(preset, proto::DIRECTION_CAUSAL);
+  const int n = model.config().num_points();
+  OnlineSession s = model.NewSession(1);
+  FrameOutput out;
+  for (int i = 0; i < 64; ++i) {
+    PointCloud f = Cloud(n, i);
+    if (!model.Step(&s, f.data(), n, StepRequest{}, RunOptions{1}, &out).ok()) {
+      state.SkipWithError("step failed");
+      return;
+    }
+  }
+  const bool restore = state.range(0) == 1;
+  const std::string bytes = s.Serialize();
+  OnlineSession copy = model.NewSession(1);
+  double seconds = Timed(state, 1, [&] {
+    if (restore) {
+      Status st = copy.Deserialize(bytes);
+      benchmark::DoNotOptimize(st);
+    } else {
+      std::string b = s.Serialize();
+      benchmark::DoNotOptimize(b.data());
+    }
+  });
+  state.counters["state_bytes"] = static_cast<double>(bytes.size());
+  state.counters["ms_per_iter"] = 1e3 * seconds / static_cast<double>(state.iterations());
+}
+
+BENCHMARK_CAPTURE(BM_SessionSnapshot, small, std::string("small"))
+    ->Arg(0)
+    ->Arg(1)
+    ->ArgName("restore")
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_SessionSnapshot, paper, std::string("paper"))
+    ->Arg(0)
+    ->Arg(1)
+    ->ArgName("restore")
+    ->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_OnlineStep, small, std::string("small"))
     ->Arg(1)
     ->Arg(2)

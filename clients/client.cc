@@ -112,6 +112,7 @@ Status Client::Init(const ClientOptions& opt) {
   po.profiles_file = opt.profiles_file;
   po.profile = opt.profile;
   po.discovery_servers = opt.discovery_servers;
+  po.initial_peers = opt.initial_peers;
   po.name = options_.name;
   PN4D_RETURN_IF_ERROR(wire::CreateParticipant(po, &participant_));
   PN4D_RETURN_IF_ERROR(wire::RegisterTypes(participant_, names_));

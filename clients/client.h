@@ -44,6 +44,7 @@ struct ClientOptions {
   // replicas that serve their stream (docs/design/fleet.md).
   bool fleet_filter = true;
   std::string discovery_servers;  // "IP:PORT;...": discovery servers, not multicast
+  std::string initial_peers;      // "IP[:PORT];...": unicast peers (wire/participant.h)
 };
 
 class Client {

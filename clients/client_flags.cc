@@ -13,6 +13,9 @@ void AddClientFlags(CLI::App* cmd, ClientFlags* f) {
   cmd->add_option("--discovery-server", f->discovery_servers,
                   "Discover through these Fast DDS discovery servers (IP:PORT;IP:PORT, as "
                   "ROS_DISCOVERY_SERVER), not multicast");
+  cmd->add_option("--initial-peers", f->initial_peers,
+                  "Also announce to these peers by unicast (IP[:PORT];IP[:PORT]): static set-ups, "
+                  "networks without multicast");
   cmd->add_flag("--no-fleet-filter", f->no_fleet_filter,
                 "Publish frames as a DDS node without pn4d's fleet filter does (a ROS 2 robot): "
                 "every fleet replica receives every frame (docs/design/fleet.md)");
@@ -29,6 +32,7 @@ ClientOptions ClientFlags::ToOptions(const std::string& name) const {
   o.topics.set_ros_naming(ros_naming);
   o.fleet_filter = !no_fleet_filter;
   o.discovery_servers = discovery_servers;
+  o.initial_peers = initial_peers;
   return o;
 }
 

@@ -17,6 +17,7 @@ struct ClientFlags {
   bool ros_naming = false;
   bool no_fleet_filter = false;
   std::string discovery_servers;
+  std::string initial_peers;
 
   ClientOptions ToOptions(const std::string& name) const;
 };

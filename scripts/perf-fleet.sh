@@ -18,21 +18,8 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 unshare --net --mount --fork -- bash -s "$root" "$build" "$runs" <<'INNER'
 set -euo pipefail
 root="$1"; build="$(cd "$2" && pwd)"; runs="$3"
-mount --make-rprivate /
-mount -t tmpfs tmpfs /run
-mkdir -p /run/netns
-ip link set lo up
-ip link add br0 type bridge && ip link set br0 up
-hosts=(r0 r1 r2 robot)
-for i in "${!hosts[@]}"; do
-  h=${hosts[$i]}
-  ip netns add "$h"
-  ip link add "v-$h" type veth peer name eth0 netns "$h"
-  ip link set "v-$h" master br0 up
-  ip -n "$h" addr add "10.44.0.$((i + 1))/24" dev eth0
-  ip -n "$h" link set eth0 up multicast on
-  ip -n "$h" link set lo up
-done
+source "$root/scripts/lib/netns-hosts.bash"
+netns_hosts_up r0 r1 r2 robot
 tmp=$(mktemp -d)
 # No replica outlives the run, whatever stops it.
 trap 'kill -9 $(jobs -p) 2>/dev/null || true; rm -rf "$tmp"' EXIT

@@ -247,6 +247,7 @@ Status DdsService::OpenWriters() {
   po.profiles_file = config_.dds_profiles_file();
   po.profile = config_.dds_participant_profile();
   po.discovery_servers = config_.discovery_servers();
+  po.initial_peers = config_.initial_peers();
   po.name = config_.service_id();
   // A replica that dies leaves the fleet when its participant's lease
   // lapses: DDS then unmatches its writers and its membership instance

@@ -45,6 +45,7 @@ FleetController::FleetController(const proto::FleetConfig& config, uint64_t mode
       start_ns_(start_ns) {}
 
 void FleetController::Tick(int64_t now) {
+  membership_->RefreshIfMatched();
   std::vector<std::string> mismatched, leaving;
   std::vector<std::string> live = membership_->Live(&mismatched, &leaving);
   for (const auto& id : mismatched) {

@@ -40,7 +40,29 @@ void MembershipQos(Qos* q) {
 
 }  // namespace
 
+class FleetMembership::WriterListener : public dds::DataWriterListener {
+ public:
+  explicit WriterListener(std::atomic<bool>* matched) : matched_(matched) {}
+  void on_publication_matched(dds::DataWriter*,
+                              const dds::PublicationMatchedStatus& info) override {
+    if (info.current_count_change > 0) matched_->store(true, std::memory_order_release);
+  }
+
+ private:
+  std::atomic<bool>* matched_;
+};
+
 FleetMembership::FleetMembership(msg::ReplicaAnnounce self) : self_(std::move(self)) {}
+
+FleetMembership::~FleetMembership() {
+  // The participant (deleted later, with its writers) must not call back.
+  if (writer_ != nullptr) writer_->set_listener(nullptr);
+}
+
+void FleetMembership::RefreshIfMatched() {
+  if (writer_ == nullptr || left_ || !matched_.exchange(false, std::memory_order_acq_rel)) return;
+  writer_->write(&self_);
+}
 
 Status FleetMembership::Start(dds::DomainParticipant* participant, dds::Publisher* publisher,
                               dds::Subscriber* subscriber, const wire::EndpointNames& names) {
@@ -48,7 +70,9 @@ Status FleetMembership::Start(dds::DomainParticipant* participant, dds::Publishe
   if (topic == nullptr) return Status::IoError("cannot create DDS topic " + names.topic);
   dds::DataWriterQos wq = dds::DATAWRITER_QOS_DEFAULT;
   MembershipQos(&wq);
-  writer_ = publisher->create_datawriter(topic, wq);
+  writer_listener_ = std::make_unique<WriterListener>(&matched_);
+  writer_ = publisher->create_datawriter(topic, wq, writer_listener_.get(),
+                                         dds::StatusMask::publication_matched());
   dds::DataReaderQos rq = dds::DATAREADER_QOS_DEFAULT;
   MembershipQos(&rq);
   reader_ = subscriber->create_datareader(topic, rq);
@@ -109,6 +133,7 @@ Status FleetMembership::StartServing() {
 
 void FleetMembership::Leave() {
   if (writer_ == nullptr) return;
+  left_ = true;
   writer_->dispose(&self_, dds::HANDLE_NIL);
 }
 

@@ -17,7 +17,11 @@
 #include <fastdds/dds/subscriber/Subscriber.hpp>
 
 #include <cstdint>
+#include <fastdds/dds/publisher/DataWriterListener.hpp>
+
+#include <atomic>
 #include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -31,6 +35,7 @@ class FleetMembership {
  public:
   // `self` is written as is (its replica_id must be unique in the fleet).
   explicit FleetMembership(msg::ReplicaAnnounce self);
+  ~FleetMembership();
 
   // Creates the topic, the writer (announcing this replica) and the reader.
   Status Start(eprosima::fastdds::dds::DomainParticipant* participant,
@@ -55,8 +60,19 @@ class FleetMembership {
 
   const std::string& replica_id() const { return self_.replica_id(); }
 
+  // Writes the announcement again when a reader matched since the last
+  // call. A peer that lost this replica (its lease lapsed: a partition) and
+  // finds it again keeps the last sample it had of it as NOT_ALIVE, and
+  // Fast DDS does not deliver an old sample twice: only a new write makes
+  // the instance ALIVE there again. Main loop.
+  void RefreshIfMatched();
+
  private:
+  class WriterListener;
   msg::ReplicaAnnounce self_;
+  bool left_ = false;
+  std::atomic<bool> matched_{false};
+  std::unique_ptr<eprosima::fastdds::dds::DataWriterListener> writer_listener_;
   eprosima::fastdds::dds::DataWriter* writer_ = nullptr;
   eprosima::fastdds::dds::DataReader* reader_ = nullptr;
   std::map<eprosima::fastdds::dds::InstanceHandle_t, std::string> ids_by_instance_;

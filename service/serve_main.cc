@@ -54,7 +54,7 @@ std::string ModelLoadError(const std::string& field, const std::string& flag,
 
 struct Overrides {
   std::string model, offline_model, profiles, profile, log_level, backpressure, replica,
-      discovery_servers;
+      discovery_servers, initial_peers;
   std::vector<std::string> pointcloud2;
   int domain = -1, workers = 0, max_sessions = 0, idle_timeout_ms = 0, telemetry_period_ms = 0,
       replication = 0;
@@ -80,6 +80,7 @@ Status ApplyOverrides(const Overrides& o, pn4d::proto::ServeConfig* c) {
   if (o.telemetry_period_ms > 0) c->set_telemetry_period_ms(o.telemetry_period_ms);
   if (o.ros_naming) c->mutable_topics()->set_ros_naming(true);
   if (!o.discovery_servers.empty()) c->set_discovery_servers(o.discovery_servers);
+  if (!o.initial_peers.empty()) c->set_initial_peers(o.initial_peers);
   if (!o.replica.empty()) {
     c->mutable_fleet()->set_enabled(true);
     c->mutable_fleet()->set_replica_id(o.replica);
@@ -170,6 +171,9 @@ int main(int argc, char** argv) {
   app.add_option("--discovery-server", o.discovery_servers,
                  "Discover through these Fast DDS discovery servers (IP:PORT;IP:PORT, as "
                  "ROS_DISCOVERY_SERVER), not multicast");
+  app.add_option("--initial-peers", o.initial_peers,
+                 "Also announce to these peers by unicast (IP[:PORT];IP[:PORT]): static set-ups, "
+                 "networks without multicast");
   app.add_option("--replica", o.replica,
                  "Join the fleet as this replica id (fleet.enabled, fleet.replica_id and "
                  "service_id; docs/design/fleet.md)");

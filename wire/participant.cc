@@ -18,6 +18,43 @@
 namespace pn4d::wire {
 namespace dds = eprosima::fastdds::dds;
 
+Status ParseInitialPeers(const std::string& peers, eprosima::fastrtps::rtps::LocatorList_t* out) {
+  using eprosima::fastrtps::rtps::IPLocator;
+  using eprosima::fastrtps::rtps::Locator_t;
+  size_t start = 0;
+  while (start <= peers.size()) {
+    size_t end = peers.find(';', start);
+    if (end == std::string::npos) end = peers.size();
+    const std::string peer = peers.substr(start, end - start);
+    start = end + 1;
+    if (peer.empty()) continue;
+    const size_t colon = peer.find(':');
+    const std::string ip = peer.substr(0, colon);
+    Locator_t locator;
+    locator.kind = LOCATOR_KIND_UDPv4;
+    int port = 0;
+    if (colon != std::string::npos) {
+      char* rest = nullptr;
+      const long p = std::strtol(peer.c_str() + colon + 1, &rest, 10);
+      if (rest == peer.c_str() + colon + 1 || *rest != '\0' || p < 1 || p > 65535) {
+        return Status::InvalidArgument("initial peer '" + peer +
+                                       "': expected IP or IP:PORT, PORT in 1..65535");
+      }
+      port = static_cast<int>(p);
+    }
+    if (!IPLocator::setIPv4(locator, ip) || !IPLocator::isIPv4(ip)) {
+      return Status::InvalidArgument("initial peer '" + peer + "': '" + ip +
+                                     "' is not an IPv4 address (expected IP[:PORT][;...])");
+    }
+    locator.port = static_cast<uint32_t>(port);
+    out->push_back(locator);
+  }
+  if (out->empty()) {
+    return Status::InvalidArgument("initial peers '" + peers + "': expected IP[:PORT][;...]");
+  }
+  return Status::Ok();
+}
+
 Status CreateParticipant(const ParticipantOptions& opt, dds::DomainParticipant** out) {
   if (opt.domain_id < 0 || opt.domain_id > 232) {
     return Status::InvalidArgument("DDS domain id " + std::to_string(opt.domain_id) +
@@ -50,6 +87,11 @@ Status CreateParticipant(const ParticipantOptions& opt, dds::DomainParticipant**
                                      "': expected IP:PORT[;IP:PORT...]");
     }
     discovery.discoveryProtocol = eprosima::fastrtps::rtps::DiscoveryProtocol_t::CLIENT;
+  }
+  if (!opt.initial_peers.empty()) {
+    eprosima::fastrtps::rtps::LocatorList_t peers;
+    if (Status st = ParseInitialPeers(opt.initial_peers, &peers); !st.ok()) return st;
+    for (const auto& l : peers) qos.wire_protocol().builtin.initialPeersList.push_back(l);
   }
   if (opt.lease_ms > 0) {
     auto& discovery = qos.wire_protocol().builtin.discovery_config;

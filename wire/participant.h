@@ -27,7 +27,17 @@ struct ParticipantOptions {
   // multicast, "IP:PORT;IP:PORT" as ROS 2's ROS_DISCOVERY_SERVER (the
   // server at position i has id i). For networks without multicast.
   std::string discovery_servers;
+  // Non-empty: also announce this participant, by unicast, to these peers,
+  // "IP[:PORT];IP[:PORT]" (no port: the domain's well-known ports of the
+  // first participants on that host). For static set-ups without
+  // multicast, and so that peers find each other again after a link that
+  // went down comes back.
+  std::string initial_peers;
 };
+
+// Parses `peers` as ParticipantOptions::initial_peers.
+Status ParseInitialPeers(const std::string& peers,
+                         eprosima::fastrtps::rtps::LocatorList_t* out);
 
 // A Fast DDS discovery server (`pn4d discovery`): server `id` (its GUID
 // prefix is Fast DDS's default for that id, so ROS_DISCOVERY_SERVER lists

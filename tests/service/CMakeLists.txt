@@ -65,3 +65,9 @@ add_test(NAME fleet_hosts_test
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/fleet_hosts_test.sh ${CMAKE_BINARY_DIR}
          WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
 set_tests_properties(fleet_hosts_test PROPERTIES TIMEOUT 180)
+
+# A partition: one replica's link cut on its network-namespace host.
+add_test(NAME fleet_partition_test
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/fleet_partition_test.sh ${CMAKE_BINARY_DIR}
+         WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+set_tests_properties(fleet_partition_test PROPERTIES TIMEOUT 180)

@@ -98,6 +98,22 @@ class FleetE2E : public ::testing::Test {
     co.domain_id = domain_;
     co.labels_depth = 1024;
     co.topics.set_ros_naming(ros_naming_);
+    if (hosts_) {
+      // UDP only: shared memory would cross the hosts' cut links.
+      profiles_ = ::testing::TempDir() + "/fleet_hosts_" + std::to_string(domain_) + ".xml";
+      std::ofstream(profiles_)
+          << "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n"
+             "<dds xmlns=\"http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles\"><profiles>"
+             "<transport_descriptors><transport_descriptor><transport_id>udp</transport_id>"
+             "<type>UDPv4</type></transport_descriptor></transport_descriptors>"
+             "<participant profile_name=\"hosts_udp\"><rtps><userTransports>"
+             "<transport_id>udp</transport_id></userTransports>"
+             "<useBuiltinTransports>false</useBuiltinTransports></rtps></participant>"
+             "</profiles></dds>\n";
+      co.profiles_file = profiles_;
+      co.profile = "hosts_udp";
+      co.initial_peers = kHostPeers;
+    }
     ASSERT_TRUE(Client::Create(co, &robot_).ok());
     ASSERT_TRUE(
         robot_->SubscribeLabels([this](const msg::FrameLabels& l) { labels_.Add(l); }).ok());
@@ -126,11 +142,23 @@ class FleetE2E : public ::testing::Test {
                        << "\npipeline { workers: 1 ring_capacity: 32 idle_timeout_ms: 60000 }"
                           "\ntelemetry_period_ms: 100"
                        << (ros_naming_ ? "\ntopics { ros_naming: true }" : "")
+                       << (hosts_ ? "\ndds_profiles_file: \"" + profiles_ +
+                                        "\"\ndds_participant_profile: \"hosts_udp\"" +
+                                        "\ninitial_peers: \"" + kHostPeers + "\""
+                                  : std::string())
                        << "\nfleet { enabled: true lease_ms: 1000 settle_ms: 1000 "
                        << fleet_extra << " }\n";
-    replicas_[id] = std::make_unique<testing::ServeProcess>(
-        std::vector<std::string>{"--config", cfg},
-        dir + "/fleet_" + std::to_string(domain_) + "_" + id + ".log");
+    const std::string log = dir + "/fleet_" + std::to_string(domain_) + "_" + id + ".log";
+    if (hosts_) {
+      // On the host (network namespace) named after the replica.
+      replicas_[id] = std::make_unique<testing::ServeProcess>(
+          "/usr/sbin/ip",
+          std::vector<std::string>{"netns", "exec", id, testing::ServeBinary(), "--config", cfg},
+          log);
+    } else {
+      replicas_[id] = std::make_unique<testing::ServeProcess>(
+          std::vector<std::string>{"--config", cfg}, log);
+    }
   }
 
   // Waits until every replica in `live` reports exactly `live` as its set.
@@ -199,10 +227,14 @@ class FleetE2E : public ::testing::Test {
   }
 
   static constexpr int kStreams = 12;
+  // The hosts' addresses (scripts/lib/netns-hosts.bash: r0 r1 r2 robot).
+  static constexpr char kHostPeers[] = "10.44.0.1;10.44.0.2;10.44.0.3;10.44.0.4";
   static std::string* model_path_;
   static Model* model_;
 
   bool ros_naming_ = false;  // FleetE2ERos
+  bool hosts_ = false;       // FleetHostsE2E
+  std::string profiles_;
   int domain_ = 0;
   std::unique_ptr<Client> robot_;
   LabelLog labels_;
@@ -215,6 +247,22 @@ class FleetE2E : public ::testing::Test {
 };
 std::string* FleetE2E::model_path_ = nullptr;
 Model* FleetE2E::model_ = nullptr;
+
+// Each replica on a host of its own (a network namespace named after it,
+// on one bridge with this test's host): tests/service/fleet_partition_test.sh
+// makes them and runs these tests there.
+class FleetHostsE2E : public FleetE2E {
+ protected:
+  FleetHostsE2E() { hosts_ = std::getenv("PN4D_FLEET_HOSTS") != nullptr; }
+  void SetUp() override {
+    if (!hosts_) GTEST_SKIP() << "needs the hosts of tests/service/fleet_partition_test.sh";
+    FleetE2E::SetUp();
+  }
+  static void Link(const std::string& host, const char* state) {
+    const std::string cmd = "ip netns exec " + host + " ip link set eth0 " + state;
+    ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  }
+};
 
 // The same fleet under ROS 2 naming, where labels carry no key.
 class FleetE2ERos : public FleetE2E {
@@ -490,24 +538,104 @@ TEST_F(FleetE2ERos, ReplicationTwoUnderRosNamingAKilledPrimarysStreamsGoOnEveryF
   EXPECT_EQ(replicas_["r1"]->Stop(SIGINT, 15000), 0) << Logs();
 }
 
+TEST_F(FleetHostsE2E, APartitionedReplicasStreamsAreServedByTheOthersOnceItsLeaseRunsOut) {
+  const std::vector<std::string> fleet = {"r0", "r1", "r2"};
+  for (const auto& id : fleet) StartReplica(id, "snapshot_every_frames: -1");
+  ASSERT_TRUE(WaitForMembers(fleet)) << Logs();
+  ASSERT_TRUE(robot_->WaitForService(15000));
+  int seq = 0;
+  for (; seq < 13; ++seq) SendRound(seq);
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));  // r1's last labels
+  // r1's link goes down: neither the robot nor the other replicas reach it.
+  Link("r1", "down");
+  const int cut = seq;
+  for (; seq < 80; ++seq) SendRound(seq);
+  ASSERT_TRUE(labels_.WaitForSeq(ids_, seq - 1, 20000)) << Logs();
+  // The rest of the fleet declared it gone (its lease) and serves without it.
+  ASSERT_TRUE(WaitForMembers({"r0", "r2"}, 1000)) << Logs();
+
+  const std::vector<std::string> rest = {"r0", "r2"};
+  // The partition is declared a lease (1 s) after the cut, and the streams
+  // move within a few ticks of it: 1.5 s is 30 rounds.
+  const int declared = cut + 30;
+  int orphaned = 0;
+  for (const auto& id : ids_) {
+    const auto by_seq = FrameLabelsOf(id);  // fails on a frame labelled twice
+    const std::string owner = RendezvousOrder(id, fleet)[0];
+    for (const auto& [q, l] : by_seq) {
+      // Nothing from the cut-off replica reaches the subscriber.
+      if (l.served_by() == "r1") {
+        EXPECT_LT(q, static_cast<uint64_t>(cut)) << id;
+      }
+    }
+    if (owner != "r1") {
+      EXPECT_EQ(by_seq.size(), static_cast<size_t>(seq)) << id;  // untouched
+      continue;
+    }
+    ++orphaned;
+    const std::string heir = RendezvousOrder(id, rest)[0];
+    for (int q = declared; q < seq; ++q) {
+      ASSERT_TRUE(by_seq.count(q)) << id << " seq " << q << " unlabelled after the partition\n"
+                                   << Logs();
+      EXPECT_EQ(by_seq.at(q).served_by(), heir) << id << " seq " << q;
+    }
+    // Its history stayed behind the cut: the first label says so.
+    auto first = std::find_if(by_seq.begin(), by_seq.end(),
+                              [&](const auto& kv) { return kv.second.served_by() == heir; });
+    ASSERT_NE(first, by_seq.end());
+    EXPECT_EQ(first->second.status(), msg::STATUS_SESSION_RESET_FAILOVER) << id;
+  }
+  EXPECT_GT(orphaned, 0);
+
+  // The partition heals. r1 was alive all along (a cut link, not a
+  // restart): it rejoins, and its streams move back to it. What a subscriber
+  // sees (docs/design/fleet.md, "Partitions"): every frame labelled; frames
+  // labelled twice while r1 and the stream's interim owner overlap; r1's
+  // labels after a gap in its history.
+  Link("r1", "up");
+  const int healed = seq;
+  for (; seq < healed + 60; ++seq) SendRound(seq);
+  ASSERT_TRUE(WaitForMembers(fleet, 20000)) << Logs();
+  ASSERT_TRUE(labels_.WaitForSeq(ids_, seq - 1, 20000)) << Logs();
+  int twice = 0;
+  for (const auto& id : ids_) {
+    std::map<uint64_t, int> count;
+    for (const auto& l : labels_.Of(id)) {
+      if (!IsNotice(l.status())) ++count[l.seq()];
+    }
+    // Rejoining takes discovery (about a second) plus a hand-over: 2 s.
+    for (int q = healed + 40; q < seq; ++q) {
+      EXPECT_GE(count[q], 1) << id << " seq " << q << " unlabelled after the partition healed";
+    }
+    for (const auto& [q, n] : count) twice += n > 1;
+  }
+  std::printf("after the partition healed: %d frames labelled twice\n", twice);
+  for (const auto& id : fleet) replicas_[id]->Stop(SIGINT, 15000);
+}
+
 // Not a test but the measurement behind docs/performance.md's fleet rows
 // (scripts/perf-fleet.sh runs it): how long a stream goes unlabelled when
 // its replica is killed (kill -9) or stopped (SIGTERM), from the last label
 // of the old owner to the first of the new one, as this subscriber receives
-// them. PN4D_FLEET_MOVES sets the moves per kind (20).
+// them, and how many of its frames were never labelled. PN4D_FLEET_MOVES
+// sets the moves per kind (20), PN4D_FLEET_REPLICATION the replication (1).
 TEST_F(FleetE2E, DISABLED_MeasureFailoverAndHandOverGaps) {
   const char* env = std::getenv("PN4D_FLEET_MOVES");
   const int moves = env ? std::atoi(env) : 20;
+  const char* rep_env = std::getenv("PN4D_FLEET_REPLICATION");
+  const int replication = rep_env ? std::atoi(rep_env) : 1;
   const std::vector<std::string> fleet = {"r0", "r1", "r2"};
-  std::printf(
-      "| move | kind | streams moved | gap p50 ms | gap max ms |\n|---|---|---:|---:|---:|\n");
+  std::printf("replication %d\n\n| move | kind | streams moved | gap p50 ms | gap max ms | frames "
+              "unlabelled |\n|---|---|---:|---:|---:|---:|\n",
+              replication);
   std::map<std::string, std::vector<double>> all_gaps;
+  std::map<std::string, int> all_unlabelled;
   for (int m = 0; m < 2 * moves; ++m) {
     const bool kill = m % 2 == 0;
     const std::string victim = fleet[m % 3];
     labels_.Clear();
     sent_.clear();
-    for (const auto& id : fleet) StartReplica(id);
+    for (const auto& id : fleet) StartReplica(id, "replication: " + std::to_string(replication));
     ASSERT_TRUE(WaitForMembers(fleet)) << Logs();
     ASSERT_TRUE(robot_->WaitForService(15000));
     int seq = 0;
@@ -522,23 +650,29 @@ TEST_F(FleetE2E, DISABLED_MeasureFailoverAndHandOverGaps) {
     if (stopper.joinable()) stopper.join();
     labels_.WaitForSeq(ids_, seq - 1, 10000);
     std::vector<double> gaps;
+    int unlabelled = 0;
     for (const auto& id : ids_) {
       if (RendezvousOrder(id, fleet)[0] != victim) continue;
       const auto labels = labels_.Of(id);
       const auto at = labels_.ReceivedNs(id);
       int64_t last_old = 0, first_new = 0;
+      std::set<uint64_t> labelled;
       for (size_t k = 0; k < labels.size(); ++k) {
         if (IsNotice(labels[k].status())) continue;
+        labelled.insert(labels[k].seq());
         if (labels[k].served_by() == victim) last_old = at[k];
         if (labels[k].served_by() != victim && first_new == 0) first_new = at[k];
       }
+      unlabelled += seq - static_cast<int>(labelled.size());
       if (last_old > 0 && first_new > 0)
         gaps.push_back(1e-6 * static_cast<double>(first_new - last_old));
     }
     const char* kind = kill ? "kill -9" : "SIGTERM";
     for (double g : gaps) all_gaps[kind].push_back(g);
-    std::printf("| %d | %s | %zu | %.0f | %.0f |\n", m + 1, kind, gaps.size(),
-                NearestRankPercentile(gaps, 0.5), NearestRankPercentile(gaps, 1.0));
+    all_unlabelled[kind] += unlabelled;
+    std::printf("| %d | %s | %zu | %.0f | %.0f | %d |\n", m + 1, kind, gaps.size(),
+                NearestRankPercentile(gaps, 0.5), NearestRankPercentile(gaps, 1.0), unlabelled);
+    std::fflush(stdout);
     for (auto& [id, p] : replicas_) {
       if (p && p->running()) p->Stop(SIGKILL, 2000);
     }
@@ -546,12 +680,12 @@ TEST_F(FleetE2E, DISABLED_MeasureFailoverAndHandOverGaps) {
     std::this_thread::sleep_for(std::chrono::milliseconds(1500));  // the dead ones' leases
   }
   std::printf(
-      "\n| kind | moved streams | gap p50 ms | gap p99 ms | gap max ms "
-      "|\n|---|---:|---:|---:|---:|\n");
+      "\n| replication | kind | moved streams | gap p50 ms | gap p99 ms | gap max ms | frames "
+      "unlabelled |\n|---:|---|---:|---:|---:|---:|---:|\n");
   for (const auto& [kind, gaps] : all_gaps) {
-    std::printf("| %s | %zu | %.0f | %.0f | %.0f |\n", kind.c_str(), gaps.size(),
-                NearestRankPercentile(gaps, 0.5), NearestRankPercentile(gaps, 0.99),
-                NearestRankPercentile(gaps, 1.0));
+    std::printf("| %d | %s | %zu | %.0f | %.0f | %.0f | %d |\n", replication, kind.c_str(),
+                gaps.size(), NearestRankPercentile(gaps, 0.5), NearestRankPercentile(gaps, 0.99),
+                NearestRankPercentile(gaps, 1.0), all_unlabelled[kind]);
   }
 }
 

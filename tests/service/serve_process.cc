@@ -103,4 +103,6 @@ std::string ProfilesFile() {
   return std::string(PN4D_SOURCE_DIR) + "/config/dds/pn4d_profiles.xml";
 }
 
+std::string ServeBinary() { return PN4D_SERVE_BIN; }
+
 }  // namespace pn4d::service::testing

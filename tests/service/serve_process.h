@@ -39,6 +39,9 @@ int RunToExit(const std::vector<std::string>& argv, const std::string& log_path,
 
 std::string ReadFile(const std::string& path);
 
+// The pn4d-serve binary the tests run (PN4D_SERVE_BIN).
+std::string ServeBinary();
+
 // A DDS domain id unlikely to be shared with a test running beside this one
 // (shared-memory discovery is not confined by the network namespace).
 int TestDomain();
