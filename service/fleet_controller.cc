@@ -80,6 +80,7 @@ void FleetController::Tick(int64_t now) {
     spdlog::info("fleet: members {} (joined: {}; left: {})", Join(after),
                  Join(Minus(after, before)), Join(Minus(before, after)));
     PlanMoves(before, after);
+    ReclaimFromHealedPeers(before, after, now);
   }
   // Leaving, the filter stays as it was: this replica drops the frames it
   // no longer serves itself, and a filter update while peers are also
@@ -134,6 +135,41 @@ void FleetController::PlanMoves(const std::vector<std::string>& before,
     }
     plan.demote = old_holders[0] == self && new_holders[0] != self;
     if (!plan.copy_to.empty() || plan.demote) plans_[stream] = std::move(plan);
+  }
+}
+
+void FleetController::ReclaimFromHealedPeers(const std::vector<std::string>& before,
+                                             const std::vector<std::string>& after,
+                                             int64_t now) {
+  const std::string& self = membership_->replica_id();
+  for (const std::string& id : Minus(before, after)) {
+    if (id != self) departed_started_[id] = membership_->StartedNs(id);
+  }
+  std::vector<std::string> healed;
+  for (const std::string& id : Minus(after, before)) {
+    auto it = departed_started_.find(id);
+    if (it != departed_started_.end() && it->second != 0 && it->second == membership_->StartedNs(id)) {
+      healed.push_back(id);
+    }
+    departed_started_.erase(id);
+  }
+  if (healed.empty()) return;
+  spdlog::info("fleet: {} back from a partition (the same process as before)", Join(healed));
+  // Across the partition, the others served this replica's streams as if it
+  // were gone: by rank over the set without it. A stream that heard no frame
+  // here for a lease went to them; its session here is stale.
+  std::vector<std::string> others = after;
+  others.erase(std::remove(others.begin(), others.end(), self), others.end());
+  const int64_t stale_ns = config_.lease_ms() * kMs;
+  for (const std::string& stream : pipeline_->StreamIds()) {
+    if (ownership_->RankNow(stream) != 0 || others.empty()) continue;
+    const std::string interim = RendezvousOrder(stream, others)[0];
+    if (std::find(healed.begin(), healed.end(), interim) == healed.end()) continue;
+    if (!pipeline_->DiscardIfStale(stream, stale_ns, now)) continue;
+    spdlog::info("fleet: stream '{}' was served by '{}' across the partition; waiting for its state",
+                 stream, interim);
+    std::lock_guard lock(reclaim_mu_);
+    reclaim_[stream] = Reclaim{interim, now};
   }
 }
 
@@ -222,6 +258,21 @@ void FleetController::Leave(int64_t timeout_ns) {
 
 Pipeline::NewStream FleetController::NewStreamPolicy(const std::string& stream_id) const {
   Pipeline::NewStream policy;
+  {
+    std::lock_guard lock(reclaim_mu_);
+    auto it = reclaim_.find(stream_id);
+    if (it != reclaim_.end()) {
+      const Reclaim r = it->second;
+      reclaim_.erase(it);
+      const int64_t wait = (config_.handover_grace_ms() + config_.handover_timeout_ms()) * kMs;
+      if (SteadyNs() < r.since_ns + wait) {
+        policy.hold_until_ns = r.since_ns + wait;
+        policy.failover = "replica '" + r.from +
+                          "', which served the stream across a partition, handed no state over";
+        return policy;
+      }
+    }
+  }
   StreamOwnership::PreviousOwner previous;
   if (!ownership_->PreviousOwnerOf(stream_id, &previous)) return policy;
   // A stream that was live when the set changed sends its next frame within

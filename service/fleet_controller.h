@@ -14,6 +14,7 @@
 #include <functional>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <set>
 #include <string>
 #include <vector>
@@ -74,6 +75,10 @@ class FleetController {
     bool demote = false;               // it stops being the stream's primary
   };
   void PlanMoves(const std::vector<std::string>& before, const std::vector<std::string>& after);
+  // Peers back from a partition (the same process as before they left):
+  // the streams they served meanwhile are stale here.
+  void ReclaimFromHealedPeers(const std::vector<std::string>& before,
+                              const std::vector<std::string>& after, int64_t now_ns);
   void HandOverMovedStreams(int64_t now_ns);
   void SendPlannedCopies(int64_t now_ns);
 
@@ -92,6 +97,16 @@ class FleetController {
   std::map<std::string, Plan> plans_;
   // Streams whose new primary stood by for them: it has their state.
   std::set<std::string> moving_to_warm_;
+  // started_ns of the replicas that left the set, by id.
+  std::map<std::string, int64_t> departed_started_;
+  // Streams whose stale session was discarded: their next session waits
+  // for the state of the replica that served them across the partition.
+  struct Reclaim {
+    std::string from;
+    int64_t since_ns = 0;
+  };
+  mutable std::mutex reclaim_mu_;
+  mutable std::map<std::string, Reclaim> reclaim_;  // used once, by NewStreamPolicy
 };
 
 }  // namespace pn4d::service

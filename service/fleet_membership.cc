@@ -59,6 +59,11 @@ FleetMembership::~FleetMembership() {
   if (writer_ != nullptr) writer_->set_listener(nullptr);
 }
 
+int64_t FleetMembership::StartedNs(const std::string& replica_id) const {
+  auto it = started_ns_.find(replica_id);
+  return it == started_ns_.end() ? 0 : it->second;
+}
+
 void FleetMembership::RefreshIfMatched() {
   if (writer_ == nullptr || left_ || !matched_.exchange(false, std::memory_order_acq_rel)) return;
   writer_->write(&self_);
@@ -110,6 +115,7 @@ std::vector<std::string> FleetMembership::Live(std::vector<std::string>* mismatc
       if (!infos[i].valid_data) continue;
       const msg::ReplicaAnnounce& r = data[i];
       ids_by_instance_[infos[i].instance_handle] = r.replica_id();
+      started_ns_[r.replica_id()] = r.started_ns();
       if (infos[i].instance_state != dds::ALIVE_INSTANCE_STATE || !r.serving()) continue;
       live.push_back(r.replica_id());
       if (mismatched && r.model_fingerprint() != self_.model_fingerprint()) {

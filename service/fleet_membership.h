@@ -67,6 +67,11 @@ class FleetMembership {
   // the instance ALIVE there again. Main loop.
   void RefreshIfMatched();
 
+  // When the process announcing `replica_id` started (its `started_ns`),
+  // from the last announcement read of it; 0 when none was. A replica that
+  // comes back with the same one was cut off, not restarted. Main loop.
+  int64_t StartedNs(const std::string& replica_id) const;
+
  private:
   class WriterListener;
   msg::ReplicaAnnounce self_;
@@ -76,6 +81,7 @@ class FleetMembership {
   eprosima::fastdds::dds::DataWriter* writer_ = nullptr;
   eprosima::fastdds::dds::DataReader* reader_ = nullptr;
   std::map<eprosima::fastdds::dds::InstanceHandle_t, std::string> ids_by_instance_;
+  std::map<std::string, int64_t> started_ns_;
 };
 
 }  // namespace pn4d::service

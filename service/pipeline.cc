@@ -377,6 +377,28 @@ Pipeline::HandOverOutcome Pipeline::HandOver(const std::string& stream_id,
   return HandOverOutcome::kHandedOver;
 }
 
+bool Pipeline::DiscardIfStale(const std::string& stream_id, int64_t stale_ns, int64_t now) {
+  std::shared_ptr<Session> s;
+  {
+    std::unique_lock lock(table_mu_);
+    auto it = table_.find(stream_id);
+    if (it == table_.end()) return false;
+    Session* candidate = it->second.get();
+    if (now - candidate->last_input_steady_ns.load(std::memory_order_relaxed) <= stale_ns) {
+      return false;
+    }
+    bool expected = false;
+    if (candidate->ring.SizeApprox() != 0 || candidate->control.size_approx() != 0 ||
+        !candidate->scheduled.compare_exchange_strong(expected, true)) {
+      return false;
+    }
+    s = std::move(it->second);
+    table_.erase(it);
+  }
+  EndSession(s, msg::STATUS_END_OF_SESSION_MOVED, "stale after a partition", false);
+  return true;
+}
+
 void Pipeline::FillState(const Session& s, msg::StreamState* state) {
   const Session::WorkerState& w = s.worker;
   state->stream_id(s.stream_id());
@@ -439,7 +461,7 @@ void Pipeline::RefuseInvalid(const std::string& stream_id, uint64_t seq, int64_t
 }
 
 void Pipeline::EndSession(const std::shared_ptr<Session>& s, msg::LabelStatus status,
-                          const std::string& detail) {
+                          const std::string& detail, bool publish_label) {
   Session::WorkerState& w = s->worker;
   msg::FrameLabels label;
   FrameProcessor::FillStatusLabel(s->stream_id(), w.last_seq, w.last_source_stamp_ns,
@@ -460,7 +482,7 @@ void Pipeline::EndSession(const std::shared_ptr<Session>& s, msg::LabelStatus st
           Status::NotFound("stream '" + s->stream_id() + "' ended (" + detail + ")"), {}});
     }
   }
-  if (!SendLabel(&label)) totals_.publish_failures.fetch_add(1);
+  if (publish_label && !SendLabel(&label)) totals_.publish_failures.fetch_add(1);
   sink_->StreamEnded(s->stream_id());
   RetireCounters(s.get());
 }

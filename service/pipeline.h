@@ -136,6 +136,12 @@ class Pipeline {
   // thread); false when the stream has no session here. Any thread.
   bool RequestState(const std::string& stream_id, std::function<void(msg::StreamState*)> done);
 
+  // A healed partition (docs/design/fleet.md): removes the stream's session
+  // without a label when it heard no frame for `stale_ns` and nothing is
+  // queued, so that its next frame opens a session that waits for the state
+  // of the replica that served the stream meanwhile. Main loop.
+  bool DiscardIfStale(const std::string& stream_id, int64_t stale_ns, int64_t now_steady_ns);
+
   // The streams with a session now. Any thread.
   std::vector<std::string> StreamIds() const;
 
@@ -175,7 +181,7 @@ class Pipeline {
   // Every label goes out through here: it names this replica.
   bool SendLabel(msg::FrameLabels* label);
   void EndSession(const std::shared_ptr<Session>& s, msg::LabelStatus status,
-                  const std::string& detail);
+                  const std::string& detail, bool publish_label = true);
   void RetireCounters(Session* s);
 
   std::function<NewStream(const std::string&)> new_stream_policy_;
