@@ -10,6 +10,9 @@ target_link_libraries(pn4d-bench-capacity PRIVATE pn4d_engine CLI11::CLI11 Threa
 if(PN4D_ENGINE_ONLY)
   return()
 endif()
+# The accuracy cost of a replication-1 failover (docs/design/fleet.md).
+add_executable(pn4d-bench-failover failover_accuracy.cc)
+target_link_libraries(pn4d-bench-failover PRIVATE pn4d_datasets pn4d_engine CLI11::CLI11)
 add_executable(pn4d-bench-synth bench_synth.cc)
 target_link_libraries(pn4d-bench-synth PRIVATE pn4d_datasets pn4d_engine benchmark::benchmark)
 if(PN4D_BUILD_TRAIN)

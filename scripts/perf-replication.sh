@@ -53,7 +53,7 @@ print(s["sent"], s["labelled"])
 PY
 )
     secs=$(awk -v t=$((after - before)) -v hz="$ticks" 'BEGIN { printf "%.2f", t / hz }')
-    per=$(awk -v s="$secs" -v n="$labelled" 'BEGIN { printf "%.2f", n > 0 ? 1000 * s / n : 0 }')
+    per=$(awk -v s="$secs" -v n="$labelled" 'BEGIN { printf "%.2f", (n > 0 ? 1000 * s / n : 0) }')
     cpu[$run,$rep]=$secs
     echo "| $run | $rep | $sent | $labelled | $secs | $per |"
     sleep 2  # the leases of this run's replicas
@@ -64,6 +64,6 @@ echo "| run | CPU ratio, replication 2 / 1 |"
 echo "|---|---:|"
 for run in $(seq 1 "$runs"); do
   awk -v a="${cpu[$run,2]}" -v b="${cpu[$run,1]}" -v r="$run" \
-    'BEGIN { printf "| %d | %.2f |\n", r, b > 0 ? a / b : 0 }'
+    'BEGIN { printf "| %d | %.2f |\n", r, (b > 0 ? a / b : 0) }'
 done
 INNER
