@@ -280,6 +280,15 @@ bool Client::WaitForService(int timeout_ms) {
   }
 }
 
+int Client::CloudReadersMatched(const std::string& ros_topic) {
+  Status st;
+  dds::DataWriter* w = CloudWriter(ros_topic, &st);
+  if (w == nullptr) return 0;
+  dds::PublicationMatchedStatus pub;
+  w->get_publication_matched_status(pub);
+  return pub.current_count;
+}
+
 bool Client::WaitForCloudReader(const std::string& ros_topic, int timeout_ms) {
   Status st;
   dds::DataWriter* w = CloudWriter(ros_topic, &st);

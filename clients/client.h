@@ -73,6 +73,8 @@ class Client {
   // writer) have matched ours, plus a grace for the service's side of the
   // match (see kRemoteMatchGrace in client.cc). False on timeout.
   bool WaitForService(int timeout_ms);
+  // The readers matched now on a PointCloud2 topic written with PublishCloud.
+  int CloudReadersMatched(const std::string& ros_topic);
   // Same for a PointCloud2 topic written with PublishCloud.
   bool WaitForCloudReader(const std::string& ros_topic, int timeout_ms);
 

@@ -343,8 +343,19 @@ Status DdsService::OpenReaders(Pipeline* pipeline, BatchService* batch) {
                                 max_instances_,
                                 std::make_unique<LabelsListener>(this, names_.labels.topic)));
   }
+  const bool owned_topics_only =
+      ownership_ != nullptr && config_.pointcloud2_stream_id() != proto::STREAM_ID_FROM_FRAME_ID;
   for (const std::string& ros : config_.topics().pointcloud2()) {
     const std::string t = wire::RosTopicName(ros);
+    if (owned_topics_only) {
+      // A topic is one sensor, one stream: subscribed while this replica
+      // serves it (UpdateCloudReaders), so others' frames never reach it.
+      if (MakeTopic(t, wire::kPointCloud2TypeName) == nullptr) {
+        return Status::IoError("cannot create DDS topic " + t);
+      }
+      cloud_topics_.push_back(t);
+      continue;
+    }
     PN4D_RETURN_IF_ERROR(reader(t, wire::kPointCloud2TypeName, config_.input_qos(), 1,
                                 std::make_unique<Cloud2Listener>(this, t)));
   }
@@ -354,8 +365,39 @@ Status DdsService::OpenReaders(Pipeline* pipeline, BatchService* batch) {
   return Status::Ok();
 }
 
+void DdsService::UpdateCloudReaders(int64_t now_ns) {
+  for (const std::string& t : cloud_topics_) {
+    const bool wanted = ownership_->Serves(wire::StreamIdFromRosTopic(t), now_ns);
+    auto it = cloud_readers_.find(t);
+    if (wanted && it == cloud_readers_.end()) {
+      auto listener = std::make_unique<Cloud2Listener>(this, t);
+      dds::StatusMask mask = dds::StatusMask::data_available()
+                             << dds::StatusMask::sample_lost() << dds::StatusMask::sample_rejected();
+      dds::DataReader* r = subscriber_->create_datareader(
+          dynamic_cast<dds::Topic*>(participant_->lookup_topicdescription(t)),
+          wire::ReaderQos(config_.input_qos(), 1), listener.get(), mask);
+      if (r == nullptr) {
+        spdlog::warn("fleet: cannot create a DDS reader on {}; its frames go unlabelled here", t);
+        continue;
+      }
+      spdlog::info("fleet: subscribed to {} (a stream this replica serves)", t);
+      cloud_readers_.emplace(t, CloudReader{r, std::move(listener)});
+    } else if (!wanted && it != cloud_readers_.end()) {
+      it->second.reader->set_listener(nullptr);
+      subscriber_->delete_datareader(it->second.reader);
+      cloud_readers_.erase(it);
+      spdlog::info("fleet: unsubscribed from {} (its stream moved)", t);
+    }
+  }
+}
+
 void DdsService::CloseReaders() {
   if (subscriber_ == nullptr) return;
+  for (auto& [t, c] : cloud_readers_) {
+    c.reader->set_listener(nullptr);
+    subscriber_->delete_datareader(c.reader);
+  }
+  cloud_readers_.clear();
   for (dds::DataReader* r : readers_) {
     r->set_listener(nullptr);
     subscriber_->delete_datareader(r);

@@ -65,6 +65,12 @@ class DdsService : public LabelSink, public BatchReplySink {
   // The frames' filter follows the live set (repeats are ignored). Main loop.
   void UpdateFleetFilter(const std::vector<std::string>& members,
                          const std::vector<std::string>& previous_in_grace);
+  // PointCloud2 topics in a fleet (stream id from the topic): a reader on
+  // exactly the topics whose stream this replica serves now (during a
+  // grace, also those it served before). Main loop.
+  void UpdateCloudReaders(int64_t now_ns);
+  // The PointCloud2 topics it has a reader on now. Main loop.
+  size_t cloud_readers() const { return cloud_readers_.size(); }
   // A moving stream's state, for its next owner. Any thread.
   bool PublishState(const msg::StreamState& state);
   // The latest snapshot of a stream this replica is the standby of, taken
@@ -123,6 +129,12 @@ class DdsService : public LabelSink, public BatchReplySink {
   std::map<std::string, std::unique_ptr<msg::StreamState>> snapshots_;
   eprosima::fastdds::dds::DataWriter* reply_writer_ = nullptr;
   std::vector<eprosima::fastdds::dds::DataReader*> readers_;
+  struct CloudReader {
+    eprosima::fastdds::dds::DataReader* reader = nullptr;
+    std::unique_ptr<eprosima::fastdds::dds::DataReaderListener> listener;
+  };
+  std::vector<std::string> cloud_topics_;  // fleet: subscribed while owned
+  std::map<std::string, CloudReader> cloud_readers_;
   std::vector<std::unique_ptr<eprosima::fastdds::dds::DataReaderListener>> listeners_;
 
   std::atomic<uint64_t> samples_lost_{0};

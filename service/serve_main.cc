@@ -259,6 +259,7 @@ int main(int argc, char** argv) {
     outputs.members_changed = [&dds](const std::vector<std::string>& members,
                                      const std::vector<std::string>& previous) {
       dds.UpdateFleetFilter(members, previous);
+      dds.UpdateCloudReaders(SteadyNs());
     };
     outputs.publish_state = [&dds](const pn4d::msg::StreamState& s) { return dds.PublishState(s); };
     outputs.take_snapshot = [&dds](const std::string& id) { return dds.TakeSnapshot(id); };

@@ -10,6 +10,7 @@
 #include <chrono>
 #include <condition_variable>
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <map>
 #include <memory>
@@ -134,7 +135,9 @@ class FleetE2E : public ::testing::Test {
   }
 
   // `fleet_extra`: more fields of the fleet block.
-  void StartReplica(const std::string& id, const std::string& fleet_extra = "") {
+  // `config_extra`: more top-level fields of the config.
+  void StartReplica(const std::string& id, const std::string& fleet_extra = "",
+                    const std::string& config_extra = "") {
     const std::string dir = ::testing::TempDir();
     const std::string cfg = dir + "/fleet_" + std::to_string(domain_) + "_" + id + ".textproto";
     std::ofstream(cfg) << "service_id: \"" << id << "\"\nmodel: \"" << *model_path_
@@ -147,7 +150,8 @@ class FleetE2E : public ::testing::Test {
                                         "\ninitial_peers: \"" + kHostPeers + "\""
                                   : std::string())
                        << "\nfleet { enabled: true lease_ms: 1000 settle_ms: 1000 "
-                       << fleet_extra << " }\n";
+                       << fleet_extra << " }\n"
+                       << config_extra << "\n";
     const std::string log = dir + "/fleet_" + std::to_string(domain_) + "_" + id + ".log";
     if (hosts_) {
       // On the host (network namespace) named after the replica.
@@ -432,6 +436,80 @@ TEST_F(FleetE2E, AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheG
   }
   EXPECT_GT(restored, 0);
   for (const auto& id : survivors) EXPECT_EQ(replicas_[id]->Stop(SIGINT, 15000), 0) << Logs();
+}
+
+// A packed x y z PointCloud2 of `xyz`, stamped `stamp_ns`.
+sensor_msgs::msg::dds_::PointCloud2_ PackedCloud(const std::vector<float>& xyz, int64_t stamp_ns) {
+  sensor_msgs::msg::dds_::PointCloud2_ c;
+  c.header().stamp().sec(static_cast<int32_t>(stamp_ns / 1'000'000'000));
+  c.header().stamp().nanosec(static_cast<uint32_t>(stamp_ns % 1'000'000'000));
+  c.header().frame_id("sensor");
+  const uint32_t n = static_cast<uint32_t>(xyz.size() / 3);
+  c.height(1);
+  c.width(n);
+  for (uint32_t k = 0; k < 3; ++k) {
+    sensor_msgs::msg::dds_::PointField_ f;
+    f.name(std::string(1, "xyz"[k]));
+    f.offset(4 * k);
+    f.datatype(7);  // FLOAT32
+    f.count(1);
+    c.fields().push_back(f);
+  }
+  c.is_bigendian(false);
+  c.point_step(12);
+  c.row_step(12 * n);
+  c.data().resize(12 * n);
+  std::memcpy(c.data().data(), xyz.data(), 12 * n);
+  c.is_dense(true);
+  return c;
+}
+
+TEST_F(FleetE2E, PointCloud2TopicsAreReadOnlyByTheReplicaThatServesThem) {
+  // A PointCloud2 topic is one sensor, one stream: its owner alone subscribes.
+  std::vector<std::string> topics;
+  for (int i = 0; i < 6; ++i) {
+    topics.push_back("cam" + std::to_string(i) + "/points");
+  }
+  const std::vector<std::string> fleet = {"r0", "r1", "r2"};
+  for (const auto& id : fleet) {
+    std::string cfg = "topics {";
+    for (const auto& t : topics) cfg += " pointcloud2: \"" + t + "\"";
+    StartReplica(id, "", cfg + " }");
+  }
+  ASSERT_TRUE(WaitForMembers(fleet)) << Logs();
+  for (const auto& t : topics) ASSERT_TRUE(robot_->WaitForCloudReader(t, 15000)) << t;
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  for (const auto& t : topics) EXPECT_EQ(robot_->CloudReadersMatched(t), 1) << t << "\n" << Logs();
+  auto send = [&](int from, int to) {
+    for (int k = from; k < to; ++k) {
+      for (size_t i = 0; i < topics.size(); ++i) {
+        const auto xyz = RandomPoints(static_cast<uint32_t>(31 * i + k), 300);
+        ASSERT_TRUE(robot_->PublishCloud(topics[i], PackedCloud(xyz, (k + 1) * 50'000'000)).ok());
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+  };
+  auto expect_labelled = [&](int frames, const std::vector<std::string>& set) {
+    for (const auto& t : topics) {
+      const auto deadline = SteadyNs() + 10'000'000'000;
+      while (FrameLabelsOf(t).size() < static_cast<size_t>(frames) && SteadyNs() < deadline) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      }
+      const auto by_seq = FrameLabelsOf(t);
+      EXPECT_EQ(by_seq.size(), static_cast<size_t>(frames)) << t << "\n" << Logs();
+      EXPECT_EQ(by_seq.rbegin()->second.served_by(), RendezvousOrder(t, set)[0]) << t;
+      EXPECT_EQ(robot_->CloudReadersMatched(t), 1) << t;
+    }
+  };
+  send(0, 10);
+  expect_labelled(10, fleet);
+  // r0 stops (SIGTERM): its topics move, and their new owners subscribe.
+  std::thread stop([&] { EXPECT_EQ(replicas_["r0"]->Stop(SIGTERM, 15000), 0); });
+  send(10, 40);
+  stop.join();
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  expect_labelled(40, {"r1", "r2"});
+  for (const char* id : {"r1", "r2"}) EXPECT_EQ(replicas_[id]->Stop(SIGINT, 15000), 0) << Logs();
 }
 
 TEST_F(FleetE2E, ReplicationTwoKilledPrimariesStreamsGoOnAtTheirWarmStandbysEveryFrameOnce) {
