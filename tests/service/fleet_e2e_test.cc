@@ -99,18 +99,21 @@ class FleetE2E : public ::testing::Test {
     co.domain_id = domain_;
     co.labels_depth = 1024;
     co.topics.set_ros_naming(ros_naming_);
+    // A UDP-only profile: for hosts, shared memory would cross their cut
+    // links; for repeated kills, a replica killed inside shared memory's
+    // port lock leaves a named semaphore locked that stalls the next
+    // participant on that port (docs/design/fleet.md).
+    profiles_ = ::testing::TempDir() + "/fleet_udp_" + std::to_string(domain_) + ".xml";
+    std::ofstream(profiles_)
+        << "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n"
+           "<dds xmlns=\"http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles\"><profiles>"
+           "<transport_descriptors><transport_descriptor><transport_id>udp</transport_id>"
+           "<type>UDPv4</type></transport_descriptor></transport_descriptors>"
+           "<participant profile_name=\"hosts_udp\"><rtps><userTransports>"
+           "<transport_id>udp</transport_id></userTransports>"
+           "<useBuiltinTransports>false</useBuiltinTransports></rtps></participant>"
+           "</profiles></dds>\n";
     if (hosts_) {
-      // UDP only: shared memory would cross the hosts' cut links.
-      profiles_ = ::testing::TempDir() + "/fleet_hosts_" + std::to_string(domain_) + ".xml";
-      std::ofstream(profiles_)
-          << "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n"
-             "<dds xmlns=\"http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles\"><profiles>"
-             "<transport_descriptors><transport_descriptor><transport_id>udp</transport_id>"
-             "<type>UDPv4</type></transport_descriptor></transport_descriptors>"
-             "<participant profile_name=\"hosts_udp\"><rtps><userTransports>"
-             "<transport_id>udp</transport_id></userTransports>"
-             "<useBuiltinTransports>false</useBuiltinTransports></rtps></participant>"
-             "</profiles></dds>\n";
       co.profiles_file = profiles_;
       co.profile = "hosts_udp";
       co.initial_peers = kHostPeers;
@@ -708,12 +711,16 @@ TEST_F(FleetE2E, DISABLED_MeasureFailoverAndHandOverGaps) {
               replication);
   std::map<std::string, std::vector<double>> all_gaps;
   std::map<std::string, int> all_unlabelled;
+  const std::string udp_only =
+      "dds_profiles_file: \"" + profiles_ + "\"\ndds_participant_profile: \"hosts_udp\"";
   for (int m = 0; m < 2 * moves; ++m) {
     const bool kill = m % 2 == 0;
     const std::string victim = fleet[m % 3];
     labels_.Clear();
     sent_.clear();
-    for (const auto& id : fleet) StartReplica(id, "replication: " + std::to_string(replication));
+    for (const auto& id : fleet) {
+      StartReplica(id, "replication: " + std::to_string(replication), udp_only);
+    }
     ASSERT_TRUE(WaitForMembers(fleet)) << Logs();
     ASSERT_TRUE(robot_->WaitForService(15000));
     int seq = 0;
