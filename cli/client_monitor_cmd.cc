@@ -12,6 +12,7 @@
 #include "cli/commands.h"
 #include "clients/client_flags.h"
 #include "clients/monitor_table.h"
+#include "common/clock.h"
 
 namespace pn4d::cli {
 namespace {
@@ -47,17 +48,22 @@ Registration reg([](CLI::App& app) {
     std::condition_variable cv;
     std::map<std::string, clients::LastLabel> last;
     std::vector<msg::Telemetry> reports;
+    // A fleet: every replica's latest report, and the moves the labels show.
+    std::map<std::string, msg::Telemetry> latest;
+    clients::StreamMoves moves;
     if (!a->no_labels) {
       st = client->SubscribeLabels([&](const msg::FrameLabels& l) {
         std::lock_guard lock(mu);
         last[l.stream_id()] = clients::LastLabel{l.action_name(), l.action_label(), l.confidence(),
                                                  static_cast<int>(l.status())};
+        moves.Observe(l, SteadyNs());
       });
     }
     if (st.ok()) {
       st = client->SubscribeTelemetry([&](const msg::Telemetry& t) {
         std::lock_guard lock(mu);
         reports.push_back(t);
+        latest[t.service_id()] = t;
         cv.notify_all();
       });
     }
@@ -80,7 +86,7 @@ Registration reg([](CLI::App& app) {
       }
       msg::Telemetry t = reports.back();
       reports.clear();
-      const std::string table = clients::FormatMonitorTable(t, last);
+      const std::string table = clients::FormatMonitorTable(t, last) + clients::FormatFleet(latest, moves);
       lock.unlock();
       if (tty) std::cout << "\x1b[H\x1b[2J";  // redraw in place on a terminal
       std::cout << table << std::flush;

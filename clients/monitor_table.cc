@@ -96,4 +96,55 @@ std::string FormatMonitorTable(const msg::Telemetry& t,
   return out;
 }
 
+void StreamMoves::Observe(const msg::FrameLabels& label, int64_t received_ns) {
+  if (label.served_by().empty()) return;
+  const msg::LabelStatus st = label.status();
+  if (st == msg::STATUS_END_OF_SESSION_IDLE || st == msg::STATUS_END_OF_SESSION_SHUTDOWN ||
+      st == msg::STATUS_END_OF_SESSION_MOVED) {
+    return;  // notices: the next frame label says who took over
+  }
+  Last& last = last_[label.stream_id()];
+  if (!last.served_by.empty() && last.served_by != label.served_by()) {
+    Move m;
+    m.stream_id = label.stream_id();
+    m.from = last.served_by;
+    m.to = label.served_by();
+    m.gap_ms = 1e-6 * static_cast<double>(received_ns - last.received_ns);
+    m.how = st == msg::STATUS_SESSION_RESET_FAILOVER                       ? "history lost"
+            : label.status_detail().find("snapshot") != std::string::npos ? "from a snapshot"
+                                                                            : "with its state";
+    recent_.push_back(std::move(m));
+    if (recent_.size() > keep_) recent_.erase(recent_.begin());
+    ++total_;
+  }
+  last.served_by = label.served_by();
+  last.received_ns = received_ns;
+}
+
+std::string FormatFleet(const std::map<std::string, msg::Telemetry>& latest_by_replica,
+                        const StreamMoves& moves) {
+  std::string out;
+  char line[512];
+  for (const auto& [id, t] : latest_by_replica) {
+    if (t.fleet_members().empty()) continue;
+    std::snprintf(line, sizeof(line),
+                  "replica %-12s streams %4u  handed over %llu  adopted %llu  taken over %llu\n",
+                  id.c_str(), static_cast<unsigned>(t.sessions_active()),
+                  static_cast<unsigned long long>(t.streams_handed_over()),
+                  static_cast<unsigned long long>(t.streams_adopted()),
+                  static_cast<unsigned long long>(t.streams_taken_over()));
+    out += line;
+  }
+  if (out.empty()) return out;
+  std::snprintf(line, sizeof(line), "moves seen: %llu\n",
+                static_cast<unsigned long long>(moves.total()));
+  out += line;
+  for (const auto& m : moves.recent()) {
+    std::snprintf(line, sizeof(line), "  %-24s %s -> %s after %.0f ms (%s)\n", m.stream_id.c_str(),
+                  m.from.c_str(), m.to.c_str(), m.gap_ms, m.how.c_str());
+    out += line;
+  }
+  return out;
+}
+
 }  // namespace pn4d::clients

@@ -58,5 +58,50 @@ TEST(MonitorTable, AFleetReplicaShowsItsSetAndTheStreamsThatMoved) {
       << table;
 }
 
+msg::FrameLabels FleetLabel(const std::string& stream, const std::string& by,
+                            msg::LabelStatus status = msg::STATUS_OK,
+                            const std::string& detail = "") {
+  msg::FrameLabels l;
+  l.stream_id(stream);
+  l.served_by(by);
+  l.status(status);
+  l.status_detail(detail);
+  return l;
+}
+
+TEST(StreamMoves, AChangeOfReplicaIsAMoveWithItsGapAndHow) {
+  constexpr int64_t kMs = 1'000'000;
+  StreamMoves moves(2);
+  moves.Observe(FleetLabel("robot-0", "r0"), 0);
+  moves.Observe(FleetLabel("robot-1", "r1"), 0);
+  moves.Observe(FleetLabel("robot-0", "r0"), 50 * kMs);
+  // A hand-over's notice is not a move; the next owner's first label is.
+  moves.Observe(FleetLabel("robot-0", "r0", msg::STATUS_END_OF_SESSION_MOVED), 60 * kMs);
+  moves.Observe(FleetLabel("robot-0", "r2"), 110 * kMs);
+  moves.Observe(FleetLabel("robot-1", "r2", msg::STATUS_SESSION_RESET_FAILOVER), 1000 * kMs);
+  moves.Observe(FleetLabel("robot-0", "r1", msg::STATUS_OK, "restored from the snapshot"),
+                2000 * kMs);
+  EXPECT_EQ(moves.total(), 3u);
+  ASSERT_EQ(moves.recent().size(), 2u);  // keeps the last 2
+  EXPECT_EQ(moves.recent()[0].stream_id, "robot-1");
+  EXPECT_DOUBLE_EQ(moves.recent()[0].gap_ms, 1000);
+  EXPECT_EQ(moves.recent()[0].how, "history lost");
+  EXPECT_EQ(moves.recent()[1].from, "r2");
+  EXPECT_EQ(moves.recent()[1].to, "r1");
+  EXPECT_EQ(moves.recent()[1].how, "from a snapshot");
+
+  msg::Telemetry t;
+  t.service_id("r1");
+  t.fleet_members({"r1", "r2"});
+  t.sessions_active(4);
+  const std::string fleet = FormatFleet({{"r1", t}}, moves);
+  EXPECT_NE(fleet.find("replica r1"), std::string::npos) << fleet;
+  EXPECT_NE(fleet.find("streams    4"), std::string::npos) << fleet;
+  EXPECT_NE(fleet.find("robot-0                  r2 -> r1 after 1890 ms (from a snapshot)"),
+            std::string::npos)
+      << fleet;
+  EXPECT_TRUE(FormatFleet({}, moves).empty());
+}
+
 }  // namespace
 }  // namespace pn4d::clients
