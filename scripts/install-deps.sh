@@ -16,6 +16,10 @@ packages=(
   libtorch-dev libopenblas0-pthread
   # service
   libfastrtps-dev fastddsgen default-jre-headless libconcurrentqueue-dev iproute2 util-linux
+  # service: /healthz, /readyz, /metrics; its test scrapes with a real Prometheus
+  prometheus-cpp-dev prometheus curl
+  # deployment: the Kubernetes manifests checked against the API schema
+  python3-yaml python3-kubernetes
   # service tests: a second DDS vendor for interop
   cyclonedds-dev cyclonedds-tools
 )

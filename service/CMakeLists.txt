@@ -23,6 +23,14 @@ target_include_directories(pn4d_service SYSTEM PUBLIC ${PN4D_CONCURRENTQUEUE_DIR
 target_link_libraries(pn4d_service PUBLIC pn4d_engine pn4d_wire pn4d_proto spdlog::spdlog
                                           Threads::Threads)
 
+# /healthz, /readyz and /metrics (docs/design/metrics.md): prometheus-cpp's
+# pull exposer, CivetWeb underneath (Debian prometheus-cpp-dev).
+find_package(prometheus-cpp CONFIG REQUIRED)
+find_package(civetweb CONFIG REQUIRED)
+add_library(pn4d_metrics_http STATIC metrics_http.cc)
+target_link_libraries(pn4d_metrics_http PUBLIC pn4d_service prometheus-cpp::pull prometheus-cpp::core
+                                        civetweb::civetweb civetweb::civetweb-cpp)
+
 add_executable(pn4d-serve serve_main.cc)
-target_link_libraries(pn4d-serve PRIVATE pn4d_service CLI11::CLI11)
+target_link_libraries(pn4d-serve PRIVATE pn4d_service pn4d_metrics_http CLI11::CLI11)
 install(TARGETS pn4d-serve)

@@ -54,6 +54,8 @@ class FleetController {
   void PublishSnapshot(msg::StreamState* state) const;
 
   uint64_t streams_handed_over() const { return handed_over_; }
+  // Settled into the membership (after settle_ms): serving. Main loop.
+  bool serving() const { return serving_; }
 
  private:
   void HandOverMovedStreams(int64_t now_ns);

@@ -232,7 +232,11 @@ void Pipeline::RunTurn(std::shared_ptr<Session> s) {
       s->latency.decode.Record(label.latency().decode_ns());
       s->latency.extract.Record(label.latency().extract_ns());
       s->latency.temporal.Record(label.latency().temporal_ns());
-      s->latency.end_to_end.Record(static_cast<uint64_t>(SteadyNs() - frame->received_steady_ns));
+      const auto end_to_end = static_cast<uint64_t>(SteadyNs() - frame->received_steady_ns);
+      s->latency.end_to_end.Record(end_to_end);
+      histograms_.end_to_end.Record(end_to_end);
+      histograms_.step.Record(label.latency().extract_ns() + label.latency().temporal_ns());
+      histograms_.queue_wait.Record(label.latency().queue_wait_ns());
       if (label.status() != msg::STATUS_MODEL_ERROR) s->Retain(SharedFrame(std::move(frame)));
     } else {
       log_->Warn(Problem::kDuplicateSeq, "stream '" + s->stream_id() + "': duplicate seq " +

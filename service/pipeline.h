@@ -31,6 +31,7 @@
 #include "service/frame_processor.h"
 #include "service/frame_validator.h"
 #include "service/label_sink.h"
+#include "service/latency_histogram.h"
 #include "service/rate_limited_log.h"
 #include "service/session.h"
 #include "service/telemetry_report.h"
@@ -142,6 +143,8 @@ class Pipeline {
   uint64_t streams_adopted() const { return totals_.streams_adopted.load(); }
   size_t run_queue_depth() const { return run_queue_.size_approx(); }
   int workers() const { return options_.workers; }
+  // Every stepped frame's latencies, since Start (service/metrics_http.h).
+  const LatencyHistograms& latency_histograms() const { return histograms_; }
   // Upper bound on the bytes one stream can hold: ring, history, engine state.
   size_t MaxBytesPerStream() const;
 
@@ -192,6 +195,7 @@ class Pipeline {
   std::atomic<bool> drained_{false};
 
   Totals totals_;
+  LatencyHistograms histograms_;
   // Counters of ended sessions, so totals stay cumulative. Touched when a
   // stream ends and once per report, never per frame.
   std::mutex retired_mu_;

@@ -1,5 +1,7 @@
 #include "service/serve_config.h"
 
+#include <arpa/inet.h>
+
 #include "common/text_proto.h"
 #include "wire/qos.h"
 
@@ -53,6 +55,7 @@ void FillServeDefaults(proto::ServeConfig* c) {
   if (!c->has_batch_qos()) *c->mutable_batch_qos() = wire::DefaultBatchQos();
   if (c->log_interval_ms() == 0) c->set_log_interval_ms(1000);
   if (c->log_level().empty()) c->set_log_level("info");
+  if (c->metrics().address().empty()) c->mutable_metrics()->set_address("0.0.0.0");
   proto::FleetConfig* f = c->mutable_fleet();
   if (f->replica_id().empty()) f->set_replica_id(c->service_id());
   if (f->lease_ms() == 0) f->set_lease_ms(1000);
@@ -106,6 +109,13 @@ Status ValidateServeConfig(const proto::ServeConfig& c) {
       Range("fleet.handover_timeout_ms", c.fleet().handover_timeout_ms(), 1, 60'000));
   PN4D_RETURN_IF_ERROR(
       Range("fleet.snapshot_every_frames", c.fleet().snapshot_every_frames(), -1, 1'000'000));
+  PN4D_RETURN_IF_ERROR(Range("metrics.port", c.metrics().port(), 0, 65535));
+  in_addr metrics_address{};
+  if (c.metrics().port() != 0 &&
+      inet_pton(AF_INET, c.metrics().address().c_str(), &metrics_address) != 1) {
+    return Status::InvalidArgument("metrics.address: '" + c.metrics().address() +
+                                   "', expected an IPv4 address such as 0.0.0.0 or 127.0.0.1");
+  }
   static const char* kLevels[] = {"trace", "debug", "info", "warn", "error", "critical", "off"};
   bool level_ok = false;
   for (const char* l : kLevels) level_ok |= c.log_level() == l;

@@ -22,6 +22,7 @@
 #include "service/batch_service.h"
 #include "service/dds_service.h"
 #include "service/fleet_controller.h"
+#include "service/metrics_http.h"
 #include "service/pipeline.h"
 #include "service/serve_config.h"
 
@@ -54,9 +55,10 @@ std::string ModelLoadError(const std::string& field, const std::string& flag,
 
 struct Overrides {
   std::string model, offline_model, profiles, profile, log_level, backpressure, replica,
-      discovery_servers;
+      discovery_servers, metrics_address;
   std::vector<std::string> pointcloud2;
-  int domain = -1, workers = 0, max_sessions = 0, idle_timeout_ms = 0, telemetry_period_ms = 0;
+  int domain = -1, metrics_port = -1, workers = 0, max_sessions = 0, idle_timeout_ms = 0,
+      telemetry_period_ms = 0;
   bool ros_naming = false, frame_id_streams = false;
 };
 
@@ -79,6 +81,8 @@ Status ApplyOverrides(const Overrides& o, pn4d::proto::ServeConfig* c) {
   if (o.telemetry_period_ms > 0) c->set_telemetry_period_ms(o.telemetry_period_ms);
   if (o.ros_naming) c->mutable_topics()->set_ros_naming(true);
   if (!o.discovery_servers.empty()) c->set_discovery_servers(o.discovery_servers);
+  if (o.metrics_port >= 0) c->mutable_metrics()->set_port(o.metrics_port);
+  if (!o.metrics_address.empty()) c->mutable_metrics()->set_address(o.metrics_address);
   if (!o.replica.empty()) {
     c->mutable_fleet()->set_enabled(true);
     c->mutable_fleet()->set_replica_id(o.replica);
@@ -100,7 +104,8 @@ Status ApplyOverrides(const Overrides& o, pn4d::proto::ServeConfig* c) {
 
 void Report(const pn4d::proto::ServeConfig& c, svc::Pipeline& pipeline, svc::BatchService& batch,
             svc::DdsService& dds, const svc::StreamOwnership& ownership,
-            const svc::FleetController* fleet, uint64_t index, bool final_report) {
+            const svc::FleetController* fleet, svc::MetricsHttp* http, uint64_t index,
+            bool final_report) {
   pn4d::msg::Telemetry t;
   t.service_id(c.service_id());
   t.stamp_ns(WallNs());
@@ -117,6 +122,7 @@ void Report(const pn4d::proto::ServeConfig& c, svc::Pipeline& pipeline, svc::Bat
     t.streams_handed_over(fleet->streams_handed_over());
     t.streams_adopted(pipeline.streams_adopted());
   }
+  if (http != nullptr) http->Update(t, pipeline.latency_histograms());
   if (!dds.PublishTelemetry(t)) spdlog::warn("telemetry report {} could not be published", index);
   if (final_report) {
     const auto& tot = t.total();
@@ -166,6 +172,10 @@ int main(int argc, char** argv) {
   app.add_option("--replica", o.replica,
                  "Join the fleet as this replica id (fleet.enabled, fleet.replica_id and "
                  "service_id; docs/design/fleet.md)");
+  app.add_option("--metrics-port", o.metrics_port,
+                 "Serve /healthz, /readyz and /metrics on this TCP port (metrics.port; 0: off)");
+  app.add_option("--metrics-address", o.metrics_address,
+                 "IPv4 address the metrics port binds (metrics.address; 0.0.0.0)");
   app.add_option("--log-level", o.log_level, "trace|debug|info|warn|error|critical|off");
   try {
     app.parse(argc, argv);
@@ -190,6 +200,14 @@ int main(int argc, char** argv) {
   config.set_model(pn4d::ResolveDataFile(config.model()));
   config.set_offline_model(pn4d::ResolveDataFile(config.offline_model()));
   config.set_dds_profiles_file(pn4d::ResolveDataFile(config.dds_profiles_file()));
+  std::unique_ptr<svc::MetricsHttp> http;
+  if (config.metrics().port() != 0) {
+    const Status st = svc::MetricsHttp::Start(config.metrics(), config.service_id(),
+                                              config.fleet().enabled(), &http);
+    if (!st.ok()) return Fail(st.message());
+    spdlog::info("/healthz, /readyz and /metrics on {}:{}", config.metrics().address(),
+                 http->port());
+  }
 
   std::unique_ptr<pn4d::Model> model, offline;
   if (Status st = pn4d::Model::Load(config.model(), &model); !st.ok()) {
@@ -206,6 +224,7 @@ int main(int argc, char** argv) {
     }
   }
   const pn4d::Model* batch_model = offline ? offline.get() : model.get();
+  if (http) http->SetModelLoaded();
 
   // Signals are taken synchronously by the main thread: block them before
   // any thread starts so every thread inherits the mask.
@@ -270,6 +289,7 @@ int main(int argc, char** argv) {
   pipeline.Start();
   batch.Start();
   if (Status st = dds.OpenReaders(&pipeline, &batch); !st.ok()) return Fail(st.message());
+  if (http) http->SetDdsUp();
   spdlog::info(
       "pn4d-serve '{}' ready: domain {}, model {} ({} workers, {} max sessions, <= {} KiB per "
       "stream), frames on {}, labels on {}",
@@ -295,11 +315,17 @@ int main(int argc, char** argv) {
     }
     pipeline.EvictIdle(SteadyNs());
     if (fleet) fleet->Tick(SteadyNs());
+    if (http) {
+      http->MainLoopTick(SteadyNs());
+      if (fleet) http->SetMembershipSettled(fleet->serving());
+    }
     if (SteadyNs() >= next_report) {
-      Report(config, pipeline, batch, dds, ownership, fleet.get(), report_index++, false);
+      Report(config, pipeline, batch, dds, ownership, fleet.get(), http.get(), report_index++,
+             false);
       next_report += period_ns;
     }
   }
+  if (http) http->SetStopping();
   // A replica that stops hands its streams over before it drains: their
   // next owners continue them from their state (docs/design/fleet.md).
   if (fleet) fleet->Leave(static_cast<int64_t>(config.drain_timeout_ms()) * 1'000'000);
@@ -310,7 +336,7 @@ int main(int argc, char** argv) {
   batch.Stop();
   const bool drained = pipeline.Drain(static_cast<int64_t>(config.drain_timeout_ms()) * 1'000'000);
   if (!drained) spdlog::warn("drain timed out; frames left were counted as dropped_shutdown");
-  Report(config, pipeline, batch, dds, ownership, fleet.get(), report_index, true);
+  Report(config, pipeline, batch, dds, ownership, fleet.get(), http.get(), report_index, true);
   // Give reliable readers a moment to acknowledge the last labels and report.
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
   // Everything a subscriber needs is published. Fast DDS 2.9 can deadlock

@@ -45,6 +45,13 @@ endif()
 # The folder boundaries (docs/design.md): the CI check holds them.
 add_test(NAME layout_check COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli/layout_check_test.sh)
 
+# The Kubernetes manifests against the API's schema (docs/deploy.md).
+add_test(NAME k8s_manifests_check
+         COMMAND ${CMAKE_SOURCE_DIR}/scripts/check-k8s.py ${CMAKE_SOURCE_DIR}/deploy/k8s/pn4d-config.yaml
+                 ${CMAKE_SOURCE_DIR}/deploy/k8s/pn4d-discovery.yaml
+                 ${CMAKE_SOURCE_DIR}/deploy/k8s/pn4d-serve.yaml
+                 ${CMAKE_SOURCE_DIR}/deploy/k8s/pn4d-fleet.yaml)
+
 # An installed pn4d finds its presets and shipped models (common/data_path.h).
 if(TARGET pn4d)
   add_test(NAME install_data_path COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli/install_test.sh ${CMAKE_BINARY_DIR})

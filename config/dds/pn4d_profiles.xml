@@ -10,6 +10,10 @@
                    demos; nothing touches a network interface.
     pn4d_loopback  UDPv4 on 127.0.0.1 only (no SHM): tests of the UDP path
                    and interop with other DDS vendors on one host.
+    pn4d_udp       UDPv4 on every interface, no SHM: containers and pods
+                   (compose, Kubernetes), whose separate IPC namespaces
+                   shared memory cannot cross even when Fast DDS counts
+                   them as one host (docs/deploy.md).
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
@@ -62,6 +66,15 @@
       <rtps>
         <userTransports>
           <transport_id>pn4d_udp_loopback</transport_id>
+        </userTransports>
+        <useBuiltinTransports>false</useBuiltinTransports>
+      </rtps>
+    </participant>
+
+    <participant profile_name="pn4d_udp">
+      <rtps>
+        <userTransports>
+          <transport_id>pn4d_udp</transport_id>
         </userTransports>
         <useBuiltinTransports>false</useBuiltinTransports>
       </rtps>

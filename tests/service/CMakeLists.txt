@@ -65,3 +65,10 @@ add_test(NAME fleet_hosts_test
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/fleet_hosts_test.sh ${CMAKE_BINARY_DIR}
          WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
 set_tests_properties(fleet_hosts_test PROPERTIES TIMEOUT 180)
+
+# /healthz, /readyz and /metrics, scraped by a real Prometheus server.
+add_test(NAME metrics_prometheus_test
+         COMMAND ${CMAKE_SOURCE_DIR}/scripts/netns-exec.sh
+                 ${CMAKE_CURRENT_SOURCE_DIR}/metrics_prometheus_test.sh ${CMAKE_BINARY_DIR}/bin
+         WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+set_tests_properties(metrics_prometheus_test PROPERTIES TIMEOUT 180)

@@ -30,6 +30,22 @@ TEST(ServeConfig, ShippedConfigIsValidAndDocumentsTheDefaults) {
   EXPECT_EQ(bare.labels_qos().DebugString(), shipped.labels_qos().DebugString());
   EXPECT_EQ(bare.telemetry_qos().DebugString(), shipped.telemetry_qos().DebugString());
   EXPECT_EQ(bare.fleet().DebugString(), shipped.fleet().DebugString());
+  EXPECT_EQ(bare.metrics().DebugString(), shipped.metrics().DebugString());
+}
+
+TEST(ServeConfig, MetricsOffByDefaultAndChecked) {
+  proto::ServeConfig c;
+  ASSERT_TRUE(ParseFillValidate("model: \"m\"", &c).ok());
+  EXPECT_EQ(c.metrics().port(), 0);  // off
+  EXPECT_EQ(c.metrics().address(), "0.0.0.0");
+  ASSERT_TRUE(
+      ParseFillValidate("model: \"m\" metrics { port: 9464 address: \"127.0.0.1\" }", &c).ok());
+  Status st = ParseFillValidate("model: \"m\" metrics { port: 70000 }", &c);
+  EXPECT_NE(st.message().find("metrics.port"), std::string::npos) << st.message();
+  st = ParseFillValidate("model: \"m\" metrics { port: 9464 address: \"localhost\" }", &c);
+  EXPECT_NE(st.message().find("metrics.address: 'localhost', expected an IPv4 address"),
+            std::string::npos)
+      << st.message();
 }
 
 TEST(ServeConfig, FleetDefaultsAndLimits) {

@@ -1,0 +1,263 @@
+#!/usr/bin/env bash
+# Builds and runs pn4d's container image here, with Debian's podman, as an
+# operator would (docs/deploy.md), and checks it:
+#   setup    podman, runc, podman-compose, buildah, debootstrap; their config
+#            (runc, cgroupfs, vfs, no default ulimits); a debootstrap minbase
+#            bookworm imported as debian:12 and debian:12-slim (no registry
+#            is reachable from these machines). Idempotent.
+#   image    podman build of docker/Dockerfile from this checkout (a host
+#            build/ stays out: .dockerignore); what it adds above its base.
+#   infer    `pn4d infer` on the shipped model inside the image (read-only
+#            root, non-root) and outside it: the metrics agree within 0.2 pt.
+#   compose  docker/compose.yaml inside a private network namespace: the
+#            replicas, robots and Prometheus up; every frame labelled; a
+#            replica container killed, labels go on; down.
+#   kube     `podman kube play` of deploy/k8s/pn4d-serve.yaml: ready, labels.
+# With no step named, all of them in that order. Needs root.
+#   scripts/container-test.sh [setup|image|infer|compose|kube]...
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+image="${PN4D_IMAGE:-localhost/pn4d:latest}"
+state=/var/lib/pn4d-containers
+bin="${PN4D_BUILD_DIR:-$root/build}/bin"
+log() { echo "container-test: $*" >&2; }
+fail() { echo "container-test: FAIL: $*" >&2; exit 1; }
+now() { date +%s.%N; }
+took() { awk -v a="$1" -v b="$(now)" 'BEGIN { printf "%.0f", b - a }'; }
+
+setup() {
+  local packages=(podman runc podman-compose buildah debootstrap) missing=()
+  for p in "${packages[@]}"; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+  done
+  if [ ${#missing[@]} -gt 0 ]; then
+    log "installing ${missing[*]}"
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${missing[@]}"
+  fi
+  mkdir -p /etc/containers "$state"
+  # crun and runc refuse podman's default nofile (1048576) above this
+  # machine's hard limit; podman-compose calls plain podman, so the engine
+  # settings live here rather than in flags.
+  if ! grep -q 'pn4d container-test' /etc/containers/containers.conf 2>/dev/null; then
+    cat >/etc/containers/containers.conf <<'EOF'
+# Written by pn4d scripts/container-test.sh (pn4d container-test)
+[containers]
+default_ulimits = []
+[engine]
+runtime = "runc"
+cgroup_manager = "cgroupfs"
+events_logger = "file"
+EOF
+  fi
+  if ! grep -q 'pn4d container-test' /etc/containers/storage.conf 2>/dev/null; then
+    cat >/etc/containers/storage.conf <<EOF
+# Written by pn4d scripts/container-test.sh (pn4d container-test)
+[storage]
+driver = "vfs"
+runroot = "/run/containers/storage"
+graphroot = "/var/lib/containers/storage"
+EOF
+  fi
+  if ! podman image exists docker.io/library/debian:12-slim; then
+    local rootfs="$state/bookworm-minbase" start
+    start=$(now)
+    if [ ! -f "$rootfs/.complete" ]; then
+      rm -rf "$rootfs"
+      log "debootstrap --variant=minbase bookworm (a few minutes)"
+      debootstrap --variant=minbase bookworm "$rootfs" http://deb.debian.org/debian >"$state/debootstrap.log" 2>&1 ||
+        { tail -20 "$state/debootstrap.log"; fail "debootstrap"; }
+      rm -rf "$rootfs"/var/cache/apt/archives/*.deb "$rootfs"/var/lib/apt/lists/*
+      touch "$rootfs/.complete"
+    fi
+    tar -C "$rootfs" --exclude=./.complete -c . | podman import - docker.io/library/debian:12 >/dev/null
+    podman tag docker.io/library/debian:12 docker.io/library/debian:12-slim
+    log "base image debian:12 (= debian:12-slim) imported in $(took "$start") s"
+  fi
+}
+
+image() {
+  local start
+  start=$(now)
+  # --network host: apt inside the build reaches Debian's mirror.
+  podman build --network host --pull=never -f docker/Dockerfile -t "$image" . \
+    >"$state/build.log" 2>&1 || { tail -40 "$state/build.log"; fail "podman build"; }
+  local base size
+  base=$(podman image inspect --format '{{.Size}}' docker.io/library/debian:12-slim)
+  size=$(podman image inspect --format '{{.Size}}' "$image")
+  log "image $image built in $(took "$start") s: $((size / 1000000)) MB, $(((size - base) / 1000000)) MB above debian:12-slim ($((base / 1000000)) MB)"
+  [ $((size - base)) -lt 120000000 ] || fail "the image adds $(((size - base) / 1000000)) MB, over 120 MB"
+}
+
+# podman run as the image runs in production: read-only root, its own user,
+# no network of its own (inside a private namespace, its loopback).
+run_ro() { podman run --rm --read-only --network host "$@"; }
+
+infer() {
+  [ -x "$bin/pn4d" ] || fail "no host build at $bin (scripts/build.sh)"
+  local tmp
+  tmp=$(mktemp -d)
+  # The held-out split of the shipped models (scripts/run.sh).
+  "$bin/pn4d" synth --out "$tmp/heldout.h5" --episodes 8 --seed 2026 --first-episode 504 \
+    --frames 128 --points 1024 >/dev/null
+  chmod -R a+rX "$tmp"
+  local args=(infer --model models/synth4d_small_online.pn4d --mode online --json)
+  "$bin/pn4d" "${args[@]}" --data "$tmp/heldout.h5" >"$tmp/host.txt"
+  unshare -n podman run --rm --read-only --network none -v "$tmp:/data:ro" --entrypoint pn4d \
+    "$image" "${args[@]}" --data /data/heldout.h5 >"$tmp/image.txt" 2>"$tmp/image.err" ||
+    { cat "$tmp/image.err"; fail "pn4d infer in the image"; }
+  python3 - "$tmp/host.txt" "$tmp/image.txt" <<'EOF'
+import json, sys
+host, image = (json.load(open(p)) for p in sys.argv[1:3])
+hm, im = host["metrics"], image["metrics"]
+worst = max(abs(hm[k] - im[k]) for k in hm)
+labels = sum(len(e["labels"]) for e in host["episodes"])
+differ = sum(a != b for he, ie in zip(host["episodes"], image["episodes"])
+             for a, b in zip(he["labels"], ie["labels"]))
+print("container-test: pn4d infer, host / image: " +
+      ", ".join(f"{k} {hm[k]:.3f} / {im[k]:.3f}" for k in hm) +
+      f"; largest difference {worst:.3f} pt; {differ} of {labels} frame labels differ",
+      file=sys.stderr)
+if worst > 0.2:
+    sys.exit("container-test: FAIL: image and host differ by more than 0.2 pt")
+EOF
+  rm -rf "$tmp"
+}
+
+# In a private network namespace: only its loopback, multicast on.
+in_netns() { unshare -n bash -c 'ip link set lo up && ip link set lo multicast on && exec "$@"' in_netns "$@"; }
+
+# The total row of a `pn4d replay` table: "sent labelled".
+replay_total() { awk -F'|' '$2 ~ /^ total / { gsub(/ /, "", $3); gsub(/ /, "", $4); print $3, $4 }' "$1"; }
+
+wait_ready() {  # wait_ready PORT...: every /readyz answers 200 within 90 s
+  local p
+  for p in "$@"; do
+    for _ in $(seq 180); do
+      [ "$(curl -s -o /dev/null -w '%{http_code}' "http://127.0.0.1:$p/readyz")" = 200 ] && continue 2
+      sleep 0.5
+    done
+    return 1
+  done
+}
+
+prom_query() {  # prom_query PROMQL: the single result's value, or empty
+  curl -s -G http://127.0.0.1:9090/api/v1/query --data-urlencode "query=$1" | python3 -c '
+import json, sys
+r = json.load(sys.stdin)["data"]["result"]
+print(r[0]["value"][1] if len(r) == 1 else "")'
+}
+
+compose() {
+  podman image exists "$image" || fail "no image $image (run the image step)"
+  if ! podman image exists localhost/pn4d-prometheus:latest; then
+    local start
+    start=$(now)
+    podman build --network host --pull=never -f docker/prometheus.Dockerfile \
+      -t localhost/pn4d-prometheus:latest . >"$state/build-prometheus.log" 2>&1 ||
+      { tail -20 "$state/build-prometheus.log"; fail "podman build of docker/prometheus.Dockerfile"; }
+    log "image pn4d-prometheus built in $(took "$start") s"
+  fi
+  in_netns bash "$root/scripts/container-test.sh" compose-in-netns
+}
+
+# The compose fleet, run by `compose` inside its private network namespace.
+compose_in_netns() {
+  local tmp p=pn4dbox sent labelled
+  tmp=$(mktemp -d)
+  export PN4D_DOMAIN=0
+  pc() { podman-compose -p "$p" -f docker/compose.yaml "$@"; }
+  trap 'pc down -t 20 >/dev/null 2>&1 || true; rm -rf "$tmp"' EXIT
+  pc up -d >"$tmp/up.log" 2>&1 || { cat "$tmp/up.log"; fail "podman-compose up"; }
+  wait_ready 9464 9465 9466 || { podman logs "${p}_r0_1" 2>&1 | tail -20; fail "a replica never became ready"; }
+  # The robots' first run started with the replicas, before they settled:
+  # it is not checked. Each later run is.
+  podman wait "${p}_robots_1" >/dev/null
+  run_robots() {  # run_robots NAME: one more run of the robots service; its table in $tmp/NAME
+    podman start -a "${p}_robots_1" >"$tmp/$1" 2>"$tmp/$1.err" || true
+    read -r sent labelled < <(replay_total "$tmp/$1") || true
+    [ -n "${sent:-}" ] || { cat "$tmp/$1.err"; fail "robots ($1): no replay table"; }
+  }
+  run_robots all-three
+  [ "$sent" = "$labelled" ] || { cat "$tmp/all-three"; fail "three replicas: $labelled of $sent frames labelled"; }
+  log "compose: three replicas: $labelled of $sent frames labelled"
+  local up="" processed=""
+  for _ in $(seq 30); do
+    up=$(prom_query 'count(up{job="pn4d-serve"} == 1)')
+    [ "$up" = 3 ] && break
+    sleep 1
+  done
+  [ "$up" = 3 ] || fail "Prometheus scrapes $up of 3 replicas"
+  for _ in $(seq 30); do
+    processed=$(prom_query 'sum(pn4d_frames_processed_total{job="pn4d-serve"})')
+    [ -n "$processed" ] && [ "${processed%.*}" -ge "$labelled" ] && break
+    sleep 1
+  done
+  [ -n "$processed" ] && [ "${processed%.*}" -ge "$labelled" ] ||
+    fail "Prometheus's frames processed ($processed) below the $labelled the robots counted"
+  log "compose: Prometheus scrapes 3 replicas; frames processed over all runs: $processed"
+  # A replica dies in the middle of a run: its streams resume at the others
+  # within the lease; the frames of that moment may go unlabelled.
+  podman start -a "${p}_robots_1" >"$tmp/kill" 2>"$tmp/kill.err" &
+  local robots=$!
+  sleep 5
+  podman kill "${p}_r2_1" >/dev/null
+  wait "$robots" || true
+  read -r sent labelled < <(replay_total "$tmp/kill") || true
+  [ -n "${sent:-}" ] && [ $((labelled * 10)) -ge $((sent * 8)) ] ||
+    { cat "$tmp/kill" "$tmp/kill.err"; fail "replica killed mid-run: only $labelled of $sent frames labelled"; }
+  log "compose: r2 killed mid-run: $labelled of $sent frames labelled"
+  run_robots after-kill
+  [ "$sent" = "$labelled" ] || { cat "$tmp/after-kill"; fail "after the kill: $labelled of $sent frames labelled"; }
+  log "compose: after the kill, two replicas: $labelled of $sent frames labelled"
+  pc down -t 20 >"$tmp/down.log" 2>&1 || { cat "$tmp/down.log"; fail "podman-compose down"; }
+}
+
+kube() {
+  podman image exists "$image" || fail "no image $image (run the image step)"
+  [ -x "$bin/pn4d" ] || fail "no host build at $bin (scripts/build.sh)"
+  local tmp
+  tmp=$(mktemp -d)
+  # podman kube play makes pods, not Services: the Services are left out,
+  # and the discovery server is reached on the namespace's loopback.
+  /usr/bin/python3 - "$tmp/play.yaml" deploy/k8s/pn4d-config.yaml deploy/k8s/pn4d-discovery.yaml \
+    deploy/k8s/pn4d-serve.yaml <<'PY'
+import sys, yaml
+docs = [d for f in sys.argv[2:] for d in yaml.safe_load_all(open(f)) if d and d["kind"] != "Service"]
+text = yaml.safe_dump_all(docs).replace("pn4d-discovery:11811", "127.0.0.1:11811")
+open(sys.argv[1], "w").write(text)
+PY
+  in_netns bash "$root/scripts/container-test.sh" kube-in-netns "$tmp/play.yaml"
+  rm -rf "$tmp"
+}
+
+kube_in_netns() {
+  local play="$1" tmp sent labelled
+  tmp=$(mktemp -d)
+  trap 'podman kube down "$play" >/dev/null 2>&1 || true; rm -rf "$tmp"' EXIT
+  podman kube play --network host "$play" >"$tmp/play.log" 2>&1 || { cat "$tmp/play.log"; fail "podman kube play"; }
+  wait_ready 9464 || { podman logs pn4d-serve-pod-pn4d-serve 2>&1 | tail -20; fail "/readyz never 200"; }
+  log "kube: the Deployment's pod is ready (/readyz 200)"
+  timeout 120 "$bin/pn4d" replay --robots 3 --rate 15 --episodes 1 --frames 48 --points 1024 \
+    --dds-profiles config/dds/pn4d_profiles.xml --dds-profile pn4d_udp \
+    --discovery-server 127.0.0.1:11811 >"$tmp/replay.md" 2>"$tmp/replay.log" ||
+    { cat "$tmp/replay.log"; fail "replay against the kube pod"; }
+  read -r sent labelled < <(replay_total "$tmp/replay.md")
+  [ "$sent" = "$labelled" ] || { cat "$tmp/replay.md"; fail "kube: $labelled of $sent frames labelled"; }
+  log "kube: $labelled of $sent frames labelled by the pod"
+  podman kube down "$play" >/dev/null
+}
+
+steps=("$@")
+case "${steps[0]:-}" in
+  compose-in-netns) compose_in_netns; exit 0 ;;
+  kube-in-netns) kube_in_netns "${steps[1]}"; exit 0 ;;
+esac
+[ ${#steps[@]} -gt 0 ] || steps=(setup image infer compose kube)
+for s in "${steps[@]}"; do
+  case "$s" in
+    setup | image | infer | compose | kube) t=$(now); "$s"; log "$s: $(took "$t") s" ;;
+    *) echo "usage: container-test.sh [setup|image|infer|compose|kube]..." >&2; exit 2 ;;
+  esac
+done
