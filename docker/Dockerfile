@@ -8,14 +8,13 @@
 FROM debian:12 AS build
 # Build-time only: the compiler, fastddsgen and the Java it runs on, the -dev
 # packages of the service and the tools (scripts/install-deps.sh lists what
-# a full checkout needs; the tests' GoogleTest and Google Benchmark are
-# found by the top CMakeLists.txt even when only these targets are built).
+# a full checkout needs: the trainer's libtorch, the tests' GoogleTest and
+# Cyclone DDS, none of which the image builds).
 RUN apt-get update -qq \
  && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
       g++ cmake ninja-build pkg-config \
       libeigen3-dev protobuf-compiler libprotobuf-dev libspdlog-dev libcli11-dev libhdf5-dev \
       libfastrtps-dev fastddsgen default-jre-headless libconcurrentqueue-dev prometheus-cpp-dev \
-      libgtest-dev libgmock-dev libbenchmark-dev \
  && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
 COPY . .
@@ -24,16 +23,18 @@ COPY . .
 # /usr/local/share/pn4d (presets, DDS profiles, config, shipped models),
 # where the binaries look for them (common/data_path.h).
 RUN cmake -S . -B /tmp/build -G Ninja -DCMAKE_BUILD_TYPE=Release -DPN4D_NATIVE=OFF \
-      -DPN4D_BUILD_TRAIN=OFF -DPN4D_WERROR=OFF -DCMAKE_INSTALL_PREFIX=/usr/local \
+      -DPN4D_BUILD_TRAIN=OFF -DPN4D_BUILD_TESTS=OFF -DPN4D_WERROR=OFF -DCMAKE_INSTALL_PREFIX=/usr/local \
  && ninja -C /tmp/build pn4d-serve pn4d \
  && DESTDIR=/install cmake --install /tmp/build --strip
 
 FROM debian:12-slim
-# Run-time libraries only; gnuplot-nox draws `pn4d loadgen --plots`.
+# Run-time libraries only. Not gnuplot: with the image codecs its libgd pulls
+# in, it would add 60 MB, so `pn4d loadgen --plots` is for a host (in the
+# image, loadgen's tables and CSV work; --plots says gnuplot failed).
 RUN apt-get update -qq \
  && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
       libfastrtps2.9 libprotobuf32 libspdlog1.10 libgomp1 libhdf5-103-1 \
-      libprometheus-cpp-pull1.0 libprometheus-cpp-core1.0 libcivetweb1 gnuplot-nox \
+      libprometheus-cpp-pull1.0 libprometheus-cpp-core1.0 libcivetweb1 \
  && rm -rf /var/lib/apt/lists/* /var/cache/apt/*.bin /var/log/apt /var/log/dpkg.log \
       /usr/share/doc /usr/share/man /usr/share/info
 COPY --from=build /install/usr/local /usr/local

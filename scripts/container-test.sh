@@ -102,7 +102,8 @@ infer() {
   "$bin/pn4d" synth --out "$tmp/heldout.h5" --episodes 8 --seed 2026 --first-episode 504 \
     --frames 128 --points 1024 >/dev/null
   chmod -R a+rX "$tmp"
-  local args=(infer --model models/synth4d_small_online.pn4d --mode online --json)
+  # No --model: the shipped online model, found where it is installed.
+  local args=(infer --mode online --json)
   "$bin/pn4d" "${args[@]}" --data "$tmp/heldout.h5" >"$tmp/host.txt"
   unshare -n podman run --rm --read-only --network none -v "$tmp:/data:ro" --entrypoint pn4d \
     "$image" "${args[@]}" --data /data/heldout.h5 >"$tmp/image.txt" 2>"$tmp/image.err" ||
