@@ -45,6 +45,11 @@ Registration reg([](CLI::App& app) {
                   "PointCloud2 ROS topic (the service needs --pointcloud2 <topic> "
                   "--frame-id-streams)")
       ->capture_default_str();
+  cmd->add_option("--replicas", a->opt.replicas,
+                  "Wait until this many pn4d-serve replicas have matched before sending (a "
+                  "fleet: a stream's frames reach only its owner)")
+      ->check(CLI::Range(1, 1000))
+      ->capture_default_str();
   cmd->add_option("--stream-prefix", a->opt.stream_prefix, "Stream id prefix")
       ->capture_default_str();
   cmd->add_option("--recording", a->opt.recording,

@@ -7,6 +7,7 @@
 #include <fastdds/dds/subscriber/Subscriber.hpp>
 #include <fastdds/dds/topic/TypeSupport.hpp>
 
+#include <algorithm>
 #include <chrono>
 #include <thread>
 
@@ -259,16 +260,16 @@ Status Client::Batch(msg::BatchRequest request, int timeout_ms, msg::BatchReply*
   return Status::Ok();
 }
 
-bool Client::WaitForService(int timeout_ms) {
+bool Client::WaitForService(int timeout_ms, int replicas) {
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
   for (;;) {
     dds::PublicationMatchedStatus pub;
     frames_writer_->get_publication_matched_status(pub);
-    bool ok = pub.current_count > 0;
+    bool ok = pub.current_count >= std::max(replicas, 1);
     if (labels_reader_ != nullptr) {
       dds::SubscriptionMatchedStatus sub;
       labels_reader_->get_subscription_matched_status(sub);
-      ok = ok && sub.current_count > 0;
+      ok = ok && sub.current_count >= std::max(replicas, 1);
     }
     if (ok) {
       std::this_thread::sleep_for(kRemoteMatchGrace);

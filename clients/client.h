@@ -70,8 +70,10 @@ class Client {
 
   // Waits until the service's frame reader (and, if subscribed, labels
   // writer) have matched ours, plus a grace for the service's side of the
-  // match (see kRemoteMatchGrace in client.cc). False on timeout.
-  bool WaitForService(int timeout_ms);
+  // match (see kRemoteMatchGrace in client.cc). With `replicas` > 1, waits
+  // for that many of each (a fleet: a stream's frames go to its owner
+  // only, so a replica not matched yet would miss them). False on timeout.
+  bool WaitForService(int timeout_ms, int replicas = 1);
   // Same for a PointCloud2 topic written with PublishCloud.
   bool WaitForCloudReader(const std::string& ros_topic, int timeout_ms);
 

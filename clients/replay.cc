@@ -150,13 +150,17 @@ Status RunReplay(Client* client, const ReplayOptions& opt,
     }
   }));
   const bool ready = opt.format == ReplayFormat::kNative
-                         ? client->WaitForService(10000)
+                         ? client->WaitForService(10000, opt.replicas)
                          : client->WaitForCloudReader(opt.cloud_topic, 10000);
   if (!ready) {
     client->UnsubscribeLabels();
     return Status::IoError(
         "no pn4d-serve reader matched within 10 s (domain, profile and topic "
-        "must match the service's)");
+        "must match the service's" +
+        std::string(opt.replicas > 1
+                        ? "; --replicas " + std::to_string(opt.replicas) + " asks for that many"
+                        : "") +
+        ")");
   }
 
   const auto start = Clock::now();

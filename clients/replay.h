@@ -39,6 +39,7 @@ struct ReplayOptions {
   // with the recorded ground truth; episodes_per_robot is ignored.
   std::string recording;
   int trailing_wait_ms = 3000;  // after the last frame, wait this long for labels
+  int replicas = 1;             // wait for this many service replicas before sending
 };
 
 struct StreamReplayStats {

@@ -1,9 +1,10 @@
 # Prometheus for the fleet in a box (docker/compose.yaml): every replica's
-# /metrics (pn4d-serve --metrics-port), on the shared host network.
+# /metrics (pn4d-serve --metrics-port 9464), by service name on the
+# project's network.
 global:
   scrape_interval: 2s
   scrape_timeout: 1s
 scrape_configs:
   - job_name: pn4d-serve
     static_configs:
-      - targets: ["127.0.0.1:9464", "127.0.0.1:9465", "127.0.0.1:9466"]
+      - targets: ["r0:9464", "r1:9464", "r2:9464"]

@@ -27,7 +27,10 @@ now() { date +%s.%N; }
 took() { awk -v a="$1" -v b="$(now)" 'BEGIN { printf "%.0f", b - a }'; }
 
 setup() {
-  local packages=(podman runc podman-compose buildah debootstrap) missing=()
+  # dnsname: containers on a compose project's network find each other by
+  # service name (the discovery server, Prometheus's targets).
+  local packages=(podman runc podman-compose buildah debootstrap
+    golang-github-containernetworking-plugin-dnsname) missing=()
   for p in "${packages[@]}"; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
   done
@@ -132,11 +135,11 @@ in_netns() { unshare -n bash -c 'ip link set lo up && ip link set lo multicast o
 # The total row of a `pn4d replay` table: "sent labelled".
 replay_total() { awk -F'|' '$2 ~ /^ total / { gsub(/ /, "", $3); gsub(/ /, "", $4); print $3, $4 }' "$1"; }
 
-wait_ready() {  # wait_ready PORT...: every /readyz answers 200 within 90 s
+wait_ready() {  # wait_ready ADDRESS:PORT...: every /readyz answers 200 within 90 s
   local p
   for p in "$@"; do
     for _ in $(seq 180); do
-      [ "$(curl -s -o /dev/null -w '%{http_code}' "http://127.0.0.1:$p/readyz")" = 200 ] && continue 2
+      [ "$(curl -s -o /dev/null -w '%{http_code}' "http://$p/readyz")" = 200 ] && continue 2
       sleep 0.5
     done
     return 1
@@ -144,7 +147,7 @@ wait_ready() {  # wait_ready PORT...: every /readyz answers 200 within 90 s
 }
 
 prom_query() {  # prom_query PROMQL: the single result's value, or empty
-  curl -s -G http://127.0.0.1:9090/api/v1/query --data-urlencode "query=$1" | python3 -c '
+  curl -s -G "http://${prometheus:-127.0.0.1:9090}/api/v1/query" --data-urlencode "query=$1" | python3 -c '
 import json, sys
 r = json.load(sys.stdin)["data"]["result"]
 print(r[0]["value"][1] if len(r) == 1 else "")'
@@ -170,8 +173,14 @@ compose_in_netns() {
   export PN4D_DOMAIN=0
   pc() { podman-compose -p "$p" -f docker/compose.yaml "$@"; }
   trap 'pc down -t 20 >/dev/null 2>&1 || true; rm -rf "$tmp"' EXIT
+  # A network left from an earlier run may predate the dnsname plugin.
+  podman network rm -f "${p}_default" >/dev/null 2>&1 || true
   pc up -d >"$tmp/up.log" 2>&1 || { cat "$tmp/up.log"; fail "podman-compose up"; }
-  wait_ready 9464 9465 9466 || { podman logs "${p}_r0_1" 2>&1 | tail -20; fail "a replica never became ready"; }
+  address() { podman inspect --format '{{range .NetworkSettings.Networks}}{{.IPAddress}}{{end}}' "${p}_$1_1"; }
+  wait_ready "$(address r0):9464" "$(address r1):9464" "$(address r2):9464" ||
+    { podman logs "${p}_r0_1" 2>&1 | tail -20 || true; fail "a replica never became ready"; }
+  local prometheus
+  prometheus="$(address prometheus):9090"
   # The robots' first run started with the replicas, before they settled:
   # it is not checked. Each later run is.
   podman wait "${p}_robots_1" >/dev/null
@@ -209,9 +218,12 @@ compose_in_netns() {
   [ -n "${sent:-}" ] && [ $((labelled * 10)) -ge $((sent * 8)) ] ||
     { cat "$tmp/kill" "$tmp/kill.err"; fail "replica killed mid-run: only $labelled of $sent frames labelled"; }
   log "compose: r2 killed mid-run: $labelled of $sent frames labelled"
-  run_robots after-kill
-  [ "$sent" = "$labelled" ] || { cat "$tmp/after-kill"; fail "after the kill: $labelled of $sent frames labelled"; }
-  log "compose: after the kill, two replicas: $labelled of $sent frames labelled"
+  # The replica comes back (as a restarted pod would) and rejoins.
+  podman start "${p}_r2_1" >/dev/null
+  wait_ready "$(address r2):9464" || fail "r2 restarted but never ready"
+  run_robots rejoined
+  [ "$sent" = "$labelled" ] || { cat "$tmp/rejoined"; fail "r2 rejoined: $labelled of $sent frames labelled"; }
+  log "compose: r2 restarted and rejoined: $labelled of $sent frames labelled"
   pc down -t 20 >"$tmp/down.log" 2>&1 || { cat "$tmp/down.log"; fail "podman-compose down"; }
 }
 
@@ -238,7 +250,7 @@ kube_in_netns() {
   tmp=$(mktemp -d)
   trap 'podman kube down "$play" >/dev/null 2>&1 || true; rm -rf "$tmp"' EXIT
   podman kube play --network host "$play" >"$tmp/play.log" 2>&1 || { cat "$tmp/play.log"; fail "podman kube play"; }
-  wait_ready 9464 || { podman logs pn4d-serve-pod-pn4d-serve 2>&1 | tail -20; fail "/readyz never 200"; }
+  wait_ready 127.0.0.1:9464 || { podman logs pn4d-serve-pod-pn4d-serve 2>&1 | tail -20 || true; fail "/readyz never 200"; }
   log "kube: the Deployment's pod is ready (/readyz 200)"
   timeout 120 "$bin/pn4d" replay --robots 3 --rate 15 --episodes 1 --frames 48 --points 1024 \
     --dds-profiles config/dds/pn4d_profiles.xml --dds-profile pn4d_udp \
