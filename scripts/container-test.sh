@@ -28,9 +28,10 @@ took() { awk -v a="$1" -v b="$(now)" 'BEGIN { printf "%.0f", b - a }'; }
 
 setup() {
   # dnsname: containers on a compose project's network find each other by
-  # service name (the discovery server, Prometheus's targets).
+  # service name (the discovery server, Prometheus's targets); catatonit:
+  # the pause process of a pod's infra container (podman kube play).
   local packages=(podman runc podman-compose buildah debootstrap
-    golang-github-containernetworking-plugin-dnsname) missing=()
+    golang-github-containernetworking-plugin-dnsname catatonit) missing=()
   for p in "${packages[@]}"; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
   done
@@ -168,7 +169,7 @@ compose() {
 
 # The compose fleet, run by `compose` inside its private network namespace.
 compose_in_netns() {
-  local tmp p=pn4dbox sent labelled
+  local p=pn4dbox sent labelled
   tmp=$(mktemp -d)
   export PN4D_DOMAIN=0
   pc() { podman-compose -p "$p" -f docker/compose.yaml "$@"; }
@@ -233,33 +234,51 @@ kube() {
   local tmp
   tmp=$(mktemp -d)
   # podman kube play makes pods, not Services: the Services are left out,
-  # and the discovery server is reached on the namespace's loopback.
-  /usr/bin/python3 - "$tmp/play.yaml" deploy/k8s/pn4d-config.yaml deploy/k8s/pn4d-discovery.yaml \
+  # and the service finds the discovery server's pod by its address, which
+  # is known once it runs (kube_in_netns).
+  /usr/bin/python3 - "$tmp" deploy/k8s/pn4d-config.yaml deploy/k8s/pn4d-discovery.yaml \
     deploy/k8s/pn4d-serve.yaml <<'PY'
 import sys, yaml
 docs = [d for f in sys.argv[2:] for d in yaml.safe_load_all(open(f)) if d and d["kind"] != "Service"]
-text = yaml.safe_dump_all(docs).replace("pn4d-discovery:11811", "127.0.0.1:11811")
-open(sys.argv[1], "w").write(text)
+discovery = [d for d in docs if d["metadata"]["name"] == "pn4d-discovery"]
+serve = [d for d in docs if d["metadata"]["name"] != "pn4d-discovery"]
+open(sys.argv[1] + "/discovery.yaml", "w").write(yaml.safe_dump_all(discovery))
+open(sys.argv[1] + "/serve.yaml", "w").write(yaml.safe_dump_all(serve))
 PY
-  in_netns bash "$root/scripts/container-test.sh" kube-in-netns "$tmp/play.yaml"
+  in_netns bash "$root/scripts/container-test.sh" kube-in-netns "$tmp"
   rm -rf "$tmp"
 }
 
 kube_in_netns() {
-  local play="$1" tmp sent labelled
-  tmp=$(mktemp -d)
-  trap 'podman kube down "$play" >/dev/null 2>&1 || true; rm -rf "$tmp"' EXIT
-  podman kube play --network host "$play" >"$tmp/play.log" 2>&1 || { cat "$tmp/play.log"; fail "podman kube play"; }
-  wait_ready 127.0.0.1:9464 || { podman logs pn4d-serve-pod-pn4d-serve 2>&1 | tail -20 || true; fail "/readyz never 200"; }
-  log "kube: the Deployment's pod is ready (/readyz 200)"
-  timeout 120 "$bin/pn4d" replay --robots 3 --rate 15 --episodes 1 --frames 48 --points 1024 \
+  kube_dir="$1"
+  local dir="$1" sent labelled
+  trap 'podman kube down "$kube_dir/serve.yaml" >/dev/null 2>&1 || true
+        podman kube down "$kube_dir/discovery.yaml" >/dev/null 2>&1 || true' EXIT
+  # Pods an interrupted run left behind.
+  podman pod rm -f pn4d-discovery-pod-0 pn4d-serve-pod-0 >/dev/null 2>&1 || true
+  # A pod network of its own, as a cluster's would be (dnsname on).
+  podman network exists pn4d-kube || podman network create pn4d-kube >/dev/null
+  pod_address() {
+    podman inspect --format '{{range .NetworkSettings.Networks}}{{.IPAddress}}{{end}}' \
+      "$(podman pod inspect --format '{{.InfraContainerID}}' "$1")"
+  }
+  podman kube play --network pn4d-kube "$dir/discovery.yaml" >"$dir/play.log" 2>&1 ||
+    { cat "$dir/play.log"; fail "podman kube play (discovery)"; }
+  local discovery serve
+  discovery="$(pod_address pn4d-discovery-pod-0):11811"
+  sed -i "s/pn4d-discovery:11811/$discovery/" "$dir/serve.yaml"
+  podman kube play --network pn4d-kube "$dir/serve.yaml" >"$dir/play.log" 2>&1 ||
+    { cat "$dir/play.log"; fail "podman kube play (pn4d-serve)"; }
+  serve="$(pod_address pn4d-serve-pod-0)"
+  wait_ready "$serve:9464" || { podman pod logs pn4d-serve-pod-0 2>&1 | tail -20 || true; fail "/readyz never 200"; }
+  log "kube: the Deployment's pod is ready (/readyz 200 at $serve:9464)"
+  timeout 120 "$bin/pn4d" replay --robots 3 --rate 10 --episodes 1 --frames 48 --points 1024 \
     --dds-profiles config/dds/pn4d_profiles.xml --dds-profile pn4d_udp \
-    --discovery-server 127.0.0.1:11811 >"$tmp/replay.md" 2>"$tmp/replay.log" ||
-    { cat "$tmp/replay.log"; fail "replay against the kube pod"; }
-  read -r sent labelled < <(replay_total "$tmp/replay.md")
-  [ "$sent" = "$labelled" ] || { cat "$tmp/replay.md"; fail "kube: $labelled of $sent frames labelled"; }
+    --discovery-server "$discovery" >"$dir/replay.md" 2>"$dir/replay.log" ||
+    { cat "$dir/replay.log"; fail "replay against the kube pod"; }
+  read -r sent labelled < <(replay_total "$dir/replay.md")
+  [ "$sent" = "$labelled" ] || { cat "$dir/replay.md"; fail "kube: $labelled of $sent frames labelled"; }
   log "kube: $labelled of $sent frames labelled by the pod"
-  podman kube down "$play" >/dev/null
 }
 
 steps=("$@")
