@@ -10,9 +10,13 @@
 #   infer    `pn4d infer` on the shipped model inside the image (read-only
 #            root, non-root) and outside it: the metrics agree within 0.2 pt.
 #   compose  docker/compose.yaml inside a private network namespace: the
-#            replicas, robots and Prometheus up; every frame labelled; a
-#            replica container killed, labels go on; down.
-#   kube     `podman kube play` of deploy/k8s/pn4d-serve.yaml: ready, labels.
+#            replicas, robots and Prometheus up; every frame labelled;
+#            Prometheus scrapes the three and counts at least the labels; a
+#            replica killed mid-run, labels go on (>= 80% of that run's
+#            frames); restarted, it rejoins and every frame is labelled;
+#            down.
+#   kube     `podman kube play` of deploy/k8s/ (ConfigMap, discovery server,
+#            the Deployment): /readyz 200, every frame labelled.
 # With no step named, all of them in that order. Needs root.
 #   scripts/container-test.sh [setup|image|infer|compose|kube]...
 set -euo pipefail

@@ -7,7 +7,8 @@
 #          + the two model files + 256 MiB (DDS, threads, heap slack)
 # B_stream is the per-stream bound the daemon logs at start ("<= N KiB per
 # stream"): ring_capacity x (12 B x max_points + ~200 B) + history_max_bytes
-# + engine state. Here: 64 x 13.9 MiB + 3 x 128 x 1.2 MiB + 41 MiB + 256 MiB
+# + engine state. Here: 64 x 13.7 MiB (13997 KiB logged) + 3 x 128 x 1.14 MiB
+# + 41 MiB + 256 MiB
 # = 1.6 GiB; the pods ask for 2 GiB.
 apiVersion: v1
 kind: ConfigMap
