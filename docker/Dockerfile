@@ -29,7 +29,7 @@ RUN cmake -S . -B /tmp/build -G Ninja -DCMAKE_BUILD_TYPE=Release -DPN4D_NATIVE=O
 
 FROM debian:12-slim
 # Run-time libraries only. Not gnuplot: with the image codecs its libgd pulls
-# in, it would add 60 MB, so `pn4d loadgen --plots` is for a host (in the
+# in, it would add 80 MB, so `pn4d loadgen --plots` is for a host (in the
 # image, loadgen's tables and CSV work; --plots says gnuplot failed).
 RUN apt-get update -qq \
  && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \

@@ -194,8 +194,19 @@ compose_in_netns() {
     read -r sent labelled < <(replay_total "$tmp/$1") || true
     [ -n "${sent:-}" ] || { cat "$tmp/$1.err"; fail "robots ($1): no replay table"; }
   }
+  local gaps0 lost0 gaps lost
+  gaps0=$(prom_query 'sum(pn4d_seq_gaps_total)')
+  lost0=$(prom_query 'sum(pn4d_dds_samples_lost_total)')
   run_robots all-three
-  [ "$sent" = "$labelled" ] || { cat "$tmp/all-three"; fail "three replicas: $labelled of $sent frames labelled"; }
+  sleep 4  # a telemetry period and a scrape
+  gaps=$(prom_query 'sum(pn4d_seq_gaps_total)')
+  lost=$(prom_query 'sum(pn4d_dds_samples_lost_total)')
+  log "compose: replicas saw $((${gaps:-0} - ${gaps0:-0})) seq gaps, DDS reported $((${lost:-0} - ${lost0:-0})) samples lost"
+  [ "$sent" = "$labelled" ] || {
+    cat "$tmp/all-three" "$tmp/all-three.err"
+    for r in r0 r1 r2; do podman logs "${p}_${r}_1" 2>&1 | grep -v '\[info\]' | tail -5; done
+    fail "three replicas: $labelled of $sent frames labelled"
+  }
   log "compose: three replicas: $labelled of $sent frames labelled"
   local up="" processed=""
   for _ in $(seq 30); do
