@@ -173,7 +173,9 @@ compose() {
 
 # The compose fleet, run by `compose` inside its private network namespace.
 compose_in_netns() {
-  local p=pn4dbox sent labelled
+  local sent labelled
+  # Globals: the EXIT trap runs after this function returns.
+  p=pn4dbox
   tmp=$(mktemp -d)
   export PN4D_DOMAIN=0
   pc() { podman-compose -p "$p" -f docker/compose.yaml "$@"; }
