@@ -71,8 +71,10 @@ class Client {
 
   // Waits until the service's frame reader (and, if subscribed, labels
   // writer) have matched ours, plus a grace for the service's side of the
-  // match (see kRemoteMatchGrace in client.cc). False on timeout.
-  bool WaitForService(int timeout_ms);
+  // match (see kRemoteMatchGrace in client.cc). With `replicas` > 1, waits
+  // for that many of each (a fleet: a stream's frames go to its owner
+  // only, so a replica not matched yet would miss them). False on timeout.
+  bool WaitForService(int timeout_ms, int replicas = 1);
   // The readers matched now on a PointCloud2 topic written with PublishCloud.
   int CloudReadersMatched(const std::string& ros_topic);
   // Same for a PointCloud2 topic written with PublishCloud.

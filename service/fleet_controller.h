@@ -67,6 +67,8 @@ class FleetController {
   // Replication 2: state copies sent to replicas that started serving a
   // stream this one kept (a new standby, or a new primary). Any thread.
   uint64_t states_copied() const { return copied_->load(); }
+  // Settled into the membership (after settle_ms): serving. Main loop.
+  bool serving() const { return serving_; }
 
  private:
   // What this replica owes each of its streams after a change of the set.
