@@ -54,11 +54,6 @@ class FleetMembership::WriterListener : public dds::DataWriterListener {
 
 FleetMembership::FleetMembership(msg::ReplicaAnnounce self) : self_(std::move(self)) {}
 
-FleetMembership::~FleetMembership() {
-  // The participant (deleted later, with its writers) must not call back.
-  if (writer_ != nullptr) writer_->set_listener(nullptr);
-}
-
 int64_t FleetMembership::StartedNs(const std::string& replica_id) const {
   auto it = started_ns_.find(replica_id);
   return it == started_ns_.end() ? 0 : it->second;

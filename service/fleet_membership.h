@@ -34,8 +34,9 @@ namespace pn4d::service {
 class FleetMembership {
  public:
   // `self` is written as is (its replica_id must be unique in the fleet).
+  // Its writer's listener lives here: destroy it after the participant
+  // (DdsService deletes the participant first).
   explicit FleetMembership(msg::ReplicaAnnounce self);
-  ~FleetMembership();
 
   // Creates the topic, the writer (announcing this replica) and the reader.
   Status Start(eprosima::fastdds::dds::DomainParticipant* participant,
