@@ -82,7 +82,9 @@ Registration reg([](CLI::App& app) {
       req.last_seq(a->last);
     }
     std::unique_ptr<clients::Client> client;
-    Status st = clients::Client::Create(a->flags.ToOptions("pn4d-batch"), &client);
+    clients::ClientOptions options = a->flags.ToOptions("pn4d-batch");
+    options.publish_frames = false;  // an operator tool: no frames
+    Status st = clients::Client::Create(options, &client);
     msg::BatchReply reply;
     if (st.ok()) st = client->Batch(std::move(req), a->timeout_ms, &reply);
     if (!st.ok()) return fail(st.ToString(), 1);

@@ -37,7 +37,9 @@ Registration reg([](CLI::App& app) {
   cmd->add_flag("--no-labels", a->no_labels, "Do not subscribe to labels (telemetry only)");
   cmd->callback([a]() {
     std::unique_ptr<clients::Client> client;
-    Status st = clients::Client::Create(a->flags.ToOptions("pn4d-monitor"), &client);
+    clients::ClientOptions options = a->flags.ToOptions("pn4d-monitor");
+    options.publish_frames = false;  // an operator tool: no frames
+    Status st = clients::Client::Create(options, &client);
     if (!st.ok()) {
       std::cerr << "pn4d monitor: " << st.ToString() << "\n";
       SetExitCode(1);

@@ -113,6 +113,7 @@ Status Client::Init(const ClientOptions& opt) {
   po.profile = opt.profile;
   po.discovery_servers = opt.discovery_servers;
   po.name = options_.name;
+  po.security = opt.security;
   PN4D_RETURN_IF_ERROR(wire::CreateParticipant(po, &participant_));
   PN4D_RETURN_IF_ERROR(wire::RegisterTypes(participant_, names_));
   // With the fleet's filter class known here, this robot's frame writer
@@ -121,20 +122,34 @@ Status Client::Init(const ClientOptions& opt) {
   if (options_.fleet_filter) PN4D_RETURN_IF_ERROR(wire::RegisterFleetFilter(participant_));
   publisher_ = participant_->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
   subscriber_ = participant_->create_subscriber(dds::SUBSCRIBER_QOS_DEFAULT);
-  dds::Topic* frames = GetTopic(names_.frames.topic, names_.frames.type);
-  if (publisher_ == nullptr || subscriber_ == nullptr || frames == nullptr) {
-    return Status::IoError("cannot create DDS publisher, subscriber or topic " +
-                           names_.frames.topic);
+  if (publisher_ == nullptr || subscriber_ == nullptr) {
+    return Status::IoError("cannot create a DDS publisher or subscriber");
   }
-  frames_writer_ =
-      publisher_->create_datawriter(frames, wire::WriterQos(options_.frames_qos, kClientInstances));
+  if (!options_.publish_frames) return Status::Ok();
+  dds::Topic* frames = GetTopic(names_.frames.topic, names_.frames.type);
+  frames_writer_ = frames == nullptr
+                       ? nullptr
+                       : publisher_->create_datawriter(
+                             frames, wire::WriterQos(options_.frames_qos, kClientInstances));
   if (frames_writer_ == nullptr) {
-    return Status::IoError("cannot create a DDS writer on " + names_.frames.topic);
+    return Status::IoError("cannot create a DDS writer on " + names_.frames.topic +
+                           NotPermittedHint());
   }
   return Status::Ok();
 }
 
+std::string Client::NotPermittedHint() const {
+  if (!options_.security.enabled()) return "";
+  return " (with security on: is it in the permissions of identity '" + options_.security.identity +
+         "'? see " + options_.security.dir + "/identities/" + options_.security.identity +
+         "/permissions.xml)";
+}
+
 Status Client::PublishFrame(const msg::PointFrame& frame) {
+  if (frames_writer_ == nullptr) {
+    return Status::InvalidArgument(
+        "this client was made without a frames writer (publish_frames false)");
+  }
   if (!frames_writer_->write(const_cast<msg::PointFrame*>(&frame))) {
     return Status::IoError("frame seq " + std::to_string(frame.seq()) + " of '" +
                            frame.stream_id() + "' could not be written");
@@ -152,7 +167,7 @@ dds::DataWriter* Client::CloudWriter(const std::string& ros_topic, Status* st) {
       t == nullptr ? nullptr
                    : publisher_->create_datawriter(t, wire::WriterQos(options_.frames_qos, 1));
   if (w == nullptr) {
-    *st = Status::IoError("cannot create a PointCloud2 writer on " + name);
+    *st = Status::IoError("cannot create a PointCloud2 writer on " + name + NotPermittedHint());
     return nullptr;
   }
   cloud_writers_[name] = w;
@@ -179,7 +194,7 @@ Status Client::SubscribeLabels(LabelCallback cb) {
                                 : subscriber_->create_datareader(
                                       t, wire::ReaderQos(q, kClientInstances), listener.get());
   if (labels_reader_ == nullptr)
-    return Status::IoError("cannot subscribe to " + names_.labels.topic);
+    return Status::IoError("cannot subscribe to " + names_.labels.topic + NotPermittedHint());
   listeners_.push_back(std::move(listener));
   return Status::Ok();
 }
@@ -199,7 +214,7 @@ Status Client::SubscribeTelemetry(TelemetryCallback cb) {
                           : subscriber_->create_datareader(
                                 t, wire::ReaderQos(wire::DefaultTelemetryQos(), 1), listener.get());
   if (telemetry_reader_ == nullptr) {
-    return Status::IoError("cannot subscribe to " + names_.telemetry.topic);
+    return Status::IoError("cannot subscribe to " + names_.telemetry.topic + NotPermittedHint());
   }
   listeners_.push_back(std::move(listener));
   return Status::Ok();
@@ -219,7 +234,8 @@ Status Client::Batch(msg::BatchRequest request, int timeout_ms, msg::BatchReply*
             publisher_->create_datawriter(req, wire::WriterQos(wire::DefaultBatchQos(), 1));
       }
       if (reply_reader_ == nullptr || request_writer_ == nullptr) {
-        return Status::IoError("cannot open the batch endpoint " + names_.batch_request.topic);
+        return Status::IoError("cannot open the batch endpoint " + names_.batch_request.topic +
+                               NotPermittedHint());
       }
       listeners_.push_back(std::move(listener));
     }
@@ -262,9 +278,12 @@ Status Client::Batch(msg::BatchRequest request, int timeout_ms, msg::BatchReply*
 bool Client::WaitForService(int timeout_ms) {
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
   for (;;) {
-    dds::PublicationMatchedStatus pub;
-    frames_writer_->get_publication_matched_status(pub);
-    bool ok = pub.current_count > 0;
+    bool ok = true;
+    if (frames_writer_ != nullptr) {
+      dds::PublicationMatchedStatus pub;
+      frames_writer_->get_publication_matched_status(pub);
+      ok = pub.current_count > 0;
+    }
     if (labels_reader_ != nullptr) {
       dds::SubscriptionMatchedStatus sub;
       labels_reader_->get_subscription_matched_status(sub);

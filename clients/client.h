@@ -28,6 +28,7 @@
 #include "pn4d_labels.h"
 #include "pn4d_telemetry.h"
 #include "sensor_msgs_pointcloud2.h"
+#include "wire/security.h"
 #include "wire/topic_names.h"
 
 namespace pn4d::clients {
@@ -43,7 +44,11 @@ struct ClientOptions {
   // Registers the fleet's filter class, so that frames go only to the
   // replicas that serve their stream (docs/design/fleet.md).
   bool fleet_filter = true;
-  std::string discovery_servers;  // "IP:PORT;...": discovery servers, not multicast
+  std::string discovery_servers;   // "IP:PORT;...": discovery servers, not multicast
+  wire::SecurityOptions security;  // set: DDS Security as this identity
+  // False for tools that never publish frames (monitor, batch): an
+  // operator's permissions do not allow a frames writer.
+  bool publish_frames = true;
 };
 
 class Client {
@@ -86,6 +91,8 @@ class Client {
   Status Init(const ClientOptions& opt);
   eprosima::fastdds::dds::DataWriter* CloudWriter(const std::string& ros_topic, Status* st);
   eprosima::fastdds::dds::Topic* GetTopic(const std::string& name, const std::string& type);
+  // With security on, where to look when an endpoint cannot be made.
+  std::string NotPermittedHint() const;
 
   ClientOptions options_;
   wire::ServiceNames names_;

@@ -16,6 +16,11 @@ void AddClientFlags(CLI::App* cmd, ClientFlags* f) {
   cmd->add_flag("--no-fleet-filter", f->no_fleet_filter,
                 "Publish frames as a DDS node without pn4d's fleet filter does (a ROS 2 robot): "
                 "every fleet replica receives every frame (docs/design/fleet.md)");
+  cmd->add_option("--security", f->security_dir,
+                  "DDS Security from this scripts/pki.sh directory, as --identity "
+                  "(docs/design/security.md)");
+  cmd->add_option("--identity", f->identity,
+                  "Identity in the --security directory (identities/NAME)");
 }
 
 ClientOptions ClientFlags::ToOptions(const std::string& name) const {
@@ -29,6 +34,8 @@ ClientOptions ClientFlags::ToOptions(const std::string& name) const {
   o.topics.set_ros_naming(ros_naming);
   o.fleet_filter = !no_fleet_filter;
   o.discovery_servers = discovery_servers;
+  o.security.dir = security_dir;
+  o.security.identity = identity;
   return o;
 }
 

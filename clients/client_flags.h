@@ -17,6 +17,8 @@ struct ClientFlags {
   bool ros_naming = false;
   bool no_fleet_filter = false;
   std::string discovery_servers;
+  std::string security_dir;
+  std::string identity;
 
   ClientOptions ToOptions(const std::string& name) const;
 };

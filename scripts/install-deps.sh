@@ -18,6 +18,9 @@ packages=(
   libfastrtps-dev fastddsgen default-jre-headless libconcurrentqueue-dev iproute2 util-linux
   # service tests: a second DDS vendor for interop
   cyclonedds-dev cyclonedds-tools
+  # DDS Security: scripts/pki.sh makes the PKI, wire/ verifies credentials,
+  # the security test runs a robot with its clock back
+  openssl libssl-dev faketime
 )
 
 missing=()

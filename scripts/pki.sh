@@ -9,7 +9,7 @@
 # Roles: service (labels, telemetry, batch replies, fleet membership and
 # state), robot (frames, its own PointCloud2 topics rt/NAME/*, labels),
 # operator (batch requests, telemetry, labels). Without NAME:ROLE arguments:
-#   serve:service replica-0:service replica-1:service replica-2:service
+#   pn4d-serve:service replica-0:service replica-1:service replica-2:service
 #   robot-1:robot robot-2:robot operator:operator loadgen:robot+operator
 #
 # Options:
@@ -66,7 +66,7 @@ case "$frames_protection" in encrypt|sign|none) ;; *)
 [[ "$domain_min" =~ ^[0-9]+$ && "$domain_max" =~ ^[0-9]+$ && "$domain_min" -le "$domain_max" &&
    "$domain_max" -le 232 ]] || die "--domains '$domain_min-$domain_max': expected MIN-MAX within 0-232"
 if [ ${#specs[@]} -eq 0 ]; then
-  specs=(serve:service replica-0:service replica-1:service replica-2:service
+  specs=(pn4d-serve:service replica-0:service replica-1:service replica-2:service
          robot-1:robot robot-2:robot operator:operator loadgen:robot+operator)
 fi
 command -v openssl >/dev/null || die "openssl not found (scripts/install-deps.sh installs it)"
@@ -82,11 +82,9 @@ make_ca() {
   local d=$1 subject=$2
   mkdir -p "$d"
   [ -s "$d/ca.key.pem" ] || openssl ecparam -name prime256v1 -genkey -noout -out "$d/ca.key.pem"
-  if [ ! -s "$d/ca.cert.pem" ]; then
-    openssl req -new -x509 -sha256 -days 3650 -key "$d/ca.key.pem" -subj "$subject" \
-      -addext "basicConstraints=critical,CA:TRUE" -addext "keyUsage=critical,keyCertSign,cRLSign,digitalSignature" \
-      -out "$d/ca.cert.pem" 2>/dev/null
-  fi
+  # Valid from five years back: a certificate dated in the past (a robot
+  # whose clock lags, the expired test case) must chain to a CA valid then.
+  [ -s "$d/ca.cert.pem" ] || sign_cert "$d" "$d" "$subject" "$(utc "-5 years")" "$(utc "+10 years")" ca
 }
 
 # issue CA_DIR OUT_DIR CN START END: key (kept) and a certificate for CN,
@@ -100,6 +98,13 @@ issue() {
      openssl verify -CAfile "$ca/ca.cert.pem" "$out/cert.pem" >/dev/null 2>&1; then
     return
   fi
+  sign_cert "$ca" "$out" "/CN=$cn" "$start" "$end" leaf
+}
+
+# sign_cert CA_DIR OUT_DIR SUBJECT START END leaf|ca: OUT_DIR/cert.pem from
+# OUT_DIR/key.pem, or for "ca" the self-signed CA_DIR/ca.cert.pem.
+sign_cert() {
+  local ca=$1 out=$2 subject=$3 start=$4 end=$5 kind=$6
   local db; db=$(mktemp -d)
   : > "$db/index.txt"
   openssl rand -hex 16 > "$db/serial"
@@ -122,10 +127,21 @@ commonName = supplied
 [leaf]
 basicConstraints = critical,CA:FALSE
 keyUsage = critical,digitalSignature,keyAgreement
+[ca_ext]
+basicConstraints = critical,CA:TRUE
+keyUsage = critical,keyCertSign,cRLSign,digitalSignature
 EOF
-  openssl req -new -sha256 -key "$out/key.pem" -subj "/CN=$cn" -out "$db/req.pem"
-  openssl ca -batch -notext -config "$db/ca.cnf" -startdate "$start" -enddate "$end" \
-    -in "$db/req.pem" -out "$out/cert.pem" 2>"$db/err" || { cat "$db/err" >&2; die "cannot issue $cn"; }
+  if [ "$kind" = ca ]; then
+    openssl req -new -sha256 -key "$ca/ca.key.pem" -subj "$subject" -out "$db/req.pem"
+    openssl ca -batch -notext -selfsign -config "$db/ca.cnf" -keyfile "$ca/ca.key.pem" \
+      -extensions ca_ext -startdate "$start" -enddate "$end" -in "$db/req.pem" \
+      -out "$ca/ca.cert.pem" 2>"$db/err" || { cat "$db/err" >&2; die "cannot make the CA $subject"; }
+  else
+    openssl req -new -sha256 -key "$out/key.pem" -subj "$subject" -out "$db/req.pem"
+    openssl ca -batch -notext -config "$db/ca.cnf" -startdate "$start" -enddate "$end" \
+      -in "$db/req.pem" -out "$out/cert.pem" 2>"$db/err" ||
+      { cat "$db/err" >&2; die "cannot issue $subject"; }
+  fi
   rm -rf "$db"
 }
 
@@ -283,19 +299,21 @@ if [ "$test_cases" = 1 ]; then
   make_ca "$t/other-ca" "/CN=pn4d other CA"
   # another-ca/: robot-1's name on a certificate from another CA, with a
   # copy of robot-1's (public, validly signed) permissions: impersonation.
-  mkdir -p "$t/another-ca/identities/robot-1"
+  mkdir -p "$t/another-ca"
   trust "$t/another-ca" "$t/other-ca" "$dir/ca"
   cp "$dir/governance.p7s" "$t/another-ca/"
-  issue "$t/other-ca" "$t/another-ca/identities/robot-1" robot-1 "$(utc "-1 day")" "$(utc "+$days days")"
-  permissions "$t/another-ca/identities/robot-1/permissions.xml" robot-1 robot
-  sign "$dir/ca" "$t/another-ca/identities/robot-1/permissions.xml" \
-    "$t/another-ca/identities/robot-1/permissions.p7s"
+  for name in robot-1 robot-2 robot-3 robot-4 robot-5 robot-6; do
+    issue "$t/other-ca" "$t/another-ca/identities/$name" $name "$(utc "-1 day")" "$(utc "+$days days")"
+    permissions "$t/another-ca/identities/$name/permissions.xml" $name robot
+    sign "$dir/ca" "$t/another-ca/identities/$name/permissions.xml" \
+      "$t/another-ca/identities/$name/permissions.p7s"
+  done
   # expired/: robot-old, issued by the CA, expired a year ago.
   mkdir -p "$t/expired"
   trust "$t/expired" "$dir/ca" "$dir/ca"
   cp "$dir/governance.p7s" "$t/expired/"
   issue "$dir/ca" "$t/expired/identities/robot-old" robot-old "$(utc "-2 years")" "$(utc "-1 year")"
-  permissions "$t/expired/identities/robot-old/permissions.xml" robot-old robot
+  permissions "$t/expired/identities/robot-old/permissions.xml" robot-old robot "$(iso "-2 years")"
   sign "$dir/ca" "$t/expired/identities/robot-old/permissions.xml" \
     "$t/expired/identities/robot-old/permissions.p7s"
   # forged-permissions/: robot-1's real identity, with permissions that let

@@ -226,6 +226,10 @@ Status DdsService::OpenWriters() {
   po.profile = config_.dds_participant_profile();
   po.discovery_servers = config_.discovery_servers();
   po.name = config_.service_id();
+  po.security.dir = config_.security().dir();
+  po.security.identity = config_.security().identity().empty() && !po.security.dir.empty()
+                             ? config_.service_id()
+                             : config_.security().identity();
   // A replica that dies leaves the fleet when its participant's lease
   // lapses: DDS then unmatches its writers and its membership instance
   // goes NOT_ALIVE (docs/design/fleet.md).

@@ -119,6 +119,10 @@ Status ValidateServeConfig(const proto::ServeConfig& c) {
                                      "]: empty, expected a ROS 2 topic name");
     }
   }
+  if (c.security().dir().empty() && !c.security().identity().empty()) {
+    return Status::InvalidArgument("security.identity: '" + c.security().identity() +
+                                   "' without security.dir, expected a scripts/pki.sh directory");
+  }
   return Status::Ok();
 }
 

@@ -54,7 +54,7 @@ std::string ModelLoadError(const std::string& field, const std::string& flag,
 
 struct Overrides {
   std::string model, offline_model, profiles, profile, log_level, backpressure, replica,
-      discovery_servers;
+      discovery_servers, security_dir, identity;
   std::vector<std::string> pointcloud2;
   int domain = -1, workers = 0, max_sessions = 0, idle_timeout_ms = 0, telemetry_period_ms = 0;
   bool ros_naming = false, frame_id_streams = false;
@@ -79,6 +79,8 @@ Status ApplyOverrides(const Overrides& o, pn4d::proto::ServeConfig* c) {
   if (o.telemetry_period_ms > 0) c->set_telemetry_period_ms(o.telemetry_period_ms);
   if (o.ros_naming) c->mutable_topics()->set_ros_naming(true);
   if (!o.discovery_servers.empty()) c->set_discovery_servers(o.discovery_servers);
+  if (!o.security_dir.empty()) c->mutable_security()->set_dir(o.security_dir);
+  if (!o.identity.empty()) c->mutable_security()->set_identity(o.identity);
   if (!o.replica.empty()) {
     c->mutable_fleet()->set_enabled(true);
     c->mutable_fleet()->set_replica_id(o.replica);
@@ -163,6 +165,12 @@ int main(int argc, char** argv) {
   app.add_option("--discovery-server", o.discovery_servers,
                  "Discover through these Fast DDS discovery servers (IP:PORT;IP:PORT, as "
                  "ROS_DISCOVERY_SERVER), not multicast");
+  app.add_option("--security", o.security_dir,
+                 "DDS Security from this scripts/pki.sh directory (security.dir; "
+                 "docs/design/security.md)");
+  app.add_option("--identity", o.identity,
+                 "Identity in that directory (security.identity; default: service_id, which "
+                 "--replica sets)");
   app.add_option("--replica", o.replica,
                  "Join the fleet as this replica id (fleet.enabled, fleet.replica_id and "
                  "service_id; docs/design/fleet.md)");

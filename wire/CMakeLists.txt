@@ -29,6 +29,10 @@ target_link_libraries(pn4d_wire_types PUBLIC fastrtps fastcdr)
 target_compile_options(pn4d_wire_types PRIVATE -w)
 set_target_properties(pn4d_wire_types PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
-add_library(pn4d_wire STATIC fleet_filter.cc participant.cc qos.cc topic_names.cc)
+add_library(pn4d_wire STATIC fleet_filter.cc participant.cc qos.cc security.cc topic_names.cc)
 target_include_directories(pn4d_wire PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(pn4d_wire PUBLIC pn4d_wire_types pn4d_common pn4d_proto)
+# DDS Security: OpenSSL verifies a participant's own credentials before
+# Fast DDS does, so that a refusal names the file and the reason.
+find_package(OpenSSL REQUIRED)
+target_link_libraries(pn4d_wire PRIVATE OpenSSL::Crypto)

@@ -4,6 +4,7 @@
 #include <fastrtps/utils/IPLocator.h>
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/dds/domain/qos/DomainParticipantQos.hpp>
+#include <fastdds/dds/log/Log.hpp>
 #include <fastdds/dds/topic/TypeSupport.hpp>
 
 #include <cstdlib>
@@ -40,6 +41,14 @@ Status CreateParticipant(const ParticipantOptions& opt, dds::DomainParticipant**
     }
   }
   if (!opt.name.empty()) qos.name(opt.name);
+  if (!opt.security.enabled() && !opt.security.identity.empty()) {
+    return Status::InvalidArgument("identity '" + opt.security.identity +
+                                   "' given without a security directory (--security DIR)");
+  }
+  if (opt.security.enabled()) {
+    PN4D_RETURN_IF_ERROR(ApplySecurity(opt.security, &qos));
+    InstallSecurityLog();
+  }
   if (!opt.discovery_servers.empty()) {
     auto& discovery = qos.wire_protocol().builtin.discovery_config;
     discovery.m_DiscoveryServers.clear();
@@ -57,8 +66,20 @@ Status CreateParticipant(const ParticipantOptions& opt, dds::DomainParticipant**
     discovery.leaseDuration_announcementperiod =
         eprosima::fastrtps::Duration_t(opt.lease_ms * 1e-3 / 3);
   }
-  dds::DomainParticipant* p = factory->create_participant(opt.domain_id, qos);
+  dds::DomainParticipant* p =
+      opt.security.enabled()
+          ? factory->create_participant(opt.domain_id, qos, SecurityDiscoveryListener(),
+                                        dds::StatusMask::none())
+          : factory->create_participant(opt.domain_id, qos);
   if (p == nullptr) {
+    if (opt.security.enabled()) {
+      // Fast DDS logs from its own thread: let the reason out before the caller exits.
+      dds::Log::Flush();
+      return Status::IoError("cannot create a secure DDS participant as '" + opt.security.identity +
+                             "' from " + opt.security.dir + " on domain " +
+                             std::to_string(opt.domain_id) +
+                             " (the pn4d security line above says why)");
+    }
     return Status::IoError("cannot create a DDS participant on domain " +
                            std::to_string(opt.domain_id) + " (see Fast DDS log above)");
   }

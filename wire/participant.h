@@ -10,6 +10,7 @@
 #include <string>
 
 #include "common/status.h"
+#include "wire/security.h"
 #include "wire/topic_names.h"
 
 namespace pn4d::wire {
@@ -27,6 +28,9 @@ struct ParticipantOptions {
   // multicast, "IP:PORT;IP:PORT" as ROS 2's ROS_DISCOVERY_SERVER (the
   // server at position i has id i). For networks without multicast.
   std::string discovery_servers;
+  // Set: DDS Security with this PKI directory and identity
+  // (docs/design/security.md); unset: a plain participant.
+  SecurityOptions security;
 };
 
 // A Fast DDS discovery server (`pn4d discovery`): server `id` (its GUID

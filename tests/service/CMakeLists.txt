@@ -37,6 +37,12 @@ if(CycloneDDS_FOUND)
   pn4d_add_netns_test(NAME cyclone_interop_test TIMEOUT 120
     SOURCES cyclone/cyclone_interop_test.cc
     LIBS pn4d_cyclone_types CycloneDDS::ddsc pn4d_service_testing pn4d_service)
+  # The "no credentials" peer of docs/design/security.md: plain Cyclone
+  # against a secure service (Debian's Cyclone has no security plugins).
+  pn4d_add_netns_test(NAME cyclone_security_test TIMEOUT 120
+    SOURCES cyclone/cyclone_security_test.cc
+    LIBS pn4d_cyclone_types CycloneDDS::ddsc pn4d_service_testing pn4d_service pn4d_clients)
+  target_compile_definitions(cyclone_security_test PRIVATE PN4D_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 endif()
 
 # The fleet's pieces (docs/design/fleet.md): ownership, the frames' filter
@@ -65,3 +71,14 @@ add_test(NAME fleet_hosts_test
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/fleet_hosts_test.sh ${CMAKE_BINARY_DIR}
          WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
 set_tests_properties(fleet_hosts_test PROPERTIES TIMEOUT 180)
+
+# DDS Security (docs/design/security.md): the real service with --security,
+# a PKI made by scripts/pki.sh, and participants with and without (or with
+# bad) credentials.
+pn4d_add_netns_test(NAME security_e2e_test TIMEOUT 240
+  SOURCES security_e2e_test.cc
+  LIBS pn4d_service pn4d_clients pn4d_service_testing)
+add_dependencies(security_e2e_test pn4d)
+target_compile_definitions(security_e2e_test PRIVATE PN4D_SERVE_BIN="$<TARGET_FILE:pn4d-serve>"
+                                                   PN4D_CLI_BIN="$<TARGET_FILE:pn4d>"
+                                                   PN4D_SOURCE_DIR="${CMAKE_SOURCE_DIR}")

@@ -1,0 +1,51 @@
+// DDS Security for pn4d participants (docs/design/security.md): Fast DDS
+// 2.9's built-in plugins (PKI-DH authentication, Access-Permissions, AES-GCM-
+// GMAC) configured from a directory made by scripts/pki.sh and one identity
+// name in it. No cryptography here: these functions only point Fast DDS at
+// the files, after checking that they are there.
+//
+// Thread-safety: the functions are safe to call from any thread;
+// InstallSecurityLog's consumer runs on Fast DDS's logging thread.
+#pragma once
+
+#include <fastdds/dds/domain/DomainParticipantListener.hpp>
+#include <fastdds/dds/domain/qos/DomainParticipantQos.hpp>
+#include <string>
+#include <vector>
+
+#include "common/status.h"
+
+namespace pn4d::wire {
+
+struct SecurityOptions {
+  std::string dir;       // scripts/pki.sh output; empty: security off
+  std::string identity;  // DIR/identities/<identity>/
+  bool enabled() const { return !dir.empty(); }
+};
+
+// The identity names DIR holds (sorted), for error messages and --help.
+std::vector<std::string> SecurityIdentities(const std::string& dir);
+
+// Checks DIR's layout for `identity` (trust anchors, governance, the
+// identity's certificate, key and permissions) and adds the plugins'
+// properties to `qos`. Every missing piece is named with its path.
+Status ApplySecurity(const SecurityOptions& opt, eprosima::fastdds::dds::DomainParticipantQos* qos);
+
+// Makes Fast DDS's security errors visible and clear: each becomes one line
+// on stderr, "pn4d security: <what was refused and why> [Fast DDS: ...]".
+// Other Fast DDS errors and warnings are printed as Fast DDS prints them.
+// Idempotent; called by CreateParticipant for secure participants.
+void InstallSecurityLog();
+
+// The participant listener CreateParticipant gives a secure participant:
+// it notes each remote endpoint's topic, so that the refusal line for a
+// remote endpoint (which Fast DDS names by GUID only) names its topic. It
+// overrides no status callback. Lives as long as the process.
+eprosima::fastdds::dds::DomainParticipantListener* SecurityDiscoveryListener();
+
+// The plain-words reason for a Fast DDS security log message, or "" when
+// the message is not one of the refusals pn4d knows (it is then printed as
+// it is). Exposed for its unit test.
+std::string SecurityRefusalReason(const std::string& fastdds_message);
+
+}  // namespace pn4d::wire
