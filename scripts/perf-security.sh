@@ -12,7 +12,9 @@
 # itself under scripts/netns-exec.sh), on DDS domain 213.
 #   scripts/perf-security.sh [BUILD_DIR] [OUT_DIR]
 # Environment: REPS (3), STEP_S (4, seconds per loadgen step),
-# P99_TARGET_MS (25), FRAMES_PROTECTION (encrypt: pki.sh --frames-protection).
+# P99_TARGET_MS (25; LIDAR_P99_TARGET_MS 100), FRAMES_PROTECTION (encrypt: pki.sh --frames-protection),
+# SIZES ("1024 lidar"; one of them reruns that size into an OUT_DIR holding
+# the other's results).
 set -euo pipefail
 build=${1:-build}
 out=${2:-$build/perf-results/security-$(date -u +%Y%m%dT%H%M%SZ)}
@@ -22,8 +24,8 @@ for b in pn4d pn4d-serve; do
 done
 if [ -z "${PN4D_IN_NETNS:-}" ]; then
   PN4D_IN_NETNS=1 exec scripts/netns-exec.sh env PN4D_IN_NETNS=1 REPS="${REPS:-}" \
-    STEP_S="${STEP_S:-}" P99_TARGET_MS="${P99_TARGET_MS:-}" \
-    FRAMES_PROTECTION="${FRAMES_PROTECTION:-}" "$0" "$build" "$out"
+    STEP_S="${STEP_S:-}" P99_TARGET_MS="${P99_TARGET_MS:-}" LIDAR_P99_TARGET_MS="${LIDAR_P99_TARGET_MS:-}" \
+    FRAMES_PROTECTION="${FRAMES_PROTECTION:-}" SIZES="${SIZES:-}" "$0" "$build" "$out"
 fi
 reps=${REPS:-3}; step_s=${STEP_S:-4}; target=${P99_TARGET_MS:-25}
 domain=213
@@ -35,9 +37,9 @@ log() { echo "== $*" >&2; }
   echo "commit: $(git rev-parse --short HEAD 2>/dev/null || echo unknown)$(git diff --quiet 2>/dev/null || echo -dirty)"
   echo "load average at start: $(cut -d' ' -f1-3 /proc/loadavg)"
   echo "command: scripts/perf-security.sh $build $out (REPS=$reps STEP_S=$step_s P99_TARGET_MS=$target)"
-} > "$out/machine.txt"
+} >> "$out/machine.txt"
 cat "$out/machine.txt" >&2
-scripts/pki.sh "$out/pki" --frames-protection "${FRAMES_PROTECTION:-encrypt}" \
+[ -d "$out/pki" ] || scripts/pki.sh "$out/pki" --frames-protection "${FRAMES_PROTECTION:-encrypt}" \
   pn4d-serve:service loadgen:robot+operator 2>/dev/null
 "$bin/pn4d" init-model --preset small --seed 1 --out "$out/small.pn4d" >/dev/null
 
@@ -61,17 +63,20 @@ lg() {  # lg plain|secure ARGS...
 }
 capacity() { python3 -c "import json; print(json.load(open('$1'))['capacity_fps'])"; }
 
-for size in 1024 lidar; do
+for size in ${SIZES:-1024 lidar}; do
   if [ "$size" = 1024 ]; then
     shape=(--streams 8 --points 1024); ramp=(--ramp-start 10 --ramp-factor 1.5 --ramp-max 400)
+    p99=$target
   else
-    shape=(--streams 2 --lidar --pool-frames 8); ramp=(--ramp-start 1 --ramp-factor 1.5 --ramp-max 40)
+    # A LiDAR frame takes ~10 ms to step on its own: its bound is looser.
+    shape=(--streams 2 --lidar --pool-frames 16); ramp=(--ramp-start 1 --ramp-factor 1.5 --ramp-max 40)
+    p99=${LIDAR_P99_TARGET_MS:-100}
   fi
   for r in $(seq 1 "$reps"); do
     for mode in plain secure; do
       log "$size, round $r, $mode: capacity ramp"
       start_serve "$mode"
-      lg "$mode" "${shape[@]}" --ramp "${ramp[@]}" --p99-target-ms "$target" --failures-to-stop 1 \
+      lg "$mode" "${shape[@]}" --ramp "${ramp[@]}" --p99-target-ms "$p99" --failures-to-stop 2 \
         --ramp-refine 2 --duration "$step_s" --stream-prefix "ramp-$mode-$r-" \
         --json "$out/${size}_${mode}_ramp_$r.json" > "$out/${size}_${mode}_ramp_$r.md"
       stop_serve
@@ -92,31 +97,38 @@ trap - EXIT
 echo "load average at end: $(cut -d' ' -f1-3 /proc/loadavg)" >> "$out/machine.txt"
 
 python3 - "$out" "$reps" <<'PY' | tee "$out/summary.md"
-import json, statistics, sys
+import json, os, statistics, sys
 out, reps = sys.argv[1], int(sys.argv[2])
 def load(size, mode, kind, r):
-    return json.load(open(f"{out}/{size}_{mode}_{kind}_{r}.json"))
+    path = f"{out}/{size}_{mode}_{kind}_{r}.json"
+    return json.load(open(path)) if os.path.exists(path) else None
 def e2e(j, q):
-    st = j["steps"][-1]
-    lat = st["latency"]
-    key = next(k for k in lat if "end" in k)
-    return lat[key][f"{q}_ms"]
+    lat = j["steps"][-1]["latency"]
+    return lat[next(k for k in lat if "end" in k)][f"{q}_ms"]
 def fmt(v):
-    return f"{statistics.median(v):.2f} [{min(v):.2f}, {max(v):.2f}]"
+    if not v:
+        return "-"
+    return f"{statistics.median(v):.2f} [{min(v):.2f}, {max(v):.2f}] (n={len(v)})"
 print(open(f"{out}/machine.txt").read())
 print("| frames | figure | plain | secure | secure/plain |")
 print("|---|---|---:|---:|---:|")
+figures = {
+    "capacity fps": ("ramp", lambda j: j["capacity_fps"]),
+    "p50 e2e ms at half capacity": ("half", lambda j: e2e(j, "p50")),
+    "p99 e2e ms at half capacity": ("half", lambda j: e2e(j, "p99")),
+    "labelled/sent at half capacity": ("half", lambda j: j["steps"][-1]["labelled"] /
+                                       max(1, j["steps"][-1]["sent"])),
+}
 for size, label in (("1024", "1024 points, 8 streams"), ("lidar", "LiDAR size, 2 streams")):
-    rows = {"capacity fps": lambda m, r: load(size, m, "ramp", r)["capacity_fps"],
-            "p50 e2e ms at half capacity": lambda m, r: e2e(load(size, m, "half", r), "p50"),
-            "p99 e2e ms at half capacity": lambda m, r: e2e(load(size, m, "half", r), "p99"),
-            "labelled/sent at half capacity": lambda m, r: (
-                load(size, m, "half", r)["steps"][-1]["labelled"] /
-                max(1, load(size, m, "half", r)["steps"][-1]["sent"]))}
-    for name, f in rows.items():
-        p = [f("plain", r) for r in range(1, reps + 1)]
-        s = [f("secure", r) for r in range(1, reps + 1)]
-        ratio = [b / a if a else float("nan") for a, b in zip(p, s)]
+    for name, (kind, f) in figures.items():
+        p, s, ratio = [], [], []
+        for r in range(1, reps + 1):
+            a, b = load(size, "plain", kind, r), load(size, "secure", kind, r)
+            if a is not None: p.append(f(a))
+            if b is not None: s.append(f(b))
+            if a is not None and b is not None and f(a) > 0: ratio.append(f(b) / f(a))
         print(f"| {label} | {name} | {fmt(p)} | {fmt(s)} | {fmt(ratio)} |")
-print("\nmedian [min, max] over", reps, "rounds; ratios per round, then their median and range")
+print(f"\nmedian [min, max] (n = rounds with a result) over {reps} rounds; ratios per round "
+      "where both ran, then their median and range. A missing round: its loadgen failed "
+      "(its .md says why).")
 PY
