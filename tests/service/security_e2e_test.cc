@@ -352,7 +352,7 @@ TEST_F(SecurityE2E, BadCredentialsAreRefusedWithAClearLineOnTheService) {
                                  "--robots",
                                  "1",
                                  "--frames",
-                                 "5",
+                                 "20",
                                  "--domain",
                                  std::to_string(domain_),
                                  "--dds-profiles",
@@ -410,7 +410,7 @@ TEST_F(SecurityE2E, EditedPermissionsAreRefusedAtStartWithAClearLine) {
   domain_ = testing::TestDomain() + 19;
   const std::string log = ::testing::TempDir() + "/edited.log";
   const int rc = testing::RunToExit(
-      {PN4D_CLI_BIN, "replay", "--robots", "1", "--frames", "2", "--domain",
+      {PN4D_CLI_BIN, "replay", "--robots", "1", "--frames", "20", "--domain",
        std::to_string(domain_), "--dds-profiles", testing::ProfilesFile(), "--dds-profile",
        "pn4d_shm", "--security", *pki_ + "/test/edited-permissions", "--identity", "robot-1"},
       log, 30000);
