@@ -28,6 +28,7 @@
 #include "pn4d_labels.h"
 #include "pn4d_telemetry.h"
 #include "sensor_msgs_pointcloud2.h"
+#include "wire/security.h"
 #include "wire/topic_names.h"
 
 namespace pn4d::clients {
@@ -45,6 +46,10 @@ struct ClientOptions {
   bool fleet_filter = true;
   std::string discovery_servers;  // "IP:PORT;...": discovery servers, not multicast
   std::string initial_peers;      // "IP[:PORT];...": unicast peers (wire/participant.h)
+  wire::SecurityOptions security;  // set: DDS Security as this identity
+  // False for tools that never publish frames (monitor, batch): an
+  // operator's permissions do not allow a frames writer.
+  bool publish_frames = true;
 };
 
 class Client {
@@ -91,6 +96,8 @@ class Client {
   Status Init(const ClientOptions& opt);
   eprosima::fastdds::dds::DataWriter* CloudWriter(const std::string& ros_topic, Status* st);
   eprosima::fastdds::dds::Topic* GetTopic(const std::string& name, const std::string& type);
+  // With security on, where to look when an endpoint cannot be made.
+  std::string NotPermittedHint() const;
 
   ClientOptions options_;
   wire::ServiceNames names_;

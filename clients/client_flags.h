@@ -18,6 +18,8 @@ struct ClientFlags {
   bool no_fleet_filter = false;
   std::string discovery_servers;
   std::string initial_peers;
+  std::string security_dir;
+  std::string identity;
 
   ClientOptions ToOptions(const std::string& name) const;
 };

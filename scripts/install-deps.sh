@@ -22,6 +22,9 @@ packages=(
   python3-yaml python3-kubernetes
   # service tests: a second DDS vendor for interop
   cyclonedds-dev cyclonedds-tools
+  # DDS Security: scripts/pki.sh makes the PKI, wire/ verifies credentials,
+  # the security test runs a robot with its clock back
+  openssl libssl-dev faketime
 )
 
 missing=()

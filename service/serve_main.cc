@@ -55,7 +55,7 @@ std::string ModelLoadError(const std::string& field, const std::string& flag,
 
 struct Overrides {
   std::string model, offline_model, profiles, profile, log_level, backpressure, replica,
-      discovery_servers, initial_peers, metrics_address;
+      discovery_servers, initial_peers, metrics_address, security_dir, identity;
   std::vector<std::string> pointcloud2;
   int domain = -1, metrics_port = -1, workers = 0, max_sessions = 0, idle_timeout_ms = 0,
       telemetry_period_ms = 0, replication = 0;
@@ -84,6 +84,8 @@ Status ApplyOverrides(const Overrides& o, pn4d::proto::ServeConfig* c) {
   if (!o.initial_peers.empty()) c->set_initial_peers(o.initial_peers);
   if (o.metrics_port >= 0) c->mutable_metrics()->set_port(o.metrics_port);
   if (!o.metrics_address.empty()) c->mutable_metrics()->set_address(o.metrics_address);
+  if (!o.security_dir.empty()) c->mutable_security()->set_dir(o.security_dir);
+  if (!o.identity.empty()) c->mutable_security()->set_identity(o.identity);
   if (!o.replica.empty()) {
     c->mutable_fleet()->set_enabled(true);
     c->mutable_fleet()->set_replica_id(o.replica);
@@ -179,6 +181,12 @@ int main(int argc, char** argv) {
   app.add_option("--initial-peers", o.initial_peers,
                  "Also announce to these peers by unicast (IP[:PORT];IP[:PORT]): static set-ups, "
                  "networks without multicast");
+  app.add_option("--security", o.security_dir,
+                 "DDS Security from this scripts/pki.sh directory (security.dir; "
+                 "docs/design/security.md)");
+  app.add_option("--identity", o.identity,
+                 "Identity in that directory (security.identity; default: service_id, which "
+                 "--replica sets)");
   app.add_option("--replica", o.replica,
                  "Join the fleet as this replica id (fleet.enabled, fleet.replica_id and "
                  "service_id; docs/design/fleet.md)");

@@ -10,6 +10,7 @@
 #include <string>
 
 #include "common/status.h"
+#include "wire/security.h"
 #include "wire/topic_names.h"
 
 namespace pn4d::wire {
@@ -33,6 +34,9 @@ struct ParticipantOptions {
   // multicast, and so that peers find each other again after a link that
   // went down comes back.
   std::string initial_peers;
+  // Set: DDS Security with this PKI directory and identity
+  // (docs/design/security.md); unset: a plain participant.
+  SecurityOptions security;
 };
 
 // Parses `peers` as ParticipantOptions::initial_peers.
