@@ -14,6 +14,12 @@ option(PN4D_NATIVE "Optimise for this machine's CPU (-march=native); off for por
 option(PN4D_BUILD_TRAIN "Build the libtorch trainer" ON)
 option(PN4D_BUILD_SERVICE "Build the DDS service and clients" ON)
 option(PN4D_ENGINE_ONLY "Build only the engine, its tests and its benchmark (engine work)" OFF)
+# Hostile-input checks (docs/design/hostile-input.md): PN4D_SANITIZE instruments
+# everything (scripts/sanitize.sh: "address,undefined" or "thread");
+# PN4D_FUZZ (clang) builds the libFuzzer harnesses of tests/fuzz instead of
+# the tests, under ASan and UBSan (scripts/fuzz.sh).
+set(PN4D_SANITIZE "" CACHE STRING "Sanitizers to build with, e.g. address,undefined or thread")
+option(PN4D_FUZZ "Build the libFuzzer harnesses (clang) instead of the tests" OFF)
 
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 set(CMAKE_LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
@@ -29,6 +35,23 @@ if(PN4D_NATIVE)
   # GCC 12 reports false "maybe-uninitialized" positives inside its own
   # AVX-512 intrinsic headers when Eigen inlines them (GCC bug 105593).
   add_compile_options(-Wno-maybe-uninitialized)
+endif()
+
+if(PN4D_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "PN4D_FUZZ needs clang (libFuzzer): CXX=clang++, or use scripts/fuzz.sh")
+  endif()
+  set(PN4D_SANITIZE "address,undefined")
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
+if(PN4D_SANITIZE)
+  # -O1 and line tables only: what the sanitizers need for reports with
+  # file and line, at a fraction of an -O3 -g build's compile time.
+  add_compile_options(-fsanitize=${PN4D_SANITIZE} -fno-omit-frame-pointer -O1 -g1)
+  if(PN4D_SANITIZE MATCHES "undefined")
+    add_compile_options(-fno-sanitize-recover=undefined)
+  endif()
+  add_link_options(-fsanitize=${PN4D_SANITIZE})
 endif()
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)

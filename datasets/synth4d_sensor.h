@@ -33,7 +33,6 @@ class DepthCamera {
   const Synth4DConfig& config_;
   Vec3 position_;
   Mat3 rotation_;  // camera to world: columns right, down, forward
-  float focal_ = 1;
   float half_width_ = 0, half_height_ = 0;
   std::vector<int> pixel_order_;
   // The region kept, in world coordinates: the table and its surroundings.

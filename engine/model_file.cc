@@ -16,19 +16,21 @@ Status ReadModelFile(const std::string& path, proto::ModelFile* file) {
   if (!in) return Status::IoError("cannot open model file '" + path + "'");
   std::stringstream ss;
   ss << in.rdbuf();
-  const std::string bytes = ss.str();
+  return ParseModelFile(ss.str(), "model file '" + path + "'", file);
+}
+
+Status ParseModelFile(const std::string& bytes, const std::string& origin, proto::ModelFile* file) {
   proto::ModelFile parsed;
   if (!parsed.ParseFromString(bytes)) {
-    return Status::Corrupt("model file '" + path + "' (" + std::to_string(bytes.size()) +
+    return Status::Corrupt(origin + " (" + std::to_string(bytes.size()) +
                            " bytes): not a pn4d model file, or truncated mid-record");
   }
   if (parsed.version() != kModelFileVersion) {
-    return Status::Unsupported("model file '" + path + "': version " +
-                               std::to_string(parsed.version()) + ", this build reads version " +
-                               std::to_string(kModelFileVersion));
+    return Status::Unsupported(origin + ": version " + std::to_string(parsed.version()) +
+                               ", this build reads version " + std::to_string(kModelFileVersion));
   }
   if (parsed.end_marker() != kModelFileEndMarker) {
-    return Status::Corrupt("model file '" + path + "' (" + std::to_string(bytes.size()) +
+    return Status::Corrupt(origin + " (" + std::to_string(bytes.size()) +
                            " bytes): truncated (the end marker is missing)");
   }
   *file = std::move(parsed);

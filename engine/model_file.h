@@ -19,6 +19,8 @@ inline constexpr uint64_t kModelFileEndMarker = 0x50'4e'34'44'45'4e'44'31ull;  /
 
 // Reads and parses; checks the version and end marker (not the tensors).
 Status ReadModelFile(const std::string& path, proto::ModelFile* file);
+// The same checks on a file's bytes; `origin` names them in messages.
+Status ParseModelFile(const std::string& bytes, const std::string& origin, proto::ModelFile* file);
 // Sets version and end marker, then writes atomically (temp file + rename).
 Status WriteModelFile(const std::string& path, proto::ModelFile file);
 

@@ -18,6 +18,8 @@ packages=(
   libfastrtps-dev fastddsgen default-jre-headless libconcurrentqueue-dev iproute2 util-linux
   # service tests: a second DDS vendor for interop
   cyclonedds-dev cyclonedds-tools
+  # fuzzing (scripts/fuzz.sh): clang with libFuzzer and its OpenMP
+  clang libclang-rt-dev libomp-dev
 )
 
 missing=()

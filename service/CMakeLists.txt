@@ -8,6 +8,8 @@ add_library(pn4d_service STATIC
   fleet_controller.cc
   serve_config.cc
   frame_validator.cc
+  sample_bounds.cc
+  batch_validator.cc
   pointcloud2_decoder.cc
   frame_from_wire.cc
   latency_recorder.cc

@@ -50,6 +50,13 @@ void BatchService::Submit(msg::BatchRequest request) {
   queue_.enqueue(std::move(request));
 }
 
+void BatchService::Refuse(const msg::BatchRequest& request, const Status& why) {
+  requests_.fetch_add(1, std::memory_order_relaxed);
+  log_->Warn(Problem::kBatch, "batch request '" + request.request_id() + "' from '" +
+                                  request.client_id() + "' refused: " + why.message());
+  Reply(request, msg::BATCH_INVALID_REQUEST, why.message());
+}
+
 void BatchService::WorkerLoop() {
   msg::BatchRequest req;
   while (!stop_.load()) {
@@ -87,38 +94,22 @@ void BatchService::Handle(const msg::BatchRequest& req, msg::BatchReply* reply) 
   };
   if (model_ == nullptr)
     return fail(msg::BATCH_NO_OFFLINE_MODEL, "the service has no model for batch");
-  if (req.request_id().empty()) return fail(msg::BATCH_INVALID_REQUEST, "request_id is empty");
+  BatchLimits limits;
+  limits.frame = options_.limits;
+  limits.max_frames = options_.max_frames;
+  limits.max_total_points = options_.max_total_points;
+  const Status valid = ValidateBatchRequest(req, limits);
+  if (!valid.ok()) return fail(msg::BATCH_INVALID_REQUEST, valid.message());
 
   std::vector<PointCloud> clouds;
   std::vector<uint64_t> seqs;
   if (!req.frames().empty()) {
-    if (req.frames().size() > static_cast<size_t>(options_.max_frames)) {
-      return fail(msg::BATCH_INVALID_REQUEST, "request has " + std::to_string(req.frames().size()) +
-                                                  " frames, expected at most " +
-                                                  std::to_string(options_.max_frames) +
-                                                  " (batch.max_frames)");
-    }
-    for (size_t i = 0; i < req.frames().size(); ++i) {
-      const auto& f = req.frames()[i];
-      const Status st = ValidatePoints(f.xyz().data(), f.xyz().size(), options_.limits);
-      if (!st.ok()) {
-        return fail(msg::BATCH_INVALID_REQUEST, "frame " + std::to_string(i) + ": " + st.message());
-      }
+    for (const auto& f : req.frames()) {
       const Eigen::Index n = static_cast<Eigen::Index>(f.xyz().size() / 3);
       clouds.emplace_back(Eigen::Map<const PointCloud>(f.xyz().data(), n, 3));
       seqs.push_back(f.seq());
     }
   } else {
-    if (req.stream_id().empty()) {
-      return fail(msg::BATCH_INVALID_REQUEST, "request has neither frames nor a stream_id");
-    }
-    if (req.last_seq() < req.first_seq() ||
-        req.last_seq() - req.first_seq() >= static_cast<uint64_t>(options_.max_frames)) {
-      return fail(msg::BATCH_INVALID_REQUEST,
-                  "seq range " + std::to_string(req.first_seq()) + ".." +
-                      std::to_string(req.last_seq()) + " is empty or longer than " +
-                      std::to_string(options_.max_frames) + " frames (batch.max_frames)");
-    }
     if (history_ == nullptr) return fail(msg::BATCH_NOT_FOUND, "the service retains no history");
     HistorySlice slice = history_->FetchHistory(req.stream_id(), req.first_seq(), req.last_seq(),
                                                 options_.history_timeout_ns);

@@ -16,6 +16,7 @@
 #include "concurrentqueue/blockingconcurrentqueue.h"
 #include "engine/model.h"
 #include "pn4d_batch.h"
+#include "service/batch_validator.h"
 #include "service/frame_validator.h"
 #include "service/pipeline.h"
 #include "service/rate_limited_log.h"
@@ -32,6 +33,7 @@ struct BatchOptions {
   int workers = 1;
   int queue_capacity = 8;
   int max_frames = 1024;
+  int64_t max_total_points = 4 * 1024 * 1024;  // over a request's inline frames
   int nice = 10;
   FrameLimits limits;
   int64_t history_timeout_ns = 2'000'000'000;
@@ -51,6 +53,9 @@ class BatchService {
   void Stop();
 
   void Submit(msg::BatchRequest request);
+  // Answers a request refused before it was decoded (its ids only are
+  // known) BATCH_INVALID_REQUEST, with `why`. Any thread.
+  void Refuse(const msg::BatchRequest& request, const Status& why);
 
   // Runs one request to completion on the calling thread.
   void Handle(const msg::BatchRequest& request, msg::BatchReply* reply) const;

@@ -13,6 +13,7 @@
 #include "pn4d_telemetryPubSubTypes.h"
 #include "sensor_msgs_pointcloud2PubSubTypes.h"
 #include "service/frame_from_wire.h"
+#include "service/sample_bounds.h"
 #include "wire/fleet_filter.h"
 #include "wire/participant.h"
 #include "wire/qos.h"
@@ -56,17 +57,20 @@ class CountingListener : public dds::DataReaderListener {
   bool warn_lost_ = true;
 };
 
-// The take loop of the frame readers: takes `reader`'s samples one at a time
-// into one reused sample and hands each that carries data to `on_sample`,
-// with the clocks read just before its take.
+// The take loop of the input readers: takes `reader`'s samples one at a
+// time into one reused sample and hands each that carries data to
+// `on_sample`, with the clocks read just before its take and, for a sample
+// refused for its size, that size (service/sample_bounds.h).
 template <typename Sample, typename OnSample>
 void TakeEachSample(dds::DataReader* reader, OnSample on_sample) {
   Sample sample;
   dds::SampleInfo info;
   for (;;) {
     const SampleArrival arrival = SampleArrival::Now();
+    (void)TakeOversizedSample();
     if (reader->take_next_sample(&sample, &info) != ReturnCode_t::RETCODE_OK) return;
-    if (info.valid_data) on_sample(sample, arrival);
+    const OversizedSample oversized = TakeOversizedSample();
+    if (info.valid_data) on_sample(sample, arrival, oversized);
   }
 }
 
@@ -81,19 +85,24 @@ class DdsService::FrameListener : public CountingListener {
   }
 
   void on_data_available(dds::DataReader* reader) override {
-    TakeEachSample<msg::PointFrame>(
-        reader, [this](msg::PointFrame& sample, const SampleArrival& arrival) {
-          if (!svc_->Serves(sample.stream_id(), arrival.steady_ns)) return;
-          FramePtr frame;
-          const Status st = FrameFromPointFrame(&sample, svc_->limits_, arrival, &frame);
-          if (!st.ok()) {
-            svc_->pipeline_->RefuseInvalid(sample.stream_id(), sample.seq(),
-                                           sample.source_stamp_ns(), sample.episode_id(), st);
-            return;
-          }
-          svc_->pipeline_->Submit(std::move(frame));
-          sample = msg::PointFrame();  // its stream id and points were moved out
-        });
+    TakeEachSample<msg::PointFrame>(reader, [this](msg::PointFrame& sample,
+                                                   const SampleArrival& arrival,
+                                                   const OversizedSample& oversized) {
+      if (oversized.bytes != 0) svc_->samples_oversized_.fetch_add(1);
+      if (!svc_->Serves(sample.stream_id(), arrival.steady_ns)) return;
+      FramePtr frame;
+      const Status st = oversized.bytes != 0
+                            ? OversizedStatus(oversized, "PointFrame",
+                                              "pipeline.max_points, pipeline.max_stream_id_length")
+                            : FrameFromPointFrame(&sample, svc_->limits_, arrival, &frame);
+      if (!st.ok()) {
+        svc_->pipeline_->RefuseInvalid(sample.stream_id(), sample.seq(), sample.source_stamp_ns(),
+                                       sample.episode_id(), st);
+        return;
+      }
+      svc_->pipeline_->Submit(std::move(frame));
+      sample = msg::PointFrame();  // its stream id and points were moved out
+    });
   }
 
  private:
@@ -111,13 +120,18 @@ class DdsService::Cloud2Listener : public CountingListener {
 
   void on_data_available(dds::DataReader* reader) override {
     TakeEachSample<sensor_msgs::msg::dds_::PointCloud2_>(
-        reader,
-        [this](const sensor_msgs::msg::dds_::PointCloud2_& cloud, const SampleArrival& arrival) {
+        reader, [this](const sensor_msgs::msg::dds_::PointCloud2_& cloud,
+                       const SampleArrival& arrival, const OversizedSample& oversized) {
+          if (oversized.bytes != 0) svc_->samples_oversized_.fetch_add(1);
           const std::string& stream_id =
               stream_id_from_frame_id_ ? cloud.header().frame_id() : topic_stream_id_;
           if (!svc_->Serves(stream_id, arrival.steady_ns)) return;
           FramePtr frame;
-          const Status st = FrameFromPointCloud2(cloud, stream_id, svc_->limits_, arrival, &frame);
+          const Status st =
+              oversized.bytes != 0
+                  ? OversizedStatus(oversized, "PointCloud2",
+                                    "pipeline.max_points x pipeline.max_point_step")
+                  : FrameFromPointCloud2(cloud, stream_id, svc_->limits_, arrival, &frame);
           if (!st.ok()) {
             const int64_t stamp_ns = PointCloud2StampNs(cloud);
             svc_->pipeline_->RefuseInvalid(stream_id, static_cast<uint64_t>(stamp_ns), stamp_ns, 0,
@@ -143,8 +157,17 @@ class DdsService::BatchListener : public CountingListener {
   void on_data_available(dds::DataReader* reader) override {
     msg::BatchRequest req;
     dds::SampleInfo info;
-    while (reader->take_next_sample(&req, &info) == ReturnCode_t::RETCODE_OK) {
-      if (info.valid_data) svc_->batch_->Submit(std::move(req));
+    for (;;) {
+      (void)TakeOversizedSample();
+      if (reader->take_next_sample(&req, &info) != ReturnCode_t::RETCODE_OK) return;
+      const OversizedSample oversized = TakeOversizedSample();
+      if (oversized.bytes != 0) {
+        svc_->samples_oversized_.fetch_add(1);
+        svc_->batch_->Refuse(req, OversizedStatus(oversized, "BatchRequest",
+                                                  "batch.max_frames, batch.max_total_points"));
+      } else if (info.valid_data) {
+        svc_->batch_->Submit(std::move(req));
+      }
       req = msg::BatchRequest();
     }
   }
@@ -201,6 +224,7 @@ DdsService::DdsService(const proto::ServeConfig& config, RateLimitedLog* log)
     : config_(config), log_(log), names_(wire::ResolveNames(config.topics())) {
   limits_.max_points = config.pipeline().max_points();
   limits_.max_stream_id_length = config.pipeline().max_stream_id_length();
+  limits_.max_point_step = config.pipeline().max_point_step();
   // Streams the DDS endpoints track: the live sessions plus room for the
   // streams being refused or ended, so refusal labels still go out.
   max_instances_ = std::max(1024, 4 * config.pipeline().max_sessions());
@@ -219,6 +243,31 @@ dds::Topic* DdsService::MakeTopic(const std::string& name, const std::string& ty
   return participant_->create_topic(name, type, dds::TOPIC_QOS_DEFAULT);
 }
 
+uint64_t DdsService::samples_malformed() const { return MalformedSamples() - malformed_at_start_; }
+
+Status DdsService::RegisterBoundedTypes() {
+  BatchLimits batch;
+  batch.frame = limits_;
+  batch.max_frames = config_.batch().max_frames();
+  batch.max_total_points = config_.batch().max_total_points();
+  const uint32_t frame_bound = PointFrameSampleBound(limits_);
+  const uint32_t cloud_bound = PointCloud2SampleBound(limits_);
+  const uint32_t batch_bound = BatchRequestSampleBound(batch);
+  auto reg = [&](dds::TopicDataType* t, const std::string& name, bool keyed) {
+    if (!keyed) t->m_isGetKeyDefined = false;
+    return dds::TypeSupport(t).register_type(participant_, name) == ReturnCode_t::RETCODE_OK;
+  };
+  if (!reg(new BoundedPointFrameType(frame_bound), names_.frames.type, names_.frames.keyed) ||
+      !reg(new BoundedPointCloud2Type(cloud_bound), wire::kPointCloud2TypeName, false) ||
+      !reg(new BoundedBatchRequestType(batch_bound), names_.batch_request.type, false)) {
+    return Status::IoError("cannot register the bounded input types");
+  }
+  malformed_at_start_ = MalformedSamples();
+  spdlog::info("input samples bounded to {} B (frames), {} B (PointCloud2), {} B (batch requests)",
+               frame_bound, cloud_bound, batch_bound);
+  return Status::Ok();
+}
+
 Status DdsService::OpenWriters() {
   wire::ParticipantOptions po;
   po.domain_id = config_.domain_id();
@@ -232,6 +281,7 @@ Status DdsService::OpenWriters() {
   if (ownership_ != nullptr) po.lease_ms = config_.fleet().lease_ms();
   PN4D_RETURN_IF_ERROR(wire::CreateParticipant(po, &participant_));
 
+  PN4D_RETURN_IF_ERROR(RegisterBoundedTypes());
   PN4D_RETURN_IF_ERROR(wire::RegisterTypes(participant_, names_));
   publisher_ = participant_->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
   subscriber_ = participant_->create_subscriber(dds::SUBSCRIBER_QOS_DEFAULT);

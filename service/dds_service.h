@@ -73,6 +73,10 @@ class DdsService : public LabelSink, public BatchReplySink {
 
   uint64_t samples_lost() const { return samples_lost_.load(); }
   uint64_t samples_rejected() const { return samples_rejected_.load(); }
+  // Input samples refused before decoding: larger than their type's bound
+  // (service/sample_bounds.h), or undecodable.
+  uint64_t samples_oversized() const { return samples_oversized_.load(); }
+  uint64_t samples_malformed() const;
   const wire::ServiceNames& names() const { return names_; }
 
   class FrameListener;
@@ -89,6 +93,8 @@ class DdsService : public LabelSink, public BatchReplySink {
   eprosima::fastdds::dds::Topic* MakeTopic(const std::string& name, const std::string& type);
   // Whether this replica serves the stream now; counts the frames it drops.
   bool Serves(const std::string& stream_id, int64_t now_ns);
+  // The input types with their sample bounds, registered before the rest.
+  Status RegisterBoundedTypes();
 
   const proto::ServeConfig& config_;
   RateLimitedLog* log_;
@@ -121,6 +127,8 @@ class DdsService : public LabelSink, public BatchReplySink {
 
   std::atomic<uint64_t> samples_lost_{0};
   std::atomic<uint64_t> samples_rejected_{0};
+  std::atomic<uint64_t> samples_oversized_{0};
+  uint64_t malformed_at_start_ = 0;
 };
 
 }  // namespace pn4d::service

@@ -54,6 +54,12 @@ Status FrameFromPointCloud2(const sensor_msgs::msg::dds_::PointCloud2_& cloud,
                             const std::string& stream_id, const FrameLimits& limits,
                             const SampleArrival& arrival, FramePtr* frame) {
   PN4D_RETURN_IF_ERROR(ValidateStreamId(stream_id, limits));
+  if (cloud.point_step() > static_cast<uint32_t>(limits.max_point_step)) {
+    return Status::InvalidArgument("PointCloud2 point_step " + std::to_string(cloud.point_step()) +
+                                   " bytes, expected at most " +
+                                   std::to_string(limits.max_point_step) +
+                                   " (pipeline.max_point_step)");
+  }
   auto decoded = std::make_unique<Frame>();
   PN4D_RETURN_IF_ERROR(DecodePointCloud2(cloud, limits.max_points, &decoded->xyz));
   PN4D_RETURN_IF_ERROR(ValidatePoints(decoded->xyz.data(), decoded->xyz.size(), limits));

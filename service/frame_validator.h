@@ -14,6 +14,7 @@ namespace pn4d::service {
 struct FrameLimits {
   int max_points = 200000;
   int max_stream_id_length = 128;
+  int max_point_step = 64;  // PointCloud2 bytes per point (docs/design/hostile-input.md)
 };
 
 // Non-empty, at most max_stream_id_length bytes, printable ASCII (it names a

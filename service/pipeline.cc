@@ -32,6 +32,7 @@ PipelineOptions PipelineOptionsFromConfig(const proto::ServeConfig& c) {
   o.backpressure = p.backpressure();
   o.limits.max_points = p.max_points();
   o.limits.max_stream_id_length = p.max_stream_id_length();
+  o.limits.max_point_step = p.max_point_step();
   o.max_sessions = p.max_sessions();
   o.idle_timeout_ns = static_cast<int64_t>(p.idle_timeout_ms()) * 1'000'000;
   o.history_frames = p.history_frames();

@@ -35,6 +35,7 @@ void FillServeDefaults(proto::ServeConfig* c) {
   if (p->max_frames_per_turn() == 0) p->set_max_frames_per_turn(4);
   if (p->max_points() == 0) p->set_max_points(200000);
   if (p->max_stream_id_length() == 0) p->set_max_stream_id_length(128);
+  if (p->max_point_step() == 0) p->set_max_point_step(64);
   if (p->max_sessions() == 0) p->set_max_sessions(64);
   if (p->idle_timeout_ms() == 0) p->set_idle_timeout_ms(10000);
   if (p->history_frames() == 0) p->set_history_frames(64);
@@ -43,6 +44,7 @@ void FillServeDefaults(proto::ServeConfig* c) {
   if (b->workers() == 0) b->set_workers(1);
   if (b->queue_capacity() == 0) b->set_queue_capacity(8);
   if (b->max_frames() == 0) b->set_max_frames(1024);
+  if (b->max_total_points() == 0) b->set_max_total_points(4 << 20);
   if (b->nice() == 0) b->set_nice(10);
   if (c->telemetry_period_ms() == 0) c->set_telemetry_period_ms(1000);
   if (c->telemetry_max_streams() == 0) c->set_telemetry_max_streams(64);
@@ -76,6 +78,7 @@ Status ValidateServeConfig(const proto::ServeConfig& c) {
   PN4D_RETURN_IF_ERROR(Range("pipeline.max_frames_per_turn", p.max_frames_per_turn(), 1, 4096));
   PN4D_RETURN_IF_ERROR(Range("pipeline.max_points", p.max_points(), 1, 10'000'000));
   PN4D_RETURN_IF_ERROR(Range("pipeline.max_stream_id_length", p.max_stream_id_length(), 1, 4096));
+  PN4D_RETURN_IF_ERROR(Range("pipeline.max_point_step", p.max_point_step(), 12, 4096));
   PN4D_RETURN_IF_ERROR(Range("pipeline.max_sessions", p.max_sessions(), 1, 100000));
   PN4D_RETURN_IF_ERROR(Range("pipeline.idle_timeout_ms", p.idle_timeout_ms(), 1, 86'400'000));
   PN4D_RETURN_IF_ERROR(Range("pipeline.history_frames", p.history_frames(), 0, 1'000'000));
@@ -85,6 +88,8 @@ Status ValidateServeConfig(const proto::ServeConfig& c) {
   PN4D_RETURN_IF_ERROR(Range("batch.workers", b.workers(), 1, 64));
   PN4D_RETURN_IF_ERROR(Range("batch.queue_capacity", b.queue_capacity(), 1, 100000));
   PN4D_RETURN_IF_ERROR(Range("batch.max_frames", b.max_frames(), 1, 1'000'000));
+  // 12 bytes a point: a request's sample bound stays under 4 GiB.
+  PN4D_RETURN_IF_ERROR(Range("batch.max_total_points", b.max_total_points(), 1, int64_t{1} << 28));
   PN4D_RETURN_IF_ERROR(Range("batch.nice", b.nice(), 0, 19));
   PN4D_RETURN_IF_ERROR(Range("telemetry_period_ms", c.telemetry_period_ms(), 10, 3'600'000));
   PN4D_RETURN_IF_ERROR(Range("telemetry_max_streams", c.telemetry_max_streams(), 0, 100000));

@@ -111,6 +111,8 @@ void Report(const pn4d::proto::ServeConfig& c, svc::Pipeline& pipeline, svc::Bat
   t.batch_requests(batch.requests());
   t.dds_samples_lost(dds.samples_lost());
   t.dds_samples_rejected(dds.samples_rejected());
+  t.samples_oversized(dds.samples_oversized());
+  t.samples_malformed(dds.samples_malformed());
   if (fleet != nullptr) {
     t.fleet_members(ownership.members());
     t.frames_not_served(dds.frames_not_served());
@@ -122,10 +124,10 @@ void Report(const pn4d::proto::ServeConfig& c, svc::Pipeline& pipeline, svc::Bat
     const auto& tot = t.total();
     spdlog::info(
         "final: {} frames in, {} processed, {} dropped (queue full), {} duplicate, {} at "
-        "shutdown, {} invalid, {} over session limit, {} DDS lost",
+        "shutdown, {} invalid, {} over session limit, {} DDS lost, {} oversized, {} malformed",
         tot.frames_in(), tot.frames_processed(), tot.dropped_queue_full(), tot.dropped_duplicate(),
         tot.dropped_shutdown(), tot.rejected_invalid(), tot.rejected_session_limit(),
-        t.dds_samples_lost());
+        t.dds_samples_lost(), t.samples_oversized(), t.samples_malformed());
   }
 }
 
@@ -263,9 +265,11 @@ int main(int argc, char** argv) {
   bo.workers = config.batch().workers();
   bo.queue_capacity = config.batch().queue_capacity();
   bo.max_frames = config.batch().max_frames();
+  bo.max_total_points = config.batch().max_total_points();
   bo.nice = config.batch().nice();
   bo.limits.max_points = config.pipeline().max_points();
   bo.limits.max_stream_id_length = config.pipeline().max_stream_id_length();
+  bo.limits.max_point_step = config.pipeline().max_point_step();
   svc::BatchService batch(batch_model, bo, &pipeline, &dds, &log);
   pipeline.Start();
   batch.Start();

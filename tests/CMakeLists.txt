@@ -3,6 +3,12 @@
 # private network namespace (see pn4d_add_netns_test).
 include(GoogleTest)
 
+# A fuzzing build holds the harnesses alone (tests/fuzz, scripts/fuzz.sh).
+if(PN4D_FUZZ)
+  add_subdirectory(fuzz)
+  return()
+endif()
+
 # pn4d_add_test(NAME name SOURCES ... LIBS ...): one GoogleTest binary, each
 # TEST registered with ctest.
 function(pn4d_add_test)

@@ -100,6 +100,12 @@ Status CreateDiscoveryServer(int domain_id, int id, const std::string& listen,
 
 Status RegisterTypes(dds::DomainParticipant* participant, const ServiceNames& names) {
   auto reg = [&](dds::TopicDataType* t, const std::string& name, bool keyed = false) {
+    // A type support registered under the name before (the service's
+    // bounded input types) is kept.
+    if (!participant->find_type(name).empty()) {
+      delete t;
+      return true;
+    }
     if (!keyed) t->m_isGetKeyDefined = false;
     return dds::TypeSupport(t).register_type(participant, name) == ReturnCode_t::RETCODE_OK;
   };

@@ -10,7 +10,14 @@ add_dependencies(pn4d_service_testing pn4d-serve)
 pn4d_add_test(NAME service_unit_test
   SOURCES bounded_ring_test.cc latency_recorder_test.cc frame_validator_test.cc
           pointcloud2_decoder_test.cc serve_config_test.cc pipeline_test.cc batch_service_test.cc
+          sample_bounds_test.cc
   LIBS pn4d_service pn4d_service_testing)
+
+# Oversized and malformed samples against the real daemon
+# (docs/design/hostile-input.md).
+pn4d_add_netns_test(NAME hostile_input_e2e_test TIMEOUT 120
+  SOURCES hostile_input_e2e_test.cc
+  LIBS pn4d_service pn4d_clients pn4d_service_testing)
 
 pn4d_add_netns_test(NAME serve_e2e_test TIMEOUT 180
   SOURCES serve_e2e_test.cc

@@ -51,6 +51,22 @@ TEST(ServeConfig, FleetDefaultsAndLimits) {
       << st.message();
 }
 
+TEST(ServeConfig, SampleBoundLimitsHaveDefaultsAndRanges) {
+  proto::ServeConfig c;
+  ASSERT_TRUE(ParseFillValidate("model: \"m\"", &c).ok());
+  EXPECT_EQ(c.pipeline().max_point_step(), 64);
+  EXPECT_EQ(c.batch().max_total_points(), 4 << 20);
+  Status st = ParseFillValidate("model: \"m\" batch { max_total_points: 300000000 }", &c);
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("batch.max_total_points: 300000000, expected 1..268435456"),
+            std::string::npos)
+      << st.message();
+  st = ParseFillValidate("model: \"m\" pipeline { max_point_step: 8 }", &c);
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("pipeline.max_point_step: 8, expected 12..4096"), std::string::npos)
+      << st.message();
+}
+
 TEST(ServeConfig, InvalidValueNamesTheField) {
   proto::ServeConfig c;
   const Status st = ParseFillValidate("model: \"m\" pipeline { workers: -3 }", &c);

@@ -26,6 +26,7 @@ class ServeProcess {
   std::string Log() const;
   // Exit code once running() has seen the process end (-1 before, or if killed).
   int exit_code() const { return exit_code_; }
+  pid_t pid() const { return pid_; }
 
  private:
   pid_t pid_ = -1;

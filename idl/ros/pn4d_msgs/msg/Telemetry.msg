@@ -17,3 +17,5 @@ string[] fleet_members
 uint64 frames_not_served
 uint64 streams_handed_over
 uint64 streams_adopted
+uint64 samples_oversized
+uint64 samples_malformed

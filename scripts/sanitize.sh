@@ -1,0 +1,87 @@
+#!/usr/bin/env bash
+# Builds pn4d under sanitizers (without the libtorch trainer) and runs tests
+# under them, timing each part:
+#   asan  ASan + UBSan (build-asan/) over the unit tests and the service tests
+#   tsan  TSan (build-tsan/) over the pipeline unit tests and the service tests
+# A sanitizer report fails the test binary it happens in; the summary table
+# names each step's time and result, and each binary's log stays in
+# <build>/sanitize-logs/.
+#
+# Usage: scripts/sanitize.sh [asan|tsan|all]
+#   PN4D_JOBS        build parallelism (nproc)
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+which="${1:-all}"
+case "$which" in asan | tsan | all) ;; *)
+  echo "sanitize.sh: '$which', expected asan, tsan or all" >&2
+  exit 2
+  ;;
+esac
+jobs="${PN4D_JOBS:-$(nproc)}"
+launcher=()
+if command -v ccache >/dev/null; then launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache -DCMAKE_C_COMPILER_LAUNCHER=ccache); fi
+
+# Unit tests, and the service tests (pipeline, batch, end to end, fleet,
+# Cyclone interop, hostile input); each runs as its binary, the DDS ones in
+# a private network namespace. The trainer's tests need libtorch, which is
+# not instrumented: left out.
+asan_unit=(common_unit_test engine_tests datasets_metrics_test datasets_raycast_test
+  datasets_synth4d_test datasets_hoi4d_h5_test datasets_recording_test datasets_augment_test
+  service_unit_test fleet_unit_test clients_unit_test)
+asan_netns=(serve_e2e_test hostile_input_e2e_test fleet_e2e_test cyclone_interop_test)
+# The pipeline's threads (service_unit_test holds the pipeline and batch
+# tests, fleet_unit_test the hand-over) and the daemon end to end.
+tsan_unit=(service_unit_test fleet_unit_test)
+tsan_netns=(serve_e2e_test hostile_input_e2e_test)
+
+export ASAN_OPTIONS="detect_leaks=1:abort_on_error=1${ASAN_OPTIONS:+:$ASAN_OPTIONS}"
+export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1${UBSAN_OPTIONS:+:$UBSAN_OPTIONS}"
+export TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1${TSAN_OPTIONS:+:$TSAN_OPTIONS}"
+# The engine's OpenMP (libgomp) is not instrumented: its barriers are
+# invisible to TSan, so TSan runs the engine single-threaded.
+tsan_env=(OMP_NUM_THREADS=1)
+
+summary=()
+failed=0
+run() {  # name build-dir sanitizers unit-array netns-array [env...]
+  local name=$1 dir=$2 sanitizers=$3
+  local -n unit=$4 netns=$5
+  shift 5
+  local env=("$@") t0 t1 t rc logdir
+  t0=$(date +%s)
+  cmake -S "$root" -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DPN4D_BUILD_TRAIN=OFF \
+    -DPN4D_NATIVE=OFF -DPN4D_WERROR=ON -DPN4D_SANITIZE="$sanitizers" "${launcher[@]}" >/dev/null
+  cmake --build "$dir" -j "$jobs" --target pn4d-serve pn4d "${unit[@]}" "${netns[@]}"
+  t1=$(date +%s)
+  summary+=("| $name | build | $((t1 - t0)) | done |")
+  logdir="$dir/sanitize-logs"
+  mkdir -p "$logdir"
+  for test in "${unit[@]}" "${netns[@]}"; do
+    [ -x "$dir/tests/$test" ] || { summary+=("| $name | $test | 0 | not built |"); continue; }
+    local wrap=()
+    if printf '%s\n' "${netns[@]}" | grep -qx "$test"; then wrap=("$root/scripts/netns-exec.sh"); fi
+    t=$(date +%s)
+    set +e
+    (cd "$root" && env "${env[@]}" "${wrap[@]}" "$dir/tests/$test") >"$logdir/$test.log" 2>&1
+    rc=$?
+    set -e
+    if [ $rc -eq 0 ]; then
+      summary+=("| $name | $test | $(($(date +%s) - t)) | pass |")
+    else
+      failed=1
+      summary+=("| $name | $test | $(($(date +%s) - t)) | FAIL rc $rc: $(grep -m1 -oE '(ERROR|WARNING): [A-Za-z]+Sanitizer: [^(]+|runtime error: .{0,80}|\[  FAILED  \] [^ ]+' "$logdir/$test.log" | head -1) ($logdir/$test.log) |")
+    fi
+  done
+}
+if [ "$which" != tsan ]; then
+  run "ASan+UBSan" "${PN4D_ASAN_BUILD_DIR:-$root/build-asan}" address,undefined asan_unit asan_netns
+fi
+if [ "$which" != asan ]; then
+  run "TSan" "${PN4D_TSAN_BUILD_DIR:-$root/build-tsan}" thread tsan_unit tsan_netns "${tsan_env[@]}"
+fi
+
+echo
+echo "| sanitizers | step | seconds | result |"
+echo "|---|---|---:|---|"
+printf '%s\n' "${summary[@]}"
+exit $failed

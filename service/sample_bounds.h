@@ -1,0 +1,100 @@
+// Bounds on the serialised samples pn4d-serve reads, derived from its
+// config (pipeline.max_points, max_stream_id_length, max_point_step, the
+// batch limits), and the DDS type supports that enforce them before a
+// sample is deserialised (docs/design/hostile-input.md).
+//
+// Fast DDS hands a type support the received payload; these check its
+// length first, so an oversized sample never costs its deserialised copy
+// (for a PointCloud2 or a batch request, the point data again, and for a
+// sequence of structs up to ~40 bytes per payload byte). An oversized
+// sample is not thrown away silently: its head (the fields that say who
+// sent it: stream id, seq, stamp; request and client ids) is read, with a
+// bound on every string, into an otherwise empty sample, and the take loop
+// learns its size from TakeOversizedSample(), so it can send a refusal and
+// count it. A payload Fast CDR cannot decode (truncated, bad encapsulation)
+// is refused (deserialize returns false) instead of letting Fast CDR's
+// exception escape into Fast DDS's take.
+//
+// The type supports are registered under the generated types' names, so
+// the wire contract (and ROS 2 compatibility) does not change. Their
+// deserialize is safe from any thread; TakeOversizedSample reads the
+// calling thread's last deserialisation, which is the take just made on it.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "common/status.h"
+#include "pn4d_batchPubSubTypes.h"
+#include "pn4d_framesPubSubTypes.h"
+#include "sensor_msgs_pointcloud2PubSubTypes.h"
+#include "service/frame_validator.h"
+
+namespace pn4d::service {
+
+// The bounds a batch request is held to (batch.*, and the frame limits).
+struct BatchLimits {
+  FrameLimits frame;
+  int max_frames = 1024;
+  int64_t max_total_points = 4 * 1024 * 1024;
+};
+
+// Fixed parts of the bounds: the wire allows more, the service does not.
+inline constexpr int kMaxPointChannels =
+    4;  // PointFrame.channels (intensity, ring, time, one more)
+inline constexpr int kMaxChannelNameBytes = 64;  // PointChannel.name
+inline constexpr int kMaxPointFields = 32;       // PointCloud2.fields
+inline constexpr int kMaxFieldNameBytes = 64;    // PointField.name
+inline constexpr int kMaxFrameIdBytes =
+    256;  // PointCloud2 frame_id; ids read off an oversized sample
+inline constexpr int kMaxBatchIdBytes = 256;  // BatchRequest request_id, client_id
+
+// The largest serialised sample (CDR, with its encapsulation) the service
+// accepts per input type, in bytes; at most UINT32_MAX.
+uint32_t PointFrameSampleBound(const FrameLimits& limits);
+uint32_t PointCloud2SampleBound(const FrameLimits& limits);
+uint32_t BatchRequestSampleBound(const BatchLimits& limits);
+
+// What the last deserialisation on this thread refused for its size
+// (bytes = 0: it did not). Reading it clears it.
+struct OversizedSample {
+  uint32_t bytes = 0;
+  uint32_t bound = 0;
+};
+OversizedSample TakeOversizedSample();
+// The refusal, naming the sizes and the config fields the bound comes from.
+Status OversizedStatus(const OversizedSample& oversized, const std::string& what,
+                       const std::string& bound_from);
+
+// Payloads refused as undecodable by any of these type supports, since the
+// process started (for telemetry).
+uint64_t MalformedSamples();
+
+class BoundedPointFrameType : public msg::PointFramePubSubType {
+ public:
+  explicit BoundedPointFrameType(uint32_t bound_bytes) : bound_(bound_bytes) {}
+  bool deserialize(eprosima::fastrtps::rtps::SerializedPayload_t* payload, void* data) override;
+
+ private:
+  const uint32_t bound_;
+};
+
+class BoundedPointCloud2Type : public sensor_msgs::msg::dds_::PointCloud2_PubSubType {
+ public:
+  explicit BoundedPointCloud2Type(uint32_t bound_bytes) : bound_(bound_bytes) {}
+  bool deserialize(eprosima::fastrtps::rtps::SerializedPayload_t* payload, void* data) override;
+
+ private:
+  const uint32_t bound_;
+};
+
+class BoundedBatchRequestType : public msg::BatchRequestPubSubType {
+ public:
+  explicit BoundedBatchRequestType(uint32_t bound_bytes) : bound_(bound_bytes) {}
+  bool deserialize(eprosima::fastrtps::rtps::SerializedPayload_t* payload, void* data) override;
+
+ private:
+  const uint32_t bound_;
+};
+
+}  // namespace pn4d::service

@@ -1,0 +1,357 @@
+// Hostile input against the real pn4d-serve process, inside this test's
+// private network namespace: every oversized or malformed class of input
+// sample (docs/design/hostile-input.md) is refused as stated, counted in
+// telemetry, and the daemon stays up and keeps labelling.
+//
+// Malformed samples come from a raw writer: a type support registered
+// under the real type name that writes whatever bytes it is given, as a
+// hostile or broken peer would.
+#include <gtest/gtest.h>
+#include <signal.h>
+
+#include <chrono>
+#include <condition_variable>
+#include <cstring>
+#include <fastdds/dds/domain/DomainParticipant.hpp>
+#include <fastdds/dds/publisher/DataWriter.hpp>
+#include <fastdds/dds/publisher/Publisher.hpp>
+#include <fastdds/dds/topic/TopicDataType.hpp>
+#include <fastdds/dds/topic/TypeSupport.hpp>
+#include <fstream>
+#include <map>
+#include <mutex>
+#include <thread>
+
+#include "clients/client.h"
+#include "pn4d_framesPubSubTypes.h"
+#include "sensor_msgs_pointcloud2PubSubTypes.h"
+#include "tests/service/serve_process.h"
+#include "tests/service/test_model.h"
+#include "wire/participant.h"
+#include "wire/qos.h"
+#include "wire/topic_names.h"
+
+namespace pn4d::service {
+namespace {
+
+namespace dds = eprosima::fastdds::dds;
+using eprosima::fastrtps::rtps::InstanceHandle_t;
+using eprosima::fastrtps::rtps::SerializedPayload_t;
+
+// A sample of a raw writer: the bytes sent as the serialised payload
+// (encapsulation included), and the instance it is written under.
+struct RawSample {
+  std::vector<uint8_t> bytes;
+  uint8_t instance = 0;
+};
+
+class RawType : public dds::TopicDataType {
+ public:
+  RawType(const std::string& name, bool keyed) {
+    setName(name.c_str());
+    m_typeSize = 1 << 16;
+    m_isGetKeyDefined = keyed;
+  }
+  bool serialize(void* data, SerializedPayload_t* payload) override {
+    const auto* s = static_cast<RawSample*>(data);
+    if (payload->max_size < s->bytes.size()) return false;
+    std::memcpy(payload->data, s->bytes.data(), s->bytes.size());
+    payload->length = static_cast<uint32_t>(s->bytes.size());
+    payload->encapsulation = CDR_LE;
+    return true;
+  }
+  bool deserialize(SerializedPayload_t*, void*) override { return false; }
+  std::function<uint32_t()> getSerializedSizeProvider(void* data) override {
+    return [data] { return static_cast<uint32_t>(static_cast<RawSample*>(data)->bytes.size()); };
+  }
+  void* createData() override { return new RawSample(); }
+  void deleteData(void* data) override { delete static_cast<RawSample*>(data); }
+  bool getKey(void* data, InstanceHandle_t* handle, bool) override {
+    std::memset(handle->value, 0, 16);
+    handle->value[0] = static_cast<RawSample*>(data)->instance;
+    handle->value[15] = 1;
+    return true;
+  }
+};
+
+// Serialises a real sample the way its writer would.
+template <typename Type, typename Sample>
+std::vector<uint8_t> Serialise(Sample sample) {
+  Type type;
+  SerializedPayload_t payload(type.getSerializedSizeProvider(&sample)());
+  EXPECT_TRUE(type.serialize(&sample, &payload));
+  return std::vector<uint8_t>(payload.data, payload.data + payload.length);
+}
+
+class Labels {
+ public:
+  void Add(const msg::FrameLabels& l) {
+    std::lock_guard lock(mu_);
+    by_stream_[l.stream_id()].push_back(l);
+    cv_.notify_all();
+  }
+  bool Wait(const std::string& id, size_t n, int timeout_ms = 15000) {
+    std::unique_lock lock(mu_);
+    return cv_.wait_for(lock, std::chrono::milliseconds(timeout_ms),
+                        [&] { return by_stream_[id].size() >= n; });
+  }
+  std::vector<msg::FrameLabels> Of(const std::string& id) {
+    std::lock_guard lock(mu_);
+    return by_stream_[id];
+  }
+  size_t Streams() {
+    std::lock_guard lock(mu_);
+    return by_stream_.size();
+  }
+
+ private:
+  std::mutex mu_;
+  std::condition_variable cv_;
+  std::map<std::string, std::vector<msg::FrameLabels>> by_stream_;
+};
+
+// The daemon's peak resident memory (VmHWM), in MiB, for the log.
+long PeakRssMib(int pid) {
+  std::ifstream status("/proc/" + std::to_string(pid) + "/status");
+  std::string line;
+  while (std::getline(status, line)) {
+    if (line.rfind("VmHWM:", 0) == 0) return std::stol(line.substr(6)) / 1024;
+  }
+  return -1;
+}
+
+class HostileInput : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    domain_ = testing::TestDomain();
+    const std::string dir = ::testing::TempDir();
+    model_ = testing::WriteRandomModel("tiny", false, 5);
+    const std::string cfg = dir + "/hostile_" + std::to_string(domain_) + ".textproto";
+    std::ofstream(cfg) << R"(
+pipeline { workers: 1 max_points: 1024 idle_timeout_ms: 60000 }
+batch { max_frames: 4 max_total_points: 2048 }
+topics { pointcloud2: "/lidar" }
+telemetry_period_ms: 200
+model: ")" << model_ << "\"\ndds_profiles_file: \""
+                       << testing::ProfilesFile()
+                       << "\"\ndds_participant_profile: \"pn4d_shm\"\ndomain_id: " << domain_
+                       << "\n";
+    process_ = std::make_unique<testing::ServeProcess>(
+        std::vector<std::string>{"--config", cfg},
+        dir + "/hostile_" + std::to_string(domain_) + ".log");
+    clients::ClientOptions co;
+    co.domain_id = domain_;
+    co.profiles_file = testing::ProfilesFile();
+    co.profile = "pn4d_shm";
+    ASSERT_TRUE(clients::Client::Create(co, &client_).ok());
+    ASSERT_TRUE(
+        client_->SubscribeLabels([this](const msg::FrameLabels& l) { labels_.Add(l); }).ok());
+    ASSERT_TRUE(client_
+                    ->SubscribeTelemetry([this](const msg::Telemetry& t) {
+                      std::lock_guard lock(telemetry_mu_);
+                      last_telemetry_ = t;
+                      cv_.notify_all();
+                    })
+                    .ok());
+    ASSERT_TRUE(client_->WaitForService(15000)) << process_->Log();
+    ASSERT_TRUE(client_->WaitForCloudReader("/lidar", 15000)) << process_->Log();
+    OpenRawWriter();
+  }
+
+  void TearDown() override {
+    if (raw_participant_ != nullptr) wire::DeleteParticipant(raw_participant_);
+    client_.reset();
+    if (process_) {
+      EXPECT_EQ(process_->Stop(SIGTERM, 15000), 0) << process_->Log();
+    }
+  }
+
+  void OpenRawWriter() {
+    wire::ParticipantOptions po;
+    po.domain_id = domain_;
+    po.profiles_file = testing::ProfilesFile();
+    po.profile = "pn4d_shm";
+    po.name = "hostile-peer";
+    ASSERT_TRUE(wire::CreateParticipant(po, &raw_participant_).ok());
+    const wire::ServiceNames names = wire::ResolveNames(proto::ServeTopics());
+    auto writer = [&](const std::string& topic, const std::string& type, bool keyed) {
+      EXPECT_EQ(dds::TypeSupport(new RawType(type, keyed)).register_type(raw_participant_, type),
+                ReturnCode_t::RETCODE_OK);
+      dds::Topic* t = raw_participant_->create_topic(topic, type, dds::TOPIC_QOS_DEFAULT);
+      EXPECT_NE(t, nullptr);
+      dds::Publisher* p = raw_participant_->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
+      return p->create_datawriter(t, wire::WriterQos(wire::DefaultInputQos(), 16));
+    };
+    raw_frames_ = writer(names.frames.topic, names.frames.type, names.frames.keyed);
+    raw_cloud_ = writer(wire::RosTopicName("/lidar"), wire::kPointCloud2TypeName, false);
+    ASSERT_NE(raw_frames_, nullptr);
+    ASSERT_NE(raw_cloud_, nullptr);
+    for (dds::DataWriter* w : {raw_frames_, raw_cloud_}) {
+      const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(15);
+      dds::PublicationMatchedStatus matched;
+      while (w->get_publication_matched_status(matched) == ReturnCode_t::RETCODE_OK &&
+             matched.current_count == 0 && std::chrono::steady_clock::now() < deadline) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      }
+      ASSERT_GT(matched.current_count, 0) << "the raw writer found no service reader";
+    }
+  }
+
+  void SendRaw(dds::DataWriter* w, std::vector<uint8_t> bytes, uint8_t instance) {
+    RawSample s{std::move(bytes), instance};
+    ASSERT_TRUE(w->write(&s));
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+
+  msg::PointFrame Frame(const std::string& id, uint64_t seq, int points) {
+    msg::PointFrame f;
+    f.stream_id(id);
+    f.seq(seq);
+    f.source_stamp_ns(1000 + static_cast<int64_t>(seq));
+    f.xyz(testing::RandomPoints(static_cast<uint32_t>(seq + 1), points));
+    return f;
+  }
+
+  // Waits for a report whose counters reach these.
+  bool WaitTelemetry(uint64_t oversized, uint64_t malformed, msg::Telemetry* out) {
+    std::unique_lock lock(telemetry_mu_);
+    const bool ok = cv_.wait_for(lock, std::chrono::seconds(10), [&] {
+      return last_telemetry_.samples_oversized() >= oversized &&
+             last_telemetry_.samples_malformed() >= malformed;
+    });
+    *out = last_telemetry_;
+    return ok;
+  }
+
+  int domain_ = 0;
+  std::string model_;
+  std::unique_ptr<testing::ServeProcess> process_;
+  std::unique_ptr<clients::Client> client_;
+  Labels labels_;
+  std::mutex telemetry_mu_;
+  std::condition_variable cv_;
+  msg::Telemetry last_telemetry_;
+  dds::DomainParticipant* raw_participant_ = nullptr;
+  dds::DataWriter* raw_frames_ = nullptr;
+  dds::DataWriter* raw_cloud_ = nullptr;
+};
+
+TEST_F(HostileInput, EveryOversizedOrMalformedSampleIsRefusedAndTheDaemonStaysUp) {
+  // A valid frame first: the stream is live, and labelled as usual.
+  ASSERT_TRUE(client_->PublishFrame(Frame("robot", 1, 500)).ok());
+  ASSERT_TRUE(labels_.Wait("robot", 1)) << process_->Log();
+  EXPECT_EQ(labels_.Of("robot")[0].status(), msg::STATUS_OK);
+
+  // 1. A native frame over its bound (3000 points, max_points 1024):
+  //    refused before decoding, with a label naming the sizes.
+  ASSERT_TRUE(client_->PublishFrame(Frame("robot", 2, 3000)).ok());
+  ASSERT_TRUE(labels_.Wait("robot", 2)) << process_->Log();
+  const msg::FrameLabels big = labels_.Of("robot")[1];
+  EXPECT_EQ(big.status(), msg::STATUS_INVALID_INPUT);
+  EXPECT_EQ(big.seq(), 2u);
+  EXPECT_NE(big.status_detail().find("refused before decoding"), std::string::npos)
+      << big.status_detail();
+  EXPECT_NE(big.status_detail().find("pipeline.max_points"), std::string::npos);
+
+  // 2. A frame within its bound but over max_points after decoding
+  //    (1100 points): the validator's refusal, as before.
+  ASSERT_TRUE(client_->PublishFrame(Frame("robot", 3, 1100)).ok());
+  ASSERT_TRUE(labels_.Wait("robot", 3)) << process_->Log();
+  EXPECT_EQ(labels_.Of("robot")[2].status(), msg::STATUS_INVALID_INPUT);
+  EXPECT_NE(labels_.Of("robot")[2].status_detail().find("expected at most 1024"),
+            std::string::npos);
+
+  // 3. Malformed native frames: a boolean byte that is neither 0 nor 1 (Fast
+  //    CDR throws BadParamException, which the generated type support does
+  //    not catch), an unknown encapsulation, a truncated sample. No label
+  //    (nothing attributable), a count, and no crash.
+  std::vector<uint8_t> good = Serialise<msg::PointFramePubSubType>(Frame("robot", 4, 10));
+  std::vector<uint8_t> bad_bool = good;
+  bad_bool[bad_bool.size() - 2] = 7;  // want_point_labels
+  SendRaw(raw_frames_, bad_bool, 1);
+  std::vector<uint8_t> bad_encapsulation = good;
+  bad_encapsulation[1] = 0x07;
+  SendRaw(raw_frames_, bad_encapsulation, 2);
+  SendRaw(raw_frames_, std::vector<uint8_t>(good.begin(), good.begin() + 40), 3);
+
+  // 4. A PointCloud2 over its bound (2000 points x 64 bytes, more than
+  //    max_points x max_point_step): refused with a label for its stream
+  //    (the topic's), and a malformed one (is_bigendian = 9) counted.
+  sensor_msgs::msg::dds_::PointCloud2_ cloud;
+  cloud.header().frame_id("lidar");
+  cloud.width(2000);
+  cloud.height(1);
+  cloud.point_step(64);
+  cloud.row_step(64 * 2000);
+  for (const char* name : {"x", "y", "z"}) {
+    sensor_msgs::msg::dds_::PointField_ f;
+    f.name(name);
+    f.offset(static_cast<uint32_t>(4 * (name[0] - 'x')));
+    f.datatype(7);
+    f.count(1);
+    cloud.fields().push_back(f);
+  }
+  cloud.data().assign(64 * 2000, 0);
+  ASSERT_TRUE(client_->PublishCloud("/lidar", cloud).ok());
+  ASSERT_TRUE(labels_.Wait("lidar", 1)) << process_->Log();
+  EXPECT_EQ(labels_.Of("lidar")[0].status(), msg::STATUS_INVALID_INPUT);
+  EXPECT_NE(labels_.Of("lidar")[0].status_detail().find("PointCloud2 sample of"), std::string::npos)
+      << labels_.Of("lidar")[0].status_detail();
+  cloud.width(4);
+  cloud.row_step(64 * 4);
+  cloud.data().assign(64 * 4, 0);
+  std::vector<uint8_t> bad_cloud = Serialise<sensor_msgs::msg::dds_::PointCloud2_PubSubType>(cloud);
+  // is_bigendian follows the fields: 4 (encapsulation) + 8 (stamp) + 4 + 6
+  // ("lidar\0") + 2 (pad) + 8 (height, width) + the fields.
+  size_t at = 4 + 8 + 4 + 6 + 2 + 8 + 4;
+  for (int k = 0; k < 3; ++k)
+    at += 4 + 2 + 2 + 4 + 1 + 3 + 4;  // name "x\0" padded, offset, type, count
+  ASSERT_LT(at, bad_cloud.size());
+  ASSERT_EQ(bad_cloud[at], 0) << "is_bigendian is not where this test expects it";
+  bad_cloud[at] = 9;
+  SendRaw(raw_cloud_, bad_cloud, 0);
+
+  // 5. A batch request over its bound (4 frames of 1000 points, more than
+  //    batch.max_total_points 2048): BATCH_INVALID_REQUEST, by request id.
+  msg::BatchRequest request;
+  request.request_id("too-big");
+  for (uint64_t s = 0; s < 4; ++s) {
+    msg::BatchFrame f;
+    f.seq(s);
+    f.xyz(testing::RandomPoints(static_cast<uint32_t>(s), 1000));
+    request.frames().push_back(f);
+  }
+  msg::BatchReply reply;
+  ASSERT_TRUE(client_->Batch(request, 15000, &reply).ok()) << process_->Log();
+  EXPECT_EQ(reply.status(), msg::BATCH_INVALID_REQUEST);
+  EXPECT_NE(reply.status_detail().find("batch.max_total_points"), std::string::npos)
+      << reply.status_detail();
+
+  // 6. A large frame (4M points, 48 MiB) far over its bound: refused like
+  //    the small one. The peak RSS is logged for docs/design/hostile-input.md.
+  const long rss_before = PeakRssMib(process_->pid());
+  ASSERT_TRUE(client_->PublishFrame(Frame("robot", 5, 4 << 20)).ok());
+  const bool large_labelled = labels_.Wait("robot", 4, 20000);
+  const long rss_after = PeakRssMib(process_->pid());
+  std::printf("pn4d-serve peak RSS: %ld MiB before the 48 MiB frame, %ld MiB after\n", rss_before,
+              rss_after);
+  if (large_labelled) {
+    EXPECT_EQ(labels_.Of("robot")[3].status(), msg::STATUS_INVALID_INPUT);
+  }
+
+  // The daemon is up, counted every refusal, and labels valid frames.
+  ASSERT_TRUE(process_->running()) << process_->Log();
+  ASSERT_TRUE(client_->PublishFrame(Frame("robot", 6, 500)).ok());
+  ASSERT_TRUE(labels_.Wait("robot", large_labelled ? 5 : 4)) << process_->Log();
+  EXPECT_EQ(labels_.Of("robot").back().status(), msg::STATUS_OK);
+  EXPECT_EQ(labels_.Of("robot").back().seq(), 6u);
+  msg::Telemetry t;
+  EXPECT_TRUE(WaitTelemetry(3, 4, &t))
+      << "oversized " << t.samples_oversized() << ", malformed " << t.samples_malformed() << "\n"
+      << process_->Log();
+  EXPECT_GE(t.total().rejected_invalid(), 3u);
+  EXPECT_NE(process_->Log().find("refused before decoding"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace pn4d::service
