@@ -1,5 +1,6 @@
 #include "datasets/recording.h"
 
+#include <algorithm>
 #include <cstring>
 #include <filesystem>
 
@@ -183,8 +184,9 @@ Status RecordingReader::Open(const std::string& path, std::unique_ptr<RecordingR
   r->path_ = path;
   std::error_code ec;
   if (!std::filesystem::is_regular_file(path, ec)) return Status::NotFound(path + ": no such file");
+  r->file_bytes_ = std::filesystem::file_size(path, ec);
   r->file_.open(path, std::ios::binary);
-  if (!r->file_) return Status::IoError(path + ": cannot open for reading");
+  if (ec || !r->file_) return Status::IoError(path + ": cannot open for reading");
   PN4D_RETURN_IF_ERROR(CheckHeader(r->file_, path));
   *out = std::move(r);
   return Status::Ok();
@@ -217,9 +219,18 @@ Status RecordingReader::Next(RecordedFrame* frame, bool* end) {
     return Status::Corrupt(where + ": record length " + std::to_string(size) +
                            " exceeds the 1 GiB limit");
   }
-  std::string payload(size, '\0');
-  file_.read(payload.data(), size);
-  if (file_.gcount() != static_cast<std::streamsize>(size)) {
+  // A length over what the file holds is a torn tail: found before the
+  // payload is allocated (fuzz_recording: up to 1 GiB for 8 bytes of file).
+  // The file may have grown since (a writer appending): looked up again then.
+  if (size > file_bytes_ - static_cast<uint64_t>(offset) - kRecordHeaderSize) {
+    std::error_code ec;
+    const uint64_t now = std::filesystem::file_size(path_, ec);
+    if (!ec) file_bytes_ = std::max(file_bytes_, now);
+  }
+  const uint64_t left = file_bytes_ - static_cast<uint64_t>(offset) - kRecordHeaderSize;
+  std::string payload(std::min<uint64_t>(size, left), '\0');
+  file_.read(payload.data(), static_cast<std::streamsize>(payload.size()));
+  if (size > left || file_.gcount() != static_cast<std::streamsize>(size)) {
     warning_ = where + ": truncated record (" + std::to_string(file_.gcount()) + " of " +
                std::to_string(size) + " bytes); the recording ends after " + std::to_string(read_) +
                " frames";

@@ -69,6 +69,7 @@ class RecordingReader {
   RecordingReader() = default;
   std::string path_;
   std::ifstream file_;
+  uint64_t file_bytes_ = 0;  // at Open: a record longer than what is left is a torn tail
   int64_t read_ = 0;
   std::string warning_;
 };

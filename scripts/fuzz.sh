@@ -55,10 +55,15 @@ for h in "${harnesses[@]}"; do
   corpus="$work/corpus/$h"
   mkdir -p "$corpus"
   log="$work/$h.log"
+  # libhdf5 leaks on some corrupt files (LeakSanitizer, a calloc inside
+  # libhdf5_serial with no pn4d frame: docs/design/hostile-input.md, not
+  # fixed); that harness runs without leak checks, every other with them.
+  leaks=1
+  if [ "$h" = fuzz_hoi4d_h5 ]; then leaks=0; fi
   set +e
-  PN4D_FUZZ_TMP="$work" "$build/fuzz/$h" "$corpus" "$work/seeds/$h" -max_total_time="$seconds" \
+  "$build/fuzz/$h" "$corpus" "$work/seeds/$h" -max_total_time="$seconds" \
     -rss_limit_mb="$rss" -malloc_limit_mb="$rss" -timeout=10 -print_final_stats=1 \
-    -artifact_prefix="$artifacts/$h-" >"$log" 2>&1
+    -detect_leaks=$leaks -artifact_prefix="$artifacts/$h-" >"$log" 2>&1
   rc=$?
   set -e
   # The last status line: "#N  DONE  cov: C ft: F corp: K/..." (or the last
@@ -72,6 +77,7 @@ for h in "${harnesses[@]}"; do
   rate=$(( ${runs:-0} / seconds ))
   if [ $rc -eq 0 ]; then
     result="ok"
+    [ $leaks -eq 1 ] || result="ok (leaks not checked)"
   else
     result="FAILED (rc $rc): $(grep -m1 -oE 'ERROR: [A-Za-z]+: [^ ]+( [^ ]+)?|==[0-9]+== ERROR: [^:]+: [a-z-]+|SUMMARY: [^ ]+ [^ ]+' "$log" | head -1), log $log"
     failed=1

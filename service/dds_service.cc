@@ -67,10 +67,12 @@ void TakeEachSample(dds::DataReader* reader, OnSample on_sample) {
   dds::SampleInfo info;
   for (;;) {
     const SampleArrival arrival = SampleArrival::Now();
-    (void)TakeOversizedSample();
+    (void)TakeRefusedSample();
     if (reader->take_next_sample(&sample, &info) != ReturnCode_t::RETCODE_OK) return;
-    const OversizedSample oversized = TakeOversizedSample();
-    if (info.valid_data) on_sample(sample, arrival, oversized);
+    const RefusedSample refused = TakeRefusedSample();
+    // Fast DDS may hand over a sample whose deserialisation failed as
+    // valid data: it was counted (samples_malformed) and is skipped.
+    if (info.valid_data && !refused.malformed) on_sample(sample, arrival, refused);
   }
 }
 
@@ -87,11 +89,11 @@ class DdsService::FrameListener : public CountingListener {
   void on_data_available(dds::DataReader* reader) override {
     TakeEachSample<msg::PointFrame>(reader, [this](msg::PointFrame& sample,
                                                    const SampleArrival& arrival,
-                                                   const OversizedSample& oversized) {
-      if (oversized.bytes != 0) svc_->samples_oversized_.fetch_add(1);
+                                                   const RefusedSample& oversized) {
+      if (oversized.oversized()) svc_->samples_oversized_.fetch_add(1);
       if (!svc_->Serves(sample.stream_id(), arrival.steady_ns)) return;
       FramePtr frame;
-      const Status st = oversized.bytes != 0
+      const Status st = oversized.oversized()
                             ? OversizedStatus(oversized, "PointFrame",
                                               "pipeline.max_points, pipeline.max_stream_id_length")
                             : FrameFromPointFrame(&sample, svc_->limits_, arrival, &frame);
@@ -121,14 +123,14 @@ class DdsService::Cloud2Listener : public CountingListener {
   void on_data_available(dds::DataReader* reader) override {
     TakeEachSample<sensor_msgs::msg::dds_::PointCloud2_>(
         reader, [this](const sensor_msgs::msg::dds_::PointCloud2_& cloud,
-                       const SampleArrival& arrival, const OversizedSample& oversized) {
-          if (oversized.bytes != 0) svc_->samples_oversized_.fetch_add(1);
+                       const SampleArrival& arrival, const RefusedSample& oversized) {
+          if (oversized.oversized()) svc_->samples_oversized_.fetch_add(1);
           const std::string& stream_id =
               stream_id_from_frame_id_ ? cloud.header().frame_id() : topic_stream_id_;
           if (!svc_->Serves(stream_id, arrival.steady_ns)) return;
           FramePtr frame;
           const Status st =
-              oversized.bytes != 0
+              oversized.oversized()
                   ? OversizedStatus(oversized, "PointCloud2",
                                     "pipeline.max_points x pipeline.max_point_step")
                   : FrameFromPointCloud2(cloud, stream_id, svc_->limits_, arrival, &frame);
@@ -158,14 +160,14 @@ class DdsService::BatchListener : public CountingListener {
     msg::BatchRequest req;
     dds::SampleInfo info;
     for (;;) {
-      (void)TakeOversizedSample();
+      (void)TakeRefusedSample();
       if (reader->take_next_sample(&req, &info) != ReturnCode_t::RETCODE_OK) return;
-      const OversizedSample oversized = TakeOversizedSample();
-      if (oversized.bytes != 0) {
+      const RefusedSample refused = TakeRefusedSample();
+      if (refused.oversized()) {
         svc_->samples_oversized_.fetch_add(1);
-        svc_->batch_->Refuse(req, OversizedStatus(oversized, "BatchRequest",
+        svc_->batch_->Refuse(req, OversizedStatus(refused, "BatchRequest",
                                                   "batch.max_frames, batch.max_total_points"));
-      } else if (info.valid_data) {
+      } else if (info.valid_data && !refused.malformed) {  // a malformed one is only counted
         svc_->batch_->Submit(std::move(req));
       }
       req = msg::BatchRequest();

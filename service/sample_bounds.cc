@@ -15,7 +15,7 @@ namespace {
 using eprosima::fastcdr::Cdr;
 using eprosima::fastrtps::rtps::SerializedPayload_t;
 
-thread_local OversizedSample last_oversized;
+thread_local RefusedSample last_refused;
 std::atomic<uint64_t> malformed_samples{0};
 
 // CDR sizes, each with the worst-case alignment padding before it.
@@ -61,21 +61,23 @@ void ReadHeadOf(SerializedPayload_t* payload, ReadHead read) {
 // The generated deserialize catches only NotEnoughMemoryException; Fast
 // CDR also throws BadParamException (a bad encapsulation, a bad boolean),
 // and that would unwind through Fast DDS's take.
-template <typename Deserialize>
-bool Guarded(Deserialize deserialize) {
+template <typename Sample, typename Deserialize>
+bool Guarded(Sample* sample, Deserialize deserialize) {
   try {
     if (deserialize()) return true;
   } catch (const eprosima::fastcdr::exception::Exception&) {
   } catch (const std::bad_alloc&) {
   }
+  *sample = Sample();
+  last_refused.malformed = true;
   malformed_samples.fetch_add(1, std::memory_order_relaxed);
   return false;
 }
 
 bool Oversized(SerializedPayload_t* payload, uint32_t bound) {
   if (payload->length <= bound) return false;
-  last_oversized.bytes = payload->length;
-  last_oversized.bound = bound;
+  last_refused.bytes = payload->length;
+  last_refused.bound = bound;
   return true;
 }
 
@@ -106,13 +108,13 @@ uint32_t BatchRequestSampleBound(const BatchLimits& l) {
                2 * kU64 + kSlack);
 }
 
-OversizedSample TakeOversizedSample() {
-  OversizedSample out = last_oversized;
-  last_oversized = OversizedSample();
+RefusedSample TakeRefusedSample() {
+  RefusedSample out = last_refused;
+  last_refused = RefusedSample();
   return out;
 }
 
-Status OversizedStatus(const OversizedSample& o, const std::string& what,
+Status OversizedStatus(const RefusedSample& o, const std::string& what,
                        const std::string& bound_from) {
   return Status::InvalidArgument(what + " sample of " + std::to_string(o.bytes) +
                                  " bytes refused before decoding, expected at most " +
@@ -131,7 +133,7 @@ bool BoundedPointFrameType::deserialize(SerializedPayload_t* payload, void* data
     });
     return true;
   }
-  return Guarded([&] { return msg::PointFramePubSubType::deserialize(payload, data); });
+  return Guarded(sample, [&] { return msg::PointFramePubSubType::deserialize(payload, data); });
 }
 
 bool BoundedPointCloud2Type::deserialize(SerializedPayload_t* payload, void* data) {
@@ -144,8 +146,9 @@ bool BoundedPointCloud2Type::deserialize(SerializedPayload_t* payload, void* dat
     });
     return true;
   }
-  return Guarded(
-      [&] { return sensor_msgs::msg::dds_::PointCloud2_PubSubType::deserialize(payload, data); });
+  return Guarded(cloud, [&] {
+    return sensor_msgs::msg::dds_::PointCloud2_PubSubType::deserialize(payload, data);
+  });
 }
 
 bool BoundedBatchRequestType::deserialize(SerializedPayload_t* payload, void* data) {
@@ -158,7 +161,7 @@ bool BoundedBatchRequestType::deserialize(SerializedPayload_t* payload, void* da
     });
     return true;
   }
-  return Guarded([&] { return msg::BatchRequestPubSubType::deserialize(payload, data); });
+  return Guarded(request, [&] { return msg::BatchRequestPubSubType::deserialize(payload, data); });
 }
 
 }  // namespace pn4d::service

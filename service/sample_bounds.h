@@ -10,14 +10,16 @@
 // sample is not thrown away silently: its head (the fields that say who
 // sent it: stream id, seq, stamp; request and client ids) is read, with a
 // bound on every string, into an otherwise empty sample, and the take loop
-// learns its size from TakeOversizedSample(), so it can send a refusal and
-// count it. A payload Fast CDR cannot decode (truncated, bad encapsulation)
-// is refused (deserialize returns false) instead of letting Fast CDR's
-// exception escape into Fast DDS's take.
+// learns its size from TakeRefusedSample(), so it can send a refusal and
+// count it. A payload Fast CDR cannot decode (truncated, bad encapsulation,
+// a bad boolean) is refused (deserialize returns false, and the sample is
+// left empty) instead of letting Fast CDR's exception escape into Fast
+// DDS's take; as Fast DDS may still hand such a sample over as valid data,
+// TakeRefusedSample says so too.
 //
 // The type supports are registered under the generated types' names, so
 // the wire contract (and ROS 2 compatibility) does not change. Their
-// deserialize is safe from any thread; TakeOversizedSample reads the
+// deserialize is safe from any thread; TakeRefusedSample reads the
 // calling thread's last deserialisation, which is the take just made on it.
 #pragma once
 
@@ -55,15 +57,18 @@ uint32_t PointFrameSampleBound(const FrameLimits& limits);
 uint32_t PointCloud2SampleBound(const FrameLimits& limits);
 uint32_t BatchRequestSampleBound(const BatchLimits& limits);
 
-// What the last deserialisation on this thread refused for its size
-// (bytes = 0: it did not). Reading it clears it.
-struct OversizedSample {
+// What the last deserialisation on this thread refused: a sample over its
+// bound (oversized(): bytes > bound, its head read), or one that did not
+// decode (malformed). Reading it clears it.
+struct RefusedSample {
   uint32_t bytes = 0;
   uint32_t bound = 0;
+  bool malformed = false;
+  bool oversized() const { return bytes > bound; }
 };
-OversizedSample TakeOversizedSample();
+RefusedSample TakeRefusedSample();
 // The refusal, naming the sizes and the config fields the bound comes from.
-Status OversizedStatus(const OversizedSample& oversized, const std::string& what,
+Status OversizedStatus(const RefusedSample& oversized, const std::string& what,
                        const std::string& bound_from);
 
 // Payloads refused as undecodable by any of these type supports, since the

@@ -108,6 +108,23 @@ TEST_F(RecordingTest, AppendContinuesTheRecording) {
   for (int i = 0; i < 5; ++i) EXPECT_EQ(frames[i].seq, static_cast<uint64_t>(i));
 }
 
+// Found by fuzz_recording: a record header claiming up to 1 GiB made the
+// reader allocate (and zero) that much before finding the file shorter.
+// Now the length is held against the bytes left first.
+TEST_F(RecordingTest, ARecordLongerThanTheFileIsATornTailNotAnAllocation) {
+  WriteFrames(false, 0, 2);
+  {
+    std::ofstream out(path_, std::ios::binary | std::ios::app);
+    const unsigned char head[8] = {0xff, 0xff, 0xff, 0x3f, 0, 0, 0, 0};  // 1 GiB - 1 bytes
+    out.write(reinterpret_cast<const char*>(head), 8);
+  }
+  std::vector<RecordedFrame> frames;
+  std::string warning;
+  ASSERT_TRUE(ReadAll(&frames, &warning).ok());
+  EXPECT_EQ(frames.size(), 2u);
+  EXPECT_NE(warning.find("truncated record (0 of 1073741823 bytes)"), std::string::npos) << warning;
+}
+
 TEST_F(RecordingTest, TruncatedTailIsToleratedWithAWarning) {
   WriteFrames(false, 0, 4);
   const auto full = fs::file_size(path_);

@@ -21,8 +21,10 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   eprosima::fastrtps::rtps::SerializedPayload_t payload;
   pn4d::fuzz::ToPayload(data, size, &payload);
   pn4d::msg::BatchRequest request;
-  if (!type.deserialize(&payload, &request)) return 0;
-  if (TakeOversizedSample().bytes != 0) return 0;
+  const bool decoded = type.deserialize(&payload, &request);
+  const RefusedSample refused = TakeRefusedSample();
+  if (!decoded) return 0;
+  if (refused.oversized()) return 0;
   (void)ValidateBatchRequest(request, limits);
   return 0;
 }

@@ -23,8 +23,10 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   std::string_view key;
   for (int i = 0; i < 3; ++i) (void)pn4d::wire::LeadingCdrStringAt(payload, i, &key);
   pn4d::msg::PointFrame sample;
-  if (!type.deserialize(&payload, &sample)) return 0;
-  if (TakeOversizedSample().bytes != 0) {
+  const bool decoded = type.deserialize(&payload, &sample);
+  const RefusedSample refused = TakeRefusedSample();
+  if (!decoded) return 0;
+  if (refused.oversized()) {
     (void)ValidateStreamId(sample.stream_id(), limits);
     return 0;
   }

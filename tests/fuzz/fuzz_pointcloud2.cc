@@ -19,9 +19,10 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   eprosima::fastrtps::rtps::SerializedPayload_t payload;
   pn4d::fuzz::ToPayload(data, size, &payload);
   sensor_msgs::msg::dds_::PointCloud2_ cloud;
-  if (!type.deserialize(&payload, &cloud)) return 0;
-  const OversizedSample oversized = TakeOversizedSample();
-  if (oversized.bytes != 0) return 0;
+  const bool decoded = type.deserialize(&payload, &cloud);
+  const RefusedSample refused = TakeRefusedSample();
+  if (!decoded) return 0;
+  if (refused.oversized()) return 0;
   FramePtr frame;
   (void)FrameFromPointCloud2(cloud, cloud.header().frame_id(), limits, SampleArrival::Now(),
                              &frame);

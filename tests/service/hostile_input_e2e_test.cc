@@ -345,6 +345,12 @@ TEST_F(HostileInput, EveryOversizedOrMalformedSampleIsRefusedAndTheDaemonStaysUp
   ASSERT_TRUE(labels_.Wait("robot", large_labelled ? 5 : 4)) << process_->Log();
   EXPECT_EQ(labels_.Of("robot").back().status(), msg::STATUS_OK);
   EXPECT_EQ(labels_.Of("robot").back().seq(), 6u);
+  // None of the malformed frames (seq 4) was taken for a frame: Fast DDS
+  // reports a sample whose deserialisation failed as valid data.
+  for (const msg::FrameLabels& l : labels_.Of("robot")) {
+    EXPECT_NE(l.seq(), 4u) << "a malformed sample was labelled, status " << l.status() << ": "
+                           << l.status_detail();
+  }
   msg::Telemetry t;
   EXPECT_TRUE(WaitTelemetry(3, 4, &t))
       << "oversized " << t.samples_oversized() << ", malformed " << t.samples_malformed() << "\n"

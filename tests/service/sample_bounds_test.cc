@@ -70,7 +70,7 @@ TEST(SampleBounds, TheLargestValidFrameFitsAndDecodes) {
   ToPayload(bytes, &payload);
   msg::PointFrame got;
   ASSERT_TRUE(type.deserialize(&payload, &got));
-  EXPECT_EQ(TakeOversizedSample().bytes, 0u);
+  EXPECT_EQ(TakeRefusedSample().bytes, 0u);
   EXPECT_EQ(got.xyz().size(), 3000u);
   EXPECT_EQ(got.channels().size(), static_cast<size_t>(kMaxPointChannels));
 }
@@ -85,10 +85,10 @@ TEST(SampleBounds, AnOversizedFrameIsRefusedBeforeDecodingWithItsHeadRead) {
   ToPayload(Serialise<msg::PointFramePubSubType>(f), &payload);
   msg::PointFrame got;
   ASSERT_TRUE(type.deserialize(&payload, &got));
-  const OversizedSample o = TakeOversizedSample();
+  const RefusedSample o = TakeRefusedSample();
   EXPECT_EQ(o.bytes, payload.length);
   EXPECT_EQ(o.bound, PointFrameSampleBound(l));
-  EXPECT_EQ(TakeOversizedSample().bytes, 0u) << "reading it clears it";
+  EXPECT_EQ(TakeRefusedSample().bytes, 0u) << "reading it clears it";
   EXPECT_EQ(got.stream_id(), "robot-7");
   EXPECT_EQ(got.seq(), 9u);
   EXPECT_EQ(got.source_stamp_ns(), -5);
@@ -102,7 +102,7 @@ TEST(SampleBounds, AnOversizedFrameIsRefusedBeforeDecodingWithItsHeadRead) {
   EXPECT_NE(st.message().find("pipeline.max_points"), std::string::npos);
 }
 
-TEST(SampleBounds, AnOversizedSampleWithAHugeIdLeavesTheIdUnread) {
+TEST(SampleBounds, AnRefusedSampleWithAHugeIdLeavesTheIdUnread) {
   const FrameLimits l = Limits();
   msg::PointFrame f;
   f.stream_id(std::string(100000, 'x'));
@@ -111,7 +111,7 @@ TEST(SampleBounds, AnOversizedSampleWithAHugeIdLeavesTheIdUnread) {
   ToPayload(Serialise<msg::PointFramePubSubType>(f), &payload);
   msg::PointFrame got;
   ASSERT_TRUE(type.deserialize(&payload, &got));
-  EXPECT_GT(TakeOversizedSample().bytes, 0u);
+  EXPECT_GT(TakeRefusedSample().bytes, 0u);
   EXPECT_TRUE(got.stream_id().empty());
 }
 
@@ -142,7 +142,10 @@ TEST(SampleBounds, UndecodablePayloadsAreRefusedNotThrown) {
   for (const auto& bytes : {bad_bool, bad_encapsulation, truncated}) {
     ToPayload(bytes, &payload);
     EXPECT_FALSE(bounded.deserialize(&payload, &got));
-    EXPECT_EQ(TakeOversizedSample().bytes, 0u);
+    const RefusedSample refused = TakeRefusedSample();
+    EXPECT_TRUE(refused.malformed);
+    EXPECT_FALSE(refused.oversized());
+    EXPECT_TRUE(got.stream_id().empty() && got.xyz().empty()) << "left empty";
   }
   EXPECT_EQ(MalformedSamples(), before + 3);
   ToPayload(good, &payload);
@@ -179,7 +182,7 @@ TEST(SampleBounds, TheLargestValidCloudFitsAndAnOversizedOneKeepsItsHeader) {
   ToPayload(Serialise<sensor_msgs::msg::dds_::PointCloud2_PubSubType>(LargestCloud(l)), &payload);
   Cloud got;
   ASSERT_TRUE(type.deserialize(&payload, &got));
-  EXPECT_EQ(TakeOversizedSample().bytes, 0u);
+  EXPECT_EQ(TakeRefusedSample().bytes, 0u);
   FramePtr frame;
   EXPECT_TRUE(FrameFromPointCloud2(got, "lidar", l, SampleArrival::Now(), &frame).ok());
 
@@ -190,7 +193,7 @@ TEST(SampleBounds, TheLargestValidCloudFitsAndAnOversizedOneKeepsItsHeader) {
   over.data().resize(over.row_step());
   ToPayload(Serialise<sensor_msgs::msg::dds_::PointCloud2_PubSubType>(over), &payload);
   ASSERT_TRUE(type.deserialize(&payload, &got));
-  EXPECT_GT(TakeOversizedSample().bytes, 0u);
+  EXPECT_GT(TakeRefusedSample().bytes, 0u);
   EXPECT_EQ(got.header().frame_id(), std::string(kMaxFrameIdBytes, 'f'));
   EXPECT_EQ(got.header().stamp().sec(), 17);
   EXPECT_TRUE(got.data().empty());
@@ -236,7 +239,7 @@ TEST(SampleBounds, TheLargestValidBatchRequestFitsAndAnOversizedOneKeepsItsIds) 
   ToPayload(Serialise<msg::BatchRequestPubSubType>(largest), &payload);
   msg::BatchRequest got;
   ASSERT_TRUE(type.deserialize(&payload, &got));
-  EXPECT_EQ(TakeOversizedSample().bytes, 0u);
+  EXPECT_EQ(TakeRefusedSample().bytes, 0u);
   EXPECT_TRUE(ValidateBatchRequest(got, b).ok()) << ValidateBatchRequest(got, b).ToString();
 
   msg::BatchRequest over = Request(8, 500);
@@ -244,7 +247,7 @@ TEST(SampleBounds, TheLargestValidBatchRequestFitsAndAnOversizedOneKeepsItsIds) 
   over.client_id("op");
   ToPayload(Serialise<msg::BatchRequestPubSubType>(over), &payload);
   ASSERT_TRUE(type.deserialize(&payload, &got));
-  EXPECT_GT(TakeOversizedSample().bytes, 0u);
+  EXPECT_GT(TakeRefusedSample().bytes, 0u);
   EXPECT_EQ(got.request_id(), "r1");
   EXPECT_EQ(got.client_id(), "op");
   EXPECT_TRUE(got.frames().empty());
