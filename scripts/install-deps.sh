@@ -25,6 +25,8 @@ packages=(
   # DDS Security: scripts/pki.sh makes the PKI, wire/ verifies credentials,
   # the security test runs a robot with its clock back
   openssl libssl-dev faketime
+  # fuzzing (scripts/fuzz.sh): clang with libFuzzer and its OpenMP
+  clang libclang-rt-dev libomp-dev
 )
 
 missing=()

@@ -20,3 +20,5 @@ uint64 streams_adopted
 uint64 streams_taken_over
 uint64 labels_recovered
 uint64 states_copied
+uint64 samples_oversized
+uint64 samples_malformed
