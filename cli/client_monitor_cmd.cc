@@ -88,7 +88,8 @@ Registration reg([](CLI::App& app) {
       }
       msg::Telemetry t = reports.back();
       reports.clear();
-      const std::string table = clients::FormatMonitorTable(t, last) + clients::FormatFleet(latest, moves);
+      const std::string table =
+          clients::FormatMonitorTable(t, last) + clients::FormatFleet(latest, moves);
       lock.unlock();
       if (tty) std::cout << "\x1b[H\x1b[2J";  // redraw in place on a terminal
       std::cout << table << std::flush;

@@ -44,8 +44,8 @@ struct ClientOptions {
   // Registers the fleet's filter class, so that frames go only to the
   // replicas that serve their stream (docs/design/fleet.md).
   bool fleet_filter = true;
-  std::string discovery_servers;  // "IP:PORT;...": discovery servers, not multicast
-  std::string initial_peers;      // "IP[:PORT];...": unicast peers (wire/participant.h)
+  std::string discovery_servers;   // "IP:PORT;...": discovery servers, not multicast
+  std::string initial_peers;       // "IP[:PORT];...": unicast peers (wire/participant.h)
   wire::SecurityOptions security;  // set: DDS Security as this identity
   // False for tools that never publish frames (monitor, batch): an
   // operator's permissions do not allow a frames writer.

@@ -110,9 +110,9 @@ void StreamMoves::Observe(const msg::FrameLabels& label, int64_t received_ns) {
     m.from = last.served_by;
     m.to = label.served_by();
     m.gap_ms = 1e-6 * static_cast<double>(received_ns - last.received_ns);
-    m.how = st == msg::STATUS_SESSION_RESET_FAILOVER                       ? "history lost"
+    m.how = st == msg::STATUS_SESSION_RESET_FAILOVER                      ? "history lost"
             : label.status_detail().find("snapshot") != std::string::npos ? "from a snapshot"
-                                                                            : "with its state";
+                                                                          : "with its state";
     recent_.push_back(std::move(m));
     if (recent_.size() > keep_) recent_.erase(recent_.begin());
     ++total_;

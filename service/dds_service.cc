@@ -6,13 +6,13 @@
 
 #include <chrono>
 
+#include "common/clock.h"
 #include "pn4d_batchPubSubTypes.h"
 #include "pn4d_fleetPubSubTypes.h"
 #include "pn4d_framesPubSubTypes.h"
 #include "pn4d_labelsPubSubTypes.h"
 #include "pn4d_telemetryPubSubTypes.h"
 #include "sensor_msgs_pointcloud2PubSubTypes.h"
-#include "common/clock.h"
 #include "service/frame_from_wire.h"
 #include "service/sample_bounds.h"
 #include "wire/fleet_filter.h"
@@ -428,7 +428,8 @@ void DdsService::UpdateCloudReaders(int64_t now_ns) {
     if (wanted && it == cloud_readers_.end()) {
       auto listener = std::make_unique<Cloud2Listener>(this, t);
       dds::StatusMask mask = dds::StatusMask::data_available()
-                             << dds::StatusMask::sample_lost() << dds::StatusMask::sample_rejected();
+                             << dds::StatusMask::sample_lost()
+                             << dds::StatusMask::sample_rejected();
       dds::DataReader* r = subscriber_->create_datareader(
           dynamic_cast<dds::Topic*>(participant_->lookup_topicdescription(t)),
           wire::ReaderQos(config_.input_qos(), 1), listener.get(), mask);

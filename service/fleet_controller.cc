@@ -139,8 +139,7 @@ void FleetController::PlanMoves(const std::vector<std::string>& before,
 }
 
 void FleetController::ReclaimFromHealedPeers(const std::vector<std::string>& before,
-                                             const std::vector<std::string>& after,
-                                             int64_t now) {
+                                             const std::vector<std::string>& after, int64_t now) {
   const std::string& self = membership_->replica_id();
   for (const std::string& id : Minus(before, after)) {
     if (id != self) departed_started_[id] = membership_->StartedNs(id);
@@ -148,7 +147,8 @@ void FleetController::ReclaimFromHealedPeers(const std::vector<std::string>& bef
   std::vector<std::string> healed;
   for (const std::string& id : Minus(after, before)) {
     auto it = departed_started_.find(id);
-    if (it != departed_started_.end() && it->second != 0 && it->second == membership_->StartedNs(id)) {
+    if (it != departed_started_.end() && it->second != 0 &&
+        it->second == membership_->StartedNs(id)) {
       healed.push_back(id);
     }
     departed_started_.erase(id);
@@ -166,8 +166,9 @@ void FleetController::ReclaimFromHealedPeers(const std::vector<std::string>& bef
     const std::string interim = RendezvousOrder(stream, others)[0];
     if (std::find(healed.begin(), healed.end(), interim) == healed.end()) continue;
     if (!pipeline_->DiscardIfStale(stream, stale_ns, now)) continue;
-    spdlog::info("fleet: stream '{}' was served by '{}' across the partition; waiting for its state",
-                 stream, interim);
+    spdlog::info(
+        "fleet: stream '{}' was served by '{}' across the partition; waiting for its state", stream,
+        interim);
     std::lock_guard lock(reclaim_mu_);
     reclaim_[stream] = Reclaim{interim, now};
   }
@@ -208,11 +209,11 @@ void FleetController::HandOverMovedStreams(int64_t now) {
     const std::string to = ownership_->OwnerOf(stream);
     const bool warm = moving_to_warm_.count(stream) > 0;
     msg::StreamState state;
-    const Pipeline::HandOverOutcome outcome = pipeline_->HandOver(
-        stream,
-        "moved to replica '" + (to.empty() ? std::string("none") : to) +
-            (warm ? "', which stood by for it" : "' with its state"),
-        &state);
+    const Pipeline::HandOverOutcome outcome =
+        pipeline_->HandOver(stream,
+                            "moved to replica '" + (to.empty() ? std::string("none") : to) +
+                                (warm ? "', which stood by for it" : "' with its state"),
+                            &state);
     if (outcome != Pipeline::HandOverOutcome::kHandedOver) continue;
     if (warm) {
       // Its standby stepped every frame too: it needs no state, only this

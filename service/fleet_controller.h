@@ -9,8 +9,8 @@
 // NewStreamPolicy from any thread (it reads StreamOwnership only).
 #pragma once
 
-#include <cstdint>
 #include <atomic>
+#include <cstdint>
 #include <functional>
 #include <map>
 #include <memory>

@@ -80,8 +80,8 @@ bool LabelGate::Route(const msg::FrameLabels& label, int64_t now_ns) {
   DrainObservationsLocked();
   if (!IsFrameLabel(label)) {
     auto it = entries_.find(label.stream_id());
-    const bool live = it != entries_.end() ? it->second.live
-                                           : ownership_->RankNow(label.stream_id()) == 0;
+    const bool live =
+        it != entries_.end() ? it->second.live : ownership_->RankNow(label.stream_id()) == 0;
     // A standby's session ends silently: the primary's goes on.
     const bool ok = live ? write_(label) : true;
     if (it != entries_.end()) entries_.erase(it);
@@ -129,9 +129,10 @@ bool LabelGate::PromoteLocked(const std::string& stream_id, Entry* e) {
         "retains {} labels)",
         stream_id, e->last_delivered_seq + 1, e->retained[first].seq() - 1, retain_frames_);
   }
-  spdlog::info("fleet: stream '{}' taken over as primary from '{}', {} labels recovered after seq {}",
-               stream_id, e->last_publisher.empty() ? std::string("none") : e->last_publisher,
-               count, e->has_delivered ? std::to_string(e->last_delivered_seq) : "none");
+  spdlog::info(
+      "fleet: stream '{}' taken over as primary from '{}', {} labels recovered after seq {}",
+      stream_id, e->last_publisher.empty() ? std::string("none") : e->last_publisher, count,
+      e->has_delivered ? std::to_string(e->last_delivered_seq) : "none");
   bool ok = true;
   e->live = true;
   for (size_t i = first; i < e->retained.size(); ++i) ok &= WriteLocked(e->retained[i], e);

@@ -15,8 +15,8 @@
 #include <atomic>
 #include <cstdint>
 #include <deque>
-#include <future>
 #include <functional>
+#include <future>
 #include <memory>
 #include <string>
 #include <vector>

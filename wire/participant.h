@@ -40,8 +40,7 @@ struct ParticipantOptions {
 };
 
 // Parses `peers` as ParticipantOptions::initial_peers.
-Status ParseInitialPeers(const std::string& peers,
-                         eprosima::fastrtps::rtps::LocatorList_t* out);
+Status ParseInitialPeers(const std::string& peers, eprosima::fastrtps::rtps::LocatorList_t* out);
 
 // A Fast DDS discovery server (`pn4d discovery`): server `id` (its GUID
 // prefix is Fast DDS's default for that id, so ROS_DISCOVERY_SERVER lists

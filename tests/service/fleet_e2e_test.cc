@@ -149,21 +149,18 @@ class FleetE2E : public ::testing::Test {
                     const std::string& config_extra = "") {
     const std::string dir = ::testing::TempDir();
     const std::string cfg = dir + "/fleet_" + std::to_string(domain_) + "_" + id + ".textproto";
-    std::ofstream(cfg) << "service_id: \"" << id << "\"\nmodel: \"" << *model_path_
-                       << "\"\ndomain_id: " << domain_
-                       << "\npipeline { workers: 1 ring_capacity: 32 idle_timeout_ms: 60000 }"
-                          "\ntelemetry_period_ms: 100"
-                       << (ros_naming_ ? "\ntopics { ros_naming: true }" : "")
-                       << (hosts_ ? "\ndds_profiles_file: \"" + profiles_ +
-                                        "\"\ndds_participant_profile: \"hosts_udp\"" +
-                                        "\ninitial_peers: \"" + kHostPeers + "\"" +
-                                        (reliable_frames_
-                                             ? "\ninput_qos { reliable: true depth: 32 }"
-                                             : "")
-                                  : std::string())
-                       << "\nfleet { enabled: true lease_ms: 1000 settle_ms: 1000 "
-                       << fleet_extra << " }\n"
-                       << config_extra << "\n";
+    std::ofstream(cfg)
+        << "service_id: \"" << id << "\"\nmodel: \"" << *model_path_ << "\"\ndomain_id: " << domain_
+        << "\npipeline { workers: 1 ring_capacity: 32 idle_timeout_ms: 60000 }"
+           "\ntelemetry_period_ms: 100"
+        << (ros_naming_ ? "\ntopics { ros_naming: true }" : "")
+        << (hosts_ ? "\ndds_profiles_file: \"" + profiles_ +
+                         "\"\ndds_participant_profile: \"hosts_udp\"" + "\ninitial_peers: \"" +
+                         kHostPeers + "\"" +
+                         (reliable_frames_ ? "\ninput_qos { reliable: true depth: 32 }" : "")
+                   : std::string())
+        << "\nfleet { enabled: true lease_ms: 1000 settle_ms: 1000 " << fleet_extra << " }\n"
+        << config_extra << "\n";
     const std::string log = dir + "/fleet_" + std::to_string(domain_) + "_" + id + ".log";
     if (hosts_) {
       // On the host (network namespace) named after the replica.
@@ -172,8 +169,8 @@ class FleetE2E : public ::testing::Test {
           std::vector<std::string>{"netns", "exec", id, testing::ServeBinary(), "--config", cfg},
           log);
     } else {
-      replicas_[id] = std::make_unique<testing::ServeProcess>(
-          std::vector<std::string>{"--config", cfg}, log);
+      replicas_[id] =
+          std::make_unique<testing::ServeProcess>(std::vector<std::string>{"--config", cfg}, log);
     }
   }
 
@@ -254,8 +251,8 @@ class FleetE2E : public ::testing::Test {
   static std::string* model_path_;
   static Model* model_;
 
-  bool ros_naming_ = false;  // FleetE2ERos
-  bool hosts_ = false;       // FleetHostsE2E
+  bool ros_naming_ = false;      // FleetE2ERos
+  bool hosts_ = false;           // FleetHostsE2E
   bool reliable_frames_ = true;  // on hosts; FleetPartitionE2E: best effort, as robots send
   std::string profiles_;
   int domain_ = 0;
@@ -368,10 +365,14 @@ void FleetE2E::JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical() {
   EXPECT_GT(moved, 0);
   for (const auto& id : {"r1", "r2"}) EXPECT_EQ(replicas_[id]->Stop(SIGINT, 15000), 0) << Logs();
 }
-TEST_F(FleetE2E, JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical) { JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical(); }
+TEST_F(FleetE2E, JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical) {
+  JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical();
+}
 // The same with every replica on a host of its own: not in CI, they fail
 // intermittently (docs/design/fleet.md, "Across hosts").
-TEST_F(FleetHostsE2E, DISABLED_JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical) { JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical(); }
+TEST_F(FleetHostsE2E, DISABLED_JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical) {
+  JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical();
+}
 
 TEST_F(FleetE2E, WithoutSnapshotsAKilledReplicasStreamsResumeFreshReportedAsFailover) {
   const std::vector<std::string> fleet = {"r0", "r1", "r2"};
@@ -467,10 +468,15 @@ void FleetE2E::AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheGap
   EXPECT_GT(restored, 0);
   for (const auto& id : survivors) EXPECT_EQ(replicas_[id]->Stop(SIGINT, 15000), 0) << Logs();
 }
-TEST_F(FleetE2E, AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheGapReported) { AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheGapReported(); }
+TEST_F(FleetE2E, AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheGapReported) {
+  AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheGapReported();
+}
 // The same with every replica on a host of its own: not in CI, they fail
 // intermittently (docs/design/fleet.md, "Across hosts").
-TEST_F(FleetHostsE2E, DISABLED_AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheGapReported) { AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheGapReported(); }
+TEST_F(FleetHostsE2E,
+       DISABLED_AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheGapReported) {
+  AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheGapReported();
+}
 
 // A packed x y z PointCloud2 of `xyz`, stamped `stamp_ns`.
 sensor_msgs::msg::dds_::PointCloud2_ PackedCloud(const std::vector<float>& xyz, int64_t stamp_ns) {
@@ -586,10 +592,15 @@ void FleetE2E::ReplicationTwoKilledPrimariesStreamsGoOnAtTheirWarmStandbysEveryF
   EXPECT_GT(taken_over, 0);
   EXPECT_EQ(replicas_["r2"]->Stop(SIGINT, 15000), 0) << Logs();
 }
-TEST_F(FleetE2E, ReplicationTwoKilledPrimariesStreamsGoOnAtTheirWarmStandbysEveryFrameOnce) { ReplicationTwoKilledPrimariesStreamsGoOnAtTheirWarmStandbysEveryFrameOnce(); }
+TEST_F(FleetE2E, ReplicationTwoKilledPrimariesStreamsGoOnAtTheirWarmStandbysEveryFrameOnce) {
+  ReplicationTwoKilledPrimariesStreamsGoOnAtTheirWarmStandbysEveryFrameOnce();
+}
 // The same with every replica on a host of its own: not in CI, they fail
 // intermittently (docs/design/fleet.md, "Across hosts").
-TEST_F(FleetHostsE2E, DISABLED_ReplicationTwoKilledPrimariesStreamsGoOnAtTheirWarmStandbysEveryFrameOnce) { ReplicationTwoKilledPrimariesStreamsGoOnAtTheirWarmStandbysEveryFrameOnce(); }
+TEST_F(FleetHostsE2E,
+       DISABLED_ReplicationTwoKilledPrimariesStreamsGoOnAtTheirWarmStandbysEveryFrameOnce) {
+  ReplicationTwoKilledPrimariesStreamsGoOnAtTheirWarmStandbysEveryFrameOnce();
+}
 
 void FleetE2E::ReplicationTwoJoinAndRollingRestartOneLabelPerFrameBitIdentical() {
   StartReplica("r0", "replication: 2");
@@ -627,10 +638,14 @@ void FleetE2E::ReplicationTwoJoinAndRollingRestartOneLabelPerFrameBitIdentical()
   }
   EXPECT_EQ(replicas_["r2"]->Stop(SIGINT, 15000), 0) << Logs();
 }
-TEST_F(FleetE2E, ReplicationTwoJoinAndRollingRestartOneLabelPerFrameBitIdentical) { ReplicationTwoJoinAndRollingRestartOneLabelPerFrameBitIdentical(); }
+TEST_F(FleetE2E, ReplicationTwoJoinAndRollingRestartOneLabelPerFrameBitIdentical) {
+  ReplicationTwoJoinAndRollingRestartOneLabelPerFrameBitIdentical();
+}
 // The same with every replica on a host of its own: not in CI, they fail
 // intermittently (docs/design/fleet.md, "Across hosts").
-TEST_F(FleetHostsE2E, DISABLED_ReplicationTwoJoinAndRollingRestartOneLabelPerFrameBitIdentical) { ReplicationTwoJoinAndRollingRestartOneLabelPerFrameBitIdentical(); }
+TEST_F(FleetHostsE2E, DISABLED_ReplicationTwoJoinAndRollingRestartOneLabelPerFrameBitIdentical) {
+  ReplicationTwoJoinAndRollingRestartOneLabelPerFrameBitIdentical();
+}
 
 TEST_F(FleetE2ERos, ReplicationTwoUnderRosNamingAKilledPrimarysStreamsGoOnEveryFrameOnce) {
   // Unkeyed labels: DDS ownership would be arbitrated per topic; the
@@ -747,9 +762,10 @@ TEST_F(FleetE2E, DISABLED_MeasureFailoverAndHandOverGaps) {
   const char* rep_env = std::getenv("PN4D_FLEET_REPLICATION");
   const int replication = rep_env ? std::atoi(rep_env) : 1;
   const std::vector<std::string> fleet = {"r0", "r1", "r2"};
-  std::printf("replication %d\n\n| move | kind | streams moved | gap p50 ms | gap max ms | frames "
-              "unlabelled |\n|---|---|---:|---:|---:|---:|\n",
-              replication);
+  std::printf(
+      "replication %d\n\n| move | kind | streams moved | gap p50 ms | gap max ms | frames "
+      "unlabelled |\n|---|---|---:|---:|---:|---:|\n",
+      replication);
   std::map<std::string, std::vector<double>> all_gaps;
   std::map<std::string, int> all_unlabelled;
   const std::string udp_only =

@@ -117,8 +117,8 @@ TEST_F(LabelGateTest, AStandbysEndOfSessionIsSilentThePrimarysIsPublished) {
   gate_.Route(Label(theirs, 0, "b"), 0);
   gate_.Route(Label(theirs, 0, "b", msg::STATUS_END_OF_SESSION_SHUTDOWN), 0);
   gate_.Route(Label(mine, 0, "b", msg::STATUS_END_OF_SESSION_SHUTDOWN), 0);
-  EXPECT_EQ(statuses_, (std::vector<msg::LabelStatus>{msg::STATUS_OK,
-                                                      msg::STATUS_END_OF_SESSION_SHUTDOWN}));
+  EXPECT_EQ(statuses_,
+            (std::vector<msg::LabelStatus>{msg::STATUS_OK, msg::STATUS_END_OF_SESSION_SHUTDOWN}));
   EXPECT_FALSE(gate_.IsLive(mine));  // forgotten
 }
 
