@@ -237,6 +237,25 @@ class FleetE2E : public ::testing::Test {
   void ReplicationTwoKilledPrimariesStreamsGoOnAtTheirWarmStandbysEveryFrameOnce();
   void ReplicationTwoJoinAndRollingRestartOneLabelPerFrameBitIdentical();
 
+  // The frame labels of `id` (FrameLabelsOf): every one of `frames` frames
+  // labelled once, STATUS_OK, its action probabilities bit-identical to
+  // the engine stepped over every frame; `servers` collects who served.
+  std::map<uint64_t, msg::FrameLabels> EveryFrameOnceBitIdentical(
+      const std::string& id, int frames, std::set<std::string>* servers = nullptr) {
+    auto by_seq = FrameLabelsOf(id);
+    EXPECT_EQ(by_seq.size(), static_cast<size_t>(frames)) << id << " has unlabelled frames\n"
+                                                          << Logs();
+    const auto want = Reference(id);
+    for (const auto& [q, l] : by_seq) {
+      if (servers != nullptr) servers->insert(l.served_by());
+      EXPECT_EQ(l.status(), msg::STATUS_OK) << id << " seq " << q << ": " << l.status_detail();
+      if (q >= want.size()) continue;
+      EXPECT_EQ(std::vector<float>(l.action_probs().begin(), l.action_probs().end()), want[q])
+          << id << " seq " << q << " served by " << l.served_by();
+    }
+    return by_seq;
+  }
+
   std::string Logs() {
     std::string out;
     for (auto& [id, p] : replicas_) {
@@ -347,17 +366,9 @@ void FleetE2E::JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical() {
 
   int moved = 0;
   for (const auto& id : ids_) {
-    const auto by_seq = FrameLabelsOf(id);
-    ASSERT_EQ(by_seq.size(), static_cast<size_t>(seq)) << id << " has unlabelled frames\n"
-                                                       << Logs();
-    const auto want = Reference(id);
     std::set<std::string> servers;
-    for (const auto& [s, l] : by_seq) {
-      servers.insert(l.served_by());
-      EXPECT_EQ(l.status(), msg::STATUS_OK) << id << " seq " << s << ": " << l.status_detail();
-      EXPECT_EQ(std::vector<float>(l.action_probs().begin(), l.action_probs().end()), want[s])
-          << id << " seq " << s << " served by " << l.served_by();
-    }
+    const auto by_seq = EveryFrameOnceBitIdentical(id, seq, &servers);
+    ASSERT_FALSE(by_seq.empty()) << id;
     moved += servers.size() > 1;
   }
   // With 12 streams, a join and a leave move some of them (rendezvous: about
@@ -573,17 +584,9 @@ void FleetE2E::ReplicationTwoKilledPrimariesStreamsGoOnAtTheirWarmStandbysEveryF
 
   int taken_over = 0;
   for (const auto& id : ids_) {
-    const auto by_seq = FrameLabelsOf(id);  // fails on a frame labelled twice
-    ASSERT_EQ(by_seq.size(), static_cast<size_t>(seq)) << id << " has unlabelled frames\n"
-                                                       << Logs();
-    const auto want = Reference(id);
     std::set<std::string> servers;
-    for (const auto& [q, l] : by_seq) {
-      servers.insert(l.served_by());
-      EXPECT_EQ(l.status(), msg::STATUS_OK) << id << " seq " << q << ": " << l.status_detail();
-      EXPECT_EQ(std::vector<float>(l.action_probs().begin(), l.action_probs().end()), want[q])
-          << id << " seq " << q << " served by " << l.served_by();
-    }
+    const auto by_seq = EveryFrameOnceBitIdentical(id, seq, &servers);
+    ASSERT_FALSE(by_seq.empty()) << id;
     // The first owner labels from the start, r2 at the end.
     EXPECT_EQ(by_seq.begin()->second.served_by(), RendezvousOrder(id, fleet)[0]) << id;
     EXPECT_EQ(by_seq.rbegin()->second.served_by(), "r2") << id;
@@ -625,15 +628,8 @@ void FleetE2E::ReplicationTwoJoinAndRollingRestartOneLabelPerFrameBitIdentical()
   ASSERT_TRUE(labels_.WaitForSeq(ids_, seq - 1, 20000)) << Logs();
 
   for (const auto& id : ids_) {
-    const auto by_seq = FrameLabelsOf(id);
-    ASSERT_EQ(by_seq.size(), static_cast<size_t>(seq)) << id << " has unlabelled frames\n"
-                                                       << Logs();
-    const auto want = Reference(id);
-    for (const auto& [q, l] : by_seq) {
-      EXPECT_EQ(l.status(), msg::STATUS_OK) << id << " seq " << q << ": " << l.status_detail();
-      EXPECT_EQ(std::vector<float>(l.action_probs().begin(), l.action_probs().end()), want[q])
-          << id << " seq " << q << " served by " << l.served_by();
-    }
+    const auto by_seq = EveryFrameOnceBitIdentical(id, seq);
+    ASSERT_FALSE(by_seq.empty()) << id;
     EXPECT_EQ(by_seq.rbegin()->second.served_by(), "r2") << id;
   }
   EXPECT_EQ(replicas_["r2"]->Stop(SIGINT, 15000), 0) << Logs();
@@ -661,15 +657,8 @@ TEST_F(FleetE2ERos, ReplicationTwoUnderRosNamingAKilledPrimarysStreamsGoOnEveryF
   ASSERT_TRUE(labels_.WaitForSeq(ids_, seq - 1, 20000)) << Logs();
   int taken_over = 0;
   for (const auto& id : ids_) {
-    const auto by_seq = FrameLabelsOf(id);
-    ASSERT_EQ(by_seq.size(), static_cast<size_t>(seq)) << id << " has unlabelled frames\n"
-                                                       << Logs();
-    const auto want = Reference(id);
-    for (const auto& [q, l] : by_seq) {
-      EXPECT_EQ(l.status(), msg::STATUS_OK) << id << " seq " << q << ": " << l.status_detail();
-      EXPECT_EQ(std::vector<float>(l.action_probs().begin(), l.action_probs().end()), want[q])
-          << id << " seq " << q << " served by " << l.served_by();
-    }
+    const auto by_seq = EveryFrameOnceBitIdentical(id, seq);
+    ASSERT_FALSE(by_seq.empty()) << id;
     taken_over += RendezvousOrder(id, fleet)[0] == "r0";
   }
   EXPECT_GT(taken_over, 0);
