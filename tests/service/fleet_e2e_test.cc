@@ -19,6 +19,7 @@
 #include <thread>
 
 #include "clients/client.h"
+#include "clients/point_cloud2.h"
 #include "common/clock.h"
 #include "common/format.h"
 #include "common/rendezvous.h"
@@ -489,32 +490,6 @@ TEST_F(FleetHostsE2E,
   AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheGapReported();
 }
 
-// A packed x y z PointCloud2 of `xyz`, stamped `stamp_ns`.
-sensor_msgs::msg::dds_::PointCloud2_ PackedCloud(const std::vector<float>& xyz, int64_t stamp_ns) {
-  sensor_msgs::msg::dds_::PointCloud2_ c;
-  c.header().stamp().sec(static_cast<int32_t>(stamp_ns / 1'000'000'000));
-  c.header().stamp().nanosec(static_cast<uint32_t>(stamp_ns % 1'000'000'000));
-  c.header().frame_id("sensor");
-  const uint32_t n = static_cast<uint32_t>(xyz.size() / 3);
-  c.height(1);
-  c.width(n);
-  for (uint32_t k = 0; k < 3; ++k) {
-    sensor_msgs::msg::dds_::PointField_ f;
-    f.name(std::string(1, "xyz"[k]));
-    f.offset(4 * k);
-    f.datatype(7);  // FLOAT32
-    f.count(1);
-    c.fields().push_back(f);
-  }
-  c.is_bigendian(false);
-  c.point_step(12);
-  c.row_step(12 * n);
-  c.data().resize(12 * n);
-  std::memcpy(c.data().data(), xyz.data(), 12 * n);
-  c.is_dense(true);
-  return c;
-}
-
 TEST_F(FleetE2E, PointCloud2TopicsAreReadOnlyByTheReplicaThatServesThem) {
   // A PointCloud2 topic is one sensor, one stream: its owner alone subscribes.
   std::vector<std::string> topics;
@@ -535,7 +510,11 @@ TEST_F(FleetE2E, PointCloud2TopicsAreReadOnlyByTheReplicaThatServesThem) {
     for (int k = from; k < to; ++k) {
       for (size_t i = 0; i < topics.size(); ++i) {
         const auto xyz = RandomPoints(static_cast<uint32_t>(31 * i + k), 300);
-        ASSERT_TRUE(robot_->PublishCloud(topics[i], PackedCloud(xyz, (k + 1) * 50'000'000)).ok());
+        const PointCloud pts =
+            Eigen::Map<const PointCloud>(xyz.data(), static_cast<Eigen::Index>(xyz.size() / 3), 3);
+        ASSERT_TRUE(
+            robot_->PublishCloud(topics[i], clients::ToCloud(pts, "sensor", (k + 1) * 50'000'000))
+                .ok());
       }
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
     }

@@ -25,6 +25,7 @@
 #include "clients/client.h"
 #include "pn4d_framesPubSubTypes.h"
 #include "sensor_msgs_pointcloud2PubSubTypes.h"
+#include "tests/service/label_collector.h"
 #include "tests/service/serve_process.h"
 #include "tests/service/test_model.h"
 #include "wire/participant.h"
@@ -83,32 +84,7 @@ std::vector<uint8_t> Serialise(Sample sample) {
   return std::vector<uint8_t>(payload.data, payload.data + payload.length);
 }
 
-class Labels {
- public:
-  void Add(const msg::FrameLabels& l) {
-    std::lock_guard lock(mu_);
-    by_stream_[l.stream_id()].push_back(l);
-    cv_.notify_all();
-  }
-  bool Wait(const std::string& id, size_t n, int timeout_ms = 15000) {
-    std::unique_lock lock(mu_);
-    return cv_.wait_for(lock, std::chrono::milliseconds(timeout_ms),
-                        [&] { return by_stream_[id].size() >= n; });
-  }
-  std::vector<msg::FrameLabels> Of(const std::string& id) {
-    std::lock_guard lock(mu_);
-    return by_stream_[id];
-  }
-  size_t Streams() {
-    std::lock_guard lock(mu_);
-    return by_stream_.size();
-  }
-
- private:
-  std::mutex mu_;
-  std::condition_variable cv_;
-  std::map<std::string, std::vector<msg::FrameLabels>> by_stream_;
-};
+using Labels = testing::LabelCollector;
 
 // The daemon's peak resident memory (VmHWM), in MiB, for the log.
 long PeakRssMib(int pid) {

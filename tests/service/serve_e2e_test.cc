@@ -23,6 +23,7 @@
 #include "clients/replay.h"
 #include "datasets/synth4d.h"
 #include "service/session.h"
+#include "tests/service/label_collector.h"
 #include "tests/service/serve_process.h"
 #include "tests/service/test_model.h"
 
@@ -34,28 +35,7 @@ using Cloud = sensor_msgs::msg::dds_::PointCloud2_;
 
 using testing::RandomPoints;
 
-class Labels {
- public:
-  void Add(const msg::FrameLabels& l) {
-    std::lock_guard lock(mu_);
-    by_stream_[l.stream_id()].push_back(l);
-    cv_.notify_all();
-  }
-  bool Wait(const std::string& id, size_t n, int timeout_ms = 20000) {
-    std::unique_lock lock(mu_);
-    return cv_.wait_for(lock, std::chrono::milliseconds(timeout_ms),
-                        [&] { return by_stream_[id].size() >= n; });
-  }
-  std::vector<msg::FrameLabels> Of(const std::string& id) {
-    std::lock_guard lock(mu_);
-    return by_stream_[id];
-  }
-
- private:
-  std::mutex mu_;
-  std::condition_variable cv_;
-  std::map<std::string, std::vector<msg::FrameLabels>> by_stream_;
-};
+using Labels = testing::LabelCollector;
 
 struct Daemon {
   std::unique_ptr<testing::ServeProcess> process;

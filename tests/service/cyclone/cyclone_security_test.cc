@@ -16,6 +16,7 @@
 #include "clients/client.h"
 #include "cyclone_sensor_msgs.h"
 #include "pn4d_msgs_frame_labels.h"
+#include "tests/service/cyclone/ros_node.h"
 #include "tests/service/serve_process.h"
 #include "tests/service/test_model.h"
 
@@ -52,32 +53,9 @@ TEST(CycloneSecurity, PlainCycloneParticipantMatchesNothingAndGetsNoLabel) {
   ASSERT_TRUE(robot->SubscribeLabels([&](const msg::FrameLabels&) { ++robot_labels; }).ok());
   ASSERT_TRUE(robot->WaitForService(20000)) << serve.Log();
 
-  setenv("CYCLONEDDS_URI",
-         "<General><Interfaces><NetworkInterface name=\"lo\" multicast=\"true\"/></Interfaces>"
-         "</General>",
-         1);
-  const dds_entity_t participant = dds_create_participant(domain, nullptr, nullptr);
-  ASSERT_GT(participant, 0) << dds_strretcode(participant);
-  const dds_entity_t cloud_topic = dds_create_topic(
-      participant, &sensor_msgs_msg_dds__PointCloud2__desc, "rt/cyclone/points", nullptr, nullptr);
-  const dds_entity_t label_topic = dds_create_topic(
-      participant, &pn4d_msgs_msg_dds__FrameLabels__desc, "rt/pn4d/labels", nullptr, nullptr);
-  ASSERT_GT(cloud_topic, 0);
-  ASSERT_GT(label_topic, 0);
-  dds_qos_t* sensor = dds_create_qos();
-  dds_qset_reliability(sensor, DDS_RELIABILITY_BEST_EFFORT, 0);
-  dds_qset_history(sensor, DDS_HISTORY_KEEP_LAST, 5);
-  const dds_data_representation_id_t xcdr1[] = {DDS_DATA_REPRESENTATION_XCDR1};
-  dds_qset_data_representation(sensor, 1, xcdr1);
-  dds_qos_t* reliable = dds_create_qos();
-  dds_qset_reliability(reliable, DDS_RELIABILITY_RELIABLE, DDS_SECS(1));
-  dds_qset_history(reliable, DDS_HISTORY_KEEP_LAST, 64);
-  const dds_entity_t writer = dds_create_writer(participant, cloud_topic, sensor, nullptr);
-  const dds_entity_t reader = dds_create_reader(participant, label_topic, reliable, nullptr);
-  dds_delete_qos(sensor);
-  dds_delete_qos(reliable);
-  ASSERT_GT(writer, 0);
-  ASSERT_GT(reader, 0);
+  testing::CycloneRosNode node;
+  ASSERT_NO_FATAL_FAILURE(testing::MakeCycloneRosNode(domain, &node));
+  const dds_entity_t participant = node.participant, writer = node.writer, reader = node.reader;
 
   sensor_msgs_msg_dds__PointField_ fields[3];
   const char* names[] = {"x", "y", "z"};
