@@ -101,6 +101,7 @@ int Run(const InferArgs& a) {
     }
     std::vector<int> labels;
     std::vector<double> ep_ms;
+    int clip_label = -1;  // at the last frame (online: the running label)
     if (online) {
       OnlineSession session = model->NewSession(static_cast<uint64_t>(ep.id));
       for (const PointCloud& f : ep.frames) {
@@ -114,6 +115,7 @@ int Run(const InferArgs& a) {
           return 1;
         }
         labels.push_back(out.action_label);
+        clip_label = out.clip_label;
         ep_ms.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
       }
     } else {
@@ -126,6 +128,7 @@ int Run(const InferArgs& a) {
         return 1;
       }
       for (const auto& f : out.frames) labels.push_back(f.action_label);
+      clip_label = out.clip_label;
       const double ms = std::chrono::duration<double, std::milli>(t1 - t0).count();
       clip_ms.push_back(ms);
       ep_ms.assign(labels.size(), ms / std::max<size_t>(1, labels.size()));
@@ -134,6 +137,8 @@ int Run(const InferArgs& a) {
     const bool truth =
         ep.action_labels.size() == labels.size() &&
         std::all_of(ep.action_labels.begin(), ep.action_labels.end(), [](int l) { return l >= 0; });
+    const bool clip_truth = model->clip_head_runs() && ep.clip_label >= 0;
+    if (clip_truth) eval.AddClip(clip_label, ep.clip_label);
     double acc = -1;
     if (truth) {
       (void)eval.AddSequence(labels, ep.action_labels);
@@ -159,6 +164,8 @@ int Run(const InferArgs& a) {
           std::cout << (i ? ", " : "") << ep.action_labels[i];
         std::cout << "], \"accuracy\": " << acc;
       }
+      if (model->clip_head_runs()) std::cout << ", \"clip_label\": " << clip_label;
+      if (clip_truth) std::cout << ", \"clip_truth\": " << ep.clip_label;
       std::cout << "}";
     } else if (!a.quiet) {
       std::printf("episode %lld (%zu frames): %s\n", static_cast<long long>(ep.id), labels.size(),
@@ -178,7 +185,9 @@ int Run(const InferArgs& a) {
     if (have_truth && n > 0) {
       std::cout << ", \"metrics\": {\"acc\": " << report.frame_accuracy
                 << ", \"edit\": " << report.edit << ", \"f1@10\": " << report.f1_10
-                << ", \"f1@25\": " << report.f1_25 << ", \"f1@50\": " << report.f1_50 << "}";
+                << ", \"f1@25\": " << report.f1_25 << ", \"f1@50\": " << report.f1_50;
+      if (report.clips > 0) std::cout << ", \"clip_acc\": " << report.clip_accuracy;
+      std::cout << "}";
     }
     std::cout << "}\n";
     return 0;

@@ -1,5 +1,6 @@
 #include "engine/model.h"
 
+#include <algorithm>
 #include <chrono>
 
 #include "engine/extractor.h"
@@ -38,6 +39,9 @@ Status Model::FromModelFile(const proto::ModelFile& file, std::unique_ptr<Model>
   m->clip_classes_ = names(file.action_rec_classes(), h.action_rec_classes(), "clip_");
   m->point_classes_ = names(file.sem_seg_classes(), h.sem_seg_classes(), "part_");
   m->metadata_ = file.metadata();
+  const auto& untrained = m->metadata_.untrained_heads();
+  m->clip_head_runs_ = h.action_rec_classes() > 0 &&
+                       std::find(untrained.begin(), untrained.end(), "action_rec") == untrained.end();
   *model = std::move(m);
   return Status::Ok();
 }
@@ -113,7 +117,7 @@ Status Model::Step(OnlineSession* session, const float* xyz, int num_points, con
   out->points_in = ri.points_in;
   out->points_invalid = ri.points_invalid;
   RunHeads(out->feature, out);
-  if (config_.heads().action_rec_classes() > 0) {
+  if (clip_head_runs_) {
     ClipHead(*weights_, session->clip_sum() / static_cast<float>(session->frames_seen()),
              &out->clip_probs, &out->clip_label);
   }
@@ -168,7 +172,7 @@ Status Model::Forward(const std::vector<PointCloud>& frames, const StepRequest& 
     f.points_invalid = info[t].points_invalid;
     RunHeads(f.feature, &f);
   }
-  if (config_.heads().action_rec_classes() > 0) {
+  if (clip_head_runs_) {
     // Causal models report the running clip label per frame, as Step does.
     Vec sum = Vec::Zero(config_.d_model());
     for (int t = 0; t < T; ++t) {

@@ -222,4 +222,12 @@ std::string ShapeString(const std::vector<int64_t>& shape) {
   return s + "]";
 }
 
+std::vector<std::string> HeadNames(const ModelConfig& c) {
+  std::vector<std::string> out;
+  if (c.heads().action_seg_classes() > 0) out.push_back("action_seg");
+  if (c.heads().action_rec_classes() > 0) out.push_back("action_rec");
+  if (c.heads().sem_seg_classes() > 0) out.push_back("sem_seg");
+  return out;
+}
+
 }  // namespace pn4d

@@ -34,6 +34,9 @@ int DtRank(const ModelConfig& c);
 int AttnInner(const ModelConfig& c);            // heads * head_dim
 int GlobalFeatureDim(const ModelConfig& c);     // width of the last SA MLP
 bool HasFrameProjection(const ModelConfig& c);  // global feature width != d_model
+// The heads the config holds (classes > 0), by their tensor names'
+// stems: "action_seg", "action_rec", "sem_seg".
+std::vector<std::string> HeadNames(const ModelConfig& c);
 int FpOutDim(const ModelConfig& c);             // width of the last FP MLP (0 if none)
 int SaOutDim(const ModelConfig& c, int level);  // width of SA level `level`'s MLP
 int SaInDim(const ModelConfig& c, int level);   // input width of SA level `level`

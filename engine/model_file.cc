@@ -117,6 +117,22 @@ Status ValidateModelFile(const proto::ModelFile& file, Weights* weights) {
                                      "' and this config)");
     }
   }
+  const auto& heads = config.heads();
+  for (const std::string& head : file.metadata().untrained_heads()) {
+    const bool held = (head == "action_seg" && heads.action_seg_classes() > 0) ||
+                      (head == "action_rec" && heads.action_rec_classes() > 0) ||
+                      (head == "sem_seg" && heads.sem_seg_classes() > 0);
+    if (!held) {
+      return Status::InvalidArgument("metadata.untrained_heads names '" + head +
+                                     "'; expected a head this file holds (action_seg, "
+                                     "action_rec or sem_seg with classes > 0)");
+    }
+  }
+  if (!(file.metadata().frame_rate_hz() >= 0 && file.metadata().frame_rate_hz() <= 1000)) {
+    return Status::InvalidArgument("metadata.frame_rate_hz is " +
+                                   std::to_string(file.metadata().frame_rate_hz()) +
+                                   "; expected 0 (unknown) or a rate in (0, 1000] Hz");
+  }
   return Status::Ok();
 }
 

@@ -4,6 +4,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
+#include <numeric>
 #include <random>
 
 namespace pn4d::train {
@@ -11,9 +13,18 @@ namespace pn4d::train {
 Status MakeBatch(const std::vector<datasets::Episode>& episodes, const std::vector<int64_t>& index,
                  const BatchOptions& options, uint64_t seed, Batch* batch) {
   const int64_t b_count = static_cast<int64_t>(index.size());
+  std::mt19937_64 rng(seed);
+  // The time warp's speed is the batch's, so that its episodes keep one
+  // length; the local variation is each episode's own.
+  const bool warp = options.augment && options.augment_options.time_warp_max > 0;
+  const float speed = warp ? datasets::DrawTimeWarpSpeed(options.augment_options, rng()) : 1.0f;
+  auto length_of = [&](int64_t i) {
+    const int t = episodes[i].num_frames();
+    return warp ? datasets::WarpedLength(t, speed) : t;
+  };
   int steps = options.clip_frames;
   for (int64_t i : index) {
-    const int t = episodes[i].num_frames();
+    const int t = length_of(i);
     if (steps <= 0 || steps > t) steps = t;
   }
   const int n = options.num_points;
@@ -24,18 +35,25 @@ Status MakeBatch(const std::vector<datasets::Episode>& episodes, const std::vect
   out.frame_labels = at::empty({b_count, steps}, at::kLong);
   out.clip_labels = at::empty({b_count}, at::kLong);
   if (with_points) out.point_labels = at::empty({b_count, steps, n}, at::kLong);
-  std::mt19937_64 rng(seed);
   for (int64_t b = 0; b < b_count; ++b) {
     const datasets::Episode& source = episodes[index[b]];
-    const int offset = std::uniform_int_distribution<int>(0, source.num_frames() - steps)(rng);
-    datasets::Episode clip;
-    clip.frames.assign(source.frames.begin() + offset, source.frames.begin() + offset + steps);
-    if (with_points) {
-      clip.point_labels.assign(source.point_labels.begin() + offset,
-                               source.point_labels.begin() + offset + steps);
+    // Source frame of each warped frame (the identity without a warp).
+    std::vector<int> source_frame(source.num_frames());
+    std::iota(source_frame.begin(), source_frame.end(), 0);
+    if (warp) {
+      source_frame =
+          datasets::TimeWarpIndices(source.num_frames(), length_of(index[b]),
+                                    options.augment_options.time_warp_variation, rng());
     }
-    clip.action_labels.assign(source.action_labels.begin() + offset,
-                              source.action_labels.begin() + offset + steps);
+    const int offset =
+        std::uniform_int_distribution<int>(0, static_cast<int>(source_frame.size()) - steps)(rng);
+    datasets::Episode clip;
+    for (int t = offset; t < offset + steps; ++t) {
+      const int f = source_frame[t];
+      clip.frames.push_back(source.frames[f]);
+      if (with_points) clip.point_labels.push_back(source.point_labels[f]);
+      clip.action_labels.push_back(source.action_labels[f]);
+    }
     if (options.augment) datasets::AugmentEpisode(options.augment_options, rng(), &clip);
     float* dst = out.points[b].data_ptr<float>();
     int64_t* labels = with_points ? out.point_labels[b].data_ptr<int64_t>() : nullptr;
@@ -50,7 +68,8 @@ Status MakeBatch(const std::vector<datasets::Episode>& episodes, const std::vect
       }
       if (valid.empty()) {
         return Status::InvalidArgument("episode " + std::to_string(source.id) + " frame " +
-                                       std::to_string(offset + t) + " has no finite point");
+                                       std::to_string(source_frame[offset + t]) +
+                                       " has no finite point");
       }
       // A random subset (or all, topped up with repeats): the engine's rule,
       // with the trainer's own random stream so that labels can follow.
@@ -78,6 +97,39 @@ Status MakeBatch(const std::vector<datasets::Episode>& episodes, const std::vect
   }
   *batch = out;
   return Status::Ok();
+}
+
+namespace {
+
+int BatchLength(const datasets::Episode& e, int clip_frames) {
+  return clip_frames > 0 ? std::min(e.num_frames(), clip_frames) : e.num_frames();
+}
+
+}  // namespace
+
+std::vector<std::vector<int64_t>> EpochBatches(const std::vector<datasets::Episode>& episodes,
+                                               const std::vector<int64_t>& order,
+                                               int64_t batch_size, int clip_frames) {
+  std::vector<std::vector<int64_t>> batches;
+  std::map<int, std::vector<int64_t>> filling;
+  for (int64_t i : order) {
+    std::vector<int64_t>& batch = filling[BatchLength(episodes[i], clip_frames)];
+    batch.push_back(i);
+    if (static_cast<int64_t>(batch.size()) == batch_size) {
+      batches.push_back(std::move(batch));
+      batch.clear();
+    }
+  }
+  return batches;
+}
+
+int64_t EpochBatchCount(const std::vector<datasets::Episode>& episodes,
+                        const std::vector<int64_t>& labelled, int64_t batch_size, int clip_frames) {
+  std::map<int, int64_t> count;
+  for (int64_t i : labelled) ++count[BatchLength(episodes[i], clip_frames)];
+  int64_t batches = 0;
+  for (const auto& [length, n] : count) batches += n / batch_size;
+  return batches;
 }
 
 }  // namespace pn4d::train

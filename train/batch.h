@@ -35,4 +35,18 @@ struct BatchOptions {
 Status MakeBatch(const std::vector<datasets::Episode>& episodes, const std::vector<int64_t>& index,
                  const BatchOptions& options, uint64_t seed, Batch* batch);
 
+// An epoch's batches: the episodes of `order` (a shuffle) taken in turn,
+// each into the batch being filled for its length (its crop's length with
+// clip_frames), so that no episode is cut to a shorter neighbour's length;
+// a batch is emitted when it holds batch_size episodes, in the order it
+// fills. Equal lengths give consecutive slices of `order`. The episodes of
+// the batches left unfilled are not trained on this epoch.
+std::vector<std::vector<int64_t>> EpochBatches(const std::vector<datasets::Episode>& episodes,
+                                               const std::vector<int64_t>& order,
+                                               int64_t batch_size, int clip_frames);
+
+// The number of batches EpochBatches makes of any order of `episodes`.
+int64_t EpochBatchCount(const std::vector<datasets::Episode>& episodes,
+                        const std::vector<int64_t>& labelled, int64_t batch_size, int clip_frames);
+
 }  // namespace pn4d::train

@@ -19,14 +19,29 @@ Status GenerateSynth4D(const proto::Synth4DData& d, int model_points, int thread
   sc.tasks.assign(d.tasks().begin(), d.tasks().end());
   std::unique_ptr<datasets::Synth4D> gen;
   PN4D_RETURN_IF_ERROR(datasets::Synth4D::Create(sc, &gen).WithContext("data.synth4d"));
+  // One generator per training length: a Synth4D plays its scripts in its
+  // config's frames.
+  std::vector<std::unique_ptr<datasets::Synth4D>> train_gens;
+  for (int t : d.train_frames()) {
+    datasets::Synth4DConfig tc = sc;
+    tc.frames = t;
+    train_gens.emplace_back();
+    PN4D_RETURN_IF_ERROR(
+        datasets::Synth4D::Create(tc, &train_gens.back()).WithContext("data.synth4d.train_frames"));
+  }
   const int64_t held_end = d.train_episodes() + d.val_episodes() + d.test_episodes();
   const int64_t total = held_end + d.extra_train_episodes();
+  auto generator_of = [&](int64_t i) -> const datasets::Synth4D& {
+    const bool training = i < d.train_episodes() || i >= held_end;
+    if (!training || train_gens.empty()) return *gen;
+    return *train_gens[static_cast<size_t>(i) % train_gens.size()];
+  };
   std::vector<datasets::Episode> all(total);
   std::vector<Status> errors(total);
   std::atomic<int64_t> next{0}, done{0};
   auto worker = [&] {
     for (int64_t i = next++; i < total; i = next++) {
-      errors[i] = gen->Generate(i, &all[i]);
+      errors[i] = generator_of(i).Generate(i, &all[i]);
       ++done;
     }
   };
@@ -34,7 +49,7 @@ Status GenerateSynth4D(const proto::Synth4DData& d, int model_points, int thread
   for (int t = 1; t < threads; ++t) pool.emplace_back(worker);
   // The calling thread works too and reports progress between its episodes.
   for (int64_t i = next++; i < total; i = next++) {
-    errors[i] = gen->Generate(i, &all[i]);
+    errors[i] = generator_of(i).Generate(i, &all[i]);
     ++done;
     if (progress) progress(done.load(), total);
   }
@@ -51,6 +66,7 @@ Status GenerateSynth4D(const proto::Synth4DData& d, int model_points, int thread
   take(d.train_episodes() + d.val_episodes(), d.test_episodes(), &out->test);
   take(held_end, d.extra_train_episodes(), &out->train);
   out->classes = gen->classes();
+  out->frame_rate_hz = sc.fps;
   out->action_classes = static_cast<int>(out->classes.action.size());
   out->clip_classes = static_cast<int>(out->classes.clip.size());
   out->point_classes = static_cast<int>(out->classes.point.size());
@@ -64,6 +80,13 @@ Status GenerateSynth4D(const proto::Synth4DData& d, int model_points, int thread
       (d.extra_train_episodes() > 0
            ? " extra train [" + std::to_string(held_end) + ", " + std::to_string(total) + ")"
            : std::string());
+  if (!train_gens.empty()) {
+    out->description += ", training T in turn";
+    for (int t : d.train_frames()) {
+      out->description += ' ';
+      out->description += std::to_string(t);
+    }
+  }
   return Status::Ok();
 }
 

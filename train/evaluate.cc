@@ -101,7 +101,7 @@ Status EvaluateEngine(const Model& model, const std::vector<datasets::Episode>& 
       for (const FrameOutput& f : out.frames) pred.push_back(f.action_label);
       PN4D_RETURN_IF_ERROR(eval.AddSequence(pred, e.action_labels));
     }
-    if (model.config().heads().action_rec_classes() > 0 && e.clip_label >= 0) {
+    if (model.clip_head_runs() && e.clip_label >= 0) {
       eval.AddClip(out.clip_label, e.clip_label);
     }
     if (points_task) {

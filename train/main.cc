@@ -14,6 +14,8 @@
 #include "common/data_path.h"
 #include "common/process_memory.h"
 #include "engine/model.h"
+#include "engine/model_file.h"
+#include "train/clip_head.h"
 #include "train/dataset.h"
 #include "train/evaluate.h"
 #include "train/runtime.h"
@@ -128,6 +130,36 @@ int main(int argc, char** argv) {
   eval->add_flag("--latency", latency,
                  "Also time the engine per frame (Step for online models, Forward / T offline)");
 
+  std::string fit_model, fit_config, fit_out;
+  auto* fit = app.add_subcommand(
+      "fit-clip-head",
+      "Fit a model file's clip (action recognition) head on its frozen network's pooled "
+      "features over a config's training split, and score it on the test split");
+  fit->add_option("--model", fit_model, "Model file with an action_rec head")
+      ->required()
+      ->check(CLI::ExistingFile);
+  fit->add_option("--config", fit_config, "Training config naming the data")
+      ->required()
+      ->check(CLI::ExistingFile);
+  fit->add_option("--out", fit_out, "Model file to write")->required();
+  fit->add_option("--threads", threads, "Threads")->check(CLI::PositiveNumber);
+
+  std::string meta_model, meta_out;
+  std::vector<std::string> untrained_heads;
+  double frame_rate_hz = -1;
+  auto* meta = app.add_subcommand(
+      "set-metadata", "Write a model file with its untrained heads or its frame rate replaced");
+  meta->add_option("--model", meta_model, "Model file")->required()->check(CLI::ExistingFile);
+  meta->add_option("--out", meta_out, "Model file to write")->required();
+  auto* untrained_option =
+      meta->add_option("--untrained-heads", untrained_heads,
+                       "Heads whose weights no training fitted (action_seg, action_rec, sem_seg; "
+                       "'none' for none): the engine does not run them")
+          ->delimiter(',');
+  meta->add_option("--frame-rate-hz", frame_rate_hz,
+                   "The frame rate of the training sequences (0 = unknown)")
+      ->check(CLI::Range(0.0, 1000.0));
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -145,6 +177,30 @@ int main(int argc, char** argv) {
         run_dir, out_path, command, threads, notes,
         weights == "last" ? pn4d::train::ExportWeights::kLast : pn4d::train::ExportWeights::kBest);
     return s.ok() ? 0 : Fail(s);
+  }
+  if (*fit) {
+    pn4d::Status s =
+        pn4d::train::FitClipHeadCommand(fit_model, fit_config, fit_out, threads, command);
+    return s.ok() ? 0 : Fail(s);
+  }
+  if (*meta) {
+    pn4d::proto::ModelFile file;
+    pn4d::Status s = pn4d::ReadModelFile(meta_model, &file);
+    if (!s.ok()) return Fail(s);
+    if (untrained_option->count() > 0) {
+      file.mutable_metadata()->clear_untrained_heads();
+      for (const auto& head : untrained_heads) {
+        if (head != "none") file.mutable_metadata()->add_untrained_heads(head);
+      }
+    }
+    if (frame_rate_hz >= 0) file.mutable_metadata()->set_frame_rate_hz(frame_rate_hz);
+    // The engine's checks, so that a wrong head name fails here, not at load.
+    std::unique_ptr<pn4d::Model> check;
+    s = pn4d::Model::FromModelFile(file, &check).WithContext(meta_model);
+    if (s.ok()) s = pn4d::WriteModelFile(meta_out, file);
+    if (!s.ok()) return Fail(s);
+    std::printf("wrote %s\n", meta_out.c_str());
+    return 0;
   }
   pn4d::train::TrainConfig config;
   pn4d::Status s = pn4d::train::LoadTrainConfig(config_path, &config);

@@ -66,6 +66,8 @@ proto::ModelFile ToModelFile(const Network& network, const ExportInfo& info) {
   meta->set_created(IsoTimeNow());
   meta->set_trained(info.trained);
   meta->set_notes(info.notes);
+  for (const auto& head : info.untrained_heads) meta->add_untrained_heads(head);
+  meta->set_frame_rate_hz(info.frame_rate_hz);
   return file;
 }
 

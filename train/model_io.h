@@ -24,6 +24,8 @@ struct ExportInfo {
   std::string command;
   std::string notes;
   bool trained = true;
+  std::vector<std::string> untrained_heads;  // metadata.untrained_heads
+  double frame_rate_hz = 0;                  // of the training sequences; 0 = unknown
 };
 
 // The model file of `network` (weights cast to float32).

@@ -28,6 +28,9 @@ datasets::AugmentOptions AugmentOptionsOf(const proto::AugmentConfig& a) {
   if (a.has_jitter_clip()) o.jitter_clip = a.jitter_clip();
   if (a.has_scale_min()) o.scale_min = a.scale_min();
   if (a.has_scale_max()) o.scale_max = a.scale_max();
+  if (a.has_time_warp_min()) o.time_warp_min = a.time_warp_min();
+  if (a.has_time_warp_max()) o.time_warp_max = a.time_warp_max();
+  if (a.has_time_warp_variation()) o.time_warp_variation = a.time_warp_variation();
   return o;
 }
 
@@ -84,6 +87,16 @@ Status ValidateTrainConfig(const TrainConfig& c) {
     return Bad("data.augmentation.scale_min, scale_max", "0 < scale_min <= scale_max",
                Str(augment.scale_min) + ", " + Str(augment.scale_max));
   }
+  if (augment.time_warp_max > 0 &&
+      !(augment.time_warp_min > 0 && augment.time_warp_min <= augment.time_warp_max)) {
+    return Bad("data.augmentation.time_warp_min, time_warp_max",
+               "0 < time_warp_min <= time_warp_max (unset time_warp_max = no warp)",
+               Str(augment.time_warp_min) + ", " + Str(augment.time_warp_max));
+  }
+  if (!(augment.time_warp_variation >= 0 && augment.time_warp_variation <= 2)) {
+    return Bad("data.augmentation.time_warp_variation", "0..2 (a log-speed)",
+               Str(augment.time_warp_variation));
+  }
   if (d.label_fraction() < 0 || d.label_fraction() > 1) {
     return Bad("data.label_fraction", "0..1 (0 = all labels)", Str(d.label_fraction()));
   }
@@ -98,6 +111,12 @@ Status ValidateTrainConfig(const TrainConfig& c) {
     if (s.extra_train_episodes() < 0)
       return Bad("data.synth4d.extra_train_episodes", ">= 0", Str(s.extra_train_episodes()));
     if (s.frames() < 0) return Bad("data.synth4d.frames", ">= 0", Str(s.frames()));
+    for (int i = 0; i < s.train_frames_size(); ++i) {
+      if (s.train_frames(i) < 16) {
+        return Bad("data.synth4d.train_frames[" + std::to_string(i) + "]", ">= 16 frames",
+                   Str(s.train_frames(i)));
+      }
+    }
     if (s.points() < 0) return Bad("data.synth4d.points", ">= 0", Str(s.points()));
   } else if (d.has_hoi4d()) {
     if (d.hoi4d().train_files_size() == 0)

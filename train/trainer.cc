@@ -221,6 +221,9 @@ struct TrainingRun {
   Schedule schedule;
   BatchOptions batch_options;
   at::Tensor class_weights;  // undefined = unweighted
+  // The heads no step of this run or of the runs it starts from trains
+  // (metadata.untrained_heads of its files).
+  std::vector<std::string> untrained_heads;
 };
 
 // ExportRun (pn4d-train export) reads the run's recipe from its folder.
@@ -252,14 +255,16 @@ Status LoadData(const TrainConfig& config, int num_points, bool quiet, DataSplit
 
 // Starts `net` from the encoder of the model file `init_from` and, with
 // init_heads, from its heads too.
-Status InitFromModelFile(const TrainConfig& config, Network* net) {
+Status InitFromModelFile(const TrainConfig& config, Network* net,
+                         std::vector<std::string>* trained_heads) {
   if (config.init_from().empty()) {
     if (!config.init_heads()) return Status::Ok();
     return Status::InvalidArgument(
         "train config field 'init_heads': set, but 'init_from' is empty; expected a model file");
   }
   std::unique_ptr<Network> source;
-  PN4D_RETURN_IF_ERROR(LoadNetwork(config.init_from(), &source, nullptr)
+  proto::ModelFile source_file;
+  PN4D_RETURN_IF_ERROR(LoadNetwork(config.init_from(), &source, &source_file)
                            .WithContext("train config field 'init_from'"));
   const int encoder_tensors = net->params().CopyFrom(source->params(), "extractor.") +
                               net->params().CopyFrom(source->params(), "temporal.");
@@ -278,7 +283,34 @@ Status InitFromModelFile(const TrainConfig& config, Network* net) {
         "for the same task and classes");
   }
   std::fprintf(stderr, "init: %d head tensors from %s\n", head_tensors, config.init_from().c_str());
+  if (source_file.metadata().trained()) {
+    const auto& untrained = source_file.metadata().untrained_heads();
+    for (const std::string& head : HeadNames(source_file.config())) {
+      if (std::find(untrained.begin(), untrained.end(), head) == untrained.end()) {
+        trained_heads->push_back(head);
+      }
+    }
+  }
   return Status::Ok();
+}
+
+// The heads of `model` that neither this run's task nor the heads it
+// starts from (`init_trained`) trained.
+std::vector<std::string> UntrainedHeads(const ModelConfig& model, Task task, bool pretrain,
+                                        const std::vector<std::string>& init_trained) {
+  std::string task_head;
+  if (!pretrain) {
+    task_head = task == proto::TrainConfig::TASK_SEMANTIC_SEGMENTATION ? "sem_seg"
+                : task == proto::TrainConfig::TASK_ACTION_RECOGNITION  ? "action_rec"
+                                                                       : "action_seg";
+  }
+  std::vector<std::string> out;
+  for (const std::string& head : HeadNames(model)) {
+    if (head == task_head) continue;
+    if (std::find(init_trained.begin(), init_trained.end(), head) != init_trained.end()) continue;
+    out.push_back(head);
+  }
+  return out;
 }
 
 // The network (and 4DMAP's decoder), seeded by the config, and where it
@@ -286,7 +318,9 @@ Status InitFromModelFile(const TrainConfig& config, Network* net) {
 Status BuildNetwork(TrainingRun* run) {
   const TrainConfig& config = run->config;
   run->net = std::make_unique<Network>(run->model, config.seed());
-  PN4D_RETURN_IF_ERROR(InitFromModelFile(config, run->net.get()));
+  std::vector<std::string> init_trained;
+  PN4D_RETURN_IF_ERROR(InitFromModelFile(config, run->net.get(), &init_trained));
+  run->untrained_heads = UntrainedHeads(run->model, run->task, run->pretrain, init_trained);
   if (run->pretrain) {
     run->pretraining =
         std::make_unique<MaskedPretraining>(run->model, config.pretrain(), config.seed() + 1);
@@ -356,6 +390,10 @@ BatchOptions TrainingBatchOptions(const TrainConfig& config, const ModelConfig& 
                  "augment: flip %.2f, jitter sigma %.3g m (clip %.3g m), scale %.2f..%.2f\n",
                  augment.flip_probability, augment.jitter_sigma, augment.jitter_clip,
                  augment.scale_min, augment.scale_max);
+    if (augment.time_warp_max > 0) {
+      std::fprintf(stderr, "time warp: speed %.2f..%.2f, local variation exp(+-%.2f)\n",
+                   augment.time_warp_min, augment.time_warp_max, augment.time_warp_variation);
+    }
   }
   return options;
 }
@@ -419,7 +457,14 @@ Status SetUpRun(const RunRequest& request, TrainingRun* run) {
 
   const proto::OptimConfig& optim = config.optim();
   run->batch_size = std::min<int64_t>(optim.batch_size(), run->labelled.size());
-  run->steps_per_epoch = std::max<int64_t>(1, run->labelled.size() / run->batch_size);
+  run->steps_per_epoch =
+      EpochBatchCount(run->data.train, run->labelled, run->batch_size, optim.clip_frames());
+  if (run->steps_per_epoch == 0) {
+    return Status::InvalidArgument(
+        "optim.batch_size: " + std::to_string(run->batch_size) +
+        " episodes of one length are needed for a batch (a batch never mixes lengths), and no "
+        "training length has that many; lower batch_size or add training episodes");
+  }
   run->schedule = {optim.lr(), optim.min_lr(),
                    std::llround(optim.warmup_epochs() * run->steps_per_epoch),
                    optim.epochs() * run->steps_per_epoch};
@@ -471,12 +516,13 @@ Status TrainEpoch(const RunRequest& request, int epoch, TrainingRun* run, Progre
   const TrainConfig& config = run->config;
   std::vector<int64_t> order = run->labelled;
   std::shuffle(order.begin(), order.end(), std::mt19937_64(config.seed() * 1000003 + epoch));
+  const std::vector<std::vector<int64_t>> batches =
+      EpochBatches(run->data.train, order, run->batch_size, config.optim().clip_frames());
   for (int64_t step = 0; step < run->steps_per_epoch; ++step) {
     const int64_t global_step = epoch * run->steps_per_epoch + step;
     totals->lr = LearningRate(run->schedule, global_step);
     SetLearningRate(totals->lr, run->optimizer.get());
-    std::vector<int64_t> batch_episodes(order.begin() + step * run->batch_size,
-                                        order.begin() + (step + 1) * run->batch_size);
+    const std::vector<int64_t>& batch_episodes = batches[step];
     const uint64_t step_seed = config.seed() * 0x9e3779b97f4a7c15ull + global_step;
     Batch batch;
     PN4D_RETURN_IF_ERROR(
@@ -561,6 +607,8 @@ Status ExportBestEpoch(const RunRequest& request, const TrainingRun& run, int ep
   info.metrics = MetricsMap(report, run.task);
   info.metrics["epoch"] = epoch + 1;
   info.notes = "validation metrics at the best epoch";
+  info.untrained_heads = run.untrained_heads;
+  info.frame_rate_hz = run.data.frame_rate_hz;
   return ExportModel(*run.net, info, request.out_dir + "/best.pn4d");
 }
 

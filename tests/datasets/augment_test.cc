@@ -5,7 +5,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <vector>
 
 #include "datasets/rng.h"
 
@@ -92,6 +94,64 @@ TEST(Augment, SameSeedSameResult) {
   AugmentEpisode({}, 12, &c);
   EXPECT_EQ(a.frames[1], b.frames[1]);
   EXPECT_NE(a.frames[1], c.frames[1]);
+}
+
+// The warp replays the whole episode: first frame to last, never backwards,
+// at the asked length; with no variation the speed is constant (equal
+// steps within rounding); with variation the steps differ within the
+// episode, and each step stays within the variation's bounds.
+TEST(TimeWarp, CoversTheEpisodeInOrderAtTheAskedLength) {
+  for (int source : {2, 64, 128, 256}) {
+    for (int target : {2, 37, 64, 128, 300}) {
+      for (float variation : {0.0f, 0.3f, 0.7f}) {
+        const std::vector<int> idx = TimeWarpIndices(source, target, variation, 11);
+        ASSERT_EQ(static_cast<int>(idx.size()), target);
+        EXPECT_EQ(idx.front(), 0);
+        EXPECT_EQ(idx.back(), source - 1);
+        for (int j = 1; j < target; ++j) ASSERT_LE(idx[j - 1], idx[j]) << source << " " << target;
+      }
+    }
+  }
+}
+
+TEST(TimeWarp, ConstantSpeedWithoutVariation) {
+  const std::vector<int> idx = TimeWarpIndices(129, 65, 0.0f, 3);
+  for (int j = 0; j < 65; ++j) EXPECT_EQ(idx[j], 2 * j);
+}
+
+TEST(TimeWarp, VariationChangesTheLocalSpeedWithinItsBound) {
+  const int source = 10000, target = 1000;  // fine enough to read speeds off
+  const std::vector<int> idx = TimeWarpIndices(source, target, 0.5f, 5);
+  double lo = 1e9, hi = 0;
+  for (int j = 50; j < target; j += 50) {
+    const double speed = (idx[j] - idx[j - 50]) / 50.0;
+    lo = std::min(lo, speed);
+    hi = std::max(hi, speed);
+  }
+  // Mean speed 10; the local speed is 10 * exp(u) / mean(exp(u)), |u| <= 0.5.
+  EXPECT_GT(hi / lo, 1.2);
+  EXPECT_LT(hi / lo, std::exp(1.0) * 1.05);
+  EXPECT_NE(TimeWarpIndices(source, target, 0.5f, 5), TimeWarpIndices(source, target, 0.5f, 6));
+  EXPECT_EQ(TimeWarpIndices(source, target, 0.5f, 5), idx);
+}
+
+TEST(TimeWarp, SpeedIsDrawnWithinItsRangeAndLengthsFollow) {
+  AugmentOptions o;
+  EXPECT_EQ(DrawTimeWarpSpeed(o, 1), 1.0f);  // off by default
+  o.time_warp_min = 0.5f;
+  o.time_warp_max = 2.0f;
+  int slower = 0;
+  for (uint64_t seed = 0; seed < 200; ++seed) {
+    const float s = DrawTimeWarpSpeed(o, seed);
+    ASSERT_GE(s, 0.5f);
+    ASSERT_LE(s, 2.0f);
+    slower += s < 1.0f;
+  }
+  EXPECT_GT(slower, 60);  // log-uniform: half below 1
+  EXPECT_LT(slower, 140);
+  EXPECT_EQ(WarpedLength(128, 2.0f), 64);
+  EXPECT_EQ(WarpedLength(128, 0.5f), 256);
+  EXPECT_EQ(WarpedLength(1, 4.0f), 1);
 }
 
 }  // namespace

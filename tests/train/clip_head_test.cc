@@ -1,0 +1,101 @@
+// The clip head fit: a linear softmax recovers separable classes, the
+// pooled features are the engine's own running means, and a fitted head
+// replaces the file's tensors and marks the head trained, so that the
+// engine runs it; an untrained head is not run (clip_label stays -1).
+#include "train/clip_head.h"
+
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "engine/random_model.h"
+#include "tests/engine/test_util.h"
+
+namespace pn4d::train {
+namespace {
+
+TEST(ClipHeadTest, FitsSeparableClasses) {
+  // Three Gaussian blobs in 8 dimensions, well apart.
+  std::mt19937 rng(3);
+  std::normal_distribution<float> noise(0.0f, 0.3f);
+  PooledSamples s;
+  s.features = Mat(300, 8);
+  for (int i = 0; i < 300; ++i) {
+    const int y = i % 3;
+    for (int k = 0; k < 8; ++k) s.features(i, k) = (k == y ? 2.0f : 0.0f) + noise(rng);
+    s.labels.push_back(y);
+  }
+  ClipHead head;
+  ASSERT_TRUE(FitClipHead(s, 3, {}, &head).ok());
+  EXPECT_EQ(head.train_accuracy, 100.0);
+  EXPECT_LT(head.train_loss, 0.1);
+  // The class of a blob centre is its own.
+  for (int y = 0; y < 3; ++y) {
+    Vec x = Vec::Zero(8);
+    x(y) = 2;
+    Vec logits = head.weight * x + head.bias.transpose();
+    Eigen::Index top;
+    logits.maxCoeff(&top);
+    EXPECT_EQ(top, y);
+  }
+  s.labels[5] = 7;
+  EXPECT_FALSE(FitClipHead(s, 3, {}, &head).ok());
+}
+
+TEST(ClipHeadTest, PooledFeaturesAreTheRunningMeansTheEngineSees) {
+  const ModelConfig c = testing::SmallConfig("MT");
+  auto model = testing::RandomModel(c);
+  datasets::Episode e;
+  e.frames = testing::RandomSequence(8, 64, 2);
+  e.clip_label = 2;
+  e.id = 4;
+  PooledSamples s;
+  ASSERT_TRUE(PooledFeatures(*model, {e}, {0.25, 1.0}, 1, &s).ok());
+  ASSERT_EQ(s.features.rows(), 2);
+  EXPECT_EQ(s.labels, (std::vector<int>{2, 2}));
+  OnlineSession session = model->NewSession(4);
+  Vec sum = Vec::Zero(c.d_model());
+  for (int t = 0; t < 8; ++t) {
+    FrameOutput out;
+    ASSERT_TRUE(model->Step(&session, e.frames[t].data(), 64, {}, {}, &out).ok());
+    sum += out.feature;
+    if (t == 1) {
+      EXPECT_LT(testing::MaxRelDiff(s.features.row(0), (sum / 2).transpose()), 1e-4);
+    }
+  }
+  EXPECT_LT(testing::MaxRelDiff(s.features.row(1), (sum / 8).transpose()), 1e-4);
+}
+
+TEST(ClipHeadTest, TheEngineRunsOnlyATrainedClipHead) {
+  const ModelConfig c = testing::SmallConfig("MT");
+  proto::ModelFile file = RandomModelFile(c, 9);
+  const std::vector<PointCloud> frames = testing::RandomSequence(4, 64, 5);
+  auto clip_of = [&](const proto::ModelFile& f) {
+    std::unique_ptr<Model> m;
+    EXPECT_TRUE(Model::FromModelFile(f, &m).ok());
+    SequenceOutput out;
+    EXPECT_TRUE(m->Forward(frames, {}, {}, &out, 0).ok());
+    EXPECT_EQ(m->clip_head_runs(), out.clip_label >= 0);
+    return out.clip_label;
+  };
+  EXPECT_GE(clip_of(file), 0);  // no list: every head runs
+  file.mutable_metadata()->add_untrained_heads("action_rec");
+  EXPECT_EQ(clip_of(file), -1);
+  // A fitted head whose bias picks class 1 whatever the features.
+  ClipHead head;
+  head.weight = Mat::Zero(3, c.d_model());
+  head.bias = RowVec::Zero(3);
+  head.bias(1) = 5;
+  ASSERT_TRUE(SetClipHead(head, &file).ok());
+  EXPECT_TRUE(file.metadata().untrained_heads().empty());
+  EXPECT_EQ(clip_of(file), 1);
+  // A head the file does not hold is refused by name.
+  file.mutable_metadata()->add_untrained_heads("clip");
+  std::unique_ptr<Model> m;
+  const Status s = Model::FromModelFile(file, &m);
+  EXPECT_FALSE(s.ok());
+  EXPECT_NE(s.ToString().find("untrained_heads names 'clip'"), std::string::npos) << s.ToString();
+}
+
+}  // namespace
+}  // namespace pn4d::train
