@@ -13,6 +13,7 @@ add_library(pn4d_engine STATIC
   attention.cc
   temporal.cc
   session_state.cc
+  step_rate.cc
   model.cc)
 target_include_directories(pn4d_engine PUBLIC ${CMAKE_SOURCE_DIR})
 target_compile_definitions(pn4d_engine PUBLIC EIGEN_DONT_PARALLELIZE)

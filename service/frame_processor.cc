@@ -56,6 +56,8 @@ void AdvanceSequence(Session* session, const Frame& frame, const SequenceCheck& 
   Session::WorkerState& worker = session->worker;
   if (check.status != msg::STATUS_OK) {
     worker.engine.Reset();
+    worker.step_gate.Reset();
+    worker.has_last_output = false;
     session->ClearHistory();
     session->counters.session_resets.fetch_add(1, std::memory_order_relaxed);
   }
@@ -159,7 +161,22 @@ void RecordProcessed(Session* session, const msg::FrameLabels& label) {
 }  // namespace
 
 FrameProcessor::FrameProcessor(const Model& model, const ProcessorOptions& opt)
-    : model_(model), options_(opt) {}
+    : model_(model),
+      options_(opt),
+      step_period_ns_(opt.rate_aware ? StepRateGate::PeriodNs(model.frame_rate_hz()) : 0) {}
+
+void FrameProcessor::FillFromLastStep(Session* session, const Frame& frame, bool want_feature,
+                                      msg::FrameLabels* label) const {
+  const FrameOutput& last = session->worker.last_output;
+  FillClassHeads(model_, last, label);
+  label->points_in(static_cast<uint32_t>(frame.points()));
+  label->points_invalid(0);
+  // Per-point labels belong to the points of the frame they were computed
+  // on: a frame that is not stepped has none.
+  FillRequestedOutputs(last, /*want_point_labels=*/false, want_feature, label);
+  label->stepped(false);
+  RecordProcessed(session, *label);
+}
 
 void FrameProcessor::FillStatusLabel(const std::string& stream_id, uint64_t seq, int64_t stamp_ns,
                                      uint64_t episode, msg::LabelStatus status,
@@ -187,6 +204,13 @@ bool FrameProcessor::Process(Session* session, const Frame& frame, int64_t now_s
 
   const bool want_point_labels = options_.always_point_labels || frame.want_point_labels;
   const bool want_feature = options_.always_feature || frame.want_feature;
+  Session::WorkerState& worker = session->worker;
+  if (!worker.step_gate.Admit(frame.source_stamp_ns, step_period_ns_) && worker.has_last_output) {
+    label->status(sequence.status);
+    FillFromLastStep(session, frame, want_feature, label);
+    label->latency().publish_ns(0);
+    return true;
+  }
   FrameOutput output;
   const TimedStep step =
       StepEngine(model_, &session->worker.engine, frame, want_point_labels, &output);
@@ -199,7 +223,15 @@ bool FrameProcessor::Process(Session* session, const Frame& frame, int64_t now_s
   label->status_detail(std::move(sequence.reset_detail));
   FillClassHeads(model_, output, label);
   FillRequestedOutputs(output, want_point_labels, want_feature, label);
+  label->stepped(true);
   RecordProcessed(session, *label);
+  if (step_period_ns_ > 0) {
+    // What the frames until the next step are labelled with.
+    output.point_labels.clear();
+    output.sampled_points.resize(0, 3);
+    worker.last_output = std::move(output);
+    worker.has_last_output = true;
+  }
   label->latency().publish_ns(static_cast<uint64_t>(SteadyNs() - step.end_steady_ns));
   return true;
 }

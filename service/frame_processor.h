@@ -21,6 +21,11 @@ namespace pn4d::service {
 struct ProcessorOptions {
   bool always_point_labels = false;
   bool always_feature = false;
+  // Step the model at the rate it was trained at (Model::frame_rate_hz),
+  // read from the frames' source stamps; frames in between are labelled
+  // from the last step (FrameLabels.stepped false). No effect for a model
+  // that records no rate.
+  bool rate_aware = true;
 };
 
 class FrameProcessor {
@@ -41,10 +46,17 @@ class FrameProcessor {
                               msg::FrameLabels* label);
 
   const Model& model() const { return model_; }
+  // The step period rate-aware stepping keeps (0: every frame steps).
+  int64_t step_period_ns() const { return step_period_ns_; }
 
  private:
+  // Labels `frame` from the stream's last step, without stepping.
+  void FillFromLastStep(Session* session, const Frame& frame, bool want_feature,
+                        msg::FrameLabels* label) const;
+
   const Model& model_;
   const ProcessorOptions options_;
+  const int64_t step_period_ns_;
 };
 
 }  // namespace pn4d::service

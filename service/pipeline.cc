@@ -39,6 +39,7 @@ PipelineOptions PipelineOptionsFromConfig(const proto::ServeConfig& c) {
   o.history_max_bytes = static_cast<size_t>(p.history_max_bytes());
   o.processor.always_point_labels = p.point_labels();
   o.processor.always_feature = p.feature();
+  o.processor.rate_aware = p.step_rate() == proto::STEP_RATE_MODEL;
   o.replica_id = c.fleet().enabled() ? c.fleet().replica_id() : c.service_id();
   return o;
 }

@@ -328,6 +328,18 @@ int main(int argc, char** argv) {
       config.service_id(), config.domain_id(), config.model(), config.pipeline().workers(),
       config.pipeline().max_sessions(), pipeline.MaxBytesPerStream() / 1024,
       dds.names().frames.topic, dds.names().labels.topic);
+  if (model->frame_rate_hz() > 0) {
+    if (config.pipeline().step_rate() == pn4d::proto::STEP_RATE_MODEL) {
+      spdlog::info(
+          "rate-aware stepping: the model was trained at {} Hz; faster streams step at that "
+          "rate, their other frames are labelled from the last step (stepped: false); "
+          "pipeline.step_rate: STEP_RATE_EVERY_FRAME turns this off",
+          model->frame_rate_hz());
+    } else {
+      spdlog::info("every frame steps (pipeline.step_rate); the model was trained at {} Hz",
+                   model->frame_rate_hz());
+    }
+  }
 
   const int64_t period_ns = static_cast<int64_t>(config.telemetry_period_ms()) * 1'000'000;
   int64_t next_report = SteadyNs() + period_ns;

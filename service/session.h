@@ -23,7 +23,9 @@
 
 #include "common/status.h"
 #include "concurrentqueue/concurrentqueue.h"
+#include "engine/model.h"
 #include "engine/session_state.h"
+#include "engine/step_rate.h"
 #include "pn4d_fleet.h"
 #include "service/bounded_ring.h"
 #include "service/frame.h"
@@ -118,6 +120,11 @@ class Session : public std::enable_shared_from_this<Session> {
     std::string pending_note;
     std::deque<SharedFrame> history;
     size_t history_bytes = 0;
+    // Rate-aware stepping (docs/design/service.md): which frames step the
+    // model, and the last step's output, which labels the frames between.
+    StepRateGate step_gate;
+    bool has_last_output = false;
+    FrameOutput last_output;
   } worker;
 
   // Worker only: retains `frame`, evicting the oldest past the frame and

@@ -18,9 +18,15 @@ Status MakeBatch(const std::vector<datasets::Episode>& episodes, const std::vect
   // length; the local variation is each episode's own.
   const bool warp = options.augment && options.augment_options.time_warp_max > 0;
   const float speed = warp ? datasets::DrawTimeWarpSpeed(options.augment_options, rng()) : 1.0f;
+  // Warped lengths come in steps of kWarpLengthStep frames, so that the
+  // few shapes they make share the trainer's cached blocks.
+  constexpr int kWarpLengthStep = 16;
   auto length_of = [&](int64_t i) {
     const int t = episodes[i].num_frames();
-    return warp ? datasets::WarpedLength(t, speed) : t;
+    if (!warp) return t;
+    const int warped = datasets::WarpedLength(t, speed);
+    return std::max(kWarpLengthStep, (warped + kWarpLengthStep / 2) / kWarpLengthStep *
+                                         kWarpLengthStep);
   };
   int steps = options.clip_frames;
   for (int64_t i : index) {

@@ -24,6 +24,21 @@ constexpr size_t kLargeBlock = size_t{1} << 20;  // from here on: cached, 2 MiB 
 constexpr size_t kGranule = size_t{2} << 20;     // one transparent huge page
 constexpr size_t kCacheLimit = size_t{6} << 30;  // free bytes kept before letting go
 
+// The size of the block that holds n bytes: whole granules, and past 8
+// granules the next eighth of a power of two, so that the shapes of
+// batches of varying length (a time warp) share blocks at a cost of at
+// most 12.5% of their bytes.
+size_t BlockSize(size_t n) {
+  size_t granules = (n + kGranule - 1) / kGranule;
+  if (granules > 8) {
+    size_t power = 1;
+    while (power * 2 <= granules) power *= 2;
+    const size_t step = power / 8;
+    granules = (granules + step - 1) / step * step;
+  }
+  return granules * kGranule;
+}
+
 // Large blocks are mapped once, advised onto huge pages, and kept by size
 // for the next request of that size: a training step asks for the same
 // shapes every time, so after the first step no block is mapped, zeroed by
@@ -36,8 +51,7 @@ class CachingCpuAllocator final : public c10::Allocator {
       if (p == nullptr && n > 0) throw std::bad_alloc();
       return {p, p, &FreeSmall, c10::Device(c10::DeviceType::CPU)};
     }
-    const size_t size = (n + kGranule - 1) / kGranule * kGranule;
-    void* p = Instance().Take(size);
+    void* p = Instance().Take(BlockSize(n));
     return {p, p, &FreeLarge, c10::Device(c10::DeviceType::CPU)};
   }
 

@@ -12,6 +12,8 @@
 #include <random>
 #include <thread>
 
+#include "engine/model_config.h"
+#include "engine/random_model.h"
 #include "tests/service/test_model.h"
 
 namespace pn4d::service {
@@ -421,6 +423,67 @@ TEST_F(PipelineTest, MemoryPerStreamBoundFollowsTheConfig) {
   EXPECT_GE(bound, 4u * 1000 * 12 + (1u << 20) + OnlineSession::StateBytes(model_->config()));
   EXPECT_LE(bound,
             4u * 1000 * 12 + (1u << 20) + OnlineSession::StateBytes(model_->config()) + 64 * 1024);
+}
+
+// Rate-aware stepping: a model trained at 15 Hz fed a 30 Hz stream steps
+// every other frame; every frame still gets one label, the stepped ones
+// equal the engine stepped on those frames alone, the others repeat the
+// last step's classes and frame_index. A 10 Hz stream steps every frame,
+// and STEP_RATE_EVERY_FRAME (rate_aware off) steps every frame of any rate.
+TEST_F(PipelineTest, RateAwareSessionsStepAtTheModelRate) {
+  ModelConfig config;
+  ASSERT_TRUE(LoadPreset("tiny", &config).ok());
+  proto::ModelFile file = RandomModelFile(config, 7);
+  file.mutable_metadata()->set_frame_rate_hz(15);
+  std::unique_ptr<Model> model;
+  ASSERT_TRUE(Model::FromModelFile(file, &model).ok());
+  auto run = [&](const std::string& id, double source_hz, bool rate_aware) {
+    PipelineOptions o = Options();
+    o.workers = 1;
+    o.processor.rate_aware = rate_aware;
+    CollectingSink sink;
+    Pipeline p(*model, o, &sink, &log_);
+    p.Start();
+    constexpr int kFrames = 24;
+    for (int s = 0; s < kFrames; ++s) {
+      FramePtr f = MakeFrame(id, s);
+      f->source_stamp_ns = 1'000'000'000 + static_cast<int64_t>(s * 1e9 / source_hz);
+      p.Submit(std::move(f));
+    }
+    EXPECT_TRUE(sink.WaitFor(kFrames));
+    return sink.Of(id);
+  };
+  {
+    const auto labels = run("fast", 30, true);
+    ASSERT_EQ(labels.size(), 24u);
+    OnlineSession reference = model->NewSession(StreamSeed("fast"));
+    for (int s = 0; s < 24; ++s) {
+      const bool stepped = s % 2 == 0;
+      EXPECT_EQ(labels[s].stepped(), stepped) << s;
+      EXPECT_EQ(labels[s].seq(), static_cast<uint64_t>(s));
+      EXPECT_EQ(labels[s].frame_index(), static_cast<uint64_t>(s / 2)) << s;
+      if (stepped) {
+        FramePtr f = MakeFrame("fast", s);
+        FrameOutput out;
+        ASSERT_TRUE(model->Step(&reference, f->xyz.data(), f->points(), {}, {1}, &out).ok());
+        ExpectProbsEqual(std::vector<float>(out.action_probs.data(),
+                                            out.action_probs.data() + out.action_probs.size()),
+                         labels[s].action_probs());
+      } else {
+        ExpectProbsEqual(labels[s - 1].action_probs(), labels[s].action_probs());
+        EXPECT_EQ(labels[s].action_label(), labels[s - 1].action_label());
+        EXPECT_EQ(labels[s].latency().step_ns(), 0u);
+      }
+    }
+  }
+  for (const auto& [hz, aware] : {std::pair{10.0, true}, std::pair{30.0, false}}) {
+    const auto labels = run(aware ? "slow" : "fast-every-frame", hz, aware);
+    ASSERT_EQ(labels.size(), 24u);
+    for (int s = 0; s < 24; ++s) {
+      EXPECT_TRUE(labels[s].stepped()) << hz << " Hz, frame " << s;
+      EXPECT_EQ(labels[s].frame_index(), static_cast<uint64_t>(s));
+    }
+  }
 }
 
 }  // namespace

@@ -107,8 +107,9 @@ TEST(BatchTest, TheTimeWarpReplaysWholeEpisodesWithTheirLabels) {
     ASSERT_TRUE(MakeBatch(episodes, {0, 1}, o, seed, &b).ok());
     const int64_t steps = b.points.size(1);
     lengths.insert(steps);
-    ASSERT_GE(steps, 20);
+    ASSERT_GE(steps, 16);
     ASSERT_LE(steps, 80);
+    EXPECT_EQ(steps % 16, 0);  // lengths come in steps of 16 frames
     for (int64_t e = 0; e < 2; ++e) {
       // Frame t of the episode has z = t for every point.
       float previous = -1;

@@ -36,3 +36,4 @@ uint32 points_in
 uint32 points_invalid
 LatencyBreakdown latency
 string served_by
+bool stepped
