@@ -3,6 +3,7 @@
 // the action-segmentation metrics.
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <iostream>
 #include <sstream>
@@ -13,6 +14,7 @@
 #include "datasets/hoi4d_h5.h"
 #include "datasets/metrics.h"
 #include "engine/model.h"
+#include "engine/step_rate.h"
 
 namespace pn4d::cli {
 namespace {
@@ -25,6 +27,8 @@ struct InferArgs {
   int threads = 1;
   bool json = false;
   bool quiet = false;
+  double source_rate_hz = 0;  // frames stamped at this rate (0 = unstamped)
+  bool every_frame = false;   // --step-rate every-frame
 };
 
 std::string DefaultModel(const std::string& mode) {
@@ -104,8 +108,22 @@ int Run(const InferArgs& a) {
     int clip_label = -1;  // at the last frame (online: the running label)
     if (online) {
       OnlineSession session = model->NewSession(static_cast<uint64_t>(ep.id));
+      // As a rate-aware service session would step frames stamped at
+      // --source-rate-hz: the frames between steps keep the last labels.
+      StepRateGate gate;
+      const int64_t step_period =
+          a.every_frame ? 0 : StepRateGate::PeriodNs(model->frame_rate_hz());
+      FrameOutput out;
       for (const PointCloud& f : ep.frames) {
-        FrameOutput out;
+        const int64_t stamp =
+            a.source_rate_hz > 0
+                ? std::llround(1e9 + static_cast<double>(labels.size()) * 1e9 / a.source_rate_hz)
+                : 0;
+        if (!gate.Admit(stamp, step_period)) {  // never the first frame
+          labels.push_back(out.action_label);
+          clip_label = out.clip_label;
+          continue;
+        }
         auto t0 = std::chrono::steady_clock::now();
         s = model->Step(&session, f.data(), static_cast<int>(f.rows()), StepRequest{}, opt, &out);
         auto t1 = std::chrono::steady_clock::now();
@@ -224,6 +242,17 @@ Registration reg([](CLI::App& app) {
       ->capture_default_str();
   cmd->add_flag("--json", args->json, "Machine-readable output");
   cmd->add_flag("--quiet", args->quiet, "Only the summary");
+  cmd->add_option("--source-rate-hz", args->source_rate_hz,
+                  "Online: the frames come from a sensor at this rate (their stamps); a model "
+                  "that records its training rate steps at that rate, as pn4d-serve's "
+                  "rate-aware sessions do, and the frames between keep the last labels "
+                  "(0: unstamped, every frame steps)")
+      ->check(CLI::Range(0.0, 1000.0));
+  cmd->add_option_function<std::string>(
+         "--step-rate",
+         [args](const std::string& v) { args->every_frame = v == "every-frame"; },
+         "model: step at the model's training rate (default); every-frame: step every frame")
+      ->check(CLI::IsMember({"model", "every-frame"}));
   cmd->callback([args]() { SetExitCode(Run(*args)); });
 });
 
