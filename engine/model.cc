@@ -40,8 +40,12 @@ Status Model::FromModelFile(const proto::ModelFile& file, std::unique_ptr<Model>
   m->point_classes_ = names(file.sem_seg_classes(), h.sem_seg_classes(), "part_");
   m->metadata_ = file.metadata();
   const auto& untrained = m->metadata_.untrained_heads();
-  m->clip_head_runs_ = h.action_rec_classes() > 0 &&
-                       std::find(untrained.begin(), untrained.end(), "action_rec") == untrained.end();
+  auto trained = [&](const char* head) {
+    return std::find(untrained.begin(), untrained.end(), head) == untrained.end();
+  };
+  m->action_head_runs_ = h.action_seg_classes() > 0 && trained("action_seg");
+  m->clip_head_runs_ = h.action_rec_classes() > 0 && trained("action_rec");
+  m->point_head_runs_ = h.sem_seg_classes() > 0 && trained("sem_seg");
   *model = std::move(m);
   return Status::Ok();
 }
@@ -51,8 +55,7 @@ OnlineSession Model::NewSession(uint64_t sample_seed) const {
 }
 
 void Model::RunHeads(const Vec& feature, FrameOutput* out) const {
-  const auto& h = config_.heads();
-  if (h.action_seg_classes() > 0) {
+  if (action_head_runs_) {
     const Mat& w = weights_->Matrix("heads.action_seg.weight");
     Vec logits = w * feature + weights_->Row("heads.action_seg.bias").transpose();
     out->action_probs = Softmax(logits);
@@ -102,7 +105,7 @@ Status Model::Step(OnlineSession* session, const float* xyz, int num_points, con
   ResampleInfo ri;
   PN4D_RETURN_IF_ERROR(ResampleFrame(xyz, num_points, config_.num_points(),
                                      FrameSeed(session->sample_seed(), t), &pts, &ri));
-  const bool want_points = req.point_labels && config_.heads().sem_seg_classes() > 0;
+  const bool want_points = req.point_labels && point_head_runs_;
   Vec feature;
   Extractor::Levels levels;
   extractor_->Forward(pts, opt.threads, &feature, want_points ? &levels : nullptr);
@@ -140,7 +143,7 @@ Status Model::Forward(const std::vector<PointCloud>& frames, const StepRequest& 
                       const RunOptions& opt, SequenceOutput* out, uint64_t sample_seed) const {
   if (frames.empty()) return Status::InvalidArgument("Forward: the sequence has no frame");
   const int T = static_cast<int>(frames.size());
-  const bool want_points = req.point_labels && config_.heads().sem_seg_classes() > 0;
+  const bool want_points = req.point_labels && point_head_runs_;
   Mat x(T, config_.d_model());
   std::vector<PointCloud> sampled(T);
   std::vector<ResampleInfo> info(T);

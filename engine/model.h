@@ -71,10 +71,12 @@ class Model {
   const std::vector<std::string>& point_classes() const { return point_classes_; }
   const proto::Metadata& metadata() const { return metadata_; }
   bool causal() const { return config_.direction() == proto::DIRECTION_CAUSAL; }
-  // Whether the file holds a trained clip (action recognition) head; an
-  // untrained one (metadata.untrained_heads) is not run, and clip_label
-  // stays -1.
+  // Whether the file holds a trained head of each kind. An untrained one
+  // (metadata.untrained_heads) is not run: its outputs stay empty
+  // (action_label / clip_label -1, no point labels).
+  bool action_head_runs() const { return action_head_runs_; }
   bool clip_head_runs() const { return clip_head_runs_; }
+  bool point_head_runs() const { return point_head_runs_; }
   // The frame rate the model was trained at (Hz), 0 when the file does not say.
   double frame_rate_hz() const { return metadata_.frame_rate_hz(); }
 
@@ -109,7 +111,7 @@ class Model {
   std::unique_ptr<TemporalStack> temporal_;
   std::vector<std::string> action_classes_, clip_classes_, point_classes_;
   proto::Metadata metadata_;
-  bool clip_head_runs_ = false;
+  bool action_head_runs_ = false, clip_head_runs_ = false, point_head_runs_ = false;
 };
 
 }  // namespace pn4d

@@ -1,7 +1,8 @@
 // The clip head fit: a linear softmax recovers separable classes, the
 // pooled features are the engine's own running means, and a fitted head
 // replaces the file's tensors and marks the head trained, so that the
-// engine runs it; an untrained head is not run (clip_label stays -1).
+// engine runs it; an untrained head of any kind is not run (its outputs
+// stay empty).
 #include "train/clip_head.h"
 
 #include <gtest/gtest.h>
@@ -89,6 +90,18 @@ TEST(ClipHeadTest, TheEngineRunsOnlyATrainedClipHead) {
   ASSERT_TRUE(SetClipHead(head, &file).ok());
   EXPECT_TRUE(file.metadata().untrained_heads().empty());
   EXPECT_EQ(clip_of(file), 1);
+  // Untrained action and point heads are not run either.
+  file.mutable_metadata()->add_untrained_heads("sem_seg");
+  file.mutable_metadata()->add_untrained_heads("action_seg");
+  {
+    std::unique_ptr<Model> m;
+    ASSERT_TRUE(Model::FromModelFile(file, &m).ok());
+    SequenceOutput out;
+    ASSERT_TRUE(m->Forward(frames, {/*point_labels=*/true}, {}, &out, 0).ok());
+    EXPECT_TRUE(out.frames[0].point_labels.empty());
+    EXPECT_EQ(out.frames[0].action_label, -1);
+    EXPECT_EQ(out.clip_label, 1);
+  }
   // A head the file does not hold is refused by name.
   file.mutable_metadata()->add_untrained_heads("clip");
   std::unique_ptr<Model> m;
