@@ -23,7 +23,9 @@ for e in r["episodes"]:
     assert len(e["labels"]) == 20 and len(e["frame_ms"]) == 20, e
     assert all(0 <= l < 12 for l in e["labels"]), e
     assert 0 <= e["accuracy"] <= 100
-assert set(r["metrics"]) == {"acc", "edit", "f1@10", "f1@25", "f1@50"}, r
+    # init-model's random file runs every head it holds, the clip head too.
+    assert 0 <= e["clip_label"] < 6 and 0 <= e["clip_truth"] < 6, e
+assert set(r["metrics"]) == {"acc", "edit", "f1@10", "f1@25", "f1@50", "clip_acc"}, r
 PY
   # The error breakdown reads that output and names the classes.
   analysis="$(python3 "$(dirname "$0")/../../scripts/error-analysis.py" "$tmp/$mode.json")"
