@@ -181,14 +181,38 @@ Status FitClipHeadCommand(const std::string& model_path, const std::string& conf
   const int classes = model->config().heads().action_rec_classes();
   std::fprintf(stderr, "clip head: features of %zu training episodes (%s)\n", data.train.size(),
                data.description.c_str());
-  PooledSamples samples;
-  PN4D_RETURN_IF_ERROR(
-      PooledFeatures(*model, data.train, {0.25, 0.5, 0.75, 1.0}, threads, &samples));
+  const std::vector<double> prefixes = {0.25, 0.5, 0.75, 1.0};
+  PooledSamples samples, val;
+  PN4D_RETURN_IF_ERROR(PooledFeatures(*model, data.train, prefixes, threads, &samples));
+  PN4D_RETURN_IF_ERROR(PooledFeatures(*model, data.val, {1.0}, threads, &val));
+  // The L2 weight is chosen by clip accuracy on the validation episodes
+  // (their whole-sequence pooled features), ties to the stronger.
   ClipHead head;
-  PN4D_RETURN_IF_ERROR(FitClipHead(samples, classes, {}, &head));
-  std::fprintf(stderr, "clip head: %lld samples, training accuracy %.2f%%, loss %.4f\n",
-               static_cast<long long>(samples.features.rows()), head.train_accuracy,
-               head.train_loss);
+  double best_val = -1, best_l2 = 0;
+  for (double l2 : {1e-1, 1e-2, 1e-3, 1e-4}) {
+    ClipHeadFitOptions options;
+    options.l2 = l2;
+    ClipHead candidate;
+    PN4D_RETURN_IF_ERROR(FitClipHead(samples, classes, options, &candidate));
+    int64_t correct = 0;
+    for (Eigen::Index i = 0; i < val.features.rows(); ++i) {
+      Vec logits = candidate.weight * val.features.row(i).transpose() + candidate.bias.transpose();
+      Eigen::Index top;
+      logits.maxCoeff(&top);
+      correct += top == val.labels[i];
+    }
+    const double val_acc = 100.0 * static_cast<double>(correct) /
+                           std::max<Eigen::Index>(1, val.features.rows());
+    std::fprintf(stderr, "clip head: l2 %g: training accuracy %.2f%%, validation %.2f%%\n", l2,
+                 candidate.train_accuracy, val_acc);
+    if (val_acc > best_val) {
+      best_val = val_acc;
+      best_l2 = l2;
+      head = candidate;
+    }
+  }
+  std::fprintf(stderr, "clip head: %lld samples, l2 %g (validation %.2f%%)\n",
+               static_cast<long long>(samples.features.rows()), best_l2, best_val);
   PN4D_RETURN_IF_ERROR(SetClipHead(head, &file));
   std::unique_ptr<Model> fitted;
   PN4D_RETURN_IF_ERROR(Model::FromModelFile(file, &fitted));
@@ -224,7 +248,8 @@ Status FitClipHeadCommand(const std::string& model_path, const std::string& conf
     figures += ", running clip acc over every frame " + std::to_string(running);
   }
   meta->set_notes(meta->notes() + "; clip head: fitted on the frozen network's pooled features (" +
-                  data.description + "), " + figures + " on the test split; remake: " + command);
+                  data.description + "), l2 " + std::to_string(best_l2) +
+                  " chosen on validation, " + figures + " on the test split; remake: " + command);
   PN4D_RETURN_IF_ERROR(WriteModelFile(out_path, file));
   std::printf("wrote %s: %s (test split, %zu episodes)\n", out_path.c_str(), figures.c_str(),
               data.test.size());

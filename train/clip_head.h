@@ -51,7 +51,8 @@ Status FitClipHead(const PooledSamples& samples, int classes, const ClipHeadFitO
 Status SetClipHead(const ClipHead& head, proto::ModelFile* file);
 
 // pn4d-train fit-clip-head: the model file at `model_path` with a clip head
-// fitted on the training split of the config at `config_path`, scored on its
+// fitted on the training split of the config at `config_path` (its L2
+// weight chosen by clip accuracy on the validation split), scored on the
 // test split, written to `out_path`.
 Status FitClipHeadCommand(const std::string& model_path, const std::string& config_path,
                           const std::string& out_path, int threads, const std::string& command);
