@@ -12,6 +12,7 @@ add_library(pn4d_engine STATIC
   mamba.cc
   attention.cc
   temporal.cc
+  dense_batch.cc
   session_state.cc
   model.cc)
 target_include_directories(pn4d_engine PUBLIC ${CMAKE_SOURCE_DIR})

@@ -25,14 +25,19 @@ TransformerBlock::TransformerBlock(const ModelConfig& c, const Weights& w,
   out_ = LoadDense(w, prefix + ".attn.out", true);
   fc1_ = LoadDense(w, prefix + ".ffn.fc1", true);
   fc2_ = LoadDense(w, prefix + ".ffn.fc2", true);
+  qkv_packed_ = PackedDense(qkv_);
+  out_packed_ = PackedDense(out_);
+  fc1_packed_ = PackedDense(fc1_);
+  fc2_packed_ = PackedDense(fc2_);
 }
 
-void TransformerBlock::Attend(const float* q, const std::vector<const float*>& k,
-                              const std::vector<const float*>& v, const std::vector<int64_t>& dist,
-                              RowVec* out) const {
+void TransformerBlock::AttendHeads(const float* q, const std::vector<const float*>& k,
+                                   const std::vector<const float*>& v,
+                                   const std::vector<int64_t>& dist, RowVec* out) const {
   const int n = static_cast<int>(k.size());
   const float scale = 1.f / std::sqrt(static_cast<float>(head_dim_));
-  RowVec o = RowVec::Zero(inner_);
+  RowVec& o = *out;
+  o.setZero(inner_);
   std::vector<float> p(n);
   for (int h = 0; h < heads_; ++h) {
     const int off = h * head_dim_;
@@ -53,18 +58,6 @@ void TransformerBlock::Attend(const float* q, const std::vector<const float*>& k
       oh += (p[j] / sum) * Eigen::Map<const RowVec>(v[j] + off, head_dim_);
     }
   }
-  DenseRow(out_, o, out);
-  if (out_gelu_) GeluInPlace(*out);
-}
-
-void TransformerBlock::FinishRow(const RowVec& x, const RowVec& attn_out, RowVec* y) const {
-  RowVec h = x + attn_out;
-  RowVec n2, f1, f2;
-  LayerNormRow(norm2_, h, &n2);
-  DenseRow(fc1_, n2, &f1);
-  GeluInPlace(f1);
-  DenseRow(fc2_, f1, &f2);
-  *y = h + f2;
 }
 
 void TransformerBlock::Forward(const Mat& x, bool causal, int threads, Mat* y) const {
@@ -84,8 +77,10 @@ void TransformerBlock::Forward(const Mat& x, bool causal, int threads, Mat* y) c
       v.push_back(qkv.row(j).data() + 2 * inner_);
       dist.push_back(std::abs(i - j));
     }
-    RowVec a;
-    Attend(qkv.row(i).data(), k, v, dist, &a);
+    RowVec o, a;
+    AttendHeads(qkv.row(i).data(), k, v, dist, &o);
+    DenseRow(out_, o, &a);
+    if (out_gelu_) GeluInPlace(a);
     attn.row(i) = a;
   }
   // FFN on all rows as GEMMs.
@@ -98,26 +93,56 @@ void TransformerBlock::Forward(const Mat& x, bool causal, int threads, Mat* y) c
   *y = h + f2;
 }
 
-void TransformerBlock::Step(const RowVec& x, int64_t t, OnlineSession::AttentionState* st,
-                            RowVec* y) const {
-  RowVec normed, qkv;
-  LayerNormRow(norm1_, x, &normed);
-  DenseRow(qkv_, normed, &qkv);
-  const int slot = static_cast<int>(t % window_);
-  st->keys.row(slot) = qkv.segment(inner_, inner_);
-  st->values.row(slot) = qkv.segment(2 * inner_, inner_);
-  const int64_t j0 = std::max<int64_t>(0, t - window_ + 1);
+void TransformerBlock::StepBatch(const Mat& x, const int64_t* t,
+                                 OnlineSession::AttentionState* const* states, Mat* y) const {
+  const int B = static_cast<int>(x.rows());
+  // Row-wise work goes through RowVec copies, so that Eigen's reductions see
+  // the same alignment at any batch size.
+  auto norm_rows = [B](const Norm& n, const Mat& in, Mat* out) {
+    out->resize(B, in.cols());
+    for (int b = 0; b < B; ++b) {
+      RowVec row = in.row(b), normed;
+      LayerNormRow(n, row, &normed);
+      out->row(b) = normed;
+    }
+  };
+  Mat normed, qkv;
+  norm_rows(norm1_, x, &normed);
+  DenseBatch(qkv_packed_, normed, &qkv);
+  Mat heads(B, inner_);
   std::vector<const float*> k, v;
   std::vector<int64_t> dist;
-  for (int64_t j = j0; j <= t; ++j) {
-    const int s = static_cast<int>(j % window_);
-    k.push_back(st->keys.row(s).data());
-    v.push_back(st->values.row(s).data());
-    dist.push_back(t - j);
+  for (int b = 0; b < B; ++b) {
+    OnlineSession::AttentionState* st = states[b];
+    const int slot = static_cast<int>(t[b] % window_);
+    st->keys.row(slot) = qkv.row(b).segment(inner_, inner_);
+    st->values.row(slot) = qkv.row(b).segment(2 * inner_, inner_);
+    const int64_t j0 = std::max<int64_t>(0, t[b] - window_ + 1);
+    k.clear();
+    v.clear();
+    dist.clear();
+    for (int64_t j = j0; j <= t[b]; ++j) {
+      const int s = static_cast<int>(j % window_);
+      k.push_back(st->keys.row(s).data());
+      v.push_back(st->values.row(s).data());
+      dist.push_back(t[b] - j);
+    }
+    const RowVec q = qkv.row(b).head(inner_);
+    RowVec o;
+    AttendHeads(q.data(), k, v, dist, &o);
+    heads.row(b) = o;
   }
-  RowVec a;
-  Attend(qkv.data(), k, v, dist, &a);
-  FinishRow(x, a, y);
+  Mat attn_out;
+  DenseBatch(out_packed_, heads, &attn_out);
+  // Gelu is scalar (std::erf): element-wise on the whole batch is the same.
+  if (out_gelu_) GeluInPlace(attn_out);
+  const Mat h = x + attn_out;
+  Mat n2, f1, f2;
+  norm_rows(norm2_, h, &n2);
+  DenseBatch(fc1_packed_, n2, &f1);
+  GeluInPlace(f1);
+  DenseBatch(fc2_packed_, f1, &f2);
+  *y = h + f2;
 }
 
 }  // namespace pn4d

@@ -15,6 +15,8 @@ MambaBlock::MambaBlock(const ModelConfig& c, const Weights& w, const std::string
   const std::string m = prefix + ".mixer";
   in_proj_ = LoadDense(w, m + ".in_proj", false);
   out_proj_ = LoadDense(w, m + ".out_proj", false);
+  in_proj_packed_ = PackedDense(in_proj_);
+  out_proj_packed_ = PackedDense(out_proj_);
   fwd_ = LoadDirection(w, m, "");
   has_backward_ = w.Has(m + ".A_b_log");
   if (has_backward_) bwd_ = LoadDirection(w, m, "_b");
@@ -27,6 +29,8 @@ MambaBlock::Direction MambaBlock::LoadDirection(const Weights& w, const std::str
   d.conv_b = w.Row(m + ".conv1d" + sfx + ".bias");
   d.x_proj = LoadDense(w, m + ".x_proj" + sfx, false);
   d.dt_proj = LoadDense(w, m + ".dt_proj" + sfx, true);
+  d.x_proj_packed = PackedDense(d.x_proj);
+  d.dt_proj_packed = PackedDense(d.dt_proj);
   d.a = -w.Matrix(m + ".A" + sfx + "_log").array().exp().matrix();
   d.d = w.Row(m + ".D" + sfx);
   return d;
@@ -92,38 +96,58 @@ void MambaBlock::Forward(const Mat& x, bool bidirectional, int threads, Mat* y) 
   Finish(x, yf, z, threads, y);
 }
 
-void MambaBlock::Step(const RowVec& x, OnlineSession::MambaState* st, RowVec* y) const {
+void MambaBlock::StepBatch(const Mat& x, OnlineSession::MambaState* const* states,
+                           Mat* y) const {
+  const int B = static_cast<int>(x.rows());
   const int K = d_conv_;
-  RowVec normed, xz;
-  LayerNormRow(norm_, x, &normed);
-  DenseRow(in_proj_, normed, &xz);
-  RowVec xs = xz.head(d_inner_);
-  // conv over [state (K-1, oldest first), xs].
-  RowVec acc = fwd_.conv_b;
-  for (int k = 0; k < K - 1; ++k) {
-    acc.array() += fwd_.conv_w.col(k).transpose().array() * st->conv.col(k).transpose().array();
+  // Row-wise work goes through RowVec copies, so that Eigen's reductions and
+  // vectorised transcendentals see the same alignment at any batch size.
+  Mat normed(B, x.cols());
+  for (int b = 0; b < B; ++b) {
+    RowVec row = x.row(b), out;
+    LayerNormRow(norm_, row, &out);
+    normed.row(b) = out;
   }
-  acc.array() += fwd_.conv_w.col(K - 1).transpose().array() * xs.array();
-  if (K > 1) {
-    for (int k = 0; k + 1 < K - 1; ++k) st->conv.col(k) = st->conv.col(k + 1);
-    st->conv.col(K - 2) = xs.transpose();
+  Mat xz;
+  DenseBatch(in_proj_packed_, normed, &xz);
+  Mat u(B, d_inner_);
+  for (int b = 0; b < B; ++b) {
+    OnlineSession::MambaState* st = states[b];
+    const RowVec xs = xz.row(b).head(d_inner_);
+    // conv over [state (K-1, oldest first), xs].
+    RowVec acc = fwd_.conv_b;
+    for (int k = 0; k < K - 1; ++k) {
+      acc.array() += fwd_.conv_w.col(k).transpose().array() * st->conv.col(k).transpose().array();
+    }
+    acc.array() += fwd_.conv_w.col(K - 1).transpose().array() * xs.array();
+    if (K > 1) {
+      for (int k = 0; k + 1 < K - 1; ++k) st->conv.col(k) = st->conv.col(k + 1);
+      st->conv.col(K - 2) = xs.transpose();
+    }
+    const RowVec ub = Silu(acc.array()).matrix();
+    u.row(b) = ub;
   }
-  RowVec u = Silu(acc.array()).matrix();
-  RowVec dbc, dt;
-  DenseRow(fwd_.x_proj, u, &dbc);
-  DenseRow(fwd_.dt_proj, RowVec(dbc.head(dt_rank_)), &dt);
-  const Eigen::ArrayXf dtc = dt.transpose().array().unaryExpr([](float v) { return Softplus(v); });
-  const Eigen::ArrayXf ut = u.transpose().array();
-  Eigen::Map<Eigen::Array<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> h(
-      st->ssm.data(), d_inner_, d_state_);
-  h = (fwd_.a.array().colwise() * dtc).exp() * h +
-      ((dtc * ut).matrix() * dbc.segment(dt_rank_, d_state_)).array();
-  const Eigen::VectorXf cc = dbc.segment(dt_rank_ + d_state_, d_state_).transpose();
-  const Eigen::ArrayXf z = xz.tail(d_inner_).transpose().array();
-  const Eigen::ArrayXf gate = Silu(z);
-  RowVec out =
-      (((h.matrix() * cc).array() + fwd_.d.transpose().array() * ut) * gate).matrix().transpose();
-  DenseRow(out_proj_, out, y);
+  Mat dbc, dt;
+  DenseBatch(fwd_.x_proj_packed, u, &dbc);
+  DenseBatch(fwd_.dt_proj_packed, Mat(dbc.leftCols(dt_rank_)), &dt);
+  Mat gated(B, d_inner_);
+  for (int b = 0; b < B; ++b) {
+    const RowVec dbc_b = dbc.row(b), dt_b = dt.row(b), z_b = xz.row(b).tail(d_inner_);
+    const Eigen::ArrayXf dtc =
+        dt_b.transpose().array().unaryExpr([](float v) { return Softplus(v); });
+    const Eigen::ArrayXf ut = u.row(b).transpose().array();
+    Eigen::Map<Eigen::Array<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> h(
+        states[b]->ssm.data(), d_inner_, d_state_);
+    h = (fwd_.a.array().colwise() * dtc).exp() * h +
+        ((dtc * ut).matrix() * dbc_b.segment(dt_rank_, d_state_)).array();
+    const Eigen::VectorXf cc = dbc_b.segment(dt_rank_ + d_state_, d_state_).transpose();
+    const Eigen::ArrayXf z = z_b.transpose().array();
+    const Eigen::ArrayXf gate = Silu(z);
+    const RowVec out =
+        (((h.matrix() * cc).array() + fwd_.d.transpose().array() * ut) * gate).matrix().transpose();
+    gated.row(b) = out;
+  }
+  DenseBatch(out_proj_packed_, gated, y);
   *y += x;
 }
 

@@ -1,12 +1,15 @@
 // One Mamba-1 block of the temporal stack: x + Mamba(LN(x)), with the
 // selective SSM of docs/design/model.md. Three entry points: a causal
 // sequence forward, a bidirectional sequence forward (offline models), and a
-// recurrent step over an OnlineSession's conv and SSM state (O(1) per frame).
+// recurrent step over the conv and SSM states of a batch of streams (O(1)
+// per frame; each row's result does not depend on the batch, see
+// engine/dense_batch.h).
 // Immutable after construction; safe to run from many threads at once.
 #pragma once
 
 #include <string>
 
+#include "engine/dense_batch.h"
 #include "engine/model_config.h"
 #include "engine/nn.h"
 #include "engine/session_state.h"
@@ -22,7 +25,9 @@ class MambaBlock {
   // x: T x d_model frames in order. bidirectional requires a model with the
   // backward-branch weights.
   void Forward(const Mat& x, bool bidirectional, int threads, Mat* y) const;
-  void Step(const RowVec& x, OnlineSession::MambaState* state, RowVec* y) const;
+  // Row b of x (B x d_model) is the next frame of the stream whose state is
+  // states[b]; the B states are distinct.
+  void StepBatch(const Mat& x, OnlineSession::MambaState* const* states, Mat* y) const;
 
   // One direction's SSM branch over xs (T x d_inner, after in_proj), without
   // gating: exposed so tests can compose a bidirectional pass by hand.
@@ -40,6 +45,7 @@ class MambaBlock {
     RowVec conv_b;  // d_inner
     Dense x_proj;   // d_inner -> dt_rank + 2 d_state
     Dense dt_proj;  // dt_rank -> d_inner
+    PackedDense x_proj_packed, dt_proj_packed;
     Mat a;          // -exp(A_log), d_inner x d_state
     RowVec d;       // d_inner
   };
@@ -48,6 +54,7 @@ class MambaBlock {
   int d_inner_, d_state_, d_conv_, dt_rank_;
   Norm norm_;
   Dense in_proj_, out_proj_;
+  PackedDense in_proj_packed_, out_proj_packed_;  // the same weights, for StepBatch
   Direction fwd_, bwd_;
   bool has_backward_ = false;
 };

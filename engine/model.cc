@@ -1,5 +1,6 @@
 #include "engine/model.h"
 
+#include <algorithm>
 #include <chrono>
 
 #include "engine/extractor.h"
@@ -87,48 +88,98 @@ void ClipHead(const Weights& w, const Vec& pooled, Vec* probs, int* label) {
 
 Status Model::Step(OnlineSession* session, const float* xyz, int num_points, const StepRequest& req,
                    const RunOptions& opt, FrameOutput* out) const {
+  BatchedFrame frame{session, xyz, num_points, req, out, Status::Ok()};
+  PN4D_RETURN_IF_ERROR(StepBatch(std::span<BatchedFrame>(&frame, 1), opt));
+  return frame.status;
+}
+
+Status Model::StepBatch(std::span<BatchedFrame> frames, const RunOptions& opt) const {
   if (!causal()) {
     return Status::InvalidArgument(
         "Step needs a causal (online) model; this model is bidirectional (use Forward)");
   }
+  const int B = static_cast<int>(frames.size());
+  std::vector<OnlineSession*> distinct;
+  distinct.reserve(B);
+  for (const BatchedFrame& f : frames) distinct.push_back(f.session);
+  std::sort(distinct.begin(), distinct.end());
+  if (std::adjacent_find(distinct.begin(), distinct.end()) != distinct.end()) {
+    return Status::InvalidArgument("StepBatch: a session appears twice in one batch");
+  }
   using Clock = std::chrono::steady_clock;
-  const auto t_start = Clock::now();
-  const int64_t t = session->frames_seen();
-  PointCloud pts;
-  ResampleInfo ri;
-  PN4D_RETURN_IF_ERROR(ResampleFrame(xyz, num_points, config_.num_points(),
-                                     FrameSeed(session->sample_seed(), t), &pts, &ri));
-  const bool want_points = req.point_labels && config_.heads().sem_seg_classes() > 0;
-  Vec feature;
-  Extractor::Levels levels;
-  extractor_->Forward(pts, opt.threads, &feature, want_points ? &levels : nullptr);
-  const auto t_extracted = Clock::now();
-  RowVec h;
-  temporal_->Step(feature.transpose(), session, &h);
-  session->clip_sum() += h.transpose();
-  session->advance();
-  *out = FrameOutput();
-  out->frame_index = t;
-  out->feature = h.transpose();
-  out->points_in = ri.points_in;
-  out->points_invalid = ri.points_invalid;
-  RunHeads(out->feature, out);
-  if (config_.heads().action_rec_classes() > 0) {
-    ClipHead(*weights_, session->clip_sum() / static_cast<float>(session->frames_seen()),
-             &out->clip_probs, &out->clip_label);
-  }
-  const auto t_temporal = Clock::now();
-  if (want_points) {
-    Mat fp;
-    extractor_->PropagateToPoints(levels, opt.threads, &fp);
-    out->point_labels = PointLabels(*weights_, fp, out->feature);
-    out->sampled_points = std::move(pts);
-  }
   auto ns = [](Clock::duration d) {
     return std::chrono::duration_cast<std::chrono::nanoseconds>(d).count();
   };
-  out->temporal_ns = ns(t_temporal - t_extracted);
-  out->extract_ns = ns(t_extracted - t_start) + ns(Clock::now() - t_temporal);
+  const int d = config_.d_model();
+  Mat x(B, d);
+  std::vector<PointCloud> sampled(B);
+  std::vector<ResampleInfo> info(B);
+  std::vector<Extractor::Levels> levels(B);
+  std::vector<int64_t> extract_ns(B, 0);
+  // A lone frame gets the threads inside its extractor; a batch runs its
+  // frames in parallel, each single-threaded (the result is the same).
+  const int inner_threads = B == 1 ? opt.threads : 1;
+#pragma omp parallel for num_threads(opt.threads) if (opt.threads > 1 && B > 1) schedule(dynamic)
+  for (int b = 0; b < B; ++b) {
+    BatchedFrame& f = frames[b];
+    const auto t0 = Clock::now();
+    f.status = ResampleFrame(f.xyz, f.num_points, config_.num_points(),
+                             FrameSeed(f.session->sample_seed(), f.session->frames_seen()),
+                             &sampled[b], &info[b]);
+    if (!f.status.ok()) continue;
+    const bool want_points = f.request.point_labels && config_.heads().sem_seg_classes() > 0;
+    Vec feature;
+    extractor_->Forward(sampled[b], inner_threads, &feature, want_points ? &levels[b] : nullptr);
+    x.row(b) = feature.transpose();
+    extract_ns[b] = ns(Clock::now() - t0);
+  }
+  // The temporal stack over the frames that extracted, as one batch.
+  std::vector<int> rows;
+  std::vector<OnlineSession*> sessions;
+  for (int b = 0; b < B; ++b) {
+    if (!frames[b].status.ok()) continue;
+    rows.push_back(b);
+    sessions.push_back(frames[b].session);
+  }
+  if (rows.empty()) return Status::Ok();
+  const auto t_stack = Clock::now();
+  Mat h;
+  if (static_cast<int>(rows.size()) == B) {
+    temporal_->StepBatch(x, sessions.data(), &h);
+  } else {
+    Mat valid(static_cast<int>(rows.size()), d);
+    for (size_t i = 0; i < rows.size(); ++i) valid.row(i) = x.row(rows[i]);
+    temporal_->StepBatch(valid, sessions.data(), &h);
+  }
+  const int64_t stack_ns = ns(Clock::now() - t_stack);
+  for (size_t i = 0; i < rows.size(); ++i) {
+    BatchedFrame& f = frames[rows[i]];
+    OnlineSession* session = f.session;
+    FrameOutput* out = f.out;
+    const auto t_heads = Clock::now();
+    const int64_t t = session->frames_seen();
+    session->clip_sum() += h.row(i).transpose();
+    session->advance();
+    *out = FrameOutput();
+    out->frame_index = t;
+    out->feature = h.row(i).transpose();
+    out->points_in = info[rows[i]].points_in;
+    out->points_invalid = info[rows[i]].points_invalid;
+    RunHeads(out->feature, out);
+    if (config_.heads().action_rec_classes() > 0) {
+      ClipHead(*weights_, session->clip_sum() / static_cast<float>(session->frames_seen()),
+               &out->clip_probs, &out->clip_label);
+    }
+    const auto t_points = Clock::now();
+    if (f.request.point_labels && config_.heads().sem_seg_classes() > 0) {
+      Mat fp;
+      extractor_->PropagateToPoints(levels[rows[i]], opt.threads, &fp);
+      out->point_labels = PointLabels(*weights_, fp, out->feature);
+      out->sampled_points = std::move(sampled[rows[i]]);
+    }
+    out->temporal_ns = stack_ns + ns(t_points - t_heads);
+    out->extract_ns = extract_ns[rows[i]] + ns(Clock::now() - t_points);
+  }
   return Status::Ok();
 }
 

@@ -10,6 +10,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -42,7 +43,9 @@ struct FrameOutput {
   int points_in = 0;              // points received
   int points_invalid = 0;         // NaN/Inf points dropped before the model saw them
   int64_t extract_ns = 0;         // Step only: resample + PointNet++ (+ FP when asked)
-  int64_t temporal_ns = 0;        // Step only: the hybrid stack and the heads
+  // Step only: the hybrid stack and the heads. In a batch, the stack's time
+  // is the whole batch's (every frame of it waited for all of it).
+  int64_t temporal_ns = 0;
 };
 
 // What an offline (or causal) sequence forward produced.
@@ -54,6 +57,16 @@ struct SequenceOutput {
 
 struct StepRequest {
   bool point_labels = false;  // run feature propagation + the sem_seg head
+};
+
+// One stream's frame in a batched step (Model::StepBatch).
+struct BatchedFrame {
+  OnlineSession* session = nullptr;  // distinct within a batch
+  const float* xyz = nullptr;        // num_points rows of x, y, z
+  int num_points = 0;
+  StepRequest request;
+  FrameOutput* out = nullptr;
+  Status status;  // written by StepBatch: this frame's outcome
 };
 
 class Model {
@@ -82,6 +95,18 @@ class Model {
   // the session untouched.
   Status Step(OnlineSession* session, const float* xyz, int num_points, const StepRequest& req,
               const RunOptions& opt, FrameOutput* out) const;
+
+  // One online step of several streams at once, each frame of `frames` the
+  // next one of its own session, the sessions at any positions in their
+  // streams. The extractor runs frame by frame (in parallel over frames when
+  // opt.threads > 1); the temporal stack runs once for the batch, so every
+  // weight is read once per batch rather than once per stream. Each frame's
+  // output and its session's new state are bit-identical to what Step gives
+  // (tests/engine/step_batch_test.cc). A frame with no finite point gets
+  // InvalidArgument in its `status` and leaves its session untouched; the
+  // others step. Returns InvalidArgument, stepping nothing, for a
+  // bidirectional model or a session that appears twice.
+  Status StepBatch(std::span<BatchedFrame> frames, const RunOptions& opt) const;
 
   // The whole sequence at once. A causal model runs causal Mamba and windowed
   // causal attention (equal to stepping: invariant 1 of docs/design/invariants.md); a bidirectional

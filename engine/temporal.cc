@@ -31,19 +31,37 @@ void TemporalStack::Forward(const Mat& x, bool bidirectional, int threads, Mat* 
 }
 
 void TemporalStack::Step(const RowVec& x, OnlineSession* s, RowVec* y) const {
-  RowVec cur = x, next;
+  Mat out;
+  StepBatch(x, &s, &out);
+  *y = out.row(0);
+}
+
+void TemporalStack::StepBatch(const Mat& x, OnlineSession* const* sessions, Mat* y) const {
+  const int B = static_cast<int>(x.rows());
+  std::vector<OnlineSession::MambaState*> mamba_states(B);
+  std::vector<OnlineSession::AttentionState*> attention_states(B);
+  std::vector<int64_t> positions(B);
+  for (int b = 0; b < B; ++b) positions[b] = sessions[b]->frames_seen();
+  Mat cur = x, next;
   size_t m = 0, t = 0;
   for (char l : order_) {
     if (l == 'M') {
-      mamba_[m].Step(cur, &s->mamba()[m], &next);
+      for (int b = 0; b < B; ++b) mamba_states[b] = &sessions[b]->mamba()[m];
+      mamba_[m].StepBatch(cur, mamba_states.data(), &next);
       ++m;
     } else {
-      attention_[t].Step(cur, s->frames_seen(), &s->attention()[t], &next);
+      for (int b = 0; b < B; ++b) attention_states[b] = &sessions[b]->attention()[t];
+      attention_[t].StepBatch(cur, positions.data(), attention_states.data(), &next);
       ++t;
     }
     cur.swap(next);
   }
-  LayerNormRow(final_norm_, cur, y);
+  y->resize(B, cur.cols());
+  for (int b = 0; b < B; ++b) {
+    RowVec row = cur.row(b), normed;
+    LayerNormRow(final_norm_, row, &normed);
+    y->row(b) = normed;
+  }
 }
 
 }  // namespace pn4d

@@ -1,6 +1,8 @@
 // The hybrid temporal stack: Mamba (M) and Transformer (T) blocks in the
 // order of the config string, then the final LayerNorm. Sequence forward
-// (causal or bidirectional) and the online step over an OnlineSession.
+// (causal or bidirectional) and the online step of a batch of streams, each
+// over its OnlineSession; a stream's result does not depend on the batch it
+// is stepped in (engine/dense_batch.h).
 // Immutable after construction; safe from many threads at once.
 #pragma once
 
@@ -25,6 +27,9 @@ class TemporalStack {
   void Forward(const Mat& x, bool bidirectional, int threads, Mat* y) const;
   // One frame: advances every layer's state in `session` (not its frame count).
   void Step(const RowVec& x, OnlineSession* session, RowVec* y) const;
+  // Row b of x (B x d_model) is the next frame of sessions[b], whose layer
+  // states it advances (not their frame counts). The B sessions are distinct.
+  void StepBatch(const Mat& x, OnlineSession* const* sessions, Mat* y) const;
 
   size_t num_layers() const { return order_.size(); }
 
