@@ -47,9 +47,8 @@ void PanelRows(const float* w, const float* bias, int in, const float* x, int x_
 }
 
 using PanelFn = void (*)(const float*, const float*, int, const float*, int, float*, int, int);
-constexpr PanelFn kPanelRows[kMaxRows + 1] = {nullptr,       PanelRows<1>, PanelRows<2>,
-                                              PanelRows<3>,  PanelRows<4>, PanelRows<5>,
-                                              PanelRows<6>};
+constexpr PanelFn kPanelRows[kMaxRows + 1] = {
+    nullptr, PanelRows<1>, PanelRows<2>, PanelRows<3>, PanelRows<4>, PanelRows<5>, PanelRows<6>};
 
 }  // namespace
 

@@ -96,8 +96,7 @@ void MambaBlock::Forward(const Mat& x, bool bidirectional, int threads, Mat* y) 
   Finish(x, yf, z, threads, y);
 }
 
-void MambaBlock::StepBatch(const Mat& x, OnlineSession::MambaState* const* states,
-                           Mat* y) const {
+void MambaBlock::StepBatch(const Mat& x, OnlineSession::MambaState* const* states, Mat* y) const {
   const int B = static_cast<int>(x.rows());
   const int K = d_conv_;
   // Row-wise work goes through RowVec copies, so that Eigen's reductions and

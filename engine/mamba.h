@@ -46,8 +46,8 @@ class MambaBlock {
     Dense x_proj;   // d_inner -> dt_rank + 2 d_state
     Dense dt_proj;  // dt_rank -> d_inner
     PackedDense x_proj_packed, dt_proj_packed;
-    Mat a;          // -exp(A_log), d_inner x d_state
-    RowVec d;       // d_inner
+    Mat a;     // -exp(A_log), d_inner x d_state
+    RowVec d;  // d_inner
   };
   Direction LoadDirection(const Weights& w, const std::string& m, const std::string& sfx) const;
 

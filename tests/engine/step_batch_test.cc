@@ -20,8 +20,8 @@ bool SameBits(const Vec& a, const Vec& b) {
 
 void ExpectSameOutput(const FrameOutput& a, const FrameOutput& b, const std::string& where) {
   EXPECT_EQ(a.frame_index, b.frame_index) << where;
-  EXPECT_TRUE(SameBits(a.feature, b.feature)) << where << ": feature differs by up to "
-                                              << testing::MaxRelDiff(a.feature, b.feature);
+  EXPECT_TRUE(SameBits(a.feature, b.feature))
+      << where << ": feature differs by up to " << testing::MaxRelDiff(a.feature, b.feature);
   EXPECT_TRUE(SameBits(a.action_probs, b.action_probs)) << where;
   EXPECT_TRUE(SameBits(a.clip_probs, b.clip_probs)) << where;
   EXPECT_EQ(a.action_label, b.action_label) << where;
@@ -63,14 +63,13 @@ void CheckBatch(const Model& model, int B, int threads) {
     }
     std::vector<BatchedFrame> frames(B);
     for (int b = 0; b < B; ++b) {
-      frames[b] = BatchedFrame{&batched[b], clouds[b].data(), n, StepRequest{b % 3 == 1}, &got[b],
-                               Status::Ok()};
+      frames[b] = BatchedFrame{&batched[b], clouds[b].data(), n, StepRequest{b % 3 == 1},
+                               &got[b],     Status::Ok()};
     }
     ASSERT_TRUE(model.StepBatch(frames, RunOptions{threads}).ok());
     for (int b = 0; b < B; ++b) {
-      const std::string where =
-          "B=" + std::to_string(B) + " round " + std::to_string(round) + " stream " +
-          std::to_string(b);
+      const std::string where = "B=" + std::to_string(B) + " round " + std::to_string(round) +
+                                " stream " + std::to_string(b);
       ASSERT_TRUE(frames[b].status.ok()) << where << ": " << frames[b].status.ToString();
       ExpectSameOutput(got[b], ref[b], where);
       EXPECT_EQ(batched[b].Serialize(), one[b].Serialize()) << where << ": session state differs";
