@@ -164,6 +164,76 @@ void BM_TemporalStep(benchmark::State& state, const std::string& preset) {
   state.counters["state_bytes"] = static_cast<double>(s.StateBytes());
 }
 
+// B sessions, session b at frame (37 b) % 150 of its stream. The positions
+// are reached through the temporal stack alone (the extractor does not touch
+// the state), batched so that setting up B = 64 stays quick.
+std::vector<OnlineSession> SessionsAtPositions(const Model& model, int B) {
+  std::vector<OnlineSession> sessions;
+  for (int b = 0; b < B; ++b) sessions.push_back(model.NewSession(b));
+  const Mat warm = Mat::Random(B, model.config().d_model());
+  Mat y;
+  for (int t = 0; t < 150; ++t) {
+    std::vector<OnlineSession*> behind;
+    for (int b = 0; b < B; ++b) {
+      if (t < (37 * b) % 150) behind.push_back(&sessions[b]);
+    }
+    if (behind.empty()) break;
+    model.temporal().StepBatch(warm.topRows(static_cast<int>(behind.size())), behind.data(), &y);
+    for (OnlineSession* s : behind) s->advance();
+  }
+  return sessions;
+}
+
+// B streams stepped together (Model::StepBatch), at 1 thread, the sessions
+// at different positions (frame (37 b) % 150 of their streams). Reports
+// frames/s per core; with B = 1 in the same run it is the baseline that
+// batching is measured against (the table's "x B=1" column).
+void BM_StepBatch(benchmark::State& state, const std::string& preset) {
+  const int B = static_cast<int>(state.range(0));
+  const int threads = 1;
+  const Model& model = GetModel(preset, proto::DIRECTION_CAUSAL);
+  const int n = model.config().num_points();
+  std::vector<PointCloud> frames;
+  for (int i = 0; i < 8; ++i) frames.push_back(Cloud(n, i));
+  std::vector<OnlineSession> sessions = SessionsAtPositions(model, B);
+  std::vector<FrameOutput> outs(B);
+  std::vector<BatchedFrame> batch(B);
+  size_t i = 0;
+  double seconds = Timed(state, threads, [&] {
+    for (int b = 0; b < B; ++b) {
+      const PointCloud& f = frames[(i + b) % frames.size()];
+      batch[b] = BatchedFrame{&sessions[b], f.data(), n, StepRequest{}, &outs[b], Status::Ok()};
+    }
+    ++i;
+    Status st = model.StepBatch(batch, RunOptions{threads});
+    benchmark::DoNotOptimize(st);
+  });
+  Report(state, B * OnlineFlopsPerFrame(model.config()), threads, seconds);
+  state.counters["batch"] = B;
+  state.counters["frames_per_s"] = B * static_cast<double>(state.iterations()) / seconds;
+}
+
+// The temporal stack alone over B streams (TemporalStack::StepBatch): the
+// part batching is for (memory-bound at B = 1).
+void BM_TemporalStepBatch(benchmark::State& state, const std::string& preset) {
+  const int B = static_cast<int>(state.range(0));
+  const int threads = 1;
+  const Model& model = GetModel(preset, proto::DIRECTION_CAUSAL);
+  const int d = model.config().d_model();
+  std::vector<OnlineSession> sessions = SessionsAtPositions(model, B);
+  std::vector<OnlineSession*> ptrs;
+  for (auto& s : sessions) ptrs.push_back(&s);
+  Mat x = Mat::Random(B, d), y;
+  double seconds = Timed(state, threads, [&] {
+    model.temporal().StepBatch(x, ptrs.data(), &y);
+    for (auto* s : ptrs) s->advance();
+    benchmark::DoNotOptimize(y.data());
+  });
+  Report(state, B * TemporalFlopsPerFrame(model.config()), threads, seconds);
+  state.counters["batch"] = B;
+  state.counters["frames_per_s"] = B * static_cast<double>(state.iterations()) / seconds;
+}
+
 // A whole 150-frame clip through a bidirectional (offline) model.
 void BM_OfflineClip(benchmark::State& state, const std::string& preset) {
   const int threads = static_cast<int>(state.range(0));
@@ -246,6 +316,26 @@ BENCHMARK_CAPTURE(BM_TemporalStep, small, std::string("small"))
     ->Arg(10000)
     ->ArgName("t")
     ->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_StepBatch, small, std::string("small"))
+    ->Arg(1)
+    ->Arg(2)
+    ->Arg(4)
+    ->Arg(8)
+    ->Arg(16)
+    ->Arg(32)
+    ->Arg(64)
+    ->ArgName("B")
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_TemporalStepBatch, small, std::string("small"))
+    ->Arg(1)
+    ->Arg(2)
+    ->Arg(4)
+    ->Arg(8)
+    ->Arg(16)
+    ->Arg(32)
+    ->Arg(64)
+    ->ArgName("B")
+    ->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_OfflineClip, small, std::string("small"))
     ->Arg(1)
     ->Arg(2)
@@ -261,6 +351,33 @@ BENCHMARK_CAPTURE(BM_OfflineClip, small, std::string("small"))
 // build, ready for docs/performance.md.
 class MarkdownReporter : public pn4d::bench::MedianTableReporter {
  protected:
+  // The batched cases again, as frames/s per core and against B = 1 of the
+  // same case family in this run.
+  static void PrintBatchTable(const std::vector<Run>& rows) {
+    std::map<std::string, double> base;
+    bool any = false;
+    for (const Run& r : rows) {
+      if (Counter(r, "batch") == 1) base[Family(r)] = Counter(r, "frames_per_s");
+      any = any || Counter(r, "batch") > 0;
+    }
+    if (!any) return;
+    std::printf("\n| batched case | B | frames/s per core | x B=1 | %% of SGEMM |\n");
+    std::printf("|---|---:|---:|---:|---:|\n");
+    for (const Run& r : rows) {
+      const double b = Counter(r, "batch");
+      if (b == 0) continue;
+      const double fps = Counter(r, "frames_per_s");
+      const double b1 = base.count(Family(r)) ? base[Family(r)] : 0;
+      std::printf("| %s | %.0f | %.1f | %.2f | %.1f |\n", Family(r).c_str(), b, fps,
+                  b1 > 0 ? fps / b1 : 0.0, Counter(r, "pct_of_SGEMM"));
+    }
+  }
+  // "BM_StepBatch/small/B:16_median" -> "BM_StepBatch/small".
+  static std::string Family(const Run& r) {
+    const std::string name = r.benchmark_name();
+    return name.substr(0, name.find("/B:"));
+  }
+
   void PrintTable(const std::vector<Run>& rows) override {
     std::printf("\n| case | ms/iter | GFLOP/s | SGEMM GFLOP/s | %% of SGEMM | FLOPs/frame |\n");
     std::printf("|---|---:|---:|---:|---:|---:|\n");
@@ -270,6 +387,7 @@ class MarkdownReporter : public pn4d::bench::MedianTableReporter {
                   Counter(r, "SGEMM_GFLOPs_per_s"), Counter(r, "pct_of_SGEMM"),
                   Counter(r, "flops_per_frame") / 1e6);
     }
+    PrintBatchTable(rows);
     std::printf("\nms/iter: thread CPU time for threads:1 cases, wall time otherwise.\n");
     std::printf("build: %s, Eigen %d.%d.%d, OpenMP %d\n", __VERSION__, EIGEN_WORLD_VERSION,
                 EIGEN_MAJOR_VERSION, EIGEN_MINOR_VERSION, _OPENMP);

@@ -130,15 +130,22 @@ void MambaBlock::StepBatch(const Mat& x, OnlineSession::MambaState* const* state
   DenseBatch(fwd_.x_proj_packed, u, &dbc);
   DenseBatch(fwd_.dt_proj_packed, Mat(dbc.leftCols(dt_rank_)), &dt);
   Mat gated(B, d_inner_);
+  Mat decay(d_inner_, d_state_);
   for (int b = 0; b < B; ++b) {
     const RowVec dbc_b = dbc.row(b), dt_b = dt.row(b), z_b = xz.row(b).tail(d_inner_);
-    const Eigen::ArrayXf dtc =
-        dt_b.transpose().array().unaryExpr([](float v) { return Softplus(v); });
+    // Softplus, vectorised (Eigen's SIMD exp and log1p); where exp(v)
+    // overflows, v > 20 and the select takes v.
+    const Eigen::ArrayXf dt_in = dt_b.transpose().array();
+    const Eigen::ArrayXf dtc = (dt_in > 20.f).select(dt_in, dt_in.exp().log1p());
     const Eigen::ArrayXf ut = u.row(b).transpose().array();
     Eigen::Map<Eigen::Array<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> h(
         states[b]->ssm.data(), d_inner_, d_state_);
-    h = (fwd_.a.array().colwise() * dtc).exp() * h +
-        ((dtc * ut).matrix() * dbc_b.segment(dt_rank_, d_state_)).array();
+    // exp(A dt), a row at a time and then over the whole contiguous array:
+    // Eigen does not vectorise a column broadcast into a row-major array
+    // (it would call the scalar expf d_inner * d_state times).
+    for (int i = 0; i < d_inner_; ++i) decay.row(i) = fwd_.a.row(i) * dtc[i];
+    decay = decay.array().exp().matrix();
+    h = decay.array() * h + ((dtc * ut).matrix() * dbc_b.segment(dt_rank_, d_state_)).array();
     const Eigen::VectorXf cc = dbc_b.segment(dt_rank_ + d_state_, d_state_).transpose();
     const Eigen::ArrayXf z = z_b.transpose().array();
     const Eigen::ArrayXf gate = Silu(z);
