@@ -204,4 +204,54 @@ bool FrameProcessor::Process(Session* session, const Frame& frame, int64_t now_s
   return true;
 }
 
+void FrameProcessor::ProcessBatch(std::span<BatchSlot> slots) const {
+  const size_t n = slots.size();
+  std::vector<SequenceCheck> checks(n);
+  std::vector<FrameOutput> outputs(n);
+  std::vector<BatchedFrame> frames;
+  std::vector<size_t> stepped;
+  frames.reserve(n);
+  stepped.reserve(n);
+  for (size_t i = 0; i < n; ++i) {
+    BatchSlot& slot = slots[i];
+    checks[i] = CheckSequence(slot.session->worker, *slot.frame);
+    slot.labelled = !checks[i].duplicate;
+    if (checks[i].duplicate) {
+      CountDuplicate(slot.session);
+      continue;
+    }
+    AdvanceSequence(slot.session, *slot.frame, checks[i]);
+    FillLabelHeader(slot.session, *slot.frame, checks[i].seq_gap, slot.now_steady_ns, slot.label);
+    const bool want_point_labels = options_.always_point_labels || slot.frame->want_point_labels;
+    frames.push_back(BatchedFrame{&slot.session->worker.engine, slot.frame->xyz.data(),
+                                  slot.frame->points(), StepRequest{want_point_labels}, &outputs[i],
+                                  Status::Ok()});
+    stepped.push_back(i);
+  }
+  if (frames.empty()) return;
+  TimedStep batch;
+  batch.start_steady_ns = SteadyNs();
+  batch.status = model_.StepBatch(frames, RunOptions{1});
+  batch.end_steady_ns = SteadyNs();
+  for (size_t k = 0; k < stepped.size(); ++k) {
+    BatchSlot& slot = slots[stepped[k]];
+    const FrameOutput& output = outputs[stepped[k]];
+    TimedStep step = batch;
+    if (step.status.ok()) step.status = frames[k].status;
+    FillStepLatency(step, output, &slot.label->latency());
+    if (!step.status.ok()) {
+      FillModelError(slot.session, step.status, slot.label);
+      continue;
+    }
+    const bool want_point_labels = options_.always_point_labels || slot.frame->want_point_labels;
+    const bool want_feature = options_.always_feature || slot.frame->want_feature;
+    slot.label->status(checks[stepped[k]].status);
+    slot.label->status_detail(std::move(checks[stepped[k]].reset_detail));
+    FillClassHeads(model_, output, slot.label);
+    FillRequestedOutputs(output, want_point_labels, want_feature, slot.label);
+    RecordProcessed(slot.session, *slot.label);
+    slot.label->latency().publish_ns(static_cast<uint64_t>(SteadyNs() - step.end_steady_ns));
+  }
+}
+
 }  // namespace pn4d::service

@@ -8,6 +8,7 @@
 #pragma once
 
 #include <cstdint>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -23,6 +24,16 @@ struct ProcessorOptions {
   bool always_feature = false;
 };
 
+// One stream's frame in a batch (FrameProcessor::ProcessBatch): the calling
+// worker holds `session`, which appears once per batch.
+struct BatchSlot {
+  Session* session = nullptr;
+  const Frame* frame = nullptr;
+  int64_t now_steady_ns = 0;  // when the worker took the frame off the ring
+  msg::FrameLabels* label = nullptr;
+  bool labelled = false;  // set: false for a duplicate (as Process returns)
+};
+
 class FrameProcessor {
  public:
   FrameProcessor(const Model& model, const ProcessorOptions& opt);
@@ -36,6 +47,11 @@ class FrameProcessor {
 
   // A label that answers a frame the service refused or a stream it ended:
   // no classes, the given status and detail.
+  // Process for several streams' frames with one engine call
+  // (Model::StepBatch): the same labels, each frame's step latency that of
+  // the whole batch.
+  void ProcessBatch(std::span<BatchSlot> slots) const;
+
   static void FillStatusLabel(const std::string& stream_id, uint64_t seq, int64_t stamp_ns,
                               uint64_t episode, msg::LabelStatus status, const std::string& detail,
                               msg::FrameLabels* label);

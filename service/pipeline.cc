@@ -39,6 +39,8 @@ PipelineOptions PipelineOptionsFromConfig(const proto::ServeConfig& c) {
   o.history_max_bytes = static_cast<size_t>(p.history_max_bytes());
   o.processor.always_point_labels = p.point_labels();
   o.processor.always_feature = p.feature();
+  o.max_batch = p.max_batch();
+  o.batch_wait_ns = static_cast<int64_t>(p.batch_wait_us()) * 1000;
   o.replica_id = c.fleet().enabled() ? c.fleet().replica_id() : c.service_id();
   return o;
 }
@@ -176,74 +178,88 @@ void Pipeline::WorkerLoop() {
   std::shared_ptr<Session> s;
   while (!stop_workers_.load(std::memory_order_acquire)) {
     if (run_queue_.wait_dequeue_timed(s, std::chrono::milliseconds(50))) {
-      RunTurn(std::move(s));
+      if (options_.max_batch > 1) {
+        RunBatchTurn(std::move(s));
+      } else {
+        RunTurn(std::move(s));
+      }
       s.reset();
     }
   }
 }
 
-void Pipeline::RunTurn(std::shared_ptr<Session> s) {
-  ServeControl(s.get());
-  if (s->hold_until_ns.load(std::memory_order_acquire) != 0) {
-    // Held for a hand-over: its frames wait. Adopt and ReleaseExpiredHolds
-    // clear the hold, then schedule; if they did so while we held the
-    // session, we see it here and put it back ourselves.
-    s->scheduled.store(false, std::memory_order_seq_cst);
-    std::atomic_thread_fence(std::memory_order_seq_cst);
-    if ((s->control.size_approx() > 0 || s->hold_until_ns.load(std::memory_order_acquire) == 0) &&
-        !s->scheduled.exchange(true, std::memory_order_acq_rel)) {
-      run_queue_.enqueue(std::move(s));
-    }
-    return;
+bool Pipeline::BeginTurn(std::shared_ptr<Session>* held) {
+  Session* s = held->get();
+  ServeControl(s);
+  if (s->hold_until_ns.load(std::memory_order_acquire) == 0) return true;
+  // Held for a hand-over: its frames wait. Adopt and ReleaseExpiredHolds
+  // clear the hold, then schedule; if they did so while we held the
+  // session, we see it here and put it back ourselves.
+  s->scheduled.store(false, std::memory_order_seq_cst);
+  std::atomic_thread_fence(std::memory_order_seq_cst);
+  if ((s->control.size_approx() > 0 || s->hold_until_ns.load(std::memory_order_acquire) == 0) &&
+      !s->scheduled.exchange(true, std::memory_order_acq_rel)) {
+    run_queue_.enqueue(std::move(*held));
   }
+  return false;
+}
+
+bool Pipeline::NextFrame(Session* s, FramePtr* frame) {
   Session::WorkerState& w = s->worker;
-  for (int i = 0; i < options_.max_frames_per_turn; ++i) {
-    FramePtr frame;
-    if (!s->ring.TryPop(&frame)) break;
+  while (s->ring.TryPop(frame)) {
     if (w.adopted) {
       // The overlap of a hand-over: the replica the stream came from
       // labelled these. The first later frame ends it, so that a seq that
       // steps back afterwards resets as in an uninterrupted session.
-      if (frame->episode_id == w.adopted_episode && frame->seq <= w.adopted_through_seq) continue;
+      if ((*frame)->episode_id == w.adopted_episode && (*frame)->seq <= w.adopted_through_seq) {
+        continue;
+      }
       w.adopted = false;
     }
-    msg::FrameLabels label;
-    const int64_t now = SteadyNs();
-    if (processor_.Process(s.get(), *frame, now, &label)) {
-      if (!w.pending_failover.empty()) {
-        if (label.status() == msg::STATUS_OK) {
-          label.status(msg::STATUS_SESSION_RESET_FAILOVER);
-          label.status_detail(w.pending_failover);
-        }
-        w.pending_failover.clear();
-      }
-      if (!w.pending_note.empty()) {
-        if (label.status_detail().empty()) label.status_detail(std::move(w.pending_note));
-        w.pending_note.clear();
-      }
-      if (snapshot_sink_ && label.status() != msg::STATUS_MODEL_ERROR &&
-          w.engine.frames_seen() % snapshot_every_frames_ == 0) {
-        msg::StreamState snapshot;
-        FillState(*s, &snapshot);
-        snapshot.snapshot(true);
-        snapshot_sink_(&snapshot);
-      }
-      Publish(s.get(), &label);
-      s->latency.queue_wait.Record(label.latency().queue_wait_ns());
-      s->latency.decode.Record(label.latency().decode_ns());
-      s->latency.extract.Record(label.latency().extract_ns());
-      s->latency.temporal.Record(label.latency().temporal_ns());
-      const auto end_to_end = static_cast<uint64_t>(SteadyNs() - frame->received_steady_ns);
-      s->latency.end_to_end.Record(end_to_end);
-      histograms_.end_to_end.Record(end_to_end);
-      histograms_.step.Record(label.latency().extract_ns() + label.latency().temporal_ns());
-      histograms_.queue_wait.Record(label.latency().queue_wait_ns());
-      if (label.status() != msg::STATUS_MODEL_ERROR) s->Retain(SharedFrame(std::move(frame)));
-    } else {
-      log_->Warn(Problem::kDuplicateSeq, "stream '" + s->stream_id() + "': duplicate seq " +
-                                             std::to_string(frame->seq) + " dropped");
-    }
+    return true;
   }
+  return false;
+}
+
+void Pipeline::FinishFrame(Session* s, FramePtr frame, bool labelled, msg::FrameLabels* label) {
+  Session::WorkerState& w = s->worker;
+  if (!labelled) {
+    log_->Warn(Problem::kDuplicateSeq, "stream '" + s->stream_id() + "': duplicate seq " +
+                                           std::to_string(frame->seq) + " dropped");
+    return;
+  }
+  if (!w.pending_failover.empty()) {
+    if (label->status() == msg::STATUS_OK) {
+      label->status(msg::STATUS_SESSION_RESET_FAILOVER);
+      label->status_detail(w.pending_failover);
+    }
+    w.pending_failover.clear();
+  }
+  if (!w.pending_note.empty()) {
+    if (label->status_detail().empty()) label->status_detail(std::move(w.pending_note));
+    w.pending_note.clear();
+  }
+  if (snapshot_sink_ && label->status() != msg::STATUS_MODEL_ERROR &&
+      w.engine.frames_seen() % snapshot_every_frames_ == 0) {
+    msg::StreamState snapshot;
+    FillState(*s, &snapshot);
+    snapshot.snapshot(true);
+    snapshot_sink_(&snapshot);
+  }
+  Publish(s, label);
+  s->latency.queue_wait.Record(label->latency().queue_wait_ns());
+  s->latency.decode.Record(label->latency().decode_ns());
+  s->latency.extract.Record(label->latency().extract_ns());
+  s->latency.temporal.Record(label->latency().temporal_ns());
+  const auto end_to_end = static_cast<uint64_t>(SteadyNs() - frame->received_steady_ns);
+  s->latency.end_to_end.Record(end_to_end);
+  histograms_.end_to_end.Record(end_to_end);
+  histograms_.step.Record(label->latency().extract_ns() + label->latency().temporal_ns());
+  histograms_.queue_wait.Record(label->latency().queue_wait_ns());
+  if (label->status() != msg::STATUS_MODEL_ERROR) s->Retain(SharedFrame(std::move(frame)));
+}
+
+void Pipeline::EndTurn(std::shared_ptr<Session> s) {
   s->last_input_steady_ns.store(std::max(s->last_input_steady_ns.load(), SteadyNs()),
                                 std::memory_order_relaxed);
   s->scheduled.store(false, std::memory_order_seq_cst);
@@ -252,6 +268,76 @@ void Pipeline::RunTurn(std::shared_ptr<Session> s) {
       !s->scheduled.exchange(true, std::memory_order_acq_rel)) {
     run_queue_.enqueue(std::move(s));
   }
+}
+
+void Pipeline::RunTurn(std::shared_ptr<Session> s) {
+  if (!BeginTurn(&s)) return;
+  for (int i = 0; i < options_.max_frames_per_turn; ++i) {
+    FramePtr frame;
+    if (!NextFrame(s.get(), &frame)) break;
+    msg::FrameLabels label;
+    const bool labelled = processor_.Process(s.get(), *frame, SteadyNs(), &label);
+    FinishFrame(s.get(), std::move(frame), labelled, &label);
+  }
+  EndTurn(std::move(s));
+}
+
+void Pipeline::RunBatchTurn(std::shared_ptr<Session> first) {
+  // Form the batch: whatever else is ready now, then, while it is not full
+  // and some other stream could still bring a frame, wait for company up to
+  // batch_wait_ns after the first stream was taken. A lone stream never
+  // waits.
+  std::vector<std::shared_ptr<Session>> batch;
+  batch.reserve(options_.max_batch);
+  batch.push_back(std::move(first));
+  const int64_t deadline = SteadyNs() + options_.batch_wait_ns;
+  auto take_ready = [&] {
+    std::shared_ptr<Session> more[64];
+    while (static_cast<int>(batch.size()) < options_.max_batch) {
+      const size_t want = std::min<size_t>(64, options_.max_batch - batch.size());
+      const size_t got = run_queue_.try_dequeue_bulk(more, want);
+      if (got == 0) break;
+      for (size_t i = 0; i < got; ++i) batch.push_back(std::move(more[i]));
+    }
+  };
+  take_ready();
+  while (static_cast<int>(batch.size()) < options_.max_batch && sessions_active() > batch.size()) {
+    const int64_t left = deadline - SteadyNs();
+    if (left <= 0) break;
+    std::shared_ptr<Session> next;
+    if (!run_queue_.wait_dequeue_timed(next, std::chrono::nanoseconds(left))) break;
+    batch.push_back(std::move(next));
+    take_ready();
+  }
+  // Sessions held for a hand-over leave the batch (BeginTurn requeues them).
+  std::vector<std::shared_ptr<Session>> active;
+  active.reserve(batch.size());
+  for (auto& s : batch) {
+    if (BeginTurn(&s)) active.push_back(std::move(s));
+  }
+  // Up to max_frames_per_turn rounds, one frame of each stream per round,
+  // one engine call per round.
+  std::vector<BatchSlot> slots;
+  std::vector<FramePtr> frames;
+  std::vector<msg::FrameLabels> labels(active.size());
+  slots.reserve(active.size());
+  frames.reserve(active.size());
+  for (int round = 0; round < options_.max_frames_per_turn; ++round) {
+    slots.clear();
+    frames.clear();
+    for (size_t i = 0; i < active.size(); ++i) {
+      FramePtr frame;
+      if (!NextFrame(active[i].get(), &frame)) continue;
+      slots.push_back(BatchSlot{active[i].get(), frame.get(), SteadyNs(), &labels[slots.size()]});
+      frames.push_back(std::move(frame));
+    }
+    if (slots.empty()) break;
+    processor_.ProcessBatch(slots);
+    for (size_t k = 0; k < slots.size(); ++k) {
+      FinishFrame(slots[k].session, std::move(frames[k]), slots[k].labelled, slots[k].label);
+    }
+  }
+  for (auto& s : active) EndTurn(std::move(s));
 }
 
 void Pipeline::ServeControl(Session* s) {

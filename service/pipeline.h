@@ -42,6 +42,11 @@ struct PipelineOptions {
   int workers = 2;
   size_t ring_capacity = 8;
   int max_frames_per_turn = 4;
+  // Streams a worker steps together in one engine call (Model::StepBatch);
+  // 1: one stream at a time. A batch waits at most batch_wait_ns for
+  // company, and never when no other stream has a session.
+  int max_batch = 1;
+  int64_t batch_wait_ns = 1'000'000;
   proto::Backpressure backpressure = proto::BACKPRESSURE_DROP_OLDEST;
   FrameLimits limits;
   int max_sessions = 64;
@@ -178,7 +183,18 @@ class Pipeline {
   SubmitOutcome Enqueue(Session* s, FramePtr frame);
   void Schedule(Session* s);
   void WorkerLoop();
+  // A worker's turn on a session it took off the run queue, in parts that
+  // the one-stream turn (RunTurn) and the batched turn (RunBatchTurn)
+  // share: BeginTurn serves control requests and returns false (having put
+  // the session back if needed) when the session is held; NextFrame pops
+  // the next frame to step; FinishFrame publishes and records its label;
+  // EndTurn lets go of the session.
+  bool BeginTurn(std::shared_ptr<Session>* held);
+  bool NextFrame(Session* s, FramePtr* frame);
+  void FinishFrame(Session* s, FramePtr frame, bool labelled, msg::FrameLabels* label);
+  void EndTurn(std::shared_ptr<Session> s);
   void RunTurn(std::shared_ptr<Session> s);
+  void RunBatchTurn(std::shared_ptr<Session> first);
   void ServeControl(Session* s);
   void Publish(Session* s, msg::FrameLabels* label);
   // Every label goes out through here: it names this replica.

@@ -42,6 +42,8 @@ void FillServeDefaults(proto::ServeConfig* c) {
   if (p->idle_timeout_ms() == 0) p->set_idle_timeout_ms(10000);
   if (p->history_frames() == 0) p->set_history_frames(64);
   if (p->history_max_bytes() == 0) p->set_history_max_bytes(16 << 20);
+  if (p->max_batch() == 0) p->set_max_batch(1);
+  if (p->batch_wait_us() == 0) p->set_batch_wait_us(1000);
   proto::BatchConfig* b = c->mutable_batch();
   if (b->workers() == 0) b->set_workers(1);
   if (b->queue_capacity() == 0) b->set_queue_capacity(8);
@@ -90,6 +92,8 @@ Status ValidateServeConfig(const proto::ServeConfig& c) {
   PN4D_RETURN_IF_ERROR(Range("pipeline.history_frames", p.history_frames(), 0, 1'000'000));
   PN4D_RETURN_IF_ERROR(
       Range("pipeline.history_max_bytes", p.history_max_bytes(), 0, int64_t{1} << 40));
+  PN4D_RETURN_IF_ERROR(Range("pipeline.max_batch", p.max_batch(), 1, 256));
+  PN4D_RETURN_IF_ERROR(Range("pipeline.batch_wait_us", p.batch_wait_us(), 1, 1'000'000));
   const proto::BatchConfig& b = c.batch();
   PN4D_RETURN_IF_ERROR(Range("batch.workers", b.workers(), 1, 64));
   PN4D_RETURN_IF_ERROR(Range("batch.queue_capacity", b.queue_capacity(), 1, 100000));

@@ -58,7 +58,7 @@ struct Overrides {
       discovery_servers, initial_peers, metrics_address, security_dir, identity;
   std::vector<std::string> pointcloud2;
   int domain = -1, metrics_port = -1, workers = 0, max_sessions = 0, idle_timeout_ms = 0,
-      telemetry_period_ms = 0, replication = 0;
+      telemetry_period_ms = 0, replication = 0, max_batch = 0, batch_wait_us = 0;
   bool ros_naming = false, frame_id_streams = false;
 };
 
@@ -77,6 +77,8 @@ Status ApplyOverrides(const Overrides& o, pn4d::proto::ServeConfig* c) {
   if (o.domain >= 0) c->set_domain_id(o.domain);
   if (o.workers > 0) c->mutable_pipeline()->set_workers(o.workers);
   if (o.max_sessions > 0) c->mutable_pipeline()->set_max_sessions(o.max_sessions);
+  if (o.max_batch > 0) c->mutable_pipeline()->set_max_batch(o.max_batch);
+  if (o.batch_wait_us > 0) c->mutable_pipeline()->set_batch_wait_us(o.batch_wait_us);
   if (o.idle_timeout_ms > 0) c->mutable_pipeline()->set_idle_timeout_ms(o.idle_timeout_ms);
   if (o.telemetry_period_ms > 0) c->set_telemetry_period_ms(o.telemetry_period_ms);
   if (o.ros_naming) c->mutable_topics()->set_ros_naming(true);
@@ -170,6 +172,10 @@ int main(int argc, char** argv) {
   app.add_option("--dds-profile", o.profile, "Participant profile name in that file");
   app.add_option("--workers", o.workers, "Online worker threads");
   app.add_option("--max-sessions", o.max_sessions, "Concurrent streams");
+  app.add_option("--max-batch", o.max_batch,
+                 "Streams a worker steps in one engine call; 1: no batching (pipeline.max_batch)");
+  app.add_option("--batch-wait-us", o.batch_wait_us,
+                 "Longest wait of a batch for company, microseconds (pipeline.batch_wait_us)");
   app.add_option("--idle-timeout-ms", o.idle_timeout_ms, "Evict a stream after this idle time");
   app.add_option("--telemetry-period-ms", o.telemetry_period_ms, "Telemetry report period");
   app.add_option("--backpressure", o.backpressure, "drop-oldest or reject-newest");

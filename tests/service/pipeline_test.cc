@@ -92,7 +92,10 @@ FramePtr MakeFrame(const std::string& id, uint64_t seq, uint64_t episode = 0, in
   return f;
 }
 
-class PipelineTest : public ::testing::Test {
+// Every test runs twice: workers stepping one stream at a time, and workers
+// stepping up to 8 streams per engine call (pipeline.max_batch): the labels
+// must be the same.
+class PipelineTest : public ::testing::TestWithParam<int> {
  protected:
   static void SetUpTestSuite() {
     model_ = testing::LoadModel(testing::WriteRandomModel("tiny", false, 7)).release();
@@ -105,6 +108,7 @@ class PipelineTest : public ::testing::Test {
     o.ring_capacity = 64;
     o.max_sessions = 16;
     o.idle_timeout_ns = 60'000'000'000;
+    o.max_batch = GetParam();
     return o;
   }
 
@@ -129,10 +133,11 @@ Model* PipelineTest::model_ = nullptr;
 
 void ExpectProbsEqual(const std::vector<float>& want, const std::vector<float>& got) {
   ASSERT_EQ(want.size(), got.size());
-  for (size_t i = 0; i < want.size(); ++i) EXPECT_NEAR(want[i], got[i], 1e-6f) << i;
+  // Bit-identical: a batched step equals stepping streams one at a time.
+  for (size_t i = 0; i < want.size(); ++i) EXPECT_EQ(want[i], got[i]) << i;
 }
 
-TEST_F(PipelineTest, EveryFrameGetsExactlyOneLabelInOrderEqualToTheEngine) {
+TEST_P(PipelineTest, EveryFrameGetsExactlyOneLabelInOrderEqualToTheEngine) {
   Pipeline p(*model_, Options(), &sink_, &log_);
   p.Start();
   const std::vector<std::string> ids = {"robot-a", "robot-b", "robot-c", "robot-d", "robot-e"};
@@ -167,7 +172,7 @@ TEST_F(PipelineTest, EveryFrameGetsExactlyOneLabelInOrderEqualToTheEngine) {
   }
 }
 
-TEST_F(PipelineTest, DropOldestKeepsTheNewestAndCountsEveryDrop) {
+TEST_P(PipelineTest, DropOldestKeepsTheNewestAndCountsEveryDrop) {
   PipelineOptions o = Options();
   o.ring_capacity = 3;
   Pipeline p(*model_, o, &sink_, &log_);
@@ -193,7 +198,7 @@ TEST_F(PipelineTest, DropOldestKeepsTheNewestAndCountsEveryDrop) {
   EXPECT_EQ(t.total().frames_processed(), 3u);
 }
 
-TEST_F(PipelineTest, RejectNewestKeepsWhatIsQueued) {
+TEST_P(PipelineTest, RejectNewestKeepsWhatIsQueued) {
   PipelineOptions o = Options();
   o.ring_capacity = 2;
   o.backpressure = proto::BACKPRESSURE_REJECT_NEWEST;
@@ -211,7 +216,7 @@ TEST_F(PipelineTest, RejectNewestKeepsWhatIsQueued) {
   EXPECT_EQ(labels[0].dropped_queue_full() + labels[1].dropped_queue_full(), 4u);
 }
 
-TEST_F(PipelineTest, DuplicateGapAndBackwardsSeq) {
+TEST_P(PipelineTest, DuplicateGapAndBackwardsSeq) {
   Pipeline p(*model_, Options(), &sink_, &log_);
   p.Start();
   for (uint64_t s : {0, 1, 1, 2, 6, 3}) p.Submit(MakeFrame("r", s));
@@ -230,7 +235,7 @@ TEST_F(PipelineTest, DuplicateGapAndBackwardsSeq) {
   ExpectProbsEqual(Reference("r", {3}), l[4].action_probs());
 }
 
-TEST_F(PipelineTest, EpisodeChangeResetsTheSession) {
+TEST_P(PipelineTest, EpisodeChangeResetsTheSession) {
   Pipeline p(*model_, Options(), &sink_, &log_);
   p.Start();
   for (uint64_t s : {0, 1, 2}) p.Submit(MakeFrame("r", s, 1));
@@ -243,7 +248,7 @@ TEST_F(PipelineTest, EpisodeChangeResetsTheSession) {
   ExpectProbsEqual(Reference("r", {0, 1}, 2), l[4].action_probs());
 }
 
-TEST_F(PipelineTest, SessionCapRefusesNewStreamsWithAStatus) {
+TEST_P(PipelineTest, SessionCapRefusesNewStreamsWithAStatus) {
   PipelineOptions o = Options();
   o.max_sessions = 2;
   Pipeline p(*model_, o, &sink_, &log_);
@@ -264,7 +269,7 @@ TEST_F(PipelineTest, SessionCapRefusesNewStreamsWithAStatus) {
   EXPECT_EQ(t.sessions_active(), 2u);
 }
 
-TEST_F(PipelineTest, IdleStreamIsEndedAndTold) {
+TEST_P(PipelineTest, IdleStreamIsEndedAndTold) {
   Pipeline p(*model_, Options(), &sink_, &log_);
   p.Start();
   p.Submit(MakeFrame("r", 0));
@@ -294,7 +299,7 @@ TEST_F(PipelineTest, IdleStreamIsEndedAndTold) {
   EXPECT_EQ(t.sessions_evicted(), 1u);
 }
 
-TEST_F(PipelineTest, DrainLabelsEverythingThenEndsEveryStream) {
+TEST_P(PipelineTest, DrainLabelsEverythingThenEndsEveryStream) {
   Pipeline p(*model_, Options(), &sink_, &log_);
   p.Start();
   for (int s = 0; s < 8; ++s) {
@@ -312,7 +317,7 @@ TEST_F(PipelineTest, DrainLabelsEverythingThenEndsEveryStream) {
   }
 }
 
-TEST_F(PipelineTest, DrainTimeoutCountsWhatWasLeft) {
+TEST_P(PipelineTest, DrainTimeoutCountsWhatWasLeft) {
   PipelineOptions o = Options();
   o.workers = 1;
   Pipeline p(*model_, o, &sink_, &log_);
@@ -325,7 +330,7 @@ TEST_F(PipelineTest, DrainTimeoutCountsWhatWasLeft) {
   EXPECT_EQ(l[0].dropped_shutdown(), 5u);
 }
 
-TEST_F(PipelineTest, HistoryRangeIsServedByTheStreamsWorker) {
+TEST_P(PipelineTest, HistoryRangeIsServedByTheStreamsWorker) {
   PipelineOptions o = Options();
   o.history_frames = 5;
   Pipeline p(*model_, o, &sink_, &log_);
@@ -343,7 +348,7 @@ TEST_F(PipelineTest, HistoryRangeIsServedByTheStreamsWorker) {
   EXPECT_EQ(p.FetchHistory("nobody", 0, 1, 5'000'000'000).status.code(), Status::Code::kNotFound);
 }
 
-TEST_F(PipelineTest, HistoryByteBudgetBoundsRetention) {
+TEST_P(PipelineTest, HistoryByteBudgetBoundsRetention) {
   PipelineOptions o = Options();
   o.history_frames = 100;
   o.history_max_bytes = 3 * MakeFrame("r", 0)->Bytes() + 10;
@@ -355,7 +360,7 @@ TEST_F(PipelineTest, HistoryByteBudgetBoundsRetention) {
   EXPECT_FALSE(p.FetchHistory("r", 6, 9, 5'000'000'000).status.ok());
 }
 
-TEST_F(PipelineTest, RefusedInputDoesNotDisturbOtherStreams) {
+TEST_P(PipelineTest, RefusedInputDoesNotDisturbOtherStreams) {
   Pipeline p(*model_, Options(), &sink_, &log_);
   p.Start();
   for (int s = 0; s < 4; ++s) {
@@ -375,7 +380,7 @@ TEST_F(PipelineTest, RefusedInputDoesNotDisturbOtherStreams) {
   EXPECT_EQ(t.sessions_active(), 1u);  // a refused stream opens no session
 }
 
-TEST_F(PipelineTest, TelemetryCountsAndLatencies) {
+TEST_P(PipelineTest, TelemetryCountsAndLatencies) {
   Pipeline p(*model_, Options(), &sink_, &log_);
   p.Start();
   for (int s = 0; s < 6; ++s) p.Submit(MakeFrame("x", s));
@@ -411,7 +416,7 @@ TEST_F(PipelineTest, TelemetryCountsAndLatencies) {
   EXPECT_EQ(again.total().end_to_end().samples(), 0u);  // window: nothing new since
 }
 
-TEST_F(PipelineTest, MemoryPerStreamBoundFollowsTheConfig) {
+TEST_P(PipelineTest, MemoryPerStreamBoundFollowsTheConfig) {
   PipelineOptions o = Options();
   o.ring_capacity = 4;
   o.limits.max_points = 1000;
@@ -422,6 +427,48 @@ TEST_F(PipelineTest, MemoryPerStreamBoundFollowsTheConfig) {
   EXPECT_LE(bound,
             4u * 1000 * 12 + (1u << 20) + OnlineSession::StateBytes(model_->config()) + 64 * 1024);
 }
+
+TEST_P(PipelineTest, QueuedStreamsAreSteppedTogetherWhenBatching) {
+  Pipeline p(*model_, Options(), &sink_, &log_);
+  const std::vector<std::string> ids = {"b0", "b1", "b2", "b3", "b4", "b5"};
+  for (int s = 0; s < 3; ++s) {
+    for (const auto& id : ids) p.Submit(MakeFrame(id, s));
+  }
+  p.Start();
+  ASSERT_TRUE(sink_.WaitFor(ids.size() * 3));
+  // Frames stepped in one engine call share its step time, to the ns.
+  std::map<uint64_t, int> frames_per_step;
+  for (const auto& id : ids) {
+    for (const auto& l : sink_.Of(id)) ++frames_per_step[l.latency().step_ns()];
+  }
+  int largest = 0;
+  for (const auto& [ns, count] : frames_per_step) largest = std::max(largest, count);
+  if (GetParam() > 1) {
+    EXPECT_GT(largest, 1) << "no two streams were stepped in one call";
+  } else {
+    EXPECT_EQ(largest, 1);
+  }
+  for (const auto& id : ids) {
+    ExpectProbsEqual(Reference(id, {0, 1, 2}), sink_.Of(id).back().action_probs());
+  }
+}
+
+TEST_P(PipelineTest, ALoneStreamNeverWaitsForCompany) {
+  PipelineOptions o = Options();
+  o.batch_wait_ns = 60'000'000'000;  // a minute: any wait for company would show
+  Pipeline p(*model_, o, &sink_, &log_);
+  p.Start();
+  const int64_t start = SteadyNs();
+  for (int s = 0; s < 3; ++s) {
+    p.Submit(MakeFrame("alone", s));
+    ASSERT_TRUE(sink_.WaitFor(static_cast<size_t>(s + 1), 30000));
+  }
+  EXPECT_LT(SteadyNs() - start, int64_t{30'000'000'000});
+}
+
+INSTANTIATE_TEST_SUITE_P(Workers, PipelineTest, ::testing::Values(1, 8), [](const auto& info) {
+  return info.param == 1 ? std::string("OneStreamPerStep") : "Batch" + std::to_string(info.param);
+});
 
 }  // namespace
 }  // namespace pn4d::service
