@@ -1,6 +1,8 @@
 // pn4d-bench-capacity: the engine alone, with every core — S streams'
 // sessions stepped by T threads (one thread per session at a time, the
-// service's scheme, RunOptions::threads = 1) for a fixed time; frames/s is
+// service's scheme, RunOptions::threads = 1) for a fixed time, --batch of a
+// thread's sessions per engine call (Model::StepBatch; 1: Model::Step, the
+// unbatched service); frames/s is
 // the ceiling a service on this engine can reach, so pipeline efficiency =
 // service capacity / this. With --long-stream it also steps one session
 // 10,000 frames and reports step time and process RSS at frame 150 and
@@ -66,6 +68,7 @@ int main(int argc, char** argv) {
   std::string preset = "small", json_path;
   int threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   int streams = 0;
+  int batch = 1;
   double seconds = 10;
   bool long_stream = false;
   int long_frames = 10000;
@@ -75,6 +78,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--streams", streams, "Sessions (default: 8 per thread)")
       ->check(CLI::Range(0, 100000));
+  app.add_option("--batch", batch, "Sessions per engine call (1: one at a time)")
+      ->check(CLI::Range(1, 1024))
+      ->capture_default_str();
   app.add_option("--seconds", seconds, "Measured time")
       ->check(CLI::Range(0.5, 3600.0))
       ->capture_default_str();
@@ -109,18 +115,22 @@ int main(int argc, char** argv) {
   const auto t0 = Clock::now();
   for (int j = 0; j < threads; ++j) {
     pool.emplace_back([&, j] {
-      pn4d::FrameOutput out;
+      std::vector<pn4d::OnlineSession*> mine;
+      for (int s = j; s < streams; s += threads) mine.push_back(&sessions[static_cast<size_t>(s)]);
+      const int b = std::min<int>(batch, static_cast<int>(mine.size()));
+      std::vector<pn4d::FrameOutput> out(static_cast<size_t>(b));
+      std::vector<pn4d::BatchedFrame> frames_in(static_cast<size_t>(b));
       int64_t k = 0;
-      for (int s = j; !stop.load(std::memory_order_relaxed); s += threads) {
-        if (s >= streams) s = j;
-        const auto& f = frames[static_cast<size_t>(k++ % 32)];
-        if (!model
-                 ->Step(&sessions[static_cast<size_t>(s)], f.data(), n, {}, pn4d::RunOptions{1},
-                        &out)
-                 .ok()) {
-          std::abort();
+      size_t next = 0;
+      while (!stop.load(std::memory_order_relaxed)) {
+        for (int i = 0; i < b; ++i) {
+          const auto& f = frames[static_cast<size_t>(k++ % 32)];
+          frames_in[static_cast<size_t>(i)] = pn4d::BatchedFrame{
+              mine[next], f.data(), n, {}, &out[static_cast<size_t>(i)], Status::Ok()};
+          next = (next + 1) % mine.size();
         }
-        ++done[static_cast<size_t>(j)];
+        if (!model->StepBatch(frames_in, pn4d::RunOptions{1}).ok()) std::abort();
+        done[static_cast<size_t>(j)] += b;
       }
     });
   }
@@ -131,11 +141,12 @@ int main(int argc, char** argv) {
   int64_t total = 0;
   for (int64_t d : done) total += d;
   const double fps = static_cast<double>(total) / wall;
-  std::printf("engine alone, preset %s: %d threads, %d sessions, %.1f s\n\n", preset.c_str(),
-              threads, streams, wall);
+  std::printf("engine alone, preset %s: %d threads, %d sessions, batch %d, %.1f s\n\n",
+              preset.c_str(), threads, streams, batch, wall);
   std::printf(
-      "| threads | sessions | frames | frames/s | ms/frame/thread |\n|---:|---:|---:|---:|---:|\n");
-  std::printf("| %d | %d | %lld | %.1f | %.3f |\n\n", threads, streams,
+      "| threads | sessions | batch | frames | frames/s | ms/frame/thread |\n"
+      "|---:|---:|---:|---:|---:|---:|\n");
+  std::printf("| %d | %d | %d | %lld | %.1f | %.3f |\n\n", threads, streams, batch,
               static_cast<long long>(total), fps, 1e3 * threads / fps);
 
   double ms_150 = 0, ms_long = 0, rss_150 = 0, rss_long = 0;
@@ -171,7 +182,7 @@ int main(int argc, char** argv) {
   }
   if (!json_path.empty()) {
     std::ofstream j(json_path);
-    j << "{\"preset\": \"" << preset << "\", \"threads\": " << threads
+    j << "{\"preset\": \"" << preset << "\", \"threads\": " << threads << ", \"batch\": " << batch
       << ", \"sessions\": " << streams << ", \"seconds\": " << wall << ", \"frames\": " << total
       << ", \"frames_per_s\": " << fps;
     if (long_stream) {
