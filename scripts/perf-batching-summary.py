@@ -1,0 +1,118 @@
+#!/usr/bin/env python3
+"""Summary of scripts/perf-batching.sh: medians and ranges over the runs.
+
+Usage: perf-batching-summary.py OUT_DIR [P99_TARGET_MS]
+Reads OUT_DIR/run*/batch*/{engine,streams*,capacity}.json and prints
+markdown: per max_batch, the stream-count ramp (p99, drops, lost per step,
+the knee), the capacity, the engine alone and their ratio; then the
+batched / unbatched ratios of each run (same-run ratios) with their median.
+"""
+import glob
+import json
+import os
+import re
+import statistics
+import sys
+
+
+def load(path):
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except (OSError, ValueError):
+        return None
+
+
+def med_range(values, fmt="{:.1f}"):
+    values = [v for v in values if v is not None]
+    if not values:
+        return "n/a"
+    m = statistics.median(values)
+    return (fmt + " (" + fmt + "–" + fmt + ")").format(m, min(values), max(values))
+
+
+def main():
+    out = sys.argv[1]
+    target = float(sys.argv[2]) if len(sys.argv) > 2 else 25.0
+    runs = sorted(glob.glob(os.path.join(out, "run*")), key=lambda p: int(re.sub(r"\D", "", os.path.basename(p))))
+    modes = sorted({int(os.path.basename(p)[5:]) for r in runs for p in glob.glob(os.path.join(r, "batch*"))})
+    data = {}  # (run, batch) -> dict
+    for r in runs:
+        for b in modes:
+            d = os.path.join(r, "batch%d" % b)
+            eng = load(os.path.join(d, "engine.json"))
+            cap = load(os.path.join(d, "capacity.json"))
+            streams = {}
+            for p in glob.glob(os.path.join(d, "streams*.json")):
+                j = load(p)
+                if j and j.get("steps"):
+                    s = j["steps"][0]
+                    streams[s["streams"]] = s
+            data[(r, b)] = {
+                "engine": eng["frames_per_s"] if eng else None,
+                "capacity": cap["capacity_fps"] if cap else None,
+                "streams": streams,
+            }
+    print("# Batched vs unbatched service (%s)\n" % out)
+    print("%d run(s); median (min–max) over the runs. p99 target %.0f ms.\n" % (len(runs), target))
+    for b in modes:
+        print("## max_batch %d%s\n" % (b, " (unbatched baseline)" if b == 1 else ""))
+        counts = sorted({m for r in runs for m in data[(r, b)]["streams"]})
+        print("| streams x 10 Hz | p50 ms | p99 ms | dropped | lost |")
+        print("|---:|---:|---:|---:|---:|")
+        knees = []
+        for m in counts:
+            steps = [data[(r, b)]["streams"].get(m) for r in runs]
+            steps = [s for s in steps if s]
+            p50 = [s["latency"]["end_to_end"]["p50_ms"] for s in steps]
+            p99 = [s["latency"]["end_to_end"]["p99_ms"] for s in steps]
+            drops = [s["dropped_queue_full"] + s["dropped_duplicate"] + s["dropped_shutdown"] +
+                     sum(s["refused"].values()) for s in steps]
+            lost = [s["lost"] for s in steps]
+            print("| %d | %s | %s | %s | %s |" % (m, med_range(p50, "{:.2f}"), med_range(p99, "{:.2f}"),
+                                                 med_range(drops, "{:.0f}"), med_range(lost, "{:.0f}")))
+        for r in runs:
+            knee = 0
+            for m in counts:
+                s = data[(r, b)]["streams"].get(m)
+                if not s:
+                    continue
+                dropped = s["dropped_queue_full"] + s["dropped_duplicate"] + s["dropped_shutdown"] + \
+                    sum(s["refused"].values())
+                if s["latency"]["end_to_end"]["p99_ms"] <= target and dropped == 0 and s["lost"] == 0:
+                    knee = m
+                else:
+                    break
+            knees.append(knee)
+        caps = [data[(r, b)]["capacity"] for r in runs]
+        engs = [data[(r, b)]["engine"] for r in runs]
+        eff = [100.0 * c / e for c, e in zip(caps, engs) if c and e]
+        print("\nknee (most streams at 10 Hz passing, per run): %s" % ", ".join(map(str, knees)))
+        print("\ncapacity at 64 streams (frames/s, p99 <= %.0f ms, no drop, no loss): %s" %
+              (target, med_range(caps)))
+        print("engine alone, 64 sessions, batch %d (frames/s): %s" % (b, med_range(engs)))
+        print("service / engine alone: %s %%\n" % med_range(eff))
+    if 1 in modes:
+        for b in [m for m in modes if m != 1]:
+            print("## Same-run ratios, max_batch %d / unbatched\n" % b)
+            print("| run | service capacity | engine alone | 64 x 10 Hz p99 |")
+            print("|---|---:|---:|---:|")
+            cr, er, pr = [], [], []
+            for r in runs:
+                a, u = data[(r, b)], data[(r, 1)]
+                c = a["capacity"] / u["capacity"] if a["capacity"] and u["capacity"] else None
+                e = a["engine"] / u["engine"] if a["engine"] and u["engine"] else None
+                sa, su = a["streams"].get(64), u["streams"].get(64)
+                p = (sa["latency"]["end_to_end"]["p99_ms"] / su["latency"]["end_to_end"]["p99_ms"]
+                     if sa and su and su["latency"]["end_to_end"]["p99_ms"] > 0 else None)
+                cr.append(c)
+                er.append(e)
+                pr.append(p)
+                f = lambda v: "n/a" if v is None else "%.2fx" % v
+                print("| %s | %s | %s | %s |" % (os.path.basename(r), f(c), f(e), f(p)))
+            print("| median (range) | %s | %s | %s |\n" % (med_range(cr, "{:.2f}x"), med_range(er, "{:.2f}x"),
+                                                         med_range(pr, "{:.2f}x")))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,77 @@
+#!/usr/bin/env bash
+# Cross-stream batching (docs/design/batching.md), measured against the
+# unbatched service in the same run: for each of RUNS runs, and for each
+# pipeline.max_batch in MODES (1 = today's unbatched path, the baseline; the
+# order alternates between runs), on the same two cores:
+#   1. the engine alone, 64 sessions, that batch (pn4d-bench-capacity);
+#   2. pn4d-serve (2 workers) with that batch under `pn4d loadgen`:
+#      a ramp over stream count, STREAMS streams at 10 Hz (p99, drops,
+#      lost per step; the knee is the last step with p99 <= P99_TARGET_MS,
+#      no drop and no loss), then a capacity ramp at 64 streams (rate x1.25
+#      from 5 Hz per stream, two failures stop it, two bisection steps).
+# Ends with scripts/perf-batching-summary.py: medians and ranges over the
+# runs, and the same-run ratios batched / unbatched.
+# Runs inside a private network namespace (re-executes itself under
+# scripts/netns-exec.sh). Run from the repository root:
+#   scripts/perf-batching.sh [BUILD_DIR] [OUT_DIR]
+# Environment: RUNS (3), MODES ("1 8"), STEP_S (5, seconds per loadgen
+# step), STREAMS ("8 16 32 64 128 256"), P99_TARGET_MS (25).
+set -euo pipefail
+build=${1:-build}
+out=${2:-$build/perf-results/batching-$(date -u +%Y%m%dT%H%M%SZ)}
+bin=$build/bin
+for b in pn4d pn4d-serve pn4d-bench-capacity; do
+  [ -x "$bin/$b" ] || { echo "perf-batching.sh: $bin/$b not built (ninja -C $build $b)" >&2; exit 2; }
+done
+if [ -z "${PN4D_IN_NETNS:-}" ]; then
+  PN4D_IN_NETNS=1 exec scripts/netns-exec.sh env PN4D_IN_NETNS=1 RUNS="${RUNS:-}" \
+    MODES="${MODES:-}" STEP_S="${STEP_S:-}" STREAMS="${STREAMS:-}" \
+    P99_TARGET_MS="${P99_TARGET_MS:-}" "$0" "$build" "$out"
+fi
+runs=${RUNS:-3}
+modes=(${MODES:-1 8})
+step_s=${STEP_S:-5}
+streams=(${STREAMS:-8 16 32 64 128 256})
+target=${P99_TARGET_MS:-25}
+domain=$(( 200 + $$ % 30 ))
+mkdir -p "$out"
+log() { echo "== $*" >&2; }
+{
+  echo "date: $(date -u +%Y-%m-%dT%H:%M:%SZ)"
+  echo "commit: $(git rev-parse --short HEAD 2>/dev/null || echo unknown)$(git diff --quiet 2>/dev/null || echo -dirty)"
+  echo "load average at start: $(cut -d' ' -f1-3 /proc/loadavg)"
+  top -bn1 | sed -n '8,14p'
+} > "$out/machine.txt"
+"$bin/pn4d" init-model --preset small --seed 1 --out "$out/small.pn4d" >/dev/null
+serve=
+trap '[ -n "$serve" ] && kill -INT $serve 2>/dev/null; wait 2>/dev/null || true' EXIT
+for run in $(seq 1 "$runs"); do
+  order=("${modes[@]}")
+  if (( run % 2 == 0 )); then order=($(printf '%s\n' "${modes[@]}" | tac)); fi
+  for batch in "${order[@]}"; do
+    dir="$out/run$run/batch$batch"
+    mkdir -p "$dir"
+    log "run $run, max_batch $batch: engine alone"
+    "$bin/pn4d-bench-capacity" --preset small --streams 64 --batch "$batch" --seconds "$step_s" \
+      --json "$dir/engine.json" > "$dir/engine.md"
+    log "run $run, max_batch $batch: pn4d-serve, stream-count ramp"
+    "$bin/pn4d-serve" -c config/serve.textproto -m "$out/small.pn4d" --domain "$domain" \
+      --workers 2 --max-sessions 320 --idle-timeout-ms 2000 --max-batch "$batch" \
+      --log-level warn > "$dir/serve.log" 2>&1 &
+    serve=$!
+    lg() { "$bin/pn4d" loadgen --domain "$domain" "$@"; }
+    for m in "${streams[@]}"; do
+      lg --streams "$m" --rate 10 --duration "$step_s" --stream-prefix "r$run-b$batch-m$m-" \
+        --json "$dir/streams$m.json" > "$dir/streams$m.md" 2>/dev/null || true
+      sleep 2  # the step's sessions end (idle timeout) before the next
+    done
+    log "run $run, max_batch $batch: pn4d-serve, capacity ramp at 64 streams"
+    lg --streams 64 --ramp --ramp-start 5 --ramp-factor 1.25 --ramp-max 100 \
+      --p99-target-ms "$target" --failures-to-stop 2 --ramp-refine 2 --duration "$step_s" \
+      --stream-prefix "c$run-b$batch-" --json "$dir/capacity.json" > "$dir/capacity.md" \
+      2>/dev/null || true
+    kill -INT $serve; wait $serve || true; serve=
+  done
+done
+echo "load average at end: $(cut -d' ' -f1-3 /proc/loadavg)" >> "$out/machine.txt"
+python3 scripts/perf-batching-summary.py "$out" "$target" | tee "$out/summary.md"
