@@ -19,6 +19,7 @@
 #include <memory>
 #include <random>
 
+#include "bench/malloc_counter.h"
 #include "bench/median_table_reporter.h"
 #include "engine/extractor.h"
 #include "engine/model.h"
@@ -199,16 +200,22 @@ void BM_StepBatch(benchmark::State& state, const std::string& preset) {
   std::vector<FrameOutput> outs(B);
   std::vector<BatchedFrame> batch(B);
   size_t i = 0;
+  uint64_t allocations = 0;
   double seconds = Timed(state, threads, [&] {
     for (int b = 0; b < B; ++b) {
       const PointCloud& f = frames[(i + b) % frames.size()];
       batch[b] = BatchedFrame{&sessions[b], f.data(), n, StepRequest{}, &outs[b], Status::Ok()};
     }
     ++i;
+    const uint64_t allocations_before = bench::thread_allocations;
     Status st = model.StepBatch(batch, RunOptions{threads});
+    allocations += bench::thread_allocations - allocations_before;
     benchmark::DoNotOptimize(st);
   });
   Report(state, B * OnlineFlopsPerFrame(model.config()), threads, seconds);
+  // Heap allocations per frame in steady state (bench/malloc_counter.h).
+  state.counters["allocs_per_frame"] =
+      static_cast<double>(allocations) / static_cast<double>(state.iterations() * B);
   state.counters["batch"] = B;
   state.counters["frames_per_s"] = B * static_cast<double>(state.iterations()) / seconds;
 }
@@ -224,12 +231,17 @@ void BM_TemporalStepBatch(benchmark::State& state, const std::string& preset) {
   std::vector<OnlineSession*> ptrs;
   for (auto& s : sessions) ptrs.push_back(&s);
   Mat x = Mat::Random(B, d), y;
+  uint64_t allocations = 0;
   double seconds = Timed(state, threads, [&] {
+    const uint64_t allocations_before = bench::thread_allocations;
     model.temporal().StepBatch(x, ptrs.data(), &y);
+    allocations += bench::thread_allocations - allocations_before;
     for (auto* s : ptrs) s->advance();
     benchmark::DoNotOptimize(y.data());
   });
   Report(state, B * TemporalFlopsPerFrame(model.config()), threads, seconds);
+  state.counters["allocs_per_frame"] =
+      static_cast<double>(allocations) / static_cast<double>(state.iterations() * B);
   state.counters["batch"] = B;
   state.counters["frames_per_s"] = B * static_cast<double>(state.iterations()) / seconds;
 }
@@ -361,15 +373,17 @@ class MarkdownReporter : public pn4d::bench::MedianTableReporter {
       any = any || Counter(r, "batch") > 0;
     }
     if (!any) return;
-    std::printf("\n| batched case | B | frames/s per core | x B=1 | %% of SGEMM |\n");
-    std::printf("|---|---:|---:|---:|---:|\n");
+    std::printf(
+        "\n| batched case | B | frames/s per core | x B=1 | %% of SGEMM | allocs/frame |\n");
+    std::printf("|---|---:|---:|---:|---:|---:|\n");
     for (const Run& r : rows) {
       const double b = Counter(r, "batch");
       if (b == 0) continue;
       const double fps = Counter(r, "frames_per_s");
       const double b1 = base.count(Family(r)) ? base[Family(r)] : 0;
-      std::printf("| %s | %.0f | %.1f | %.2f | %.1f |\n", Family(r).c_str(), b, fps,
-                  b1 > 0 ? fps / b1 : 0.0, Counter(r, "pct_of_SGEMM"));
+      std::printf("| %s | %.0f | %.1f | %.2f | %.1f | %.0f |\n", Family(r).c_str(), b, fps,
+                  b1 > 0 ? fps / b1 : 0.0, Counter(r, "pct_of_SGEMM"),
+                  Counter(r, "allocs_per_frame"));
     }
   }
   // "BM_StepBatch/small/B:16_median" -> "BM_StepBatch/small".

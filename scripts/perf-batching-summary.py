@@ -41,6 +41,7 @@ def main():
         for b in modes:
             d = os.path.join(r, "batch%d" % b)
             eng = load(os.path.join(d, "engine.json"))
+            eng1 = load(os.path.join(d, "engine_arena1.json"))
             cap = load(os.path.join(d, "capacity.json"))
             streams = {}
             for p in glob.glob(os.path.join(d, "streams*.json")):
@@ -50,6 +51,7 @@ def main():
                     streams[s["streams"]] = s
             data[(r, b)] = {
                 "engine": eng["frames_per_s"] if eng else None,
+                "engine_arena1": eng1["frames_per_s"] if eng1 else None,
                 "capacity": cap["capacity_fps"] if cap else None,
                 "streams": streams,
             }
@@ -86,11 +88,15 @@ def main():
             knees.append(knee)
         caps = [data[(r, b)]["capacity"] for r in runs]
         engs = [data[(r, b)]["engine"] for r in runs]
+        engs1 = [data[(r, b)]["engine_arena1"] for r in runs]
         eff = [100.0 * c / e for c, e in zip(caps, engs) if c and e]
+        arena = [a / e for a, e in zip(engs1, engs) if a and e]
         print("\nknee (most streams at 10 Hz passing, per run): %s" % ", ".join(map(str, knees)))
         print("\ncapacity at 64 streams (frames/s, p99 <= %.0f ms, no drop, no loss): %s" %
               (target, med_range(caps)))
         print("engine alone, 64 sessions, batch %d (frames/s): %s" % (b, med_range(engs)))
+        print("engine alone, one malloc arena (MALLOC_ARENA_MAX=1): %s; / default arenas, same run: %s" %
+              (med_range(engs1), med_range(arena, "{:.2f}x")))
         print("service / engine alone: %s %%\n" % med_range(eff))
     if 1 in modes:
         for b in [m for m in modes if m != 1]:

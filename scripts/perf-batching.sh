@@ -3,12 +3,14 @@
 # unbatched service in the same run: for each of RUNS runs, and for each
 # pipeline.max_batch in MODES (1 = today's unbatched path, the baseline; the
 # order alternates between runs), on the same two cores:
-#   1. the engine alone, 64 sessions, that batch (pn4d-bench-capacity);
+#   1. the engine alone, 64 sessions, that batch (pn4d-bench-capacity), with
+#      glibc's default arenas and with MALLOC_ARENA_MAX=1 (pn4d-serve's
+#      setting);
 #   2. pn4d-serve (2 workers) with that batch under `pn4d loadgen`:
 #      a ramp over stream count, STREAMS streams at 10 Hz (p99, drops,
 #      lost per step; the knee is the last step with p99 <= P99_TARGET_MS,
 #      no drop and no loss), then a capacity ramp at 64 streams (rate x1.25
-#      from 5 Hz per stream, two failures stop it, two bisection steps).
+#      from 2 Hz per stream, two failures stop it, two bisection steps).
 # Ends with scripts/perf-batching-summary.py: medians and ranges over the
 # runs, and the same-run ratios batched / unbatched.
 # Runs inside a private network namespace (re-executes itself under
@@ -54,6 +56,9 @@ for run in $(seq 1 "$runs"); do
     log "run $run, max_batch $batch: engine alone"
     "$bin/pn4d-bench-capacity" --preset small --streams 64 --batch "$batch" --seconds "$step_s" \
       --json "$dir/engine.json" > "$dir/engine.md"
+    # The same with one malloc arena, as pn4d-serve runs (common/process_memory.cc).
+    MALLOC_ARENA_MAX=1 "$bin/pn4d-bench-capacity" --preset small --streams 64 --batch "$batch" \
+      --seconds "$step_s" --json "$dir/engine_arena1.json" > "$dir/engine_arena1.md"
     log "run $run, max_batch $batch: pn4d-serve, stream-count ramp"
     "$bin/pn4d-serve" -c config/serve.textproto -m "$out/small.pn4d" --domain "$domain" \
       --workers 2 --max-sessions 320 --idle-timeout-ms 2000 --max-batch "$batch" \
@@ -66,7 +71,7 @@ for run in $(seq 1 "$runs"); do
       sleep 2  # the step's sessions end (idle timeout) before the next
     done
     log "run $run, max_batch $batch: pn4d-serve, capacity ramp at 64 streams"
-    lg --streams 64 --ramp --ramp-start 5 --ramp-factor 1.25 --ramp-max 100 \
+    lg --streams 64 --ramp --ramp-start 2 --ramp-factor 1.25 --ramp-max 100 \
       --p99-target-ms "$target" --failures-to-stop 2 --ramp-refine 2 --duration "$step_s" \
       --stream-prefix "c$run-b$batch-" --json "$dir/capacity.json" > "$dir/capacity.md" \
       2>/dev/null || true

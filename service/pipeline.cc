@@ -74,14 +74,17 @@ size_t Pipeline::sessions_active() const {
   return table_.size();
 }
 
-std::shared_ptr<Session> Pipeline::NewSessionLocked(const std::string& stream_id) {
+std::shared_ptr<Session> Pipeline::MakeSession(const std::string& stream_id) const {
   SessionOptions so;
   so.ring_capacity = options_.ring_capacity;
   so.history_frames = options_.history_frames;
   so.history_max_bytes = options_.history_max_bytes;
-  auto s = std::make_shared<Session>(stream_id, model_.NewSession(StreamSeed(stream_id)), so);
+  return std::make_shared<Session>(stream_id, model_.NewSession(StreamSeed(stream_id)), so);
+}
+
+void Pipeline::InstallLocked(const std::shared_ptr<Session>& s) {
   if (new_stream_policy_) {
-    NewStream policy = new_stream_policy_(stream_id);
+    NewStream policy = new_stream_policy_(s->stream_id());
     s->hold_until_ns.store(policy.hold_until_ns, std::memory_order_relaxed);
     s->worker.pending_failover = std::move(policy.failover);
     if (policy.restore) {
@@ -90,11 +93,11 @@ std::shared_ptr<Session> Pipeline::NewSessionLocked(const std::string& stream_id
       s->control.enqueue(std::move(req));
     }
   }
-  table_.emplace(stream_id, s);
-  return s;
+  table_.emplace(s->stream_id(), s);
 }
 
 SubmitOutcome Pipeline::Submit(FramePtr frame) {
+  bool at_limit = false;
   {
     std::shared_lock lock(table_mu_);
     if (!accepting_.load(std::memory_order_acquire)) {
@@ -103,8 +106,12 @@ SubmitOutcome Pipeline::Submit(FramePtr frame) {
     }
     auto it = table_.find(frame->stream_id);
     if (it != table_.end()) return Enqueue(it->second.get(), std::move(frame));
+    at_limit = table_.size() >= static_cast<size_t>(options_.max_sessions);
   }
-  // A new stream: rare, so an exclusive lock is fine here.
+  // A new stream. Its engine state (523 KB at the small preset) is built
+  // before the exclusive lock, so that other streams' producers are not
+  // held up while it is allocated and zeroed.
+  std::shared_ptr<Session> fresh = at_limit ? nullptr : MakeSession(frame->stream_id);
   std::unique_lock lock(table_mu_);
   if (!accepting_.load(std::memory_order_acquire)) {
     totals_.rejected_shutdown.fetch_add(1, std::memory_order_relaxed);
@@ -126,8 +133,9 @@ SubmitOutcome Pipeline::Submit(FramePtr frame) {
     sink_->StreamEnded(frame->stream_id);
     return SubmitOutcome::kRejectedSessionLimit;
   }
-  std::shared_ptr<Session> s = NewSessionLocked(frame->stream_id);
-  return Enqueue(s.get(), std::move(frame));
+  if (!fresh) fresh = MakeSession(frame->stream_id);  // the limit freed up meanwhile
+  InstallLocked(fresh);
+  return Enqueue(fresh.get(), std::move(frame));
 }
 
 // Called with the table lock held (shared or exclusive), so eviction, which
@@ -407,11 +415,13 @@ void Pipeline::SetNewStreamPolicy(std::function<NewStream(const std::string&)> p
 }
 
 void Pipeline::Adopt(std::unique_ptr<msg::StreamState> state) {
+  // Built before the lock, as in Submit; unused when the stream has a session.
+  std::shared_ptr<Session> fresh = MakeSession(state->stream_id());
   std::unique_lock lock(table_mu_);
   if (!accepting_.load(std::memory_order_acquire)) return;
   auto it = table_.find(state->stream_id());
-  std::shared_ptr<Session> s =
-      it != table_.end() ? it->second : NewSessionLocked(state->stream_id());
+  std::shared_ptr<Session> s = it != table_.end() ? it->second : fresh;
+  if (s == fresh) InstallLocked(fresh);
   ControlRequest req;
   req.adopt = std::move(state);
   s->control.enqueue(std::move(req));
@@ -597,22 +607,33 @@ void Pipeline::RetireCounters(Session* s) {
 }
 
 int Pipeline::EvictIdle(int64_t now) {
-  std::vector<std::shared_ptr<Session>> ended;
+  auto idle = [&](const Session& s) {
+    return now - s.last_input_steady_ns.load(std::memory_order_relaxed) >
+               options_.idle_timeout_ns &&
+           s.ring.SizeApprox() == 0 && s.control.size_approx() == 0;
+  };
+  // The scan (every 100 ms) runs under the reader lock, so that producers
+  // are held up only when there is something to end.
+  std::vector<std::string> candidates;
   {
+    std::shared_lock lock(table_mu_);
+    for (const auto& [id, s] : table_) {
+      if (idle(*s)) candidates.push_back(id);
+    }
+  }
+  std::vector<std::shared_ptr<Session>> ended;
+  if (!candidates.empty()) {
     std::unique_lock lock(table_mu_);
-    for (auto it = table_.begin(); it != table_.end();) {
+    for (const std::string& id : candidates) {
+      auto it = table_.find(id);
+      if (it == table_.end()) continue;
       Session* s = it->second.get();
-      const bool idle =
-          now - s->last_input_steady_ns.load(std::memory_order_relaxed) > options_.idle_timeout_ns;
       bool expected = false;
       // Claiming `scheduled` keeps every worker away from the session from
       // here on; producers cannot reach it while we hold the lock.
-      if (idle && s->ring.SizeApprox() == 0 && s->control.size_approx() == 0 &&
-          s->scheduled.compare_exchange_strong(expected, true)) {
+      if (idle(*s) && s->scheduled.compare_exchange_strong(expected, true)) {
         ended.push_back(std::move(it->second));
-        it = table_.erase(it);
-      } else {
-        ++it;
+        table_.erase(it);
       }
     }
   }

@@ -174,7 +174,10 @@ class Pipeline {
     std::atomic<uint64_t> streams_adopted{0};
   };
 
-  std::shared_ptr<Session> NewSessionLocked(const std::string& stream_id);
+  // A new stream's session, built without the table lock.
+  std::shared_ptr<Session> MakeSession(const std::string& stream_id) const;
+  // Applies the new-stream policy to `s` and puts it in the table. Exclusive lock held.
+  void InstallLocked(const std::shared_ptr<Session>& s);
   // Worker: restores a handed-over state; false (logged) when refused.
   void ApplyAdoption(Session* s, const msg::StreamState& state);
   // The stream's engine state and sequence bookkeeping, for a hand-over or
