@@ -27,6 +27,7 @@ struct LoadgenArgs {
   std::string format = "native";
   bool lidar = false;
   bool do_ramp = false;
+  std::vector<int> ramp_streams;  // a ramp over stream count, at --rate
   std::string json_path, plots_dir;
   int wait_ms = 15000;
   std::string command;
@@ -58,6 +59,10 @@ std::string Describe(const LoadgenArgs& a) {
   if (a.do_ramp) {
     o << " --ramp --ramp-start " << a.ramp.start_hz << " --ramp-factor " << a.ramp.factor
       << " --ramp-max " << a.ramp.max_hz << " --p99-target-ms " << a.ramp.p99_target_ms;
+  } else if (!a.ramp_streams.empty()) {
+    o << " --rate " << a.opt.rate_hz << " --ramp-streams ";
+    for (size_t i = 0; i < a.ramp_streams.size(); ++i) o << (i ? "," : "") << a.ramp_streams[i];
+    o << " --p99-target-ms " << a.ramp.p99_target_ms;
   } else {
     o << " --rate " << a.opt.rate_hz;
   }
@@ -65,6 +70,21 @@ std::string Describe(const LoadgenArgs& a) {
 }
 
 int Run(LoadgenArgs& a) {
+  if (!a.ramp_streams.empty()) {
+    if (a.do_ramp) {
+      std::cerr << "pn4d loadgen: --ramp (over rate) and --ramp-streams (over stream count) "
+                   "exclude each other\n";
+      return 2;
+    }
+    for (size_t i = 0; i < a.ramp_streams.size(); ++i) {
+      if (a.ramp_streams[i] < 1 || (i > 0 && a.ramp_streams[i] <= a.ramp_streams[i - 1])) {
+        std::cerr << "pn4d loadgen: --ramp-streams: expected ascending counts >= 1, e.g. "
+                     "8,16,32,64\n";
+        return 2;
+      }
+    }
+    a.opt.streams = a.ramp_streams.back();
+  }
   a.pool.format =
       a.format == "native" ? clients::LoadFormat::kNative : clients::LoadFormat::kPointCloud2;
   a.pool.source = a.lidar ? clients::LoadSource::kLidar : clients::LoadSource::kSynth4D;
@@ -92,6 +112,8 @@ int Run(LoadgenArgs& a) {
   clients::RampResult run;
   if (a.do_ramp) {
     st = gen->RunRamp(a.ramp, progress, &run);
+  } else if (!a.ramp_streams.empty()) {
+    st = gen->RunStreamRamp(a.ramp_streams, a.ramp.p99_target_ms, progress, &run);
   } else {
     run.steps.emplace_back();
     st = gen->RunStep(a.opt.rate_hz, a.opt.duration_s, progress, &run.steps.back());
@@ -120,6 +142,18 @@ int Run(LoadgenArgs& a) {
               << r.seq_gaps << "); streams with labels " << r.streams_with_labels << "/"
               << r.streams << "\n";
   }
+  if (!a.ramp_streams.empty()) {
+    if (run.capacity_step >= 0) {
+      const auto& knee = run.steps[static_cast<size_t>(run.capacity_step)];
+      std::cout << "knee: " << knee.streams << " streams x " << a.opt.rate_hz << " Hz ("
+                << knee.offered_hz << " frames/s), the most with p99 <= " << a.ramp.p99_target_ms
+                << " ms and no drops at every count up to it\n";
+    } else {
+      std::cout << "knee: none — " << a.ramp_streams.front()
+                << " streams already failed p99 <= " << a.ramp.p99_target_ms
+                << " ms with no drops\n";
+    }
+  }
   if (a.do_ramp) {
     if (run.capacity_step >= 0) {
       std::cout << "capacity: " << run.capacity_hz << " frames/s (" << a.opt.streams << " x "
@@ -139,7 +173,7 @@ int Run(LoadgenArgs& a) {
     info.duration_s = a.opt.duration_s;
     info.date_utc = UtcNow();
     info.host = HostName();
-    info.ramp = a.do_ramp;
+    info.ramp = a.do_ramp || !a.ramp_streams.empty();
     info.p99_target_ms = a.ramp.p99_target_ms;
     std::ofstream f(a.json_path);
     f << clients::ReportJson(info, run);
@@ -203,6 +237,10 @@ Registration reg([](CLI::App& app) {
   cmd->add_option("--wait-ms", a->wait_ms, "How long to wait for the service to match")
       ->capture_default_str();
   cmd->add_flag("--ramp", a->do_ramp, "Ramp the per-stream rate until a step fails");
+  cmd->add_option("--ramp-streams", a->ramp_streams,
+                  "Ramp over stream count at --rate: one step per count, e.g. "
+                  "8,16,32,64,128,256; reports p99 per count and the knee")
+      ->delimiter(',');
   cmd->add_option("--ramp-start", a->ramp.start_hz, "First ramp rate per stream (Hz)")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();

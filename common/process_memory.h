@@ -11,7 +11,9 @@
 namespace pn4d {
 
 // Serves blocks up to 32 MiB (glibc's largest threshold) from one heap and
-// keeps up to 1 GiB of freed heap mapped. Call before other threads start.
+// keeps up to 1 GiB of freed heap mapped. One malloc arena unless
+// MALLOC_ARENA_MAX is set in the environment (then glibc's tunable holds).
+// Call before other threads start.
 void KeepFreedMemory();
 
 }  // namespace pn4d

@@ -2,10 +2,12 @@
 """Summary of scripts/perf-batching.sh: medians and ranges over the runs.
 
 Usage: perf-batching-summary.py OUT_DIR [P99_TARGET_MS]
-Reads OUT_DIR/run*/batch*/{engine,streams*,capacity}.json and prints
-markdown: per max_batch, the stream-count ramp (p99, drops, lost per step,
-the knee), the capacity, the engine alone and their ratio; then the
-batched / unbatched ratios of each run (same-run ratios) with their median.
+Reads OUT_DIR/run*/batch<B>_arena<A>/{engine,engine_arena1,streams*,capacity}.json
+and prints markdown: per configuration (pipeline.max_batch B, malloc arena
+setting A), the stream-count ramp (p99, drops, lost per step, the knee),
+the capacity, the engine alone and their ratio; then each configuration's
+ratios to the baseline (batch1_arena1: today's service) of the same run,
+with their median.
 """
 import glob
 import json
@@ -35,11 +37,17 @@ def main():
     out = sys.argv[1]
     target = float(sys.argv[2]) if len(sys.argv) > 2 else 25.0
     runs = sorted(glob.glob(os.path.join(out, "run*")), key=lambda p: int(re.sub(r"\D", "", os.path.basename(p))))
-    modes = sorted({int(os.path.basename(p)[5:]) for r in runs for p in glob.glob(os.path.join(r, "batch*"))})
-    data = {}  # (run, batch) -> dict
+    def config_key(name):
+        m = re.match(r"batch(\d+)_arena(\w+)", name)
+        return (int(m.group(1)), m.group(2) != "1", m.group(2)) if m else (0, True, name)
+
+    modes = sorted({os.path.basename(p) for r in runs for p in glob.glob(os.path.join(r, "batch*"))},
+                   key=config_key)
+    baseline = "batch1_arena1"
+    data = {}  # (run, config) -> dict
     for r in runs:
         for b in modes:
-            d = os.path.join(r, "batch%d" % b)
+            d = os.path.join(r, b)
             eng = load(os.path.join(d, "engine.json"))
             eng1 = load(os.path.join(d, "engine_arena1.json"))
             cap = load(os.path.join(d, "capacity.json"))
@@ -58,7 +66,7 @@ def main():
     print("# Batched vs unbatched service (%s)\n" % out)
     print("%d run(s); median (min–max) over the runs. p99 target %.0f ms.\n" % (len(runs), target))
     for b in modes:
-        print("## max_batch %d%s\n" % (b, " (unbatched baseline)" if b == 1 else ""))
+        print("## %s%s\n" % (b, " (baseline: today's service)" if b == baseline else ""))
         counts = sorted({m for r in runs for m in data[(r, b)]["streams"]})
         print("| streams x 10 Hz | p50 ms | p99 ms | dropped | lost |")
         print("|---:|---:|---:|---:|---:|")
@@ -86,39 +94,49 @@ def main():
                 else:
                     break
             knees.append(knee)
+        top = max(counts) if counts else None
+        sat = [data[(r, b)]["streams"][top]["labelled_fps"] for r in runs
+               if top in data[(r, b)]["streams"]]
+        print("\nsaturated throughput (labelled frames/s at %s streams x 10 Hz, overloaded): %s" %
+              (top, med_range(sat)))
         caps = [data[(r, b)]["capacity"] for r in runs]
         engs = [data[(r, b)]["engine"] for r in runs]
         engs1 = [data[(r, b)]["engine_arena1"] for r in runs]
-        eff = [100.0 * c / e for c, e in zip(caps, engs) if c and e]
+        same = engs1 if b.endswith("arena1") else engs  # the engine with the service's arenas
+        eff = [100.0 * c / e for c, e in zip(caps, same) if c and e]
         arena = [a / e for a, e in zip(engs1, engs) if a and e]
         print("\nknee (most streams at 10 Hz passing, per run): %s" % ", ".join(map(str, knees)))
         print("\ncapacity at 64 streams (frames/s, p99 <= %.0f ms, no drop, no loss): %s" %
               (target, med_range(caps)))
-        print("engine alone, 64 sessions, batch %d (frames/s): %s" % (b, med_range(engs)))
+        print("engine alone, 64 sessions, same batch, default arenas (frames/s): %s" % med_range(engs))
         print("engine alone, one malloc arena (MALLOC_ARENA_MAX=1): %s; / default arenas, same run: %s" %
               (med_range(engs1), med_range(arena, "{:.2f}x")))
-        print("service / engine alone: %s %%\n" % med_range(eff))
-    if 1 in modes:
-        for b in [m for m in modes if m != 1]:
-            print("## Same-run ratios, max_batch %d / unbatched\n" % b)
-            print("| run | service capacity | engine alone | 64 x 10 Hz p99 |")
-            print("|---|---:|---:|---:|")
-            cr, er, pr = [], [], []
+        print("service / engine alone with the same arenas: %s %%\n" % med_range(eff))
+    if baseline in modes:
+        for b in [m for m in modes if m != baseline]:
+            print("## Same-run ratios, %s / %s\n" % (b, baseline))
+            print("| run | service capacity | saturated throughput | engine alone | 64 x 10 Hz p99 |")
+            print("|---|---:|---:|---:|---:|")
+            cr, er, pr, tr = [], [], [], []
             for r in runs:
-                a, u = data[(r, b)], data[(r, 1)]
+                a, u = data[(r, b)], data[(r, baseline)]
                 c = a["capacity"] / u["capacity"] if a["capacity"] and u["capacity"] else None
                 e = a["engine"] / u["engine"] if a["engine"] and u["engine"] else None
                 sa, su = a["streams"].get(64), u["streams"].get(64)
                 p = (sa["latency"]["end_to_end"]["p99_ms"] / su["latency"]["end_to_end"]["p99_ms"]
                      if sa and su and su["latency"]["end_to_end"]["p99_ms"] > 0 else None)
+                top = max(a["streams"]) if a["streams"] else None
+                ta, tu = a["streams"].get(top), u["streams"].get(top)
+                t = ta["labelled_fps"] / tu["labelled_fps"] if ta and tu and tu["labelled_fps"] else None
                 cr.append(c)
                 er.append(e)
                 pr.append(p)
+                tr.append(t)
                 f = lambda v: "n/a" if v is None else "%.2fx" % v
-                print("| %s | %s | %s | %s |" % (os.path.basename(r), f(c), f(e), f(p)))
-            print("| median (range) | %s | %s | %s |\n" % (med_range(cr, "{:.2f}x"), med_range(er, "{:.2f}x"),
-                                                         med_range(pr, "{:.2f}x")))
-
+                print("| %s | %s | %s | %s | %s |" % (os.path.basename(r), f(c), f(t), f(e), f(p)))
+            print("| median (range) | %s | %s | %s | %s |\n" % (
+                med_range(cr, "{:.2f}x"), med_range(tr, "{:.2f}x"), med_range(er, "{:.2f}x"),
+                med_range(pr, "{:.2f}x")))
 
 if __name__ == "__main__":
     main()

@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
 # Cross-stream batching (docs/design/batching.md), measured against the
 # unbatched service in the same run: for each of RUNS runs, and for each
-# pipeline.max_batch in MODES (1 = today's unbatched path, the baseline; the
-# order alternates between runs), on the same two cores:
+# pipeline.max_batch in MODES (1 = today's unbatched path, the baseline) and
+# each malloc arena setting in ARENAS ("1": pn4d-serve's single arena, the
+# baseline; "default": MALLOC_ARENA_MAX=8, glibc's own for these two cores),
+# the order of the configurations reversed every other run, on the same two
+# cores:
 #   1. the engine alone, 64 sessions, that batch (pn4d-bench-capacity), with
 #      glibc's default arenas and with MALLOC_ARENA_MAX=1 (pn4d-serve's
 #      setting);
@@ -16,8 +19,8 @@
 # Runs inside a private network namespace (re-executes itself under
 # scripts/netns-exec.sh). Run from the repository root:
 #   scripts/perf-batching.sh [BUILD_DIR] [OUT_DIR]
-# Environment: RUNS (3), MODES ("1 8"), STEP_S (5, seconds per loadgen
-# step), STREAMS ("8 16 32 64 128 256"), P99_TARGET_MS (25).
+# Environment: RUNS (3), MODES ("1 8"), ARENAS ("1"), STEP_S (5, seconds
+# per loadgen step), STREAMS ("8 16 32 64 128 256"), P99_TARGET_MS (25).
 set -euo pipefail
 build=${1:-build}
 out=${2:-$build/perf-results/batching-$(date -u +%Y%m%dT%H%M%SZ)}
@@ -27,11 +30,14 @@ for b in pn4d pn4d-serve pn4d-bench-capacity; do
 done
 if [ -z "${PN4D_IN_NETNS:-}" ]; then
   PN4D_IN_NETNS=1 exec scripts/netns-exec.sh env PN4D_IN_NETNS=1 RUNS="${RUNS:-}" \
-    MODES="${MODES:-}" STEP_S="${STEP_S:-}" STREAMS="${STREAMS:-}" \
+    MODES="${MODES:-}" ARENAS="${ARENAS:-}" STEP_S="${STEP_S:-}" STREAMS="${STREAMS:-}" \
     P99_TARGET_MS="${P99_TARGET_MS:-}" "$0" "$build" "$out"
 fi
 runs=${RUNS:-3}
 modes=(${MODES:-1 8})
+arenas=(${ARENAS:-1})
+configs=()
+for b in "${modes[@]}"; do for a in "${arenas[@]}"; do configs+=("$b:$a"); done; done
 step_s=${STEP_S:-5}
 streams=(${STREAMS:-8 16 32 64 128 256})
 target=${P99_TARGET_MS:-25}
@@ -48,19 +54,23 @@ log() { echo "== $*" >&2; }
 serve=
 trap '[ -n "$serve" ] && kill -INT $serve 2>/dev/null; wait 2>/dev/null || true' EXIT
 for run in $(seq 1 "$runs"); do
-  order=("${modes[@]}")
-  if (( run % 2 == 0 )); then order=($(printf '%s\n' "${modes[@]}" | tac)); fi
-  for batch in "${order[@]}"; do
-    dir="$out/run$run/batch$batch"
+  order=("${configs[@]}")
+  if (( run % 2 == 0 )); then order=($(printf '%s\n' "${configs[@]}" | tac)); fi
+  for config in "${order[@]}"; do
+    batch=${config%%:*}
+    arena=${config##*:}
+    dir="$out/run$run/batch${batch}_arena$arena"
     mkdir -p "$dir"
-    log "run $run, max_batch $batch: engine alone"
+    # pn4d-serve keeps one arena unless MALLOC_ARENA_MAX is set (common/process_memory.cc).
+    if [ "$arena" = default ]; then arena_env=(env MALLOC_ARENA_MAX=8); else arena_env=(env); fi
+    log "run $run, max_batch $batch, arena $arena: engine alone"
     "$bin/pn4d-bench-capacity" --preset small --streams 64 --batch "$batch" --seconds "$step_s" \
       --json "$dir/engine.json" > "$dir/engine.md"
     # The same with one malloc arena, as pn4d-serve runs (common/process_memory.cc).
     MALLOC_ARENA_MAX=1 "$bin/pn4d-bench-capacity" --preset small --streams 64 --batch "$batch" \
       --seconds "$step_s" --json "$dir/engine_arena1.json" > "$dir/engine_arena1.md"
-    log "run $run, max_batch $batch: pn4d-serve, stream-count ramp"
-    "$bin/pn4d-serve" -c config/serve.textproto -m "$out/small.pn4d" --domain "$domain" \
+    log "run $run, max_batch $batch, arena $arena: pn4d-serve, stream-count ramp"
+    "${arena_env[@]}" "$bin/pn4d-serve" -c config/serve.textproto -m "$out/small.pn4d" --domain "$domain" \
       --workers 2 --max-sessions 320 --idle-timeout-ms 2000 --max-batch "$batch" \
       --log-level warn > "$dir/serve.log" 2>&1 &
     serve=$!
@@ -70,7 +80,7 @@ for run in $(seq 1 "$runs"); do
         --json "$dir/streams$m.json" > "$dir/streams$m.md" 2>/dev/null || true
       sleep 2  # the step's sessions end (idle timeout) before the next
     done
-    log "run $run, max_batch $batch: pn4d-serve, capacity ramp at 64 streams"
+    log "run $run, max_batch $batch, arena $arena: pn4d-serve, capacity ramp at 64 streams"
     lg --streams 64 --ramp --ramp-start 2 --ramp-factor 1.25 --ramp-max 100 \
       --p99-target-ms "$target" --failures-to-stop 2 --ramp-refine 2 --duration "$step_s" \
       --stream-prefix "c$run-b$batch-" --json "$dir/capacity.json" > "$dir/capacity.md" \

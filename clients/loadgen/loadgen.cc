@@ -121,6 +121,7 @@ void LoadGenerator::OnLabel(const msg::FrameLabels& l) {
   std::lock_guard lock(mu_);
   StepResult* r = step_;
   if (!r || l.source_stamp_ns() < step_start_ns_) return;  // a label of an earlier step
+  if (k >= r->per_stream.size()) return;                   // a stream this step does not send on
   StreamCounts& sc = r->per_stream[k];
   const int64_t dropped = l.dropped_queue_full() + l.dropped_duplicate() + l.dropped_shutdown();
   r->dropped_queue_full += l.dropped_queue_full();
@@ -205,10 +206,14 @@ Status LoadGenerator::Send(int stream, int64_t stamp_ns) {
 
 Status LoadGenerator::RunStep(double rate_hz, double duration_s, const LoadProgress& progress,
                               StepResult* result) {
+  return RunStepOver(opt_.streams, rate_hz, duration_s, progress, result);
+}
+
+Status LoadGenerator::RunStepOver(int m, double rate_hz, double duration_s,
+                                  const LoadProgress& progress, StepResult* result) {
   if (rate_hz <= 0 || duration_s <= 0) {
     return Status::InvalidArgument("loadgen step: rate and duration must be > 0");
   }
-  const int m = opt_.streams;
   const int64_t per_stream = std::max<int64_t>(1, std::llround(rate_hz * duration_s));
   const int64_t total = per_stream * m;
   *result = StepResult();
@@ -358,6 +363,39 @@ Status LoadGenerator::RunRamp(const RampOptions& ramp, const LoadProgress& progr
     bool passed = false;
     PN4D_RETURN_IF_ERROR(run(hz, &passed));
     (passed ? pass_hz : fail_hz) = hz;
+  }
+  return Status::Ok();
+}
+
+Status LoadGenerator::RunStreamRamp(const std::vector<int>& counts, double p99_target_ms,
+                                    const LoadProgress& progress, RampResult* result) {
+  for (size_t i = 0; i < counts.size(); ++i) {
+    if (counts[i] < 1 || counts[i] > opt_.streams || (i > 0 && counts[i] <= counts[i - 1])) {
+      return Status::InvalidArgument(
+          "loadgen stream ramp: expected ascending stream counts from 1 to " +
+          std::to_string(opt_.streams));
+    }
+  }
+  if (counts.empty() || p99_target_ms <= 0) {
+    return Status::InvalidArgument("loadgen stream ramp: expected counts and a p99 target > 0");
+  }
+  *result = RampResult();
+  bool passing = true;
+  for (int m : counts) {
+    StepResult step;
+    const std::string phase = std::to_string(m) + " streams";
+    PN4D_RETURN_IF_ERROR(RunStepOver(
+        m, opt_.rate_hz, opt_.duration_s,
+        [&](const std::string& p, int64_t s, int64_t a, int64_t t) {
+          if (progress) progress(phase + " " + p, s, a, t);
+        },
+        &step));
+    result->steps.push_back(std::move(step));
+    passing = passing && StepPasses(result->steps.back(), p99_target_ms);
+    if (passing) {
+      result->capacity_step = static_cast<int>(result->steps.size()) - 1;
+      result->capacity_hz = result->steps.back().offered_hz;
+    }
   }
   return Status::Ok();
 }

@@ -131,6 +131,12 @@ class LoadGenerator {
   // Steps of opt.duration_s from start_hz up by factor until a step fails
   // (p99 end-to-end over the target, a drop, or a loss).
   Status RunRamp(const RampOptions& ramp, const LoadProgress& progress, RampResult* result);
+  // A ramp over stream count: one step of opt.duration_s at opt.rate_hz per
+  // stream for each count (ascending, each <= opt.streams), the first
+  // `count` streams sending. Every count runs; capacity_step is the knee,
+  // the last step of the run of passing steps that starts at the first.
+  Status RunStreamRamp(const std::vector<int>& counts, double p99_target_ms,
+                       const LoadProgress& progress, RampResult* result);
   static bool StepPasses(const StepResult& r, double p99_target_ms);
 
  private:
@@ -138,6 +144,9 @@ class LoadGenerator {
   void OnLabel(const msg::FrameLabels& l);
   void OnTelemetry(const msg::Telemetry& t);
   Status Send(int stream, int64_t stamp_ns);
+  // RunStep with the first `streams` streams sending.
+  Status RunStepOver(int streams, double rate_hz, double duration_s, const LoadProgress& progress,
+                     StepResult* result);
 
   // The client cannot unsubscribe telemetry, so its callback may outlive
   // this object: it reaches us only through this guarded pointer, cleared
