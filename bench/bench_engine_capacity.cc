@@ -51,6 +51,14 @@ double ThreadCpuMs() {
   return 1e3 * static_cast<double>(ts.tv_sec) + 1e-6 * static_cast<double>(ts.tv_nsec);
 }
 
+// This process's CPU time (all threads): on a shared machine, CPU per frame
+// is what the engine costs, whatever share of the cores it was given.
+double ProcessCpuMs() {
+  timespec ts;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return 1e3 * static_cast<double>(ts.tv_sec) + 1e-6 * static_cast<double>(ts.tv_nsec);
+}
+
 double Median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   return v.empty() ? 0 : v[v.size() / 2];
@@ -113,6 +121,7 @@ int main(int argc, char** argv) {
   std::vector<int64_t> done(static_cast<size_t>(threads), 0);
   std::vector<std::thread> pool;
   const auto t0 = Clock::now();
+  const double cpu0 = ProcessCpuMs();
   for (int j = 0; j < threads; ++j) {
     pool.emplace_back([&, j] {
       std::vector<pn4d::OnlineSession*> mine;
@@ -138,16 +147,18 @@ int main(int argc, char** argv) {
   stop.store(true);
   for (auto& t : pool) t.join();
   const double wall = std::chrono::duration<double>(Clock::now() - t0).count();
+  const double cpu_ms = ProcessCpuMs() - cpu0;
   int64_t total = 0;
   for (int64_t d : done) total += d;
   const double fps = static_cast<double>(total) / wall;
   std::printf("engine alone, preset %s: %d threads, %d sessions, batch %d, %.1f s\n\n",
               preset.c_str(), threads, streams, batch, wall);
   std::printf(
-      "| threads | sessions | batch | frames | frames/s | ms/frame/thread |\n"
-      "|---:|---:|---:|---:|---:|---:|\n");
-  std::printf("| %d | %d | %d | %lld | %.1f | %.3f |\n\n", threads, streams, batch,
-              static_cast<long long>(total), fps, 1e3 * threads / fps);
+      "| threads | sessions | batch | frames | frames/s | ms/frame/thread | CPU ms/frame |\n"
+      "|---:|---:|---:|---:|---:|---:|---:|\n");
+  std::printf("| %d | %d | %d | %lld | %.1f | %.3f | %.3f |\n\n", threads, streams, batch,
+              static_cast<long long>(total), fps, 1e3 * threads / fps,
+              cpu_ms / static_cast<double>(total));
 
   double ms_150 = 0, ms_long = 0, rss_150 = 0, rss_long = 0;
   if (long_stream) {
@@ -184,7 +195,8 @@ int main(int argc, char** argv) {
     std::ofstream j(json_path);
     j << "{\"preset\": \"" << preset << "\", \"threads\": " << threads << ", \"batch\": " << batch
       << ", \"sessions\": " << streams << ", \"seconds\": " << wall << ", \"frames\": " << total
-      << ", \"frames_per_s\": " << fps;
+      << ", \"frames_per_s\": " << fps
+      << ", \"cpu_ms_per_frame\": " << cpu_ms / static_cast<double>(total);
     if (long_stream) {
       j << ", \"long_stream\": {\"frames\": " << long_frames << ", \"step_ms_at_150\": " << ms_150
         << ", \"step_ms_at_end\": " << ms_long << ", \"rss_mib_at_150\": " << rss_150

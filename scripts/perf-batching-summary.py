@@ -57,7 +57,20 @@ def main():
                 if j and j.get("steps"):
                     s = j["steps"][0]
                     streams[s["streams"]] = s
+            cpu = load(os.path.join(d, "cpu.json"))
+            eng_cpu = load(os.path.join(d, "engine_cpu.json"))
+            serve_cpu = None
+            try:
+                with open(os.path.join(d, "serve_cpu.txt")) as f:
+                    c0, c1 = map(float, f.read().split())
+                labelled = cpu["steps"][0]["labelled"] if cpu and cpu.get("steps") else 0
+                if labelled:
+                    serve_cpu = 1e3 * (c1 - c0) / labelled
+            except (OSError, ValueError):
+                pass
             data[(r, b)] = {
+                "serve_cpu_ms": serve_cpu,
+                "engine_cpu_ms": eng_cpu.get("cpu_ms_per_frame") if eng_cpu else None,
                 "engine": eng["frames_per_s"] if eng else None,
                 "engine_arena1": eng1["frames_per_s"] if eng1 else None,
                 "capacity": cap["capacity_fps"] if cap else None,
@@ -111,13 +124,19 @@ def main():
         print("engine alone, 64 sessions, same batch, default arenas (frames/s): %s" % med_range(engs))
         print("engine alone, one malloc arena (MALLOC_ARENA_MAX=1): %s; / default arenas, same run: %s" %
               (med_range(engs1), med_range(arena, "{:.2f}x")))
-        print("service / engine alone with the same arenas: %s %%\n" % med_range(eff))
+        print("service / engine alone with the same arenas: %s %%" % med_range(eff))
+        scpu = [data[(r, b)]["serve_cpu_ms"] for r in runs]
+        ecpu = [data[(r, b)]["engine_cpu_ms"] for r in runs]
+        ceff = [100.0 * e / c for c, e in zip(scpu, ecpu) if c and e]
+        print("CPU per labelled frame: pn4d-serve %s ms, engine alone %s ms; engine / service: %s %%\n" %
+              (med_range(scpu, "{:.3f}"), med_range(ecpu, "{:.3f}"), med_range(ceff)))
     if baseline in modes:
         for b in [m for m in modes if m != baseline]:
             print("## Same-run ratios, %s / %s\n" % (b, baseline))
-            print("| run | service capacity | saturated throughput | engine alone | 64 x 10 Hz p99 |")
-            print("|---|---:|---:|---:|---:|")
-            cr, er, pr, tr = [], [], [], []
+            print("| run | service capacity | saturated throughput | engine alone | 64 x 10 Hz p99 |"
+                  " service CPU/frame, baseline / this |")
+            print("|---|---:|---:|---:|---:|---:|")
+            cr, er, pr, tr, ur = [], [], [], [], []
             for r in runs:
                 a, u = data[(r, b)], data[(r, baseline)]
                 c = a["capacity"] / u["capacity"] if a["capacity"] and u["capacity"] else None
@@ -128,15 +147,19 @@ def main():
                 top = max(a["streams"]) if a["streams"] else None
                 ta, tu = a["streams"].get(top), u["streams"].get(top)
                 t = ta["labelled_fps"] / tu["labelled_fps"] if ta and tu and tu["labelled_fps"] else None
+                cu = (u["serve_cpu_ms"] / a["serve_cpu_ms"]
+                      if a["serve_cpu_ms"] and u["serve_cpu_ms"] else None)
                 cr.append(c)
                 er.append(e)
                 pr.append(p)
                 tr.append(t)
+                ur.append(cu)
                 f = lambda v: "n/a" if v is None else "%.2fx" % v
-                print("| %s | %s | %s | %s | %s |" % (os.path.basename(r), f(c), f(t), f(e), f(p)))
-            print("| median (range) | %s | %s | %s | %s |\n" % (
+                print("| %s | %s | %s | %s | %s | %s |" % (os.path.basename(r), f(c), f(t), f(e), f(p),
+                                                            f(cu)))
+            print("| median (range) | %s | %s | %s | %s | %s |\n" % (
                 med_range(cr, "{:.2f}x"), med_range(tr, "{:.2f}x"), med_range(er, "{:.2f}x"),
-                med_range(pr, "{:.2f}x")))
+                med_range(pr, "{:.2f}x"), med_range(ur, "{:.2f}x")))
 
 if __name__ == "__main__":
     main()

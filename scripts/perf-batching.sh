@@ -13,14 +13,20 @@
 #      a ramp over stream count, STREAMS streams at 10 Hz (p99, drops,
 #      lost per step; the knee is the last step with p99 <= P99_TARGET_MS,
 #      no drop and no loss), then a capacity ramp at 64 streams (rate x1.25
-#      from 2 Hz per stream, two failures stop it, two bisection steps).
+#      from 2 Hz per stream, two failures stop it, two bisection steps);
+#   3. the service's CPU per labelled frame (utime + stime of pn4d-serve
+#      from /proc over a CPU_STREAMS x 10 Hz step of 10 s, a load it
+#      carries), against the engine alone's CPU per frame: on a shared
+#      machine, what each costs whatever share of the cores it got.
+# PHASES ("engine streams capacity cpu") picks the phases to run.
 # Ends with scripts/perf-batching-summary.py: medians and ranges over the
 # runs, and the same-run ratios batched / unbatched.
 # Runs inside a private network namespace (re-executes itself under
 # scripts/netns-exec.sh). Run from the repository root:
 #   scripts/perf-batching.sh [BUILD_DIR] [OUT_DIR]
 # Environment: RUNS (3), MODES ("1 8"), ARENAS ("1"), STEP_S (5, seconds
-# per loadgen step), STREAMS ("8 16 32 64 128 256"), P99_TARGET_MS (25).
+# per loadgen step), STREAMS ("8 16 32 64 128 256"), P99_TARGET_MS (25),
+# CPU_STREAMS (16), PHASES.
 set -euo pipefail
 build=${1:-build}
 out=${2:-$build/perf-results/batching-$(date -u +%Y%m%dT%H%M%SZ)}
@@ -31,7 +37,8 @@ done
 if [ -z "${PN4D_IN_NETNS:-}" ]; then
   PN4D_IN_NETNS=1 exec scripts/netns-exec.sh env PN4D_IN_NETNS=1 RUNS="${RUNS:-}" \
     MODES="${MODES:-}" ARENAS="${ARENAS:-}" STEP_S="${STEP_S:-}" STREAMS="${STREAMS:-}" \
-    P99_TARGET_MS="${P99_TARGET_MS:-}" "$0" "$build" "$out"
+    P99_TARGET_MS="${P99_TARGET_MS:-}" CPU_STREAMS="${CPU_STREAMS:-}" PHASES="${PHASES:-}" \
+    "$0" "$build" "$out"
 fi
 runs=${RUNS:-3}
 modes=(${MODES:-1 8})
@@ -41,6 +48,11 @@ for b in "${modes[@]}"; do for a in "${arenas[@]}"; do configs+=("$b:$a"); done;
 step_s=${STEP_S:-5}
 streams=(${STREAMS:-8 16 32 64 128 256})
 target=${P99_TARGET_MS:-25}
+cpu_streams=${CPU_STREAMS:-16}
+phases=" ${PHASES:-engine streams capacity cpu} "
+has() { [[ "$phases" == *" $1 "* ]]; }
+# CPU seconds (utime + stime) of a process, from /proc.
+cpu_s() { awk -v t="$(getconf CLK_TCK)" '{printf "%.3f", ($14 + $15) / t}' "/proc/$1/stat"; }
 domain=$(( 200 + $$ % 30 ))
 mkdir -p "$out"
 log() { echo "== $*" >&2; }
@@ -63,28 +75,44 @@ for run in $(seq 1 "$runs"); do
     mkdir -p "$dir"
     # pn4d-serve keeps one arena unless MALLOC_ARENA_MAX is set (common/process_memory.cc).
     if [ "$arena" = default ]; then arena_env=(env MALLOC_ARENA_MAX=8); else arena_env=(env); fi
-    log "run $run, max_batch $batch, arena $arena: engine alone"
-    "$bin/pn4d-bench-capacity" --preset small --streams 64 --batch "$batch" --seconds "$step_s" \
-      --json "$dir/engine.json" > "$dir/engine.md"
-    # The same with one malloc arena, as pn4d-serve runs (common/process_memory.cc).
-    MALLOC_ARENA_MAX=1 "$bin/pn4d-bench-capacity" --preset small --streams 64 --batch "$batch" \
-      --seconds "$step_s" --json "$dir/engine_arena1.json" > "$dir/engine_arena1.md"
-    log "run $run, max_batch $batch, arena $arena: pn4d-serve, stream-count ramp"
+    if has engine; then
+      log "run $run, max_batch $batch, arena $arena: engine alone"
+      "$bin/pn4d-bench-capacity" --preset small --streams 64 --batch "$batch" --seconds "$step_s" \
+        --json "$dir/engine.json" > "$dir/engine.md"
+      # The same with one malloc arena, as pn4d-serve runs (common/process_memory.cc).
+      MALLOC_ARENA_MAX=1 "$bin/pn4d-bench-capacity" --preset small --streams 64 --batch "$batch" \
+        --seconds "$step_s" --json "$dir/engine_arena1.json" > "$dir/engine_arena1.md"
+    fi
+    log "run $run, max_batch $batch, arena $arena: pn4d-serve"
     "${arena_env[@]}" "$bin/pn4d-serve" -c config/serve.textproto -m "$out/small.pn4d" --domain "$domain" \
       --workers 2 --max-sessions 320 --idle-timeout-ms 2000 --max-batch "$batch" \
       --log-level warn > "$dir/serve.log" 2>&1 &
     serve=$!
     lg() { "$bin/pn4d" loadgen --domain "$domain" "$@"; }
-    for m in "${streams[@]}"; do
-      lg --streams "$m" --rate 10 --duration "$step_s" --stream-prefix "r$run-b$batch-m$m-" \
-        --json "$dir/streams$m.json" > "$dir/streams$m.md" 2>/dev/null || true
-      sleep 2  # the step's sessions end (idle timeout) before the next
-    done
-    log "run $run, max_batch $batch, arena $arena: pn4d-serve, capacity ramp at 64 streams"
-    lg --streams 64 --ramp --ramp-start 2 --ramp-factor 1.25 --ramp-max 100 \
-      --p99-target-ms "$target" --failures-to-stop 2 --ramp-refine 2 --duration "$step_s" \
-      --stream-prefix "c$run-b$batch-" --json "$dir/capacity.json" > "$dir/capacity.md" \
-      2>/dev/null || true
+    if has cpu; then
+      # Engine alone's CPU per frame, then the service's at a load it carries.
+      "${arena_env[@]}" "$bin/pn4d-bench-capacity" --preset small --streams 64 --batch "$batch" \
+        --seconds "$step_s" --json "$dir/engine_cpu.json" > "$dir/engine_cpu.md"
+      cpu0=$(cpu_s $serve)
+      lg --streams "$cpu_streams" --rate 10 --duration 10 --stream-prefix "u$run-b$batch-" \
+        --json "$dir/cpu.json" > "$dir/cpu.md" 2>/dev/null || true
+      echo "$cpu0 $(cpu_s $serve)" > "$dir/serve_cpu.txt"
+      sleep 2
+    fi
+    if has streams; then
+      for m in "${streams[@]}"; do
+        lg --streams "$m" --rate 10 --duration "$step_s" --stream-prefix "r$run-b$batch-m$m-" \
+          --json "$dir/streams$m.json" > "$dir/streams$m.md" 2>/dev/null || true
+        sleep 2  # the step's sessions end (idle timeout) before the next
+      done
+    fi
+    if has capacity; then
+      log "run $run, max_batch $batch, arena $arena: pn4d-serve, capacity ramp at 64 streams"
+      lg --streams 64 --ramp --ramp-start 2 --ramp-factor 1.25 --ramp-max 100 \
+        --p99-target-ms "$target" --failures-to-stop 2 --ramp-refine 2 --duration "$step_s" \
+        --stream-prefix "c$run-b$batch-" --json "$dir/capacity.json" > "$dir/capacity.md" \
+        2>/dev/null || true
+    fi
     kill -INT $serve; wait $serve || true; serve=
   done
 done
