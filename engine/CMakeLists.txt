@@ -12,6 +12,7 @@ add_library(pn4d_engine STATIC
   mamba.cc
   attention.cc
   temporal.cc
+  dense_batch.cc
   session_state.cc
   step_rate.cc
   model.cc)

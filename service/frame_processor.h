@@ -8,6 +8,7 @@
 #pragma once
 
 #include <cstdint>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -28,6 +29,16 @@ struct ProcessorOptions {
   bool rate_aware = true;
 };
 
+// One stream's frame in a batch (FrameProcessor::ProcessBatch): the calling
+// worker holds `session`, which appears once per batch.
+struct BatchSlot {
+  Session* session = nullptr;
+  const Frame* frame = nullptr;
+  int64_t now_steady_ns = 0;  // when the worker took the frame off the ring
+  msg::FrameLabels* label = nullptr;
+  bool labelled = false;  // set: false for a duplicate (as Process returns)
+};
+
 class FrameProcessor {
  public:
   FrameProcessor(const Model& model, const ProcessorOptions& opt);
@@ -38,6 +49,12 @@ class FrameProcessor {
   // took the frame off the ring.
   bool Process(Session* session, const Frame& frame, int64_t now_steady_ns,
                msg::FrameLabels* label) const;
+
+  // Process for several streams' frames with one engine call
+  // (Model::StepBatch): the same labels, each frame's step latency that of
+  // the whole batch. Frames a rate-aware session does not step stay out of
+  // the engine call.
+  void ProcessBatch(std::span<BatchSlot> slots) const;
 
   // A label that answers a frame the service refused or a stream it ended:
   // no classes, the given status and detail.
@@ -53,6 +70,9 @@ class FrameProcessor {
   // Labels `frame` from the stream's last step, without stepping.
   void FillFromLastStep(Session* session, const Frame& frame, bool want_feature,
                         msg::FrameLabels* label) const;
+  // Rate-aware sessions: keeps a step's output (less its point labels) to
+  // label the frames until the next step.
+  void KeepLastStep(Session* session, FrameOutput* output) const;
 
   const Model& model_;
   const ProcessorOptions options_;

@@ -40,6 +40,8 @@ PipelineOptions PipelineOptionsFromConfig(const proto::ServeConfig& c) {
   o.processor.always_point_labels = p.point_labels();
   o.processor.always_feature = p.feature();
   o.processor.rate_aware = p.step_rate() == proto::STEP_RATE_MODEL;
+  o.max_batch = p.max_batch();
+  o.batch_wait_ns = static_cast<int64_t>(p.batch_wait_us()) * 1000;
   o.replica_id = c.fleet().enabled() ? c.fleet().replica_id() : c.service_id();
   return o;
 }
@@ -73,14 +75,17 @@ size_t Pipeline::sessions_active() const {
   return table_.size();
 }
 
-std::shared_ptr<Session> Pipeline::NewSessionLocked(const std::string& stream_id) {
+std::shared_ptr<Session> Pipeline::MakeSession(const std::string& stream_id) const {
   SessionOptions so;
   so.ring_capacity = options_.ring_capacity;
   so.history_frames = options_.history_frames;
   so.history_max_bytes = options_.history_max_bytes;
-  auto s = std::make_shared<Session>(stream_id, model_.NewSession(StreamSeed(stream_id)), so);
+  return std::make_shared<Session>(stream_id, model_.NewSession(StreamSeed(stream_id)), so);
+}
+
+void Pipeline::InstallLocked(const std::shared_ptr<Session>& s) {
   if (new_stream_policy_) {
-    NewStream policy = new_stream_policy_(stream_id);
+    NewStream policy = new_stream_policy_(s->stream_id());
     s->hold_until_ns.store(policy.hold_until_ns, std::memory_order_relaxed);
     s->worker.pending_failover = std::move(policy.failover);
     if (policy.restore) {
@@ -89,11 +94,11 @@ std::shared_ptr<Session> Pipeline::NewSessionLocked(const std::string& stream_id
       s->control.enqueue(std::move(req));
     }
   }
-  table_.emplace(stream_id, s);
-  return s;
+  table_.emplace(s->stream_id(), s);
 }
 
 SubmitOutcome Pipeline::Submit(FramePtr frame) {
+  bool at_limit = false;
   {
     std::shared_lock lock(table_mu_);
     if (!accepting_.load(std::memory_order_acquire)) {
@@ -102,8 +107,12 @@ SubmitOutcome Pipeline::Submit(FramePtr frame) {
     }
     auto it = table_.find(frame->stream_id);
     if (it != table_.end()) return Enqueue(it->second.get(), std::move(frame));
+    at_limit = table_.size() >= static_cast<size_t>(options_.max_sessions);
   }
-  // A new stream: rare, so an exclusive lock is fine here.
+  // A new stream. Its engine state (523 KB at the small preset) is built
+  // before the exclusive lock, so that other streams' producers are not
+  // held up while it is allocated and zeroed.
+  std::shared_ptr<Session> fresh = at_limit ? nullptr : MakeSession(frame->stream_id);
   std::unique_lock lock(table_mu_);
   if (!accepting_.load(std::memory_order_acquire)) {
     totals_.rejected_shutdown.fetch_add(1, std::memory_order_relaxed);
@@ -125,8 +134,9 @@ SubmitOutcome Pipeline::Submit(FramePtr frame) {
     sink_->StreamEnded(frame->stream_id);
     return SubmitOutcome::kRejectedSessionLimit;
   }
-  std::shared_ptr<Session> s = NewSessionLocked(frame->stream_id);
-  return Enqueue(s.get(), std::move(frame));
+  if (!fresh) fresh = MakeSession(frame->stream_id);  // the limit freed up meanwhile
+  InstallLocked(fresh);
+  return Enqueue(fresh.get(), std::move(frame));
 }
 
 // Called with the table lock held (shared or exclusive), so eviction, which
@@ -177,74 +187,88 @@ void Pipeline::WorkerLoop() {
   std::shared_ptr<Session> s;
   while (!stop_workers_.load(std::memory_order_acquire)) {
     if (run_queue_.wait_dequeue_timed(s, std::chrono::milliseconds(50))) {
-      RunTurn(std::move(s));
+      if (options_.max_batch > 1) {
+        RunBatchTurn(std::move(s));
+      } else {
+        RunTurn(std::move(s));
+      }
       s.reset();
     }
   }
 }
 
-void Pipeline::RunTurn(std::shared_ptr<Session> s) {
-  ServeControl(s.get());
-  if (s->hold_until_ns.load(std::memory_order_acquire) != 0) {
-    // Held for a hand-over: its frames wait. Adopt and ReleaseExpiredHolds
-    // clear the hold, then schedule; if they did so while we held the
-    // session, we see it here and put it back ourselves.
-    s->scheduled.store(false, std::memory_order_seq_cst);
-    std::atomic_thread_fence(std::memory_order_seq_cst);
-    if ((s->control.size_approx() > 0 || s->hold_until_ns.load(std::memory_order_acquire) == 0) &&
-        !s->scheduled.exchange(true, std::memory_order_acq_rel)) {
-      run_queue_.enqueue(std::move(s));
-    }
-    return;
+bool Pipeline::BeginTurn(std::shared_ptr<Session>* held) {
+  Session* s = held->get();
+  ServeControl(s);
+  if (s->hold_until_ns.load(std::memory_order_acquire) == 0) return true;
+  // Held for a hand-over: its frames wait. Adopt and ReleaseExpiredHolds
+  // clear the hold, then schedule; if they did so while we held the
+  // session, we see it here and put it back ourselves.
+  s->scheduled.store(false, std::memory_order_seq_cst);
+  std::atomic_thread_fence(std::memory_order_seq_cst);
+  if ((s->control.size_approx() > 0 || s->hold_until_ns.load(std::memory_order_acquire) == 0) &&
+      !s->scheduled.exchange(true, std::memory_order_acq_rel)) {
+    run_queue_.enqueue(std::move(*held));
   }
+  return false;
+}
+
+bool Pipeline::NextFrame(Session* s, FramePtr* frame) {
   Session::WorkerState& w = s->worker;
-  for (int i = 0; i < options_.max_frames_per_turn; ++i) {
-    FramePtr frame;
-    if (!s->ring.TryPop(&frame)) break;
+  while (s->ring.TryPop(frame)) {
     if (w.adopted) {
       // The overlap of a hand-over: the replica the stream came from
       // labelled these. The first later frame ends it, so that a seq that
       // steps back afterwards resets as in an uninterrupted session.
-      if (frame->episode_id == w.adopted_episode && frame->seq <= w.adopted_through_seq) continue;
+      if ((*frame)->episode_id == w.adopted_episode && (*frame)->seq <= w.adopted_through_seq) {
+        continue;
+      }
       w.adopted = false;
     }
-    msg::FrameLabels label;
-    const int64_t now = SteadyNs();
-    if (processor_.Process(s.get(), *frame, now, &label)) {
-      if (!w.pending_failover.empty()) {
-        if (label.status() == msg::STATUS_OK) {
-          label.status(msg::STATUS_SESSION_RESET_FAILOVER);
-          label.status_detail(w.pending_failover);
-        }
-        w.pending_failover.clear();
-      }
-      if (!w.pending_note.empty()) {
-        if (label.status_detail().empty()) label.status_detail(std::move(w.pending_note));
-        w.pending_note.clear();
-      }
-      if (snapshot_sink_ && label.status() != msg::STATUS_MODEL_ERROR &&
-          w.engine.frames_seen() % snapshot_every_frames_ == 0) {
-        msg::StreamState snapshot;
-        FillState(*s, &snapshot);
-        snapshot.snapshot(true);
-        snapshot_sink_(&snapshot);
-      }
-      Publish(s.get(), &label);
-      s->latency.queue_wait.Record(label.latency().queue_wait_ns());
-      s->latency.decode.Record(label.latency().decode_ns());
-      s->latency.extract.Record(label.latency().extract_ns());
-      s->latency.temporal.Record(label.latency().temporal_ns());
-      const auto end_to_end = static_cast<uint64_t>(SteadyNs() - frame->received_steady_ns);
-      s->latency.end_to_end.Record(end_to_end);
-      histograms_.end_to_end.Record(end_to_end);
-      histograms_.step.Record(label.latency().extract_ns() + label.latency().temporal_ns());
-      histograms_.queue_wait.Record(label.latency().queue_wait_ns());
-      if (label.status() != msg::STATUS_MODEL_ERROR) s->Retain(SharedFrame(std::move(frame)));
-    } else {
-      log_->Warn(Problem::kDuplicateSeq, "stream '" + s->stream_id() + "': duplicate seq " +
-                                             std::to_string(frame->seq) + " dropped");
-    }
+    return true;
   }
+  return false;
+}
+
+void Pipeline::FinishFrame(Session* s, FramePtr frame, bool labelled, msg::FrameLabels* label) {
+  Session::WorkerState& w = s->worker;
+  if (!labelled) {
+    log_->Warn(Problem::kDuplicateSeq, "stream '" + s->stream_id() + "': duplicate seq " +
+                                           std::to_string(frame->seq) + " dropped");
+    return;
+  }
+  if (!w.pending_failover.empty()) {
+    if (label->status() == msg::STATUS_OK) {
+      label->status(msg::STATUS_SESSION_RESET_FAILOVER);
+      label->status_detail(w.pending_failover);
+    }
+    w.pending_failover.clear();
+  }
+  if (!w.pending_note.empty()) {
+    if (label->status_detail().empty()) label->status_detail(std::move(w.pending_note));
+    w.pending_note.clear();
+  }
+  if (snapshot_sink_ && label->status() != msg::STATUS_MODEL_ERROR &&
+      w.engine.frames_seen() % snapshot_every_frames_ == 0) {
+    msg::StreamState snapshot;
+    FillState(*s, &snapshot);
+    snapshot.snapshot(true);
+    snapshot_sink_(&snapshot);
+  }
+  Publish(s, label);
+  s->latency.queue_wait.Record(label->latency().queue_wait_ns());
+  s->latency.decode.Record(label->latency().decode_ns());
+  s->latency.extract.Record(label->latency().extract_ns());
+  s->latency.temporal.Record(label->latency().temporal_ns());
+  const auto end_to_end = static_cast<uint64_t>(SteadyNs() - frame->received_steady_ns);
+  s->latency.end_to_end.Record(end_to_end);
+  histograms_.end_to_end.Record(end_to_end);
+  histograms_.step.Record(label->latency().extract_ns() + label->latency().temporal_ns());
+  histograms_.queue_wait.Record(label->latency().queue_wait_ns());
+  if (label->status() != msg::STATUS_MODEL_ERROR) s->Retain(SharedFrame(std::move(frame)));
+}
+
+void Pipeline::EndTurn(std::shared_ptr<Session> s) {
   s->last_input_steady_ns.store(std::max(s->last_input_steady_ns.load(), SteadyNs()),
                                 std::memory_order_relaxed);
   s->scheduled.store(false, std::memory_order_seq_cst);
@@ -253,6 +277,76 @@ void Pipeline::RunTurn(std::shared_ptr<Session> s) {
       !s->scheduled.exchange(true, std::memory_order_acq_rel)) {
     run_queue_.enqueue(std::move(s));
   }
+}
+
+void Pipeline::RunTurn(std::shared_ptr<Session> s) {
+  if (!BeginTurn(&s)) return;
+  for (int i = 0; i < options_.max_frames_per_turn; ++i) {
+    FramePtr frame;
+    if (!NextFrame(s.get(), &frame)) break;
+    msg::FrameLabels label;
+    const bool labelled = processor_.Process(s.get(), *frame, SteadyNs(), &label);
+    FinishFrame(s.get(), std::move(frame), labelled, &label);
+  }
+  EndTurn(std::move(s));
+}
+
+void Pipeline::RunBatchTurn(std::shared_ptr<Session> first) {
+  // Form the batch: whatever else is ready now, then, while it is not full
+  // and some other stream could still bring a frame, wait for company up to
+  // batch_wait_ns after the first stream was taken. A lone stream never
+  // waits.
+  std::vector<std::shared_ptr<Session>> batch;
+  batch.reserve(options_.max_batch);
+  batch.push_back(std::move(first));
+  const int64_t deadline = SteadyNs() + options_.batch_wait_ns;
+  auto take_ready = [&] {
+    std::shared_ptr<Session> more[64];
+    while (static_cast<int>(batch.size()) < options_.max_batch) {
+      const size_t want = std::min<size_t>(64, options_.max_batch - batch.size());
+      const size_t got = run_queue_.try_dequeue_bulk(more, want);
+      if (got == 0) break;
+      for (size_t i = 0; i < got; ++i) batch.push_back(std::move(more[i]));
+    }
+  };
+  take_ready();
+  while (static_cast<int>(batch.size()) < options_.max_batch && sessions_active() > batch.size()) {
+    const int64_t left = deadline - SteadyNs();
+    if (left <= 0) break;
+    std::shared_ptr<Session> next;
+    if (!run_queue_.wait_dequeue_timed(next, std::chrono::nanoseconds(left))) break;
+    batch.push_back(std::move(next));
+    take_ready();
+  }
+  // Sessions held for a hand-over leave the batch (BeginTurn requeues them).
+  std::vector<std::shared_ptr<Session>> active;
+  active.reserve(batch.size());
+  for (auto& s : batch) {
+    if (BeginTurn(&s)) active.push_back(std::move(s));
+  }
+  // Up to max_frames_per_turn rounds, one frame of each stream per round,
+  // one engine call per round.
+  std::vector<BatchSlot> slots;
+  std::vector<FramePtr> frames;
+  std::vector<msg::FrameLabels> labels(active.size());
+  slots.reserve(active.size());
+  frames.reserve(active.size());
+  for (int round = 0; round < options_.max_frames_per_turn; ++round) {
+    slots.clear();
+    frames.clear();
+    for (size_t i = 0; i < active.size(); ++i) {
+      FramePtr frame;
+      if (!NextFrame(active[i].get(), &frame)) continue;
+      slots.push_back(BatchSlot{active[i].get(), frame.get(), SteadyNs(), &labels[slots.size()]});
+      frames.push_back(std::move(frame));
+    }
+    if (slots.empty()) break;
+    processor_.ProcessBatch(slots);
+    for (size_t k = 0; k < slots.size(); ++k) {
+      FinishFrame(slots[k].session, std::move(frames[k]), slots[k].labelled, slots[k].label);
+    }
+  }
+  for (auto& s : active) EndTurn(std::move(s));
 }
 
 void Pipeline::ServeControl(Session* s) {
@@ -322,11 +416,13 @@ void Pipeline::SetNewStreamPolicy(std::function<NewStream(const std::string&)> p
 }
 
 void Pipeline::Adopt(std::unique_ptr<msg::StreamState> state) {
+  // Built before the lock, as in Submit; unused when the stream has a session.
+  std::shared_ptr<Session> fresh = MakeSession(state->stream_id());
   std::unique_lock lock(table_mu_);
   if (!accepting_.load(std::memory_order_acquire)) return;
   auto it = table_.find(state->stream_id());
-  std::shared_ptr<Session> s =
-      it != table_.end() ? it->second : NewSessionLocked(state->stream_id());
+  std::shared_ptr<Session> s = it != table_.end() ? it->second : fresh;
+  if (s == fresh) InstallLocked(fresh);
   ControlRequest req;
   req.adopt = std::move(state);
   s->control.enqueue(std::move(req));
@@ -512,22 +608,33 @@ void Pipeline::RetireCounters(Session* s) {
 }
 
 int Pipeline::EvictIdle(int64_t now) {
-  std::vector<std::shared_ptr<Session>> ended;
+  auto idle = [&](const Session& s) {
+    return now - s.last_input_steady_ns.load(std::memory_order_relaxed) >
+               options_.idle_timeout_ns &&
+           s.ring.SizeApprox() == 0 && s.control.size_approx() == 0;
+  };
+  // The scan (every 100 ms) runs under the reader lock, so that producers
+  // are held up only when there is something to end.
+  std::vector<std::string> candidates;
   {
+    std::shared_lock lock(table_mu_);
+    for (const auto& [id, s] : table_) {
+      if (idle(*s)) candidates.push_back(id);
+    }
+  }
+  std::vector<std::shared_ptr<Session>> ended;
+  if (!candidates.empty()) {
     std::unique_lock lock(table_mu_);
-    for (auto it = table_.begin(); it != table_.end();) {
+    for (const std::string& id : candidates) {
+      auto it = table_.find(id);
+      if (it == table_.end()) continue;
       Session* s = it->second.get();
-      const bool idle =
-          now - s->last_input_steady_ns.load(std::memory_order_relaxed) > options_.idle_timeout_ns;
       bool expected = false;
       // Claiming `scheduled` keeps every worker away from the session from
       // here on; producers cannot reach it while we hold the lock.
-      if (idle && s->ring.SizeApprox() == 0 && s->control.size_approx() == 0 &&
-          s->scheduled.compare_exchange_strong(expected, true)) {
+      if (idle(*s) && s->scheduled.compare_exchange_strong(expected, true)) {
         ended.push_back(std::move(it->second));
-        it = table_.erase(it);
-      } else {
-        ++it;
+        table_.erase(it);
       }
     }
   }
