@@ -20,11 +20,15 @@ add_library(pn4d_datasets STATIC
   metrics.cc
   raycast.cc
   recording.cc
+  ros_cdr.cc
+  rosbag2_sqlite.cc
   synth4d.cc
   synth4d_classes.cc
   synth4d_scene.cc
   synth4d_script.cc
   synth4d_sensor.cc)
 target_include_directories(pn4d_datasets PUBLIC ${CMAKE_SOURCE_DIR})
-target_link_libraries(pn4d_datasets PUBLIC pn4d_common pn4d_proto PRIVATE pn4d_hdf5)
+# rosbag2's sqlite3 storage layout (datasets/rosbag2_sqlite.h): the SQLite C library.
+find_package(SQLite3 REQUIRED)
+target_link_libraries(pn4d_datasets PUBLIC pn4d_common pn4d_proto PRIVATE pn4d_hdf5 SQLite::SQLite3)
 set_target_properties(pn4d_datasets PROPERTIES POSITION_INDEPENDENT_CODE ON)

@@ -14,7 +14,7 @@ RUN apt-get update -qq \
  && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
       g++ cmake ninja-build pkg-config \
       libeigen3-dev protobuf-compiler libprotobuf-dev libspdlog-dev libcli11-dev libhdf5-dev \
-      libfastrtps-dev fastddsgen default-jre-headless libconcurrentqueue-dev prometheus-cpp-dev \
+      libsqlite3-dev libfastrtps-dev fastddsgen default-jre-headless libconcurrentqueue-dev prometheus-cpp-dev \
  && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
 COPY . .
@@ -33,7 +33,7 @@ FROM debian:12-slim
 # image, loadgen's tables and CSV work; --plots says gnuplot failed).
 RUN apt-get update -qq \
  && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
-      libfastrtps2.9 libprotobuf32 libspdlog1.10 libgomp1 libhdf5-103-1 \
+      libfastrtps2.9 libprotobuf32 libspdlog1.10 libgomp1 libhdf5-103-1 libsqlite3-0 \
       libprometheus-cpp-pull1.0 libprometheus-cpp-core1.0 libcivetweb1 \
  && rm -rf /var/lib/apt/lists/* /var/cache/apt/*.bin /var/log/apt /var/log/dpkg.log \
       /usr/share/doc /usr/share/man /usr/share/info

@@ -10,8 +10,8 @@ packages=(
   libeigen3-dev protobuf-compiler libprotobuf-dev libspdlog-dev libcli11-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev
-  # datasets and plots
-  libhdf5-dev gnuplot-nox
+  # datasets and plots; ROS 2 bags (rosbag2's sqlite3 layout) and their tests' sqlite3 CLI
+  libhdf5-dev gnuplot-nox libsqlite3-dev sqlite3
   # trainer: libtorch falls back to the reference BLAS without OpenBLAS (12x slower)
   libtorch-dev libopenblas0-pthread
   # service

@@ -6,6 +6,7 @@ pn4d_add_test(NAME datasets_raycast_test SOURCES raycast_test.cc LIBS pn4d_datas
 pn4d_add_test(NAME datasets_synth4d_test SOURCES synth4d_test.cc LIBS pn4d_datasets)
 pn4d_add_test(NAME datasets_hoi4d_h5_test SOURCES hoi4d_h5_test.cc LIBS pn4d_datasets pn4d_hdf5)
 pn4d_add_test(NAME datasets_recording_test SOURCES recording_test.cc LIBS pn4d_datasets)
+pn4d_add_test(NAME datasets_rosbag2_test SOURCES rosbag2_test.cc LIBS pn4d_datasets)
 pn4d_add_test(NAME datasets_augment_test SOURCES augment_test.cc LIBS pn4d_datasets)
 if(TARGET pn4d)
   add_test(NAME datasets_cli_test
