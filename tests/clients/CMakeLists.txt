@@ -18,3 +18,7 @@ add_test(NAME loadgen_smoke
                  ${CMAKE_BINARY_DIR}/bin
          WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
 set_tests_properties(loadgen_smoke PROPERTIES TIMEOUT 60)
+
+# The CDR that bags hold (datasets/ros_cdr.h) against Fast DDS's serialiser.
+pn4d_add_test(NAME ros_cdr_interop_test SOURCES ros_cdr_interop_test.cc
+  LIBS pn4d_wire_types pn4d_datasets)
