@@ -13,7 +13,8 @@ add_library(pn4d_engine STATIC
   attention.cc
   temporal.cc
   session_state.cc
-  model.cc)
+  model.cc
+  windowed_forward.cc)
 target_include_directories(pn4d_engine PUBLIC ${CMAKE_SOURCE_DIR})
 target_compile_definitions(pn4d_engine PUBLIC EIGEN_DONT_PARALLELIZE)
 target_link_libraries(pn4d_engine PUBLIC pn4d_common pn4d_proto Eigen3::Eigen OpenMP::OpenMP_CXX)

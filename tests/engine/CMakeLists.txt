@@ -1,5 +1,6 @@
 pn4d_add_test(NAME engine_tests
   SOURCES pointnet2_test.cc frame_sampler_test.cc model_file_test.cc online_offline_test.cc
           mamba_reference_test.cc threads_test.cc snapshot_test.cc config_test.cc
+          windowed_forward_test.cc
   LIBS pn4d_engine)
 target_include_directories(engine_tests PRIVATE ${CMAKE_SOURCE_DIR})
