@@ -1,11 +1,15 @@
 // pn4d batch: asks pn4d-serve's offline (bidirectional) endpoint to label a
 // whole sequence — a generated Synth4D episode sent inline, or a seq range of
 // a live stream's retained history — and prints the refined labels and, for
-// Synth4D, the metrics against ground truth.
+// Synth4D, the metrics against ground truth. With --bag it relabels a ROS 2
+// bag here, without the service (cli/bag_batch.h).
+#include <cstdio>
 #include <iostream>
 
+#include "cli/bag_batch.h"
 #include "cli/commands.h"
 #include "clients/client_flags.h"
+#include "common/data_path.h"
 #include "datasets/metrics.h"
 #include "datasets/synth4d.h"
 
@@ -21,7 +25,67 @@ struct BatchArgs {
   std::string stream;
   uint64_t first = 0, last = 0;
   int timeout_ms = 60000;
+  BagBatchOptions bag;
+  std::string model;
 };
+
+// The --bag mode: the offline model over every PointCloud2 topic of a bag,
+// a markdown table per topic and the metrics where the bag has ground truth.
+int RunBag(const BatchArgs& a) {
+  const std::string path =
+      a.model.empty() ? FindDataFile("models/synth4d_small_offline.pn4d") : a.model;
+  if (path.empty()) {
+    std::cerr << "pn4d batch: no --model given and no shipped model "
+                 "models/synth4d_small_offline.pn4d on the data path ("
+              << DescribeDataSearchPath() << ")\n";
+    return 2;
+  }
+  std::unique_ptr<Model> model;
+  Status st = Model::Load(path, &model);
+  if (!st.ok()) {
+    std::cerr << "pn4d batch: --model " << path << ": " << st.ToString() << "\n";
+    return 2;
+  }
+  std::vector<TopicBatchResult> results;
+  st = RelabelBag(
+      *model, a.bag,
+      [](int64_t frames) { std::fprintf(stderr, "\r  %lld frames labelled", (long long)frames); },
+      &results);
+  std::fprintf(stderr, "\n");
+  if (!st.ok()) {
+    std::cerr << "pn4d batch: " << st.ToString() << "\n";
+    return 1;
+  }
+  datasets::Evaluator eval;
+  bool any_truth = false;
+  std::cout << "| topic | frames | windows | seconds | frames/s | accuracy |\n"
+            << "|---|---:|---:|---:|---:|---:|\n";
+  for (const TopicBatchResult& r : results) {
+    std::vector<int> pred, truth;
+    for (size_t i = 0; i < r.labels.size(); ++i) {
+      if (r.truth[i] < 0 || r.labels[i] < 0) continue;
+      pred.push_back(r.labels[i]);
+      truth.push_back(r.truth[i]);
+    }
+    int64_t correct = 0;
+    for (size_t i = 0; i < pred.size(); ++i) correct += pred[i] == truth[i];
+    if (!pred.empty() && eval.AddSequence(pred, truth).ok()) {
+      any_truth = true;
+      if (r.clip_truth >= 0) eval.AddClip(r.clip_label, r.clip_truth);
+    }
+    char accuracy[32] = "-";
+    if (!pred.empty())
+      std::snprintf(accuracy, sizeof(accuracy), "%.1f%%", 100.0 * correct / pred.size());
+    char line[512];
+    std::snprintf(line, sizeof(line), "| %s | %lld | %lld | %.2f | %.0f | %s |\n", r.topic.c_str(),
+                  (long long)r.frames, (long long)r.windows, r.seconds,
+                  r.seconds > 0 ? r.frames / r.seconds : 0.0, accuracy);
+    std::cout << line;
+  }
+  if (any_truth) std::cout << "\n" << eval.Report().ToMarkdown();
+  if (!a.bag.out.empty()) std::cerr << "pn4d batch: labels written to " << a.bag.out << "\n";
+  return 0;
+}
 
 std::string Runs(const std::vector<int>& labels) {
   std::string out;
@@ -39,7 +103,8 @@ Registration reg([](CLI::App& app) {
   auto a = std::make_shared<BatchArgs>();
   CLI::App* cmd = app.add_subcommand(
       "batch",
-      "Label a whole sequence with pn4d-serve's offline model (Synth4D or a stream range)");
+      "Label a whole sequence with pn4d-serve's offline model (Synth4D or a stream range), or "
+      "relabel a ROS 2 bag offline (--bag)");
   clients::AddClientFlags(cmd, &a->flags);
   cmd->add_option("--synth4d-episode", a->episode,
                   "Generate this Synth4D episode and send it inline");
@@ -51,14 +116,34 @@ Registration reg([](CLI::App& app) {
   cmd->add_option("--last-seq", a->last, "Last seq of the range")->capture_default_str();
   cmd->add_option("--timeout-ms", a->timeout_ms, "Wait this long for the reply")
       ->capture_default_str();
+  cmd->add_option("--bag", a->bag.bag,
+                  "Relabel this ROS 2 bag (rosbag2 sqlite3 directory or .db3) here, without the "
+                  "service: every PointCloud2 topic is one stream");
+  cmd->add_option("--model", a->model,
+                  "--bag: the offline model (default models/synth4d_small_offline.pn4d)");
+  cmd->add_option("--topic", a->bag.topics, "--bag: label only these PointCloud2 topics");
+  cmd->add_option("--window", a->bag.window.window,
+                  "--bag: frames in one offline pass; longer sequences go in overlapping windows")
+      ->check(CLI::Range(1, 1 << 20))
+      ->capture_default_str();
+  cmd->add_option("--overlap", a->bag.window.overlap,
+                  "--bag: frames shared by consecutive windows (even, < --window)")
+      ->capture_default_str();
+  cmd->add_option("--labels-out", a->bag.out,
+                  "--bag: write the labels to this new bag (pn4d_msgs/msg/FrameLabels on "
+                  "<topic>/labels)");
+  cmd->add_option("--threads", a->bag.window.run.threads, "--bag: threads in the model")
+      ->check(CLI::Range(1, 256))
+      ->capture_default_str();
   cmd->callback([a]() {
     auto fail = [](const std::string& m, int code) {
       std::cerr << "pn4d batch: " << m << "\n";
       SetExitCode(code);
     };
-    if ((a->episode >= 0) == !a->stream.empty()) {
-      return fail("give exactly one of --synth4d-episode and --stream", 2);
+    if ((a->episode >= 0) + !a->stream.empty() + !a->bag.bag.empty() != 1) {
+      return fail("give exactly one of --synth4d-episode, --stream and --bag", 2);
     }
+    if (!a->bag.bag.empty()) return SetExitCode(RunBag(*a));
     msg::BatchRequest req;
     datasets::Episode ep;
     if (a->episode >= 0) {

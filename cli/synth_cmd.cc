@@ -1,6 +1,7 @@
-// pn4d synth: generates a Synth4D dataset into an HOI4D-layout HDF5 file, or
+// pn4d synth: generates a Synth4D dataset into an HOI4D-layout HDF5 file,
 // into a stream recording (an --out ending in .pn4drec) for replay and load
-// tests. Episodes are generated on --threads workers and written in order.
+// tests, or into a ROS 2 bag (--bag DIR, rosbag2's sqlite3 layout).
+// Episodes are generated on --threads workers and written in order.
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -12,6 +13,8 @@
 #include "cli/commands.h"
 #include "datasets/hoi4d_h5.h"
 #include "datasets/recording.h"
+#include "datasets/ros_cdr.h"
+#include "datasets/rosbag2_sqlite.h"
 #include "datasets/synth4d.h"
 
 namespace pn4d::cli {
@@ -19,6 +22,7 @@ namespace {
 
 struct SynthArgs {
   std::string out;
+  std::string bag;
   int64_t episodes = 100;
   int64_t first = 0;
   int frames = 64;
@@ -111,6 +115,64 @@ class RecordingSink : public Sink {
   double fps_;
 };
 
+// Each episode becomes one robot of a ROS 2 bag: its frames as
+// sensor_msgs/msg/PointCloud2 on /synth4d_<episode>/points (frame_id
+// "synth4d-<episode>", the stream id) and its ground truth as
+// pn4d_msgs/msg/FrameLabels on /synth4d_<episode>/ground_truth, both stamped
+// kBagEpochNs + frame / fps: every episode starts at the same instant, as
+// robots recorded side by side.
+class BagSink : public Sink {
+ public:
+  static constexpr int64_t kBagEpochNs = 1'700'000'000'000'000'000;  // 2023-11-14
+  BagSink(std::unique_ptr<datasets::Rosbag2Writer> w, double fps,
+          const datasets::ClassNames& classes)
+      : writer_(std::move(w)), fps_(fps), classes_(classes) {}
+  Status Write(const datasets::Episode& e) override {
+    const std::string ns = "/synth4d_" + std::to_string(e.id);
+    const std::string stream = "synth4d-" + std::to_string(e.id);
+    int64_t points = 0, truth = 0;
+    PN4D_RETURN_IF_ERROR(writer_->AddTopic(ns + "/points", datasets::kPointCloud2Type,
+                                           datasets::OfferedQosYaml(datasets::BagQos::kSensorData),
+                                           &points));
+    PN4D_RETURN_IF_ERROR(writer_->AddTopic(ns + "/ground_truth", datasets::kFrameLabelsType,
+                                           datasets::OfferedQosYaml(datasets::BagQos::kReliable),
+                                           &truth));
+    for (int f = 0; f < e.num_frames(); ++f) {
+      const int64_t stamp = kBagEpochNs + static_cast<int64_t>(f * 1e9 / fps_);
+      PN4D_RETURN_IF_ERROR(
+          writer_->Write(points, stamp,
+                         datasets::SerializePointCloud2(
+                             datasets::PointCloud2FromXyz(e.frames[f], stream, stamp))));
+      datasets::RosFrameLabels l;
+      l.stream_id = stream;
+      l.seq = static_cast<uint64_t>(stamp);
+      l.source_stamp_ns = stamp;
+      l.episode_id = static_cast<uint64_t>(e.id);
+      l.frame_index = static_cast<uint64_t>(f);
+      l.action_label = e.action_labels[f];
+      if (l.action_label < static_cast<int>(classes_.action.size())) {
+        l.action_name = classes_.action[l.action_label];
+      }
+      l.confidence = 1;
+      l.clip_label = e.clip_label;
+      l.clip_confidence = 1;
+      if (e.has_point_labels()) {
+        l.point_labels.assign(e.point_labels[f].begin(), e.point_labels[f].end());
+      }
+      l.points_in = static_cast<uint32_t>(e.frames[f].rows());
+      l.served_by = "ground truth";
+      PN4D_RETURN_IF_ERROR(writer_->Write(truth, stamp, datasets::SerializeFrameLabels(l)));
+    }
+    return Status::Ok();
+  }
+  Status Close() override { return writer_->Close(); }
+
+ private:
+  std::unique_ptr<datasets::Rosbag2Writer> writer_;
+  double fps_;
+  datasets::ClassNames classes_;
+};
+
 int Run(const SynthArgs& a) {
   datasets::Synth4DConfig c;
   c.seed = a.seed;
@@ -128,14 +190,22 @@ int Run(const SynthArgs& a) {
     std::cerr << "pn4d synth: " << s.ToString() << "\n";
     return 2;
   }
+  if (a.out.empty() == a.bag.empty()) {
+    std::cerr << "pn4d synth: give exactly one of --out F (.h5 or .pn4drec) and --bag DIR\n";
+    return 2;
+  }
   const bool recording = EndsWith(a.out, ".pn4drec");
-  if (!recording && a.points == 0) {
+  if (!recording && a.bag.empty() && a.points == 0) {
     std::cerr << "pn4d synth: --points 0 (every LiDAR return) needs a recording (--out "
-                 "F.pn4drec); HDF5 stores a fixed N per frame\n";
+                 "F.pn4drec) or a bag (--bag DIR); HDF5 stores a fixed N per frame\n";
     return 2;
   }
   std::unique_ptr<Sink> sink;
-  if (recording) {
+  if (!a.bag.empty()) {
+    std::unique_ptr<datasets::Rosbag2Writer> w;
+    s = datasets::Rosbag2Writer::Create(a.bag, {}, &w);
+    if (s.ok()) sink = std::make_unique<BagSink>(std::move(w), a.fps, gen->classes());
+  } else if (recording) {
     std::unique_ptr<datasets::RecordingWriter> w;
     s = datasets::RecordingWriter::Open(a.out, false, &w);
     if (s.ok()) sink = std::make_unique<RecordingSink>(std::move(w), a.fps);
@@ -211,7 +281,7 @@ int Run(const SynthArgs& a) {
   if (!a.quiet) {
     std::cerr << "pn4d synth: wrote " << a.episodes << " episodes x " << a.frames << " frames x "
               << (a.points == 0 ? std::string("all") : std::to_string(a.points)) << " points to "
-              << a.out << "\n";
+              << (a.bag.empty() ? a.out : a.bag + " (a ROS 2 bag)") << "\n";
   }
   return 0;
 }
@@ -219,9 +289,13 @@ int Run(const SynthArgs& a) {
 const Registration kRegistration([](CLI::App& app) {
   auto args = std::make_shared<SynthArgs>();
   CLI::App* cmd = app.add_subcommand(
-      "synth", "Generate a Synth4D dataset (HOI4D-layout HDF5, or a .pn4drec recording)");
-  cmd->add_option("--out", args->out, "Output file: F.h5, or F.pn4drec for a stream recording")
-      ->required();
+      "synth",
+      "Generate a Synth4D dataset (HOI4D-layout HDF5, a .pn4drec recording, or a ROS 2 bag)");
+  cmd->add_option("--out", args->out, "Output file: F.h5, or F.pn4drec for a stream recording");
+  cmd->add_option("--bag", args->bag,
+                  "Write a ROS 2 bag (rosbag2 sqlite3) into new directory DIR: per episode, "
+                  "PointCloud2 on /synth4d_<e>/points and ground truth on "
+                  "/synth4d_<e>/ground_truth");
   cmd->add_option("--episodes", args->episodes, "Number of episodes")
       ->check(CLI::Range(1, 100000000));
   cmd->add_option("--first-episode", args->first,

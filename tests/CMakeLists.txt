@@ -43,6 +43,11 @@ foreach(component common engine datasets train service clients)
   endif()
 endforeach()
 
+# `pn4d batch --bag`: relabelling a ROS 2 bag offline, against Model::Forward.
+if(TARGET pn4d_bag_batch)
+  pn4d_add_test(NAME cli_bag_batch_test SOURCES cli/bag_batch_test.cc LIBS pn4d_bag_batch)
+endif()
+
 # The pn4d command line, end to end.
 if(TARGET pn4d)
   add_test(NAME infer_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli/infer_cli_test.sh $<TARGET_FILE:pn4d>)
