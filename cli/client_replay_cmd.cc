@@ -1,6 +1,6 @@
 // pn4d replay: M simulated robots replaying Synth4D episodes (or a stream
-// recording) to pn4d-serve at R Hz (native PointFrame or ROS 2 PointCloud2), then the online
-// accuracy against ground truth and the client-side latency, as a markdown table.
+// recording, or a ROS 2 bag) to pn4d-serve at R Hz (native PointFrame or ROS 2 PointCloud2), then
+// the online accuracy against ground truth and the client-side latency, as a markdown table.
 #include <iostream>
 
 #include "cli/commands.h"
@@ -56,7 +56,16 @@ Registration reg([](CLI::App& app) {
                   "Replay a stream recording (.pn4drec, from `pn4d synth --out F.pn4drec`) "
                   "instead of generating Synth4D")
       ->check(CLI::ExistingFile);
+  cmd->add_option("--bag", a->opt.bag,
+                  "Replay a ROS 2 bag (rosbag2 sqlite3, e.g. from `pn4d synth --bag DIR`): robot i "
+                  "replays its i-th PointCloud2 topic, scored against the bag's ground truth")
+      ->check(CLI::ExistingPath);
+  cmd->add_option("--speed", a->opt.speed,
+                  "Pace a bag or recording by its timestamps, this many times faster (1 = as "
+                  "recorded; default for --bag) instead of at --rate")
+      ->check(CLI::Range(0.001, 100000.0));
   cmd->callback([a]() {
+    if (!a->opt.bag.empty() && a->opt.speed == 0) a->opt.speed = 1;
     a->opt.format = a->format == "native" ? clients::ReplayFormat::kNative
                                           : clients::ReplayFormat::kPointCloud2;
     a->opt.synth.seed = a->seed;
@@ -66,8 +75,18 @@ Registration reg([](CLI::App& app) {
     Status st = clients::Client::Create(a->flags.ToOptions("pn4d-replay"), &client);
     clients::ReplayReport report;
     if (st.ok()) {
-      std::cerr << "replaying " << a->opt.robots << " robots x " << a->opt.episodes_per_robot
-                << " episodes at " << a->opt.rate_hz << " Hz\n";
+      if (!a->opt.bag.empty() || !a->opt.recording.empty()) {
+        std::cerr << "replaying " << a->opt.robots << " robots from "
+                  << (a->opt.bag.empty() ? a->opt.recording : a->opt.bag);
+        if (a->opt.speed > 0) {
+          std::cerr << " at " << a->opt.speed << "x the recorded rate\n";
+        } else {
+          std::cerr << " at " << a->opt.rate_hz << " Hz\n";
+        }
+      } else {
+        std::cerr << "replaying " << a->opt.robots << " robots x " << a->opt.episodes_per_robot
+                  << " episodes at " << a->opt.rate_hz << " Hz\n";
+      }
       st = clients::RunReplay(
           client.get(), a->opt,
           [](int64_t sent, int64_t labels) {

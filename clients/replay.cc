@@ -12,6 +12,8 @@
 
 #include "clients/point_cloud2.h"
 #include "common/format.h"
+#include "datasets/ros_cdr.h"
+#include "datasets/rosbag2_sqlite.h"
 
 namespace pn4d::clients {
 namespace {
@@ -42,14 +44,69 @@ Status LoadRecording(const std::string& path,
   return Status::Ok();
 }
 
+// Every PointCloud2 topic of a ROS 2 bag as a recorded stream (stamped with
+// its messages' timestamps), with the ground truth beside it, if any.
+Status LoadBag(const std::string& path, std::vector<std::vector<datasets::RecordedFrame>>* out) {
+  std::unique_ptr<datasets::Rosbag2Reader> bag;
+  PN4D_RETURN_IF_ERROR(datasets::Rosbag2Reader::Open(path, &bag));
+  for (const datasets::BagTopic& topic : bag->topics()) {
+    if (topic.type != datasets::kPointCloud2Type) continue;
+    std::map<int64_t, datasets::RosFrameLabels> truth;  // by source stamp
+    const size_t slash = topic.name.rfind('/');
+    const datasets::BagTopic* gt = bag->FindTopic(topic.name.substr(0, slash) + "/ground_truth");
+    if (gt != nullptr && gt->type == datasets::kFrameLabelsType) {
+      datasets::BagReadFilter f;
+      f.topic_ids = {gt->id};
+      PN4D_RETURN_IF_ERROR(bag->Read(f, [&](const datasets::BagMessage& m) {
+        datasets::RosFrameLabels l;
+        PN4D_RETURN_IF_ERROR(datasets::DeserializeFrameLabels(m.data.data(), m.data.size(), &l)
+                                 .WithContext(path + " " + gt->name));
+        truth[l.source_stamp_ns] = std::move(l);
+        return Status::Ok();
+      }));
+    }
+    std::vector<datasets::RecordedFrame> frames;
+    datasets::BagReadFilter f;
+    f.topic_ids = {topic.id};
+    datasets::RosPointCloud2 cloud;
+    PN4D_RETURN_IF_ERROR(bag->Read(f, [&](const datasets::BagMessage& m) {
+      const std::string where = path + " " + topic.name + " message " + std::to_string(m.id);
+      PN4D_RETURN_IF_ERROR(datasets::DeserializePointCloud2(m.data.data(), m.data.size(), &cloud)
+                               .WithContext(where));
+      datasets::RecordedFrame r;
+      PN4D_RETURN_IF_ERROR(datasets::XyzFromPointCloud2(cloud, &r.points).WithContext(where));
+      r.stream_id = cloud.frame_id;
+      r.seq = frames.size();
+      r.stamp_ns = m.timestamp_ns;
+      const auto t = truth.find(cloud.stamp_ns());
+      if (t != truth.end()) {
+        r.action_label = t->second.action_label;
+        r.clip_label = t->second.clip_label;
+        r.episode_id = static_cast<int64_t>(t->second.episode_id);
+      }
+      frames.push_back(std::move(r));
+      return Status::Ok();
+    }));
+    if (!frames.empty()) out->push_back(std::move(frames));
+  }
+  if (out->empty()) {
+    return Status::InvalidArgument("bag " + path + " holds no " +
+                                   std::string(datasets::kPointCloud2Type) + " message");
+  }
+  return Status::Ok();
+}
+
 // One recorded stream as a sequence with its recorded ground truth (-1 where
-// the recording has none, which then never counts as correct).
-Status ToEpisode(const std::vector<datasets::RecordedFrame>& frames, datasets::Episode* ep) {
+// the recording has none, which then never counts as correct) and stamps.
+Status ToEpisode(const std::vector<datasets::RecordedFrame>& frames, datasets::Episode* ep,
+                 std::vector<int64_t>* stamps) {
   *ep = datasets::Episode();
+  stamps->clear();
   ep->id = frames.front().episode_id < 0 ? 0 : frames.front().episode_id;
   for (const auto& f : frames) {
     ep->frames.push_back(f.points);
     ep->action_labels.push_back(f.action_label);
+    stamps->push_back(f.stamp_ns);
   }
   return Status::Ok();
 }
@@ -82,10 +139,15 @@ Status RunReplay(Client* client, const ReplayOptions& opt,
   }
   std::unique_ptr<datasets::Synth4D> synth;
   std::vector<std::vector<datasets::RecordedFrame>> recorded;  // per recorded stream
-  if (opt.recording.empty()) {
-    PN4D_RETURN_IF_ERROR(datasets::Synth4D::Create(opt.synth, &synth));
-  } else {
+  if (!opt.recording.empty() && !opt.bag.empty()) {
+    return Status::InvalidArgument("replay takes a recording or a bag, not both");
+  }
+  if (!opt.bag.empty()) {
+    PN4D_RETURN_IF_ERROR(LoadBag(opt.bag, &recorded));
+  } else if (!opt.recording.empty()) {
     PN4D_RETURN_IF_ERROR(LoadRecording(opt.recording, &recorded));
+  } else {
+    PN4D_RETURN_IF_ERROR(datasets::Synth4D::Create(opt.synth, &synth));
   }
 
   std::mutex mu;
@@ -153,15 +215,26 @@ Status RunReplay(Client* client, const ReplayOptions& opt,
         const int64_t index =
             opt.first_episode + static_cast<int64_t>(r) * opt.episodes_per_robot + k;
         datasets::Episode ep;
-        const Status gen = recorded.empty() ? synth->Generate(index, &ep)
-                                            : ToEpisode(recorded[r % recorded.size()], &ep);
+        std::vector<int64_t> stamps;
+        const Status gen = recorded.empty()
+                               ? synth->Generate(index, &ep)
+                               : ToEpisode(recorded[r % recorded.size()], &ep, &stamps);
         if (!gen.ok()) {
           errors[r] = gen;
           return;
         }
+        const auto first = next;
         for (int t = 0; t < ep.num_frames(); ++t) {
-          std::this_thread::sleep_until(next);
-          next += period;
+          if (opt.speed > 0 && !stamps.empty()) {
+            // As recorded, `speed` times faster.
+            next = first +
+                   std::chrono::duration_cast<Clock::duration>(
+                       std::chrono::duration<double>((stamps[t] - stamps[0]) * 1e-9 / opt.speed));
+            std::this_thread::sleep_until(next);
+          } else {
+            std::this_thread::sleep_until(next);
+            next += period;
+          }
           const int64_t stamp = std::chrono::duration_cast<std::chrono::nanoseconds>(
                                     std::chrono::system_clock::now().time_since_epoch())
                                     .count();

@@ -38,6 +38,14 @@ struct ReplayOptions {
   // Synth4D: robot i replays recorded stream i mod S (S streams in the file),
   // with the recorded ground truth; episodes_per_robot is ignored.
   std::string recording;
+  // Or from this ROS 2 bag (rosbag2 sqlite3): each sensor_msgs/msg/PointCloud2
+  // topic is a recorded stream, in topic order, its ground truth the
+  // pn4d_msgs/msg/FrameLabels topic "<namespace>/ground_truth" beside it
+  // (what `pn4d synth --bag` writes).
+  std::string bag;
+  // > 0: recorded streams are paced by their recorded timestamps, this many
+  // times faster (1 = as recorded) instead of at rate_hz.
+  double speed = 0;
   int trailing_wait_ms = 3000;  // after the last frame, wait this long for labels
   int replicas = 1;             // wait for this many service replicas before sending
 };

@@ -3,10 +3,13 @@
 // inside this test's private network namespace.
 #include <gtest/gtest.h>
 #include <signal.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
+#include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <thread>
 
 #include "tests/service/serve_process.h"
@@ -71,6 +74,44 @@ TEST(ClientsE2E, ReplayMonitorAndBatchAgainstTheRealService) {
       << ReadFile(dir + "/replay_rec.log");
   EXPECT_NE(ReadFile(dir + "/replay_rec.log").find("| rec-1 |"), std::string::npos);
 
+  // A ROS 2 bag of the same episodes as a direct replay: the same frames to
+  // the same stream ids (the second run's seq going back resets the
+  // sessions), so the same labels and the same accuracy, row for row.
+  const std::string bag = dir + "/replay_bag_" + std::to_string(::getpid());
+  std::filesystem::remove_all(bag);
+  ASSERT_EQ(RunToExit({PN4D_CLI_BIN, "synth", "--bag", bag, "--episodes", "2", "--frames", "12",
+                       "--points", "256"},
+                      dir + "/synth_bag.log", 60000),
+            0)
+      << ReadFile(dir + "/synth_bag.log");
+  EXPECT_EQ(cli({"replay", "--robots", "2", "--rate", "40", "--frames", "12", "--points", "256",
+                 "--stream-prefix", "same-"},
+                "replay_direct.log"),
+            0)
+      << ReadFile(dir + "/replay_direct.log");
+  EXPECT_EQ(
+      cli({"replay", "--bag", bag, "--robots", "2", "--speed", "3", "--stream-prefix", "same-"},
+          "replay_bag.log"),
+      0)
+      << ReadFile(dir + "/replay_bag.log");
+  // "| stream | sent | labelled | dropped | refused | accuracy % |": the
+  // first six columns of every row.
+  auto accuracy_rows = [](const std::string& log) {
+    std::vector<std::string> rows;
+    std::istringstream in(log);
+    for (std::string line; std::getline(in, line);) {
+      if (line.rfind("| same-", 0) != 0 && line.rfind("| total", 0) != 0) continue;
+      size_t at = 0;
+      for (int bar = 0; bar < 6 && at != std::string::npos; ++bar) at = line.find('|', at + 1);
+      rows.push_back(line.substr(0, at));
+    }
+    return rows;
+  };
+  const auto direct_rows = accuracy_rows(ReadFile(dir + "/replay_direct.log"));
+  EXPECT_EQ(direct_rows.size(), 3u) << ReadFile(dir + "/replay_direct.log");
+  EXPECT_EQ(accuracy_rows(ReadFile(dir + "/replay_bag.log")), direct_rows)
+      << ReadFile(dir + "/replay_bag.log");
+
   EXPECT_EQ(cli({"monitor", "--count", "2"}, "monitor.log"), 0) << ReadFile(dir + "/monitor.log");
   const std::string monitor = ReadFile(dir + "/monitor.log");
   EXPECT_NE(monitor.find("robot-0"), std::string::npos) << monitor;
@@ -94,6 +135,7 @@ TEST(ClientsE2E, ReplayMonitorAndBatchAgainstTheRealService) {
                 "batch_missing.log"),
             1);
   EXPECT_EQ(serve.Stop(SIGINT, 15000), 0) << serve.Log();
+  std::filesystem::remove_all(bag);
 }
 
 TEST(ClientsE2E, MisuseExitsNonZeroWithOneLine) {
