@@ -238,7 +238,12 @@ void Pipeline::RunTurn(std::shared_ptr<Session> s) {
       histograms_.end_to_end.Record(end_to_end);
       histograms_.step.Record(label.latency().extract_ns() + label.latency().temporal_ns());
       histograms_.queue_wait.Record(label.latency().queue_wait_ns());
-      if (label.status() != msg::STATUS_MODEL_ERROR) s->Retain(SharedFrame(std::move(frame)));
+      if (label.status() != msg::STATUS_MODEL_ERROR) {
+        SharedFrame shared(std::move(frame));
+        // The store takes a reference, not a copy; a full queue counts it.
+        if (recorder_ != nullptr) recorder_->Record(shared, w.engine.sample_seed(), label);
+        s->Retain(std::move(shared));
+      }
     } else {
       log_->Warn(Problem::kDuplicateSeq, "stream '" + s->stream_id() + "': duplicate seq " +
                                              std::to_string(frame->seq) + " dropped");

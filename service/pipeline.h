@@ -33,6 +33,7 @@
 #include "service/label_sink.h"
 #include "service/latency_histogram.h"
 #include "service/rate_limited_log.h"
+#include "service/recording_store.h"
 #include "service/session.h"
 #include "service/telemetry_report.h"
 
@@ -110,6 +111,10 @@ class Pipeline {
   };
   // Called under the table lock for every new stream; set before Start.
   void SetNewStreamPolicy(std::function<NewStream(const std::string& stream_id)> policy);
+
+  // Every labelled frame (not model errors) also goes to `store`
+  // (docs/design/recording.md), which must outlive the pipeline. Before Start.
+  void SetRecorder(RecordingStore* store) { recorder_ = store; }
 
   // Every `every_frames` frames of a stream, the worker that stepped the
   // last one hands `sink` the stream's state (a snapshot). Before Start.
@@ -190,6 +195,7 @@ class Pipeline {
   std::function<NewStream(const std::string&)> new_stream_policy_;
   int snapshot_every_frames_ = 0;
   std::function<void(msg::StreamState*)> snapshot_sink_;
+  RecordingStore* recorder_ = nullptr;
   const Model& model_;
   const PipelineOptions options_;
   LabelSink* sink_;

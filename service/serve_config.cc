@@ -69,6 +69,10 @@ void FillServeDefaults(proto::ServeConfig* c) {
     f->set_snapshot_every_frames(f->replication() >= 2 ? -1 : 64);
   }
   if (f->standby_retain_frames() == 0) f->set_standby_retain_frames(128);
+  proto::RecordingConfig* r = c->mutable_recording();
+  if (r->batch_messages() == 0) r->set_batch_messages(256);
+  if (r->queue_capacity() == 0) r->set_queue_capacity(4096);
+  if (r->prune_interval_ms() == 0) r->set_prune_interval_ms(1000);
 }
 
 Status ValidateServeConfig(const proto::ServeConfig& c) {
@@ -139,6 +143,19 @@ Status ValidateServeConfig(const proto::ServeConfig& c) {
                                      "]: empty, expected a ROS 2 topic name");
     }
   }
+  const proto::RecordingConfig& r = c.recording();
+  if (r.enabled() && r.dir().empty()) {
+    return Status::InvalidArgument(
+        "recording.dir: empty with recording.enabled, expected the store's bag directory");
+  }
+  PN4D_RETURN_IF_ERROR(Range("recording.batch_messages", r.batch_messages(), 1, 1'000'000));
+  PN4D_RETURN_IF_ERROR(Range("recording.queue_capacity", r.queue_capacity(), 1, 10'000'000));
+  PN4D_RETURN_IF_ERROR(Range("recording.max_age_ms", r.max_age_ms(), 0, int64_t{1} << 50));
+  PN4D_RETURN_IF_ERROR(
+      Range("recording.max_bytes_per_topic", r.max_bytes_per_topic(), 0, int64_t{1} << 50));
+  PN4D_RETURN_IF_ERROR(
+      Range("recording.max_total_bytes", r.max_total_bytes(), 0, int64_t{1} << 50));
+  PN4D_RETURN_IF_ERROR(Range("recording.prune_interval_ms", r.prune_interval_ms(), 1, 86'400'000));
   if (c.security().dir().empty() && !c.security().identity().empty()) {
     return Status::InvalidArgument("security.identity: '" + c.security().identity() +
                                    "' without security.dir, expected a scripts/pki.sh directory");

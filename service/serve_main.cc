@@ -55,7 +55,7 @@ std::string ModelLoadError(const std::string& field, const std::string& flag,
 
 struct Overrides {
   std::string model, offline_model, profiles, profile, log_level, backpressure, replica,
-      discovery_servers, initial_peers, metrics_address, security_dir, identity;
+      discovery_servers, initial_peers, metrics_address, security_dir, identity, record;
   std::vector<std::string> pointcloud2;
   int domain = -1, metrics_port = -1, workers = 0, max_sessions = 0, idle_timeout_ms = 0,
       telemetry_period_ms = 0, replication = 0;
@@ -74,6 +74,10 @@ Status ApplyOverrides(const Overrides& o, pn4d::proto::ServeConfig* c) {
   if (!o.profiles.empty()) c->set_dds_profiles_file(o.profiles);
   if (!o.profile.empty()) c->set_dds_participant_profile(o.profile);
   if (!o.log_level.empty()) c->set_log_level(o.log_level);
+  if (!o.record.empty()) {
+    c->mutable_recording()->set_enabled(true);
+    c->mutable_recording()->set_dir(o.record);
+  }
   if (o.domain >= 0) c->set_domain_id(o.domain);
   if (o.workers > 0) c->mutable_pipeline()->set_workers(o.workers);
   if (o.max_sessions > 0) c->mutable_pipeline()->set_max_sessions(o.max_sessions);
@@ -108,8 +112,8 @@ Status ApplyOverrides(const Overrides& o, pn4d::proto::ServeConfig* c) {
 
 void Report(const pn4d::proto::ServeConfig& c, svc::Pipeline& pipeline, svc::BatchService& batch,
             svc::DdsService& dds, const svc::StreamOwnership& ownership,
-            const svc::FleetController* fleet, svc::MetricsHttp* http, uint64_t index,
-            bool final_report) {
+            const svc::FleetController* fleet, svc::MetricsHttp* http,
+            const svc::RecordingStore* store, uint64_t index, bool final_report) {
   pn4d::msg::Telemetry t;
   t.service_id(c.service_id());
   t.stamp_ns(WallNs());
@@ -128,6 +132,13 @@ void Report(const pn4d::proto::ServeConfig& c, svc::Pipeline& pipeline, svc::Bat
     t.streams_handed_over(fleet->streams_handed_over());
     t.streams_adopted(pipeline.streams_adopted());
     t.states_copied(fleet->states_copied());
+  }
+  if (store != nullptr) {
+    t.recording_frames(store->frames_recorded());
+    t.recording_frames_dropped(store->frames_not_recorded());
+    t.recording_store_bytes(store->store_bytes());
+    t.recording_write_lag_ns(store->write_lag_ns());
+    t.recording_retention_deleted(store->retention_messages_deleted());
   }
   if (const svc::LabelGate* gate = dds.label_gate()) {
     t.streams_taken_over(gate->promotions());
@@ -199,6 +210,9 @@ int main(int argc, char** argv) {
   app.add_option("--metrics-address", o.metrics_address,
                  "IPv4 address the metrics port binds (metrics.address; 0.0.0.0)");
   app.add_option("--log-level", o.log_level, "trace|debug|info|warn|error|critical|off");
+  app.add_option("--record", o.record,
+                 "Record every stream's frames and labels into this ROS 2 bag directory "
+                 "(recording { enabled: true dir: DIR }, docs/design/recording.md)");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -280,7 +294,19 @@ int main(int argc, char** argv) {
     dds.EnableFleet(&ownership, self);
   }
   if (Status st = dds.OpenWriters(); !st.ok()) return Fail(st.message());
+  // Before the pipeline, so that it outlives the workers that feed it.
+  std::unique_ptr<svc::RecordingStore> store;
+  if (config.recording().enabled()) {
+    const Status st = svc::RecordingStore::Open(
+        svc::RecordingOptionsFromConfig(config.recording(), model->config().num_points()), &store);
+    if (!st.ok()) return Fail(st.ToString());
+    spdlog::info("recording every stream into {} (rosbag2 sqlite3)", config.recording().dir());
+  }
   svc::Pipeline pipeline(*model, svc::PipelineOptionsFromConfig(config), &dds, &log);
+  if (store) {
+    pipeline.SetRecorder(store.get());
+    store->Start();
+  }
   std::unique_ptr<svc::FleetController> fleet;
   if (fleet_config.enabled()) {
     svc::FleetController::Outputs outputs;
@@ -352,8 +378,8 @@ int main(int argc, char** argv) {
       if (fleet) http->SetMembershipSettled(fleet->serving());
     }
     if (SteadyNs() >= next_report) {
-      Report(config, pipeline, batch, dds, ownership, fleet.get(), http.get(), report_index++,
-             false);
+      Report(config, pipeline, batch, dds, ownership, fleet.get(), http.get(), store.get(),
+             report_index++, false);
       next_report += period_ns;
     }
   }
@@ -368,7 +394,17 @@ int main(int argc, char** argv) {
   batch.Stop();
   const bool drained = pipeline.Drain(static_cast<int64_t>(config.drain_timeout_ms()) * 1'000'000);
   if (!drained) spdlog::warn("drain timed out; frames left were counted as dropped_shutdown");
-  Report(config, pipeline, batch, dds, ownership, fleet.get(), http.get(), report_index, true);
+  if (store) {
+    // Every labelled frame is queued by now: write, commit, metadata.yaml.
+    if (const Status st = store->Stop(); !st.ok()) {
+      spdlog::error("recording store {}: {}", store->dir(), st.ToString());
+    } else {
+      spdlog::info("recording store {}: {} frames, {} payload bytes, {} not recorded", store->dir(),
+                   store->frames_recorded(), store->store_bytes(), store->frames_not_recorded());
+    }
+  }
+  Report(config, pipeline, batch, dds, ownership, fleet.get(), http.get(), store.get(),
+         report_index, true);
   // Give reliable readers a moment to acknowledge the last labels and report.
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
   // Everything a subscriber needs is published. Fast DDS 2.9 can deadlock

@@ -22,3 +22,8 @@ uint64 labels_recovered
 uint64 states_copied
 uint64 samples_oversized
 uint64 samples_malformed
+uint64 recording_frames
+uint64 recording_frames_dropped
+uint64 recording_store_bytes
+uint64 recording_write_lag_ns
+uint64 recording_retention_deleted
