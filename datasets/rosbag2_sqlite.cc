@@ -444,10 +444,15 @@ Status Rosbag2Writer::Close() {
 Status Rosbag2Reader::Open(const std::string& path, std::unique_ptr<Rosbag2Reader>* out) {
   std::unique_ptr<Rosbag2Reader> r(new Rosbag2Reader());
   PN4D_RETURN_IF_ERROR(FindDb3(path, &r->db_path_));
-  // Read-write open so that a WAL left by a killed writer is recovered;
-  // nothing here writes.
+  // Read-write when allowed, so that a WAL left by a killed writer is
+  // recovered (nothing here writes); read-only for a bag we may not write.
   if (sqlite3_open_v2(r->db_path_.c_str(), &r->db_, SQLITE_OPEN_READWRITE, nullptr) != SQLITE_OK) {
-    return SqlError(r->db_, r->db_path_, "cannot open the database");
+    sqlite3_close(r->db_);
+    r->db_ = nullptr;
+    if (sqlite3_open_v2(r->db_path_.c_str(), &r->db_, SQLITE_OPEN_READONLY, nullptr) !=
+        SQLITE_OK) {
+      return SqlError(r->db_, r->db_path_, "cannot open the database");
+    }
   }
   sqlite3_busy_timeout(r->db_, 5000);
   {

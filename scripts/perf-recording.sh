@@ -11,7 +11,8 @@
 #      frames labelled with --window 256 (one pass) and smaller windows.
 # Usage: scripts/netns-exec.sh scripts/perf-recording.sh OUT_DIR
 # Env: RUNS (3), RATE (49.25 Hz per stream: half the 788 frames/s capacity
-# of docs/performance.md), STEP_S (10), DOMAIN (87), BIG (0).
+# of docs/performance.md), STEP_S (10), DOMAIN (87), BIG (0), PARTS (the
+# parts to run: "latency batch stitch").
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bin="$root/build/bin"
@@ -24,7 +25,10 @@ mkdir -p "$out"
 cd "$root"
 log() { echo "== $*" >&2; }
 dds=(--domain "$domain" --dds-profiles config/dds/pn4d_profiles.xml --dds-profile pn4d_shm)
+parts="${PARTS:-latency batch stitch}"
+part() { [[ " $parts " == *" $1 "* ]]; }
 
+if part latency; then
 for r in $(seq 1 "$runs"); do
   for mode in off on; do
     record=()
@@ -72,7 +76,9 @@ print(f"\non/off p99 ratio: median {statistics.median(ratios):.3f}, range {min(r
 print(f"payload bytes/frame (cloud + label): median {statistics.median(per_frame):.0f}; "
       f"file bytes/frame: median {statistics.median(file_per_frame):.0f}")
 EOF
+fi
 
+if part batch; then
 sizes=(1000 10000)
 if [ "${BIG:-0}" = 1 ]; then sizes+=(100000); fi
 for n in "${sizes[@]}"; do
@@ -99,7 +105,9 @@ for n in sizes:
         fps.append(float(row[5]))
     print(f"| {n} | {windows} | {statistics.median(fps):.0f} | {min(fps):.0f}..{max(fps):.0f} |")
 EOF
+fi
 
+part stitch || exit 0
 log "stitching: 20 episodes x 256 frames, one pass against windows"
 rm -rf "$out/stitch"
 "$bin/pn4d" synth --bag "$out/stitch" --episodes 20 --frames 256 --points 1024 --seed 7 \
