@@ -1,6 +1,9 @@
 #include "service/recording_store.h"
 
 #include <spdlog/spdlog.h>
+#include <sys/resource.h>
+#include <sys/syscall.h>
+#include <unistd.h>
 
 #include <chrono>
 #include <cstdio>
@@ -76,6 +79,7 @@ RecordingOptions RecordingOptionsFromConfig(const proto::RecordingConfig& c, int
   o.max_bytes_per_topic = c.max_bytes_per_topic();
   o.max_total_bytes = c.max_total_bytes();
   o.prune_interval_ns = int64_t{c.prune_interval_ms()} * 1'000'000;
+  o.nice = c.nice();
   return o;
 }
 
@@ -100,7 +104,12 @@ RecordingStore::~RecordingStore() { Stop(); }
 
 void RecordingStore::Start() {
   last_commit_ns_ = last_prune_ns_ = SteadyNs();
-  writer_ = std::thread([this] { WriterLoop(); });
+  writer_ = std::thread([this] {
+    // Below the online workers: on a busy machine the store falls behind
+    // (its queue absorbs it, then counts drops) before a stream does.
+    setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), options_.nice);
+    WriterLoop();
+  });
 }
 
 Status RecordingStore::Stop() {

@@ -42,6 +42,7 @@ struct RecordingOptions {
   int64_t max_total_bytes = 0;
   int64_t prune_interval_ns = 1'000'000'000;
   int64_t commit_interval_ns = 200'000'000;  // a partial batch is committed after this long
+  int nice = 10;  // niceness added to the writer thread (Linux nices threads one by one)
 };
 
 // RecordingOptions from a validated config's `recording` and the model's N.

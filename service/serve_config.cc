@@ -73,6 +73,7 @@ void FillServeDefaults(proto::ServeConfig* c) {
   if (r->batch_messages() == 0) r->set_batch_messages(256);
   if (r->queue_capacity() == 0) r->set_queue_capacity(4096);
   if (r->prune_interval_ms() == 0) r->set_prune_interval_ms(1000);
+  if (r->nice() == 0) r->set_nice(10);
 }
 
 Status ValidateServeConfig(const proto::ServeConfig& c) {
@@ -156,6 +157,7 @@ Status ValidateServeConfig(const proto::ServeConfig& c) {
   PN4D_RETURN_IF_ERROR(
       Range("recording.max_total_bytes", r.max_total_bytes(), 0, int64_t{1} << 50));
   PN4D_RETURN_IF_ERROR(Range("recording.prune_interval_ms", r.prune_interval_ms(), 1, 86'400'000));
+  PN4D_RETURN_IF_ERROR(Range("recording.nice", r.nice(), 0, 19));
   if (c.security().dir().empty() && !c.security().identity().empty()) {
     return Status::InvalidArgument("security.identity: '" + c.security().identity() +
                                    "' without security.dir, expected a scripts/pki.sh directory");
