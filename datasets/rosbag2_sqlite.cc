@@ -449,8 +449,7 @@ Status Rosbag2Reader::Open(const std::string& path, std::unique_ptr<Rosbag2Reade
   if (sqlite3_open_v2(r->db_path_.c_str(), &r->db_, SQLITE_OPEN_READWRITE, nullptr) != SQLITE_OK) {
     sqlite3_close(r->db_);
     r->db_ = nullptr;
-    if (sqlite3_open_v2(r->db_path_.c_str(), &r->db_, SQLITE_OPEN_READONLY, nullptr) !=
-        SQLITE_OK) {
+    if (sqlite3_open_v2(r->db_path_.c_str(), &r->db_, SQLITE_OPEN_READONLY, nullptr) != SQLITE_OK) {
       return SqlError(r->db_, r->db_path_, "cannot open the database");
     }
   }
