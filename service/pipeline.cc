@@ -248,7 +248,9 @@ void Pipeline::FinishFrame(Session* s, FramePtr frame, bool labelled, msg::Frame
     if (label->status_detail().empty()) label->status_detail(std::move(w.pending_note));
     w.pending_note.clear();
   }
-  if (snapshot_sink_ && label->status() != msg::STATUS_MODEL_ERROR &&
+  // A frame a rate-aware session did not step leaves frames_seen where the
+  // last step put it: one snapshot per step.
+  if (snapshot_sink_ && label->status() != msg::STATUS_MODEL_ERROR && label->stepped() &&
       w.engine.frames_seen() % snapshot_every_frames_ == 0) {
     msg::StreamState snapshot;
     FillState(*s, &snapshot);
@@ -265,7 +267,12 @@ void Pipeline::FinishFrame(Session* s, FramePtr frame, bool labelled, msg::Frame
   histograms_.end_to_end.Record(end_to_end);
   histograms_.step.Record(label->latency().extract_ns() + label->latency().temporal_ns());
   histograms_.queue_wait.Record(label->latency().queue_wait_ns());
-  if (label->status() != msg::STATUS_MODEL_ERROR) s->Retain(SharedFrame(std::move(frame)));
+  if (label->status() != msg::STATUS_MODEL_ERROR) {
+    SharedFrame shared(std::move(frame));
+    // The store takes a reference, not a copy; a full queue counts it.
+    if (recorder_ != nullptr) recorder_->Record(shared, w.engine.sample_seed(), *label);
+    s->Retain(std::move(shared));
+  }
 }
 
 void Pipeline::EndTurn(std::shared_ptr<Session> s) {

@@ -185,27 +185,34 @@ Status FitClipHeadCommand(const std::string& model_path, const std::string& conf
   PooledSamples samples, val;
   PN4D_RETURN_IF_ERROR(PooledFeatures(*model, data.train, prefixes, threads, &samples));
   PN4D_RETURN_IF_ERROR(PooledFeatures(*model, data.val, {1.0}, threads, &val));
-  // The L2 weight is chosen by clip accuracy on the validation episodes
-  // (their whole-sequence pooled features), ties to the stronger.
+  // The L2 weight is chosen by the cross-entropy on the validation episodes
+  // (their whole-sequence pooled features): on a few dozen episodes the
+  // accuracy ties between weights, the loss does not.
   ClipHead head;
-  double best_val = -1, best_l2 = 0;
+  double best_loss = 1e300, best_val = 0, best_l2 = 0;
   for (double l2 : {1e-1, 1e-2, 1e-3, 1e-4}) {
     ClipHeadFitOptions options;
     options.l2 = l2;
     ClipHead candidate;
     PN4D_RETURN_IF_ERROR(FitClipHead(samples, classes, options, &candidate));
     int64_t correct = 0;
+    double loss = 0;
     for (Eigen::Index i = 0; i < val.features.rows(); ++i) {
       Vec logits = candidate.weight * val.features.row(i).transpose() + candidate.bias.transpose();
       Eigen::Index top;
-      logits.maxCoeff(&top);
+      const float max_logit = logits.maxCoeff(&top);
       correct += top == val.labels[i];
+      loss += std::log((logits.array() - max_logit).exp().sum()) -
+              (logits(val.labels[i]) - max_logit);
     }
-    const double val_acc = 100.0 * static_cast<double>(correct) /
-                           std::max<Eigen::Index>(1, val.features.rows());
-    std::fprintf(stderr, "clip head: l2 %g: training accuracy %.2f%%, validation %.2f%%\n", l2,
-                 candidate.train_accuracy, val_acc);
-    if (val_acc > best_val) {
+    const double rows = static_cast<double>(std::max<Eigen::Index>(1, val.features.rows()));
+    const double val_acc = 100.0 * static_cast<double>(correct) / rows;
+    loss /= rows;
+    std::fprintf(stderr,
+                 "clip head: l2 %g: training accuracy %.2f%%, validation %.2f%% (loss %.4f)\n",
+                 l2, candidate.train_accuracy, val_acc, loss);
+    if (loss < best_loss) {
+      best_loss = loss;
       best_val = val_acc;
       best_l2 = l2;
       head = candidate;

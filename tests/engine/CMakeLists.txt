@@ -3,5 +3,6 @@ pn4d_add_test(NAME engine_tests
           mamba_reference_test.cc threads_test.cc snapshot_test.cc config_test.cc
           step_batch_test.cc
           step_rate_test.cc
+          windowed_forward_test.cc
   LIBS pn4d_engine)
 target_include_directories(engine_tests PRIVATE ${CMAKE_SOURCE_DIR})
