@@ -249,8 +249,7 @@ Registration reg([](CLI::App& app) {
                   "(0: unstamped, every frame steps)")
       ->check(CLI::Range(0.0, 1000.0));
   cmd->add_option_function<std::string>(
-         "--step-rate",
-         [args](const std::string& v) { args->every_frame = v == "every-frame"; },
+         "--step-rate", [args](const std::string& v) { args->every_frame = v == "every-frame"; },
          "model: step at the model's training rate (default); every-frame: step every frame")
       ->check(CLI::IsMember({"model", "every-frame"}));
   cmd->callback([args]() { SetExitCode(Run(*args)); });

@@ -25,8 +25,8 @@ Status MakeBatch(const std::vector<datasets::Episode>& episodes, const std::vect
     const int t = episodes[i].num_frames();
     if (!warp) return t;
     const int warped = datasets::WarpedLength(t, speed);
-    return std::max(kWarpLengthStep, (warped + kWarpLengthStep / 2) / kWarpLengthStep *
-                                         kWarpLengthStep);
+    return std::max(kWarpLengthStep,
+                    (warped + kWarpLengthStep / 2) / kWarpLengthStep * kWarpLengthStep);
   };
   int steps = options.clip_frames;
   for (int64_t i : index) {
@@ -47,9 +47,8 @@ Status MakeBatch(const std::vector<datasets::Episode>& episodes, const std::vect
     std::vector<int> source_frame(source.num_frames());
     std::iota(source_frame.begin(), source_frame.end(), 0);
     if (warp) {
-      source_frame =
-          datasets::TimeWarpIndices(source.num_frames(), length_of(index[b]),
-                                    options.augment_options.time_warp_variation, rng());
+      source_frame = datasets::TimeWarpIndices(source.num_frames(), length_of(index[b]),
+                                               options.augment_options.time_warp_variation, rng());
     }
     const int offset =
         std::uniform_int_distribution<int>(0, static_cast<int>(source_frame.size()) - steps)(rng);

@@ -147,8 +147,9 @@ Status SetClipHead(const ClipHead& head, proto::ModelFile* file) {
       ++replaced;
     } else if (t.name() == "heads.action_rec.bias") {
       if (t.shape_size() != 1 || t.shape(0) != head.bias.size()) {
-        return Status::InvalidArgument("clip head: the file's heads.action_rec.bias does not hold " +
-                                       std::to_string(head.bias.size()) + " values");
+        return Status::InvalidArgument(
+            "clip head: the file's heads.action_rec.bias does not hold " +
+            std::to_string(head.bias.size()) + " values");
       }
       t.set_data(head.bias.data(), sizeof(float) * head.bias.size());
       ++replaced;
@@ -173,8 +174,7 @@ Status FitClipHeadCommand(const std::string& model_path, const std::string& conf
   TrainConfig config;
   PN4D_RETURN_IF_ERROR(LoadTrainConfig(config_path, &config));
   DataSplits data;
-  PN4D_RETURN_IF_ERROR(
-      LoadSplits(config.data(), model->config().num_points(), threads, {}, &data));
+  PN4D_RETURN_IF_ERROR(LoadSplits(config.data(), model->config().num_points(), threads, {}, &data));
   if (data.test.empty()) {
     return Status::InvalidArgument(config_path + ": the data has no test split to score on");
   }
@@ -202,15 +202,15 @@ Status FitClipHeadCommand(const std::string& model_path, const std::string& conf
       Eigen::Index top;
       const float max_logit = logits.maxCoeff(&top);
       correct += top == val.labels[i];
-      loss += std::log((logits.array() - max_logit).exp().sum()) -
-              (logits(val.labels[i]) - max_logit);
+      loss +=
+          std::log((logits.array() - max_logit).exp().sum()) - (logits(val.labels[i]) - max_logit);
     }
     const double rows = static_cast<double>(std::max<Eigen::Index>(1, val.features.rows()));
     const double val_acc = 100.0 * static_cast<double>(correct) / rows;
     loss /= rows;
     std::fprintf(stderr,
-                 "clip head: l2 %g: training accuracy %.2f%%, validation %.2f%% (loss %.4f)\n",
-                 l2, candidate.train_accuracy, val_acc, loss);
+                 "clip head: l2 %g: training accuracy %.2f%%, validation %.2f%% (loss %.4f)\n", l2,
+                 candidate.train_accuracy, val_acc, loss);
     if (loss < best_loss) {
       best_loss = loss;
       best_val = val_acc;

@@ -21,7 +21,7 @@ struct DataSplits {
   datasets::ClassNames classes;
   int action_classes = 0, clip_classes = 0, point_classes = 0;
   double frame_rate_hz = 0;  // of the sequences; 0 = the source does not say
-  std::string description;  // e.g. "synth4d seed 1, T 64, N 256, 200/40/40 episodes"
+  std::string description;   // e.g. "synth4d seed 1, T 64, N 256, 200/40/40 episodes"
 };
 
 // `model_points`: the model's N (the Synth4D frame size when data sets none).

@@ -70,7 +70,7 @@ TEST(StepRateGate, FirstFramesResetsPausesAndStampsGoingBack) {
   const int64_t period = StepRateGate::PeriodNs(10);  // a step every 100 ms
   EXPECT_EQ(period, 100 * ms);
   auto admit = [&](int64_t stamp) { return gate.Admit(stamp, period); };
-  EXPECT_TRUE(admit(kSecond));            // first frame
+  EXPECT_TRUE(admit(kSecond));             // first frame
   EXPECT_FALSE(admit(kSecond + 40 * ms));  // a 25 Hz stream: skipped
   EXPECT_TRUE(admit(kSecond + 90 * ms));   // within an eighth of the period
   gate.Reset();

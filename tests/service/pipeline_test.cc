@@ -529,7 +529,6 @@ TEST_P(PipelineTest, RateAwareSessionsStepAtTheModelRate) {
   }
 }
 
-
 INSTANTIATE_TEST_SUITE_P(Workers, PipelineTest, ::testing::Values(1, 8), [](const auto& info) {
   return info.param == 1 ? std::string("OneStreamPerStep") : "Batch" + std::to_string(info.param);
 });
