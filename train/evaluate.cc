@@ -96,7 +96,7 @@ Status EvaluateEngine(const Model& model, const std::vector<datasets::Episode>& 
     SequenceOutput out;
     PN4D_RETURN_IF_ERROR(
         model.Forward(e.frames, req, opt, &out, 0).WithContext("episode " + std::to_string(e.id)));
-    if (model.config().heads().action_seg_classes() > 0) {
+    if (model.action_head_runs()) {
       std::vector<int> pred;
       for (const FrameOutput& f : out.frames) pred.push_back(f.action_label);
       PN4D_RETURN_IF_ERROR(eval.AddSequence(pred, e.action_labels));

@@ -79,6 +79,9 @@ std::map<std::pair<std::string, uint64_t>, msg::FrameLabels> RecordThroughPipeli
   po.workers = 2;
   po.ring_capacity = 256;
   po.processor.always_point_labels = true;  // labels carry the points the model saw
+  // Every frame steps, whatever the model's rate: a frame a rate-aware
+  // session holds has no point labels to compare the store with.
+  po.processor.rate_aware = false;
   Pipeline p(model, po, &sink, &log);
   p.SetRecorder(store->get());
   (*store)->Start();
