@@ -185,6 +185,15 @@ std::vector<OnlineSession> SessionsAtPositions(const Model& model, int B) {
   return sessions;
 }
 
+// The batched cases' own counters: heap allocations per frame in steady
+// state (bench/malloc_counter.h), the batch and frames per second.
+void ReportBatch(benchmark::State& state, int B, uint64_t allocations, double seconds) {
+  const double frames = static_cast<double>(state.iterations()) * B;
+  state.counters["allocs_per_frame"] = static_cast<double>(allocations) / frames;
+  state.counters["batch"] = B;
+  state.counters["frames_per_s"] = frames / seconds;
+}
+
 // B streams stepped together (Model::StepBatch), at 1 thread, the sessions
 // at different positions (frame (37 b) % 150 of their streams). Reports
 // frames/s per core; with B = 1 in the same run it is the baseline that
@@ -213,11 +222,7 @@ void BM_StepBatch(benchmark::State& state, const std::string& preset) {
     benchmark::DoNotOptimize(st);
   });
   Report(state, B * OnlineFlopsPerFrame(model.config()), threads, seconds);
-  // Heap allocations per frame in steady state (bench/malloc_counter.h).
-  state.counters["allocs_per_frame"] =
-      static_cast<double>(allocations) / static_cast<double>(state.iterations() * B);
-  state.counters["batch"] = B;
-  state.counters["frames_per_s"] = B * static_cast<double>(state.iterations()) / seconds;
+  ReportBatch(state, B, allocations, seconds);
 }
 
 // The temporal stack alone over B streams (TemporalStack::StepBatch): the
@@ -240,10 +245,7 @@ void BM_TemporalStepBatch(benchmark::State& state, const std::string& preset) {
     benchmark::DoNotOptimize(y.data());
   });
   Report(state, B * TemporalFlopsPerFrame(model.config()), threads, seconds);
-  state.counters["allocs_per_frame"] =
-      static_cast<double>(allocations) / static_cast<double>(state.iterations() * B);
-  state.counters["batch"] = B;
-  state.counters["frames_per_s"] = B * static_cast<double>(state.iterations()) / seconds;
+  ReportBatch(state, B, allocations, seconds);
 }
 
 // A whole 150-frame clip through a bidirectional (offline) model.
