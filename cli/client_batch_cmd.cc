@@ -1,8 +1,10 @@
 // pn4d batch: asks pn4d-serve's offline (bidirectional) endpoint to label a
-// whole sequence — a generated Synth4D episode sent inline, or a seq range of
-// a live stream's retained history — and prints the refined labels and, for
-// Synth4D, the metrics against ground truth. With --bag it relabels a ROS 2
-// bag here, without the service (cli/bag_batch.h).
+// whole sequence — a generated Synth4D episode sent inline, a seq range of a
+// live stream's retained history, or (--from-store) a seq or source-stamp
+// range of any length of a stream in the service's recording store — and
+// prints the refined labels and, for Synth4D, the metrics against ground
+// truth. Replies come in chunks; their progress goes to stderr. With --bag it
+// relabels a ROS 2 bag here, without the service (cli/bag_batch.h).
 #include <cstdio>
 #include <iostream>
 
@@ -24,6 +26,10 @@ struct BatchArgs {
   int points = 1024;
   std::string stream;
   uint64_t first = 0, last = 0;
+  bool from_store = false;
+  int64_t first_stamp = 0, last_stamp = 0;
+  bool by_stamp = false;
+  uint32_t chunk_frames = 0;
   int timeout_ms = 60000;
   BagBatchOptions bag;
   std::string model;
@@ -114,7 +120,20 @@ Registration reg([](CLI::App& app) {
   cmd->add_option("--stream", a->stream, "Live stream whose retained history to label");
   cmd->add_option("--first-seq", a->first, "First seq of the range")->capture_default_str();
   cmd->add_option("--last-seq", a->last, "Last seq of the range")->capture_default_str();
-  cmd->add_option("--timeout-ms", a->timeout_ms, "Wait this long for the reply")
+  cmd->add_flag("--from-store", a->from_store,
+               "--stream: label the range from the service's recording store (any length) "
+               "instead of its retained history");
+  auto* first_stamp =
+      cmd->add_option("--first-stamp-ns", a->first_stamp,
+                      "--from-store: first source stamp of the range (ns), instead of seqs");
+  auto* last_stamp = cmd->add_option("--last-stamp-ns", a->last_stamp,
+                                     "--from-store: last source stamp of the range (ns)");
+  first_stamp->needs(last_stamp);
+  last_stamp->needs(first_stamp);
+  cmd->add_option("--chunk-frames", a->chunk_frames,
+                  "Labels per reply chunk (0: the service's batch.chunk_frames)")
+      ->capture_default_str();
+  cmd->add_option("--timeout-ms", a->timeout_ms, "Wait this long for each reply chunk")
       ->capture_default_str();
   cmd->add_option("--bag", a->bag.bag,
                   "Relabel this ROS 2 bag (rosbag2 sqlite3 directory or .db3) here, without the "
@@ -135,7 +154,7 @@ Registration reg([](CLI::App& app) {
   cmd->add_option("--threads", a->bag.window.run.threads, "--bag: threads in the model")
       ->check(CLI::Range(1, 256))
       ->capture_default_str();
-  cmd->callback([a]() {
+  cmd->callback([a, first_stamp]() {
     auto fail = [](const std::string& m, int code) {
       std::cerr << "pn4d batch: " << m << "\n";
       SetExitCode(code);
@@ -144,6 +163,13 @@ Registration reg([](CLI::App& app) {
       return fail("give exactly one of --synth4d-episode, --stream and --bag", 2);
     }
     if (!a->bag.bag.empty()) return SetExitCode(RunBag(*a));
+    a->by_stamp = first_stamp->count() > 0;
+    if ((a->from_store || a->by_stamp) && a->stream.empty()) {
+      return fail("--from-store and --first-stamp-ns/--last-stamp-ns need --stream", 2);
+    }
+    if (a->by_stamp && !a->from_store) {
+      return fail("a source-stamp range (--first-stamp-ns) is for --from-store requests", 2);
+    }
     msg::BatchRequest req;
     datasets::Episode ep;
     if (a->episode >= 0) {
@@ -165,23 +191,44 @@ Registration reg([](CLI::App& app) {
       req.stream_id(a->stream);
       req.first_seq(a->first);
       req.last_seq(a->last);
+      if (a->from_store) {
+        req.source(msg::BATCH_SOURCE_STORE);
+        req.range(a->by_stamp ? msg::BATCH_RANGE_STAMP : msg::BATCH_RANGE_SEQ);
+        req.first_stamp_ns(a->first_stamp);
+        req.last_stamp_ns(a->last_stamp);
+      }
     }
+    req.chunk_frames(a->chunk_frames);
     std::unique_ptr<clients::Client> client;
     clients::ClientOptions options = a->flags.ToOptions("pn4d-batch");
     options.publish_frames = false;  // an operator tool: no frames
     Status st = clients::Client::Create(options, &client);
     msg::BatchReply reply;
-    if (st.ok()) st = client->Batch(std::move(req), a->timeout_ms, &reply);
+    std::vector<int> labels;
+    uint32_t chunks = 0;
+    if (st.ok()) {
+      st = client->BatchChunks(std::move(req), a->timeout_ms, [&](const msg::BatchReply& c) {
+        for (const auto& f : c.frames()) labels.push_back(f.action_label());
+        ++chunks;
+        if (c.final_chunk()) reply = c;
+        if (c.frames_total() > 0) {
+          std::fprintf(stderr, "\r  %llu / %llu frames labelled",
+                       static_cast<unsigned long long>(c.frames_done()),
+                       static_cast<unsigned long long>(c.frames_total()));
+        }
+      });
+      std::fprintf(stderr, "\n");
+    }
     if (!st.ok()) return fail(st.ToString(), 1);
     if (reply.status() != msg::BATCH_OK) {
       return fail("service answered status " + std::to_string(reply.status()) + ": " +
                       reply.status_detail(),
                   1);
     }
-    std::vector<int> labels;
-    for (const auto& f : reply.frames()) labels.push_back(f.action_label());
-    std::cout << "request " << reply.request_id() << ": " << reply.frames().size() << " frames in "
-              << reply.compute_ns() / 1e6 << " ms\n"
+    std::cout << "request " << reply.request_id() << ": " << labels.size() << " frames in "
+              << reply.compute_ns() / 1e6 << " ms, " << chunks << " reply chunks\n";
+    if (!reply.status_detail().empty()) std::cout << "note: " << reply.status_detail() << "\n";
+    std::cout
               << "clip: "
               << (reply.clip_name().empty() ? std::to_string(reply.clip_label())
                                             : reply.clip_name())

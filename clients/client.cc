@@ -70,7 +70,9 @@ class Client::ReplyListener : public dds::DataReaderListener {
     while (reader->take_next_sample(&r, &info) == ReturnCode_t::RETCODE_OK) {
       if (!info.valid_data || r.client_id() != c_->options_.name) continue;
       std::lock_guard lock(c_->mu_);
-      c_->replies_[r.request_id()] = std::move(r);
+      auto it = c_->replies_.find(r.request_id());
+      if (it == c_->replies_.end()) continue;  // not waited for (any more)
+      it->second.push_back(std::move(r));
       c_->reply_cv_.notify_all();
     }
   }
@@ -222,7 +224,8 @@ Status Client::SubscribeTelemetry(TelemetryCallback cb) {
   return Status::Ok();
 }
 
-Status Client::Batch(msg::BatchRequest request, int timeout_ms, msg::BatchReply* reply) {
+Status Client::BatchChunks(msg::BatchRequest request, int timeout_ms,
+                           const ChunkCallback& on_chunk) {
   {
     std::lock_guard lock(mu_);
     if (request_writer_ == nullptr) {
@@ -264,16 +267,51 @@ Status Client::Batch(msg::BatchRequest request, int timeout_ms, msg::BatchReply*
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
   const std::string id = request.request_id();
+  {
+    std::lock_guard lock(mu_);
+    replies_[id];  // from now on this request's chunks are kept
+  }
+  struct Forget {
+    Client* c;
+    const std::string& id;
+    ~Forget() {
+      std::lock_guard lock(c->mu_);
+      c->replies_.erase(id);
+    }
+  } forget{this, id};
   if (!request_writer_->write(&request)) {
     return Status::IoError("batch request " + id + " could not be written");
   }
-  std::unique_lock lock(mu_);
-  if (!reply_cv_.wait_until(lock, deadline, [&] { return replies_.count(id) > 0; })) {
-    return Status::IoError("no reply to batch request " + id + " within " +
-                           std::to_string(timeout_ms) + " ms");
+  for (uint32_t next = 0;; ++next) {
+    msg::BatchReply chunk;
+    {
+      std::unique_lock lock(mu_);
+      std::deque<msg::BatchReply>& queue = replies_[id];
+      const auto wait_until = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
+      if (!reply_cv_.wait_until(lock, wait_until, [&] { return !queue.empty(); })) {
+        return Status::IoError("no reply chunk " + std::to_string(next) + " to batch request " +
+                               id + " within " + std::to_string(timeout_ms) + " ms");
+      }
+      chunk = std::move(queue.front());
+      queue.pop_front();
+    }
+    if (chunk.chunk() != next) {
+      return Status::IoError("batch request " + id + ": reply chunk " +
+                             std::to_string(chunk.chunk()) + " arrived where chunk " +
+                             std::to_string(next) + " was due (batch_qos too shallow?)");
+    }
+    on_chunk(chunk);
+    if (chunk.final_chunk()) return Status::Ok();
   }
-  *reply = std::move(replies_[id]);
-  replies_.erase(id);
+}
+
+Status Client::Batch(msg::BatchRequest request, int timeout_ms, msg::BatchReply* reply) {
+  std::vector<msg::BatchFrameLabel> frames;
+  PN4D_RETURN_IF_ERROR(BatchChunks(std::move(request), timeout_ms, [&](const msg::BatchReply& c) {
+    for (const auto& f : c.frames()) frames.push_back(f);
+    if (c.final_chunk()) *reply = c;
+  }));
+  reply->frames() = std::move(frames);
   return Status::Ok();
 }
 

@@ -15,6 +15,7 @@
 
 #include <condition_variable>
 #include <functional>
+#include <deque>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -71,7 +72,14 @@ class Client {
   Status SubscribeTelemetry(TelemetryCallback cb);
 
   // Publishes `request` (request_id and client_id filled if empty) and
-  // waits for the reply with its request_id.
+  // hands each reply chunk with its request_id to `on_chunk`, in chunk
+  // order, until the final one. `timeout_ms` bounds the wait for each chunk
+  // (a long store request sends one per window). An IoError names a
+  // missing, late or out-of-order chunk.
+  using ChunkCallback = std::function<void(const msg::BatchReply&)>;
+  Status BatchChunks(msg::BatchRequest request, int timeout_ms, const ChunkCallback& on_chunk);
+  // BatchChunks, with the chunks gathered into one reply: every chunk's
+  // labels in order, and the final chunk's status, clip and counts.
   Status Batch(msg::BatchRequest request, int timeout_ms, msg::BatchReply* reply);
 
   // Waits until the service's frame reader (and, if subscribed, labels
@@ -115,7 +123,9 @@ class Client {
   std::map<std::string, eprosima::fastdds::dds::DataWriter*> cloud_writers_;
   std::map<std::string, eprosima::fastdds::dds::Topic*> topics_;
   std::condition_variable reply_cv_;
-  std::map<std::string, msg::BatchReply> replies_;
+  // Reply chunks of the requests being waited for, by request_id; chunks of
+  // any other request are dropped on arrival.
+  std::map<std::string, std::deque<msg::BatchReply>> replies_;
   uint64_t next_request_ = 0;
 };
 

@@ -21,7 +21,8 @@ add_library(pn4d_service STATIC
   batch_service.cc
   rate_limited_log.cc
   dds_service.cc
-  recording_store.cc)
+  recording_store.cc
+  store_range.cc)
 target_include_directories(pn4d_service PUBLIC ${CMAKE_SOURCE_DIR})
 target_include_directories(pn4d_service SYSTEM PUBLIC ${PN4D_CONCURRENTQUEUE_DIR})
 target_link_libraries(pn4d_service PUBLIC pn4d_engine pn4d_wire pn4d_datasets pn4d_proto spdlog::spdlog

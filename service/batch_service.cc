@@ -4,9 +4,15 @@
 #include <sys/syscall.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
+#include <deque>
+#include <memory>
 
 #include "common/clock.h"
+#include "datasets/rosbag2_sqlite.h"
+#include "engine/windowed_forward.h"
+#include "service/store_range.h"
 
 namespace pn4d::service {
 
@@ -37,7 +43,14 @@ void BatchService::Stop() {
   }
 }
 
+bool BatchService::Answers(const msg::BatchRequest& request) const {
+  if (!options_.answers) return true;
+  const bool named = request.frames().empty() && !request.stream_id().empty();
+  return options_.answers(named ? request.stream_id() : request.request_id());
+}
+
 void BatchService::Submit(msg::BatchRequest request) {
+  if (!Answers(request)) return;  // another replica's request
   requests_.fetch_add(1, std::memory_order_relaxed);
   if (stop_.load() || queued_.fetch_add(1) >= options_.queue_capacity) {
     if (!stop_.load()) queued_.fetch_sub(1);
@@ -51,6 +64,7 @@ void BatchService::Submit(msg::BatchRequest request) {
 }
 
 void BatchService::Refuse(const msg::BatchRequest& request, const Status& why) {
+  if (!Answers(request)) return;
   requests_.fetch_add(1, std::memory_order_relaxed);
   log_->Warn(Problem::kBatch, "batch request '" + request.request_id() + "' from '" +
                                   request.client_id() + "' refused: " + why.message());
@@ -62,11 +76,12 @@ void BatchService::WorkerLoop() {
   while (!stop_.load()) {
     if (!queue_.wait_dequeue_timed(req, std::chrono::milliseconds(50))) continue;
     queued_.fetch_sub(1);
-    msg::BatchReply reply;
-    Handle(req, &reply);
-    if (!sink_->PublishReply(reply)) {
-      log_->Warn(Problem::kBatch, "batch reply '" + req.request_id() + "' could not be published");
-    }
+    Run(req, [&](const msg::BatchReply& chunk) {
+      if (!sink_->PublishReply(chunk)) {
+        log_->Warn(Problem::kBatch, "batch reply '" + req.request_id() + "' chunk " +
+                                        std::to_string(chunk.chunk()) + " could not be published");
+      }
+    });
   }
 }
 
@@ -78,19 +93,112 @@ void BatchService::Reply(const msg::BatchRequest& request, msg::BatchStatus stat
   reply.status(status);
   reply.status_detail(detail);
   reply.clip_label(-1);
+  reply.final_chunk(true);
   sink_->PublishReply(reply);
 }
 
+// Cuts a request's labels into replies of at most `chunk_frames` labels,
+// numbered in order, each with the progress so far; the last is final.
+class BatchService::Chunker {
+ public:
+  Chunker(const msg::BatchRequest& req, int chunk_frames, const Model* model,
+          const std::function<void(const msg::BatchReply&)>& emit)
+      : req_(req), chunk_frames_(chunk_frames), model_(model), emit_(emit) {
+    Reset();
+  }
+
+  void SetTotal(uint64_t total) { total_ = total; }
+  // Chunk 0 without labels: the request was accepted and covers `total_` frames.
+  void Announce() { Flush(false); }
+  void Add(uint64_t seq, const FrameOutput& f) {
+    msg::BatchFrameLabel l;
+    l.seq(seq);
+    l.action_label(f.action_label);
+    if (f.action_label >= 0) {
+      l.confidence(f.action_probs[f.action_label]);
+      l.action_probs().assign(f.action_probs.data(), f.action_probs.data() + f.action_probs.size());
+    }
+    l.point_labels().assign(f.point_labels.begin(), f.point_labels.end());
+    reply_.frames().push_back(std::move(l));
+    ++done_;
+    if (reply_.frames().size() >= static_cast<size_t>(chunk_frames_)) Flush(false);
+  }
+  // The final chunk: what is left, the clip label, the compute time.
+  void Finish(int clip_label, const Vec& clip_probs, int64_t compute_ns,
+              const std::string& detail) {
+    reply_.status(msg::BATCH_OK);
+    reply_.status_detail(detail);
+    reply_.clip_label(clip_label);
+    if (clip_label >= 0) {
+      reply_.clip_confidence(clip_probs[clip_label]);
+      reply_.clip_probs().assign(clip_probs.data(), clip_probs.data() + clip_probs.size());
+      const auto& names = model_->clip_classes();
+      if (clip_label < static_cast<int>(names.size())) reply_.clip_name(names[clip_label]);
+    }
+    reply_.compute_ns(static_cast<uint64_t>(compute_ns));
+    Flush(true);
+  }
+  // A final chunk with a failure; labels sent before it stand.
+  void Fail(msg::BatchStatus status, const std::string& detail) {
+    reply_.frames().clear();
+    done_ = sent_;
+    reply_.status(status);
+    reply_.status_detail(detail);
+    Flush(true);
+  }
+  bool finished() const { return finished_; }
+
+ private:
+  void Reset() {
+    reply_ = msg::BatchReply();
+    reply_.request_id(req_.request_id());
+    reply_.client_id(req_.client_id());
+    reply_.status(msg::BATCH_OK);
+    reply_.clip_label(-1);
+  }
+  void Flush(bool final) {
+    reply_.chunk(chunk_++);
+    reply_.final_chunk(final);
+    reply_.frames_done(done_);
+    reply_.frames_total(std::max(total_, done_));
+    sent_ = done_;
+    emit_(reply_);
+    finished_ = final;
+    Reset();
+  }
+
+  const msg::BatchRequest& req_;
+  const int chunk_frames_;
+  const Model* model_;
+  const std::function<void(const msg::BatchReply&)>& emit_;
+  msg::BatchReply reply_;
+  uint32_t chunk_ = 0;
+  uint64_t done_ = 0, sent_ = 0, total_ = 0;
+  bool finished_ = false;
+};
+
 void BatchService::Handle(const msg::BatchRequest& req, msg::BatchReply* reply) const {
-  const int64_t start = SteadyNs();
   *reply = msg::BatchReply();
-  reply->request_id(req.request_id());
-  reply->client_id(req.client_id());
-  reply->clip_label(-1);
+  std::vector<msg::BatchFrameLabel> frames;
+  Run(req, [&](const msg::BatchReply& chunk) {
+    for (const auto& f : chunk.frames()) frames.push_back(f);
+    if (chunk.final_chunk()) *reply = chunk;
+  });
+  reply->frames() = std::move(frames);
+}
+
+void BatchService::Run(const msg::BatchRequest& req,
+                       const std::function<void(const msg::BatchReply&)>& emit) const {
+  const int64_t start = SteadyNs();
+  const int chunk_frames =
+      req.chunk_frames() == 0
+          ? options_.chunk_frames
+          : std::min(options_.chunk_frames, static_cast<int>(std::min<uint32_t>(
+                                                req.chunk_frames(), 1u << 30)));
+  Chunker out(req, chunk_frames, model_, emit);
   auto fail = [&](msg::BatchStatus status, const std::string& detail) {
-    reply->status(status);
-    reply->status_detail(detail);
     log_->Warn(Problem::kBatch, "batch request '" + req.request_id() + "': " + detail);
+    out.Fail(status, detail);
   };
   if (model_ == nullptr)
     return fail(msg::BATCH_NO_OFFLINE_MODEL, "the service has no model for batch");
@@ -100,6 +208,7 @@ void BatchService::Handle(const msg::BatchRequest& req, msg::BatchReply* reply) 
   limits.max_total_points = options_.max_total_points;
   const Status valid = ValidateBatchRequest(req, limits);
   if (!valid.ok()) return fail(msg::BATCH_INVALID_REQUEST, valid.message());
+  if (req.source() == msg::BATCH_SOURCE_STORE) return RunFromStore(req, &out);
 
   std::vector<PointCloud> clouds;
   std::vector<uint64_t> seqs;
@@ -119,32 +228,80 @@ void BatchService::Handle(const msg::BatchRequest& req, msg::BatchReply* reply) 
       seqs.push_back(f->seq);
     }
   }
-  SequenceOutput out;
+  SequenceOutput result;
   const Status st = model_->Forward(clouds, StepRequest{req.want_point_labels()}, RunOptions{1},
-                                    &out, /*sample_seed=*/0);
+                                    &result, /*sample_seed=*/0);
   if (!st.ok()) return fail(msg::BATCH_MODEL_ERROR, st.ToString());
-  reply->frames().resize(out.frames.size());
-  for (size_t t = 0; t < out.frames.size(); ++t) {
-    const FrameOutput& f = out.frames[t];
-    msg::BatchFrameLabel& l = reply->frames()[t];
-    l.seq(seqs[t]);
-    l.action_label(f.action_label);
-    if (f.action_label >= 0) {
-      l.confidence(f.action_probs[f.action_label]);
-      l.action_probs().assign(f.action_probs.data(), f.action_probs.data() + f.action_probs.size());
+  out.SetTotal(result.frames.size());
+  for (size_t t = 0; t < result.frames.size(); ++t) out.Add(seqs[t], result.frames[t]);
+  out.Finish(result.clip_label, result.clip_probs, SteadyNs() - start, "");
+}
+
+void BatchService::RunFromStore(const msg::BatchRequest& req, Chunker* out) const {
+  const int64_t start = SteadyNs();
+  auto fail = [&](msg::BatchStatus status, const std::string& detail) {
+    log_->Warn(Problem::kBatch, "batch request '" + req.request_id() + "': " + detail);
+    out->Fail(status, detail);
+  };
+  if (options_.store_dir.empty()) {
+    return fail(msg::BATCH_NOT_FOUND,
+                "the service keeps no recording store (recording.enabled, --record DIR)");
+  }
+  std::unique_ptr<datasets::Rosbag2Reader> store;
+  Status st = datasets::Rosbag2Reader::Open(options_.store_dir, &store);
+  if (!st.ok()) return fail(msg::BATCH_NOT_FOUND, "recording store: " + st.message());
+  StoreRangeQuery query;
+  query.stream_id = req.stream_id();
+  query.by_stamp = req.range() == msg::BATCH_RANGE_STAMP;
+  query.first_seq = req.first_seq();
+  query.last_seq = req.last_seq();
+  query.first_stamp_ns = req.first_stamp_ns();
+  query.last_stamp_ns = req.last_stamp_ns();
+  std::vector<StoreFrameRef> frames;
+  st = IndexStoreRange(*store, query, &frames);
+  if (!st.ok()) {
+    return fail(st.code() == Status::Code::kNotFound ? msg::BATCH_NOT_FOUND : msg::BATCH_MODEL_ERROR,
+                st.message());
+  }
+  out->SetTotal(frames.size());
+  out->Announce();
+  WindowOptions wo;
+  wo.window = options_.window;
+  wo.overlap = options_.overlap;
+  wo.request = StepRequest{req.want_point_labels()};
+  wo.run = RunOptions{1};
+  std::unique_ptr<WindowedForward> windows;
+  st = WindowedForward::Create(model_, wo, &windows);
+  if (!st.ok()) return fail(msg::BATCH_MODEL_ERROR, st.ToString());
+  // The seqs of the frames pushed and not yet labelled, in order.
+  std::deque<uint64_t> pending;
+  std::vector<FrameOutput> ready;
+  auto drain = [&] {
+    ready.clear();
+    windows->TakeReady(&ready);
+    for (const FrameOutput& f : ready) {
+      out->Add(pending.front(), f);
+      pending.pop_front();
     }
-    l.point_labels().assign(f.point_labels.begin(), f.point_labels.end());
-  }
-  reply->clip_label(out.clip_label);
-  if (out.clip_label >= 0) {
-    reply->clip_confidence(out.clip_probs[out.clip_label]);
-    reply->clip_probs().assign(out.clip_probs.data(),
-                               out.clip_probs.data() + out.clip_probs.size());
-    const auto& names = model_->clip_classes();
-    if (out.clip_label < static_cast<int>(names.size())) reply->clip_name(names[out.clip_label]);
-  }
-  reply->status(msg::BATCH_OK);
-  reply->compute_ns(static_cast<uint64_t>(SteadyNs() - start));
+  };
+  int64_t missing = 0;
+  st = ReadStoreClouds(
+      *store, req.stream_id(), frames,
+      [&](size_t k, const float* xyz, int points) {
+        PN4D_RETURN_IF_ERROR(windows->Push(xyz, points));
+        pending.push_back(frames[k].seq);
+        drain();
+        return Status::Ok();
+      },
+      &missing);
+  if (st.ok()) st = windows->Finish();
+  if (!st.ok()) return fail(msg::BATCH_MODEL_ERROR, st.ToString());
+  drain();
+  out->Finish(windows->clip_label(), windows->clip_probs(), SteadyNs() - start,
+              missing == 0 ? std::string()
+                           : std::to_string(missing) +
+                                 " frames of the range were deleted by retention while it was "
+                                 "read: not labelled");
 }
 
 }  // namespace pn4d::service

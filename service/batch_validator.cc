@@ -14,6 +14,40 @@ Status ValidateBatchRequest(const msg::BatchRequest& req, const BatchLimits& lim
   if (req.request_id().empty()) return Status::InvalidArgument("request_id is empty");
   PN4D_RETURN_IF_ERROR(id(req.request_id(), "request_id"));
   PN4D_RETURN_IF_ERROR(id(req.client_id(), "client_id"));
+  if (req.source() != msg::BATCH_SOURCE_REQUEST && req.source() != msg::BATCH_SOURCE_STORE) {
+    return Status::InvalidArgument("source " + std::to_string(req.source()) +
+                                   ", expected BATCH_SOURCE_REQUEST (0) or BATCH_SOURCE_STORE (1)");
+  }
+  if (req.source() == msg::BATCH_SOURCE_STORE) {
+    if (!req.frames().empty()) {
+      return Status::InvalidArgument(
+          "a BATCH_SOURCE_STORE request names a stream and a range; it carries no frames (it "
+          "has " +
+          std::to_string(req.frames().size()) + ")");
+    }
+    if (req.stream_id().empty()) {
+      return Status::InvalidArgument("a BATCH_SOURCE_STORE request has no stream_id");
+    }
+    PN4D_RETURN_IF_ERROR(ValidateStreamId(req.stream_id(), limits.frame));
+    if (req.range() == msg::BATCH_RANGE_SEQ) {
+      if (req.last_seq() < req.first_seq()) {
+        return Status::InvalidArgument("seq range " + std::to_string(req.first_seq()) + ".." +
+                                       std::to_string(req.last_seq()) +
+                                       " is empty: expected first_seq <= last_seq");
+      }
+    } else if (req.range() == msg::BATCH_RANGE_STAMP) {
+      if (req.last_stamp_ns() < req.first_stamp_ns()) {
+        return Status::InvalidArgument(
+            "source stamp range " + std::to_string(req.first_stamp_ns()) + ".." +
+            std::to_string(req.last_stamp_ns()) +
+            " ns is empty: expected first_stamp_ns <= last_stamp_ns");
+      }
+    } else {
+      return Status::InvalidArgument("range " + std::to_string(req.range()) +
+                                     ", expected BATCH_RANGE_SEQ (0) or BATCH_RANGE_STAMP (1)");
+    }
+    return Status::Ok();
+  }
   if (!req.frames().empty()) {
     if (req.frames().size() > static_cast<size_t>(limits.max_frames)) {
       return Status::InvalidArgument("request has " + std::to_string(req.frames().size()) +

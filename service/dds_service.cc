@@ -527,7 +527,14 @@ bool DdsService::PublishState(const msg::StreamState& state) {
 }
 
 bool DdsService::PublishReply(const msg::BatchReply& reply) {
-  return reply_writer_->write(const_cast<msg::BatchReply*>(&reply));
+  if (!reply_writer_->write(const_cast<msg::BatchReply*>(&reply))) return false;
+  // The reply writer keeps the last batch_qos.depth samples: a long answer
+  // waits for each chunk's acknowledgement so that none is overwritten
+  // unread. A reader that went away costs at most the timeout once per chunk.
+  if (!reply.final_chunk()) {
+    (void)reply_writer_->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(2, 0));
+  }
+  return true;
 }
 
 bool DdsService::PublishTelemetry(const msg::Telemetry& report) {

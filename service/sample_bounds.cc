@@ -105,7 +105,8 @@ uint32_t BatchRequestSampleBound(const BatchLimits& l) {
   const uint64_t points = static_cast<uint64_t>(std::max<int64_t>(l.max_total_points, 0));
   return Clamp(kEncapsulation + 2 * String(kMaxBatchIdBytes) + Sequence(frames, kU64 + kU32) +
                12 * points + String(static_cast<uint64_t>(l.frame.max_stream_id_length)) +
-               2 * kU64 + kSlack);
+               2 * kU64 + /*want_point_labels, source, range, stamps, chunk_frames*/ kU32 +
+               2 * kU32 + 2 * kU64 + kU32 + kSlack);
 }
 
 RefusedSample TakeRefusedSample() {

@@ -50,6 +50,9 @@ void FillServeDefaults(proto::ServeConfig* c) {
   if (b->max_frames() == 0) b->set_max_frames(1024);
   if (b->max_total_points() == 0) b->set_max_total_points(4 << 20);
   if (b->nice() == 0) b->set_nice(10);
+  if (b->chunk_frames() == 0) b->set_chunk_frames(256);
+  if (b->window() == 0) b->set_window(512);
+  if (b->overlap() == 0) b->set_overlap(128);
   if (c->telemetry_period_ms() == 0) c->set_telemetry_period_ms(1000);
   if (c->telemetry_max_streams() == 0) c->set_telemetry_max_streams(64);
   if (c->drain_timeout_ms() == 0) c->set_drain_timeout_ms(2000);
@@ -106,6 +109,14 @@ Status ValidateServeConfig(const proto::ServeConfig& c) {
   // 12 bytes a point: a request's sample bound stays under 4 GiB.
   PN4D_RETURN_IF_ERROR(Range("batch.max_total_points", b.max_total_points(), 1, int64_t{1} << 28));
   PN4D_RETURN_IF_ERROR(Range("batch.nice", b.nice(), 0, 19));
+  PN4D_RETURN_IF_ERROR(Range("batch.chunk_frames", b.chunk_frames(), 1, 65536));
+  PN4D_RETURN_IF_ERROR(Range("batch.window", b.window(), 2, 1 << 16));
+  PN4D_RETURN_IF_ERROR(Range("batch.overlap", b.overlap(), 0, b.window() - 1));
+  if (b.overlap() % 2 != 0) {
+    return Status::InvalidArgument("batch.overlap: " + std::to_string(b.overlap()) +
+                                   ", expected an even number (half the overlap is each "
+                                   "window's context on either side of a cut)");
+  }
   PN4D_RETURN_IF_ERROR(Range("telemetry_period_ms", c.telemetry_period_ms(), 10, 3'600'000));
   PN4D_RETURN_IF_ERROR(Range("telemetry_max_streams", c.telemetry_max_streams(), 0, 100000));
   PN4D_RETURN_IF_ERROR(Range("drain_timeout_ms", c.drain_timeout_ms(), 1, 600'000));

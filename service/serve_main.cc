@@ -349,6 +349,17 @@ int main(int argc, char** argv) {
   bo.limits.max_points = config.pipeline().max_points();
   bo.limits.max_stream_id_length = config.pipeline().max_stream_id_length();
   bo.limits.max_point_step = config.pipeline().max_point_step();
+  bo.chunk_frames = config.batch().chunk_frames();
+  bo.window = config.batch().window();
+  bo.overlap = config.batch().overlap();
+  if (store) bo.store_dir = store->dir();
+  if (fleet_config.enabled()) {
+    // One replica answers each request: the stream's owner, or for inline
+    // frames the request id's (docs/design/recording.md).
+    bo.answers = [&ownership, self = fleet_config.replica_id()](const std::string& key) {
+      return ownership.OwnerOf(key) == self;
+    };
+  }
   svc::BatchService batch(batch_model, bo, &pipeline, &dds, &log);
   pipeline.Start();
   batch.Start();
