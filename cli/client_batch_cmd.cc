@@ -121,8 +121,8 @@ Registration reg([](CLI::App& app) {
   cmd->add_option("--first-seq", a->first, "First seq of the range")->capture_default_str();
   cmd->add_option("--last-seq", a->last, "Last seq of the range")->capture_default_str();
   cmd->add_flag("--from-store", a->from_store,
-               "--stream: label the range from the service's recording store (any length) "
-               "instead of its retained history");
+                "--stream: label the range from the service's recording store (any length) "
+                "instead of its retained history");
   auto* first_stamp =
       cmd->add_option("--first-stamp-ns", a->first_stamp,
                       "--from-store: first source stamp of the range (ns), instead of seqs");
@@ -228,8 +228,7 @@ Registration reg([](CLI::App& app) {
     std::cout << "request " << reply.request_id() << ": " << labels.size() << " frames in "
               << reply.compute_ns() / 1e6 << " ms, " << chunks << " reply chunks\n";
     if (!reply.status_detail().empty()) std::cout << "note: " << reply.status_detail() << "\n";
-    std::cout
-              << "clip: "
+    std::cout << "clip: "
               << (reply.clip_name().empty() ? std::to_string(reply.clip_label())
                                             : reply.clip_name())
               << " (" << reply.clip_confidence() << ")\n"

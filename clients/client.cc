@@ -287,7 +287,8 @@ Status Client::BatchChunks(msg::BatchRequest request, int timeout_ms,
     {
       std::unique_lock lock(mu_);
       std::deque<msg::BatchReply>& queue = replies_[id];
-      const auto wait_until = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
+      const auto wait_until =
+          std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
       if (!reply_cv_.wait_until(lock, wait_until, [&] { return !queue.empty(); })) {
         return Status::IoError("no reply chunk " + std::to_string(next) + " to batch request " +
                                id + " within " + std::to_string(timeout_ms) + " ms");

@@ -14,8 +14,8 @@
 #include <fastdds/dds/subscriber/DataReader.hpp>
 
 #include <condition_variable>
-#include <functional>
 #include <deque>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>

@@ -193,8 +193,8 @@ void BatchService::Run(const msg::BatchRequest& req,
   const int chunk_frames =
       req.chunk_frames() == 0
           ? options_.chunk_frames
-          : std::min(options_.chunk_frames, static_cast<int>(std::min<uint32_t>(
-                                                req.chunk_frames(), 1u << 30)));
+          : std::min(options_.chunk_frames,
+                     static_cast<int>(std::min<uint32_t>(req.chunk_frames(), 1u << 30)));
   Chunker out(req, chunk_frames, model_, emit);
   auto fail = [&](msg::BatchStatus status, const std::string& detail) {
     log_->Warn(Problem::kBatch, "batch request '" + req.request_id() + "': " + detail);
@@ -260,8 +260,9 @@ void BatchService::RunFromStore(const msg::BatchRequest& req, Chunker* out) cons
   std::vector<StoreFrameRef> frames;
   st = IndexStoreRange(*store, query, &frames);
   if (!st.ok()) {
-    return fail(st.code() == Status::Code::kNotFound ? msg::BATCH_NOT_FOUND : msg::BATCH_MODEL_ERROR,
-                st.message());
+    return fail(
+        st.code() == Status::Code::kNotFound ? msg::BATCH_NOT_FOUND : msg::BATCH_MODEL_ERROR,
+        st.message());
   }
   out->SetTotal(frames.size());
   out->Announce();

@@ -49,7 +49,7 @@ struct BatchOptions {
   int chunk_frames = 256;  // the most labels in one reply
   // The recording store's directory; empty: store requests get BATCH_NOT_FOUND.
   std::string store_dir;
-  int window = 512;  // store requests: frames in one offline pass ...
+  int window = 512;   // store requests: frames in one offline pass ...
   int overlap = 128;  // ... and shared by consecutive windows
   // In a fleet, whether this replica answers a request about `key` (the
   // stream id of a history or store request, the request id of an inline

@@ -37,10 +37,10 @@ Status ValidateBatchRequest(const msg::BatchRequest& req, const BatchLimits& lim
       }
     } else if (req.range() == msg::BATCH_RANGE_STAMP) {
       if (req.last_stamp_ns() < req.first_stamp_ns()) {
-        return Status::InvalidArgument(
-            "source stamp range " + std::to_string(req.first_stamp_ns()) + ".." +
-            std::to_string(req.last_stamp_ns()) +
-            " ns is empty: expected first_stamp_ns <= last_stamp_ns");
+        return Status::InvalidArgument("source stamp range " +
+                                       std::to_string(req.first_stamp_ns()) + ".." +
+                                       std::to_string(req.last_stamp_ns()) +
+                                       " ns is empty: expected first_stamp_ns <= last_stamp_ns");
       }
     } else {
       return Status::InvalidArgument("range " + std::to_string(req.range()) +

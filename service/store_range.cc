@@ -29,10 +29,9 @@ Status IndexStoreRange(const datasets::Rosbag2Reader& store, const StoreRangeQue
   PN4D_RETURN_IF_ERROR(store.Read(filter, [&](const datasets::BagMessage& m) {
     PN4D_RETURN_IF_ERROR(datasets::DeserializeFrameLabels(m.data.data(), m.data.size(), &l)
                              .WithContext(labels->name + " message " + std::to_string(m.id)));
-    const bool in = query.by_stamp
-                        ? l.source_stamp_ns >= query.first_stamp_ns &&
-                              l.source_stamp_ns <= query.last_stamp_ns
-                        : l.seq >= query.first_seq && l.seq <= query.last_seq;
+    const bool in = query.by_stamp ? l.source_stamp_ns >= query.first_stamp_ns &&
+                                         l.source_stamp_ns <= query.last_stamp_ns
+                                   : l.seq >= query.first_seq && l.seq <= query.last_seq;
     if (in) frames->push_back({m.timestamp_ns, l.seq, l.source_stamp_ns});
     return Status::Ok();
   }));
@@ -70,8 +69,8 @@ Status ReadStoreClouds(const datasets::Rosbag2Reader& store, const std::string& 
     // A cloud without a label in range (outside it, or its label deleted).
     if (k == frames.size() || frames[k].timestamp_ns != m.timestamp_ns) return Status::Ok();
     const std::string where = topic + " message " + std::to_string(m.id);
-    PN4D_RETURN_IF_ERROR(datasets::DeserializePointCloud2(m.data.data(), m.data.size(), &cloud)
-                             .WithContext(where));
+    PN4D_RETURN_IF_ERROR(
+        datasets::DeserializePointCloud2(m.data.data(), m.data.size(), &cloud).WithContext(where));
     PN4D_RETURN_IF_ERROR(datasets::XyzFromPointCloud2(cloud, &xyz).WithContext(where));
     PN4D_RETURN_IF_ERROR(visit(k, xyz.data(), static_cast<int>(xyz.rows())));
     ++k;

@@ -306,10 +306,9 @@ TEST_F(BatchServiceTest, StoreRangeOfTenThousandFramesOneLabelEachInChunks) {
   for (int t = 0; t < n; ++t) ExpectSameFrame(want[t], labels[t], t);
   EXPECT_EQ(chunks.back().clip_label(), windows->clip_label());
   SequenceOutput first;
-  ASSERT_TRUE(offline_
-                  ->Forward({store.clouds.begin(), store.clouds.begin() + 512}, {}, {1}, &first,
-                            0)
-                  .ok());
+  ASSERT_TRUE(
+      offline_->Forward({store.clouds.begin(), store.clouds.begin() + 512}, {}, {1}, &first, 0)
+          .ok());
   for (int t = 0; t < 512 - 64; ++t) ExpectSameFrame(first.frames[t], labels[t], t);
 }
 
@@ -331,10 +330,9 @@ TEST_F(BatchServiceTest, StoreRangeThatFitsOnePassEqualsTheOfflineForward) {
   msg::BatchReply merged;
   batch.Handle(req, &merged);
   SequenceOutput want;
-  ASSERT_TRUE(offline_
-                  ->Forward({store.clouds.begin() + 100, store.clouds.begin() + 300}, {}, {1},
-                            &want, 0)
-                  .ok());
+  ASSERT_TRUE(
+      offline_->Forward({store.clouds.begin() + 100, store.clouds.begin() + 300}, {}, {1}, &want, 0)
+          .ok());
   ASSERT_EQ(merged.status(), msg::BATCH_OK) << merged.status_detail();
   ASSERT_EQ(merged.frames().size(), 200u);
   for (size_t t = 0; t < 200; ++t) {
