@@ -339,7 +339,20 @@ Status DdsService::OpenWriters() {
         membership_->Start(participant_, publisher_, subscriber_, names_.replicas));
   }
   PN4D_RETURN_IF_ERROR(writer(names_.telemetry, config_.telemetry_qos(), 1, &telemetry_writer_));
-  PN4D_RETURN_IF_ERROR(writer(names_.batch_reply, config_.batch_qos(), 1, &reply_writer_));
+  {
+    // A long answer waits for each chunk's acknowledgement (PublishReply),
+    // and a reader acknowledges when the writer heartbeats: at Fast DDS's
+    // default 3 s period a 100-chunk answer would idle for minutes.
+    dds::Topic* topic = MakeTopic(names_.batch_reply.topic, names_.batch_reply.type);
+    if (topic == nullptr)
+      return Status::IoError("cannot create DDS topic " + names_.batch_reply.topic);
+    dds::DataWriterQos qos = wire::WriterQos(config_.batch_qos(), 1);
+    qos.reliable_writer_qos().times.heartbeatPeriod = eprosima::fastrtps::Duration_t(0, 50'000'000);
+    reply_writer_ = publisher_->create_datawriter(topic, qos);
+    if (reply_writer_ == nullptr) {
+      return Status::IoError("cannot create a DDS writer on " + names_.batch_reply.topic);
+    }
+  }
   return Status::Ok();
 }
 

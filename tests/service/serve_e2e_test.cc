@@ -12,6 +12,7 @@
 #include <condition_variable>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <limits>
 #include <map>
@@ -21,7 +22,10 @@
 
 #include "clients/client.h"
 #include "clients/replay.h"
+#include "datasets/ros_cdr.h"
+#include "datasets/rosbag2_sqlite.h"
 #include "datasets/synth4d.h"
+#include "engine/windowed_forward.h"
 #include "service/session.h"
 #include "tests/service/label_collector.h"
 #include "tests/service/serve_process.h"
@@ -473,6 +477,132 @@ TEST_F(ServeE2E, BatchInlineAndHistoryRangeEqualTheOfflineForward) {
   ASSERT_TRUE(d.client->Batch(range, 20000, &reply).ok());
   EXPECT_EQ(reply.status(), msg::BATCH_NOT_FOUND);
   EXPECT_EQ(Stop(&d), 0);
+}
+
+// The recording store end to end: a recording pn4d-serve answers a request
+// for a stream's store range in chunks, each label equal to the offline
+// model's windows over the clouds the store holds (read back here with the
+// bag reader); then kill -9: the store opens with every frame committed
+// before the kill, and a new pn4d-serve on the same store answers the same
+// request with the same labels.
+TEST_F(ServeE2E, StoreRangeBatchIsChunkedAndSurvivesKillNine) {
+  const std::string store_dir =
+      ::testing::TempDir() + "/store_e2e_" + std::to_string(testing::TestDomain());
+  std::filesystem::remove_all(store_dir);
+  const std::string config = std::string(kBaseConfig) + "recording { enabled: true dir: \"" +
+                             store_dir +
+                             "\" }\nbatch { chunk_frames: 64 window: 128 overlap: 32 }\n";
+  const int n = 300;
+  auto request = [&](Daemon* d, uint64_t first, uint64_t last, std::vector<msg::BatchReply>* got) {
+    msg::BatchRequest req;
+    req.stream_id("rec");
+    req.source(msg::BATCH_SOURCE_STORE);
+    req.first_seq(first);
+    req.last_seq(last);
+    got->clear();
+    const Status st =
+        d->client->BatchChunks(req, 30000, [&](const msg::BatchReply& c) { got->push_back(c); });
+    ASSERT_TRUE(st.ok()) << st.ToString() << "\n" << d->process->Log();
+    ASSERT_FALSE(got->empty());
+    ASSERT_EQ(got->back().status(), msg::BATCH_OK) << got->back().status_detail();
+  };
+  auto labels_of = [](const std::vector<msg::BatchReply>& chunks) {
+    std::vector<msg::BatchFrameLabel> out;
+    for (const auto& c : chunks) out.insert(out.end(), c.frames().begin(), c.frames().end());
+    return out;
+  };
+  // The store's clouds of stream "rec", in order, read as any bag reader would.
+  auto stored_clouds = [&] {
+    std::unique_ptr<datasets::Rosbag2Reader> bag;
+    EXPECT_TRUE(datasets::Rosbag2Reader::Open(store_dir, &bag).ok());
+    std::vector<PointCloud> clouds;
+    const datasets::BagTopic* t = bag ? bag->FindTopic("/pn4d_store/rec/points") : nullptr;
+    if (t == nullptr) return clouds;
+    datasets::BagReadFilter f;
+    f.topic_ids = {t->id};
+    EXPECT_TRUE(bag->Read(f,
+                          [&](const datasets::BagMessage& m) {
+                            datasets::RosPointCloud2 c;
+                            PN4D_RETURN_IF_ERROR(
+                                datasets::DeserializePointCloud2(m.data.data(), m.data.size(), &c));
+                            PointCloud xyz;
+                            PN4D_RETURN_IF_ERROR(datasets::XyzFromPointCloud2(c, &xyz));
+                            clouds.push_back(std::move(xyz));
+                            return Status::Ok();
+                          })
+                    .ok());
+    return clouds;
+  };
+
+  std::vector<msg::BatchReply> before;
+  {
+    Daemon d;
+    StartDaemon(&d, config);
+    for (int s = 0; s < n; ++s) Publish(&d, Frame("rec", s, RandomPoints(4000 + s, 300)));
+    ASSERT_TRUE(d.labels.Wait("rec", n)) << Diagnose(&d);
+    // A partial batch commits 200 ms after its first message.
+    std::this_thread::sleep_for(std::chrono::milliseconds(800));
+    request(&d, 0, n - 1, &before);
+    const std::vector<msg::BatchFrameLabel> labels = labels_of(before);
+    ASSERT_EQ(labels.size(), static_cast<size_t>(n));
+    for (int t = 0; t < n; ++t) ASSERT_EQ(labels[t].seq(), static_cast<uint64_t>(t));
+    EXPECT_TRUE(before.front().frames().empty());  // chunk 0: the total, before any label
+    EXPECT_EQ(before.front().frames_total(), static_cast<uint64_t>(n));
+    for (size_t c = 0; c < before.size(); ++c) {
+      EXPECT_EQ(before[c].chunk(), c);
+      EXPECT_LE(before[c].frames().size(), 64u);
+      EXPECT_EQ(before[c].final_chunk(), c + 1 == before.size());
+    }
+    // The reference: the offline model's windows over the stored clouds.
+    const std::vector<PointCloud> clouds = stored_clouds();
+    ASSERT_EQ(clouds.size(), static_cast<size_t>(n));
+    WindowOptions wo;
+    wo.window = 128;
+    wo.overlap = 32;
+    std::unique_ptr<WindowedForward> windows;
+    ASSERT_TRUE(WindowedForward::Create(offline_, wo, &windows).ok());
+    for (const PointCloud& c : clouds) {
+      ASSERT_TRUE(windows->Push(c.data(), static_cast<int>(c.rows())).ok());
+    }
+    ASSERT_TRUE(windows->Finish().ok());
+    std::vector<FrameOutput> want;
+    windows->TakeReady(&want);
+    ASSERT_EQ(want.size(), static_cast<size_t>(n));
+    for (int t = 0; t < n; ++t) {
+      const auto& p = want[t].action_probs;
+      ExpectProbs(std::vector<float>(p.data(), p.data() + p.size()), labels[t].action_probs());
+    }
+    // A range that fits one pass is the plain offline Forward.
+    std::vector<msg::BatchReply> part;
+    request(&d, 100, 189, &part);
+    SequenceOutput one_pass;
+    ASSERT_TRUE(
+        offline_->Forward({clouds.begin() + 100, clouds.begin() + 190}, {}, {1}, &one_pass, 0)
+            .ok());
+    const std::vector<msg::BatchFrameLabel> part_labels = labels_of(part);
+    ASSERT_EQ(part_labels.size(), 90u);
+    for (size_t t = 0; t < 90; ++t) {
+      const auto& p = one_pass.frames[t].action_probs;
+      ExpectProbs(std::vector<float>(p.data(), p.data() + p.size()), part_labels[t].action_probs());
+    }
+    EXPECT_EQ(part.back().clip_label(), one_pass.clip_label);
+    EXPECT_EQ(d.process->Stop(SIGKILL, 5000), -1);
+  }
+  // After kill -9: the store opens and holds every frame committed before.
+  EXPECT_EQ(stored_clouds().size(), static_cast<size_t>(n));
+  {
+    Daemon d;
+    StartDaemon(&d, config);
+    std::vector<msg::BatchReply> after;
+    request(&d, 0, n - 1, &after);
+    const auto a = labels_of(after), b = labels_of(before);
+    ASSERT_EQ(a.size(), b.size());
+    for (size_t t = 0; t < a.size(); ++t) {
+      ASSERT_EQ(a[t].action_probs(), b[t].action_probs()) << "frame " << t;
+    }
+    EXPECT_EQ(Stop(&d), 0);
+  }
+  std::filesystem::remove_all(store_dir);
 }
 
 // Batch work runs on its own niced threads: while a large offline request is
