@@ -8,11 +8,17 @@
 #   3. `pn4d batch --bag` throughput over one-episode bags of 1k and 10k
 #      frames, RUNS times each (and 100k once, with BIG=1);
 #   4. windowed stitching against one pass: 20 Synth4D episodes of 256
-#      frames labelled with --window 256 (one pass) and smaller windows.
+#      frames labelled with --window 256 (one pass) and smaller windows;
+#   5. batch from the service's store over DDS: pn4d-serve --record fills a
+#      store with one stream of 1k and 10k frames (100k with BIG=1), then
+#      `pn4d batch --stream S --from-store` asks a pn4d-serve on that store
+#      for the whole range, RUNS times, each beside `pn4d batch --bag` over
+#      the same store topic (same model, window and clouds): frames/s of
+#      each and their ratio per run.
 # Usage: scripts/netns-exec.sh scripts/perf-recording.sh OUT_DIR
 # Env: RUNS (3), RATE (49.25 Hz per stream: half the 788 frames/s capacity
 # of docs/performance.md), STEP_S (10), DOMAIN (87), BIG (0), PARTS (the
-# parts to run: "latency batch stitch").
+# parts to run: "latency batch stitch store").
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bin="$root/build/bin"
@@ -25,7 +31,7 @@ mkdir -p "$out"
 cd "$root"
 log() { echo "== $*" >&2; }
 dds=(--domain "$domain" --dds-profiles config/dds/pn4d_profiles.xml --dds-profile pn4d_shm)
-parts="${PARTS:-latency batch stitch}"
+parts="${PARTS:-latency batch stitch store}"
 part() { [[ " $parts " == *" $1 "* ]]; }
 
 if part latency; then
@@ -104,6 +110,74 @@ for n in sizes:
         windows = row[3].strip()
         fps.append(float(row[5]))
     print(f"| {n} | {windows} | {statistics.median(fps):.0f} | {min(fps):.0f}..{max(fps):.0f} |")
+EOF
+fi
+
+if part store; then
+sizes=(1000 10000)
+if [ "${BIG:-0}" = 1 ]; then sizes+=(100000); fi
+fill_rate=200
+for n in "${sizes[@]}"; do
+  store="$out/sstore-$n"
+  rm -rf "$store"
+  log "store batch: recording $n frames of one stream at $fill_rate Hz"
+  "$bin/pn4d-serve" -c config/serve.textproto "${dds[@]}" --log-level warn --record "$store" \
+    >"$out/sstore-fill-$n.log" 2>&1 &
+  serve=$!
+  "$bin/pn4d" loadgen "${dds[@]}" --streams 1 --rate "$fill_rate" \
+    --duration "$(python3 -c "print($n / $fill_rate)")" --stream-prefix "s$n-" \
+    --drain-timeout 30 >"$out/sstore-fill-$n.md" || true
+  kill -INT "$serve"
+  wait "$serve" || true
+  topic=$(python3 -c '
+import os, sqlite3, sys
+db = next(os.path.join(sys.argv[1], f) for f in os.listdir(sys.argv[1]) if f.endswith(".db3"))
+print(sqlite3.connect(db).execute(
+    "SELECT name FROM topics WHERE name LIKE '"'"'/pn4d_store/%/points'"'"'").fetchone()[0])
+' "$store")
+  "$bin/pn4d-serve" -c config/serve.textproto "${dds[@]}" --log-level warn --record "$store" \
+    >"$out/sstore-serve-$n.log" 2>&1 &
+  serve=$!
+  for r in $(seq 1 "$runs"); do
+    log "store batch over $n frames, run $r: through the service, then pn4d batch --bag"
+    t0=$(date +%s.%N)
+    "$bin/pn4d" batch "${dds[@]}" --stream "s$n-0" --from-store --first-seq 0 \
+      --last-seq 18446744073709551615 --timeout-ms 120000 >"$out/sstore-svc-$n-$r.md" \
+      2>"$out/sstore-svc-$n-$r.err" || true
+    t1=$(date +%s.%N)
+    echo "wall_s $(python3 -c "print($t1 - $t0)")" >>"$out/sstore-svc-$n-$r.md"
+    "$bin/pn4d" batch --bag "$store" --topic "$topic" --window 512 --overlap 128 \
+      >"$out/sstore-bag-$n-$r.md" 2>/dev/null || true
+  done
+  kill -INT "$serve"
+  wait "$serve" || true
+done
+python3 - "$out" "$runs" "${sizes[@]}" <<'EOF'
+import re, statistics, sys
+out, runs, sizes = sys.argv[1], int(sys.argv[2]), sys.argv[3:]
+print("\n| frames | run | service frames/s (compute) | service frames/s (wall, with discovery) "
+      "| pn4d batch --bag frames/s | service / bag | frames |")
+print("|---:|---:|---:|---:|---:|---:|---|")
+for n in sizes:
+    ratios = []
+    for r in range(1, runs + 1):
+        svc = open(f"{out}/sstore-svc-{n}-{r}.md").read()
+        m = re.search(r": (\d+) frames in ([0-9.e+]+) ms, (\d+) reply chunks", svc)
+        if not m:
+            print(f"| {n} | {r} | failed: see sstore-svc-{n}-{r}.err | | | | |")
+            continue
+        frames, ms, chunks = int(m.group(1)), float(m.group(2)), int(m.group(3))
+        wall = float(re.search(r"wall_s ([0-9.]+)", svc).group(1))
+        row = [l for l in open(f"{out}/sstore-bag-{n}-{r}.md") if l.startswith("| /")][0].split("|")
+        bag_fps = float(row[5])
+        svc_fps = frames / (ms / 1000)
+        ratios.append(svc_fps / bag_fps)
+        same = "equal" if int(row[2]) == frames else f"{frames} vs {row[2].strip()}"
+        print(f"| {frames} | {r} | {svc_fps:.0f} ({chunks} chunks) | {frames / wall:.0f} | "
+              f"{bag_fps:.0f} | {svc_fps / bag_fps:.3f} | {same} |")
+    if ratios:
+        print(f"| {n} | median | | | | {statistics.median(ratios):.3f} "
+              f"({min(ratios):.3f}..{max(ratios):.3f}) | |")
 EOF
 fi
 

@@ -103,10 +103,11 @@ struct MetricsHttp::Impl {
                       *refused_session_limit = nullptr, *not_served = nullptr, *seq_gaps = nullptr,
                       *session_resets = nullptr, *sessions_evicted = nullptr,
                       *batch_requests = nullptr, *dds_lost = nullptr, *dds_rejected = nullptr,
-                      *handed_over = nullptr, *adopted = nullptr;
+                      *handed_over = nullptr, *adopted = nullptr, *recorded = nullptr,
+                      *not_recorded = nullptr, *retention_deleted = nullptr;
   prometheus::Gauge *sessions = nullptr, *run_queue = nullptr, *stream_queues = nullptr,
                     *workers = nullptr, *batch_queue = nullptr, *members = nullptr,
-                    *ready = nullptr;
+                    *ready = nullptr, *store_bytes = nullptr, *write_lag = nullptr;
 };
 
 MetricsHttp::MetricsHttp(bool fleet) : fleet_(fleet) {}
@@ -159,6 +160,19 @@ Status MetricsHttp::Start(const proto::MetricsConfig& config, const std::string&
   i.workers = &i.Gauge("pn4d_workers", "Online worker threads");
   i.batch_queue = &i.Gauge("pn4d_batch_queue_depth", "Batch requests waiting");
   i.ready = &i.Gauge("pn4d_ready", "1 when /readyz answers 200");
+  // The recording store (docs/design/recording.md); zero while it is off.
+  i.recorded =
+      &i.Counter("pn4d_recording_frames_total", "Labelled frames written to the recording store");
+  i.not_recorded = &i.Counter("pn4d_recording_frames_dropped_total",
+                              "Labelled frames not recorded: the store's queue was full or it "
+                              "failed");
+  i.retention_deleted = &i.Counter("pn4d_recording_retention_deleted_total",
+                                   "Store messages (clouds and labels) deleted by retention");
+  i.store_bytes =
+      &i.Gauge("pn4d_recording_store_bytes", "Message payload bytes in the recording store");
+  i.write_lag = &i.Gauge("pn4d_recording_write_lag_seconds",
+                         "Longest wait of a frame of the last committed batch, from its label "
+                         "to its commit");
   if (fleet) {
     i.not_served = &i.Counter("pn4d_fleet_frames_not_served_total",
                               "Frames of other replicas' streams, dropped here");
@@ -263,6 +277,11 @@ void MetricsHttp::Update(const msg::Telemetry& t, const LatencyHistograms& histo
   i.workers->Set(t.workers());
   i.batch_queue->Set(t.batch_queue_depth());
   i.ready->Set(readiness().ready ? 1 : 0);
+  AdvanceTo(i.recorded, t.recording_frames());
+  AdvanceTo(i.not_recorded, t.recording_frames_dropped());
+  AdvanceTo(i.retention_deleted, t.recording_retention_deleted());
+  i.store_bytes->Set(static_cast<double>(t.recording_store_bytes()));
+  i.write_lag->Set(static_cast<double>(t.recording_write_lag_ns()) * 1e-9);
   if (fleet_) {
     AdvanceTo(i.not_served, t.frames_not_served());
     AdvanceTo(i.handed_over, t.streams_handed_over());

@@ -32,6 +32,7 @@ offline_model: ""
 telemetry_period_ms: 200
 fleet { enabled: true replica_id: "r0" settle_ms: 4000 }
 metrics { port: $port address: "127.0.0.1" }
+recording { enabled: true dir: "$tmp/store" }
 EOF
 "$bin/pn4d-serve" -c "$tmp/serve.textproto" "${P[@]}" --log-level warn >"$tmp/serve.log" 2>&1 &
 serve=$!
@@ -89,6 +90,17 @@ done
 [ "$e2e" = "$labelled" ] ||
   { echo "FAIL: end-to-end histogram count $e2e, the client counted $labelled"; exit 1; }
 [ "$(query 'up{job="pn4d"}')" = 1 ] || { echo "FAIL: Prometheus's up is not 1"; exit 1; }
+recorded="" bytes=""
+for _ in $(seq 60); do
+  recorded=$(query 'pn4d_recording_frames_total{job="pn4d"}')
+  bytes=$(query 'pn4d_recording_store_bytes{job="pn4d"}')
+  [ "$recorded" = "$labelled" ] && break
+  sleep 0.5
+done
+[ "$recorded" = "$labelled" ] ||
+  { echo "FAIL: Prometheus has $recorded frames recorded, the client counted $labelled labelled"; exit 1; }
+python3 -c "import sys; sys.exit(0 if float('$bytes') > 0 else 1)" ||
+  { echo "FAIL: pn4d_recording_store_bytes is '$bytes' with $recorded frames recorded"; exit 1; }
 
 curl -s "$url/metrics" >"$tmp/metrics.txt"
 for id in $(awk -F'|' 'NR > 2 && $2 !~ /^ total / { gsub(/ /, "", $2); print $2 }' "$tmp/replay.md"); do
