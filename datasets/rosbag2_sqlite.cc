@@ -329,6 +329,14 @@ Status Rosbag2Writer::Prune(const BagRetention& limits, int64_t now_ns, BagPrune
         "timestamp DESC, id DESC) AS newer FROM messages) WHERE newer > " +
         std::to_string(limits.max_bytes_per_topic));
   }
+  if (limits.max_bytes_per_namespace > 0) {
+    // prune_ns, filled below inside the transaction: each topic's namespace.
+    rules.push_back(
+        "SELECT id FROM (SELECT m.id AS id, SUM(length(m.data)) OVER (PARTITION BY n.ns ORDER "
+        "BY m.timestamp DESC, m.id DESC) AS newer FROM messages m JOIN prune_ns n ON "
+        "n.topic_id = m.topic_id) WHERE newer > " +
+        std::to_string(limits.max_bytes_per_namespace));
+  }
   if (limits.max_total_bytes > 0) {
     rules.push_back(
         "SELECT id FROM (SELECT id, SUM(length(data)) OVER (ORDER BY timestamp DESC, id DESC) "
@@ -337,6 +345,32 @@ Status Rosbag2Writer::Prune(const BagRetention& limits, int64_t now_ns, BagPrune
   }
   if (rules.empty()) return Status::Ok();
   PN4D_RETURN_IF_ERROR(Exec("BEGIN;", "pruning"));
+  if (limits.max_bytes_per_namespace > 0) {
+    std::vector<BagTopic> topics;
+    Status st = ReadTopics(db_, db_path_, &topics);
+    if (st.ok()) {
+      st = Exec(
+          "CREATE TEMP TABLE IF NOT EXISTS prune_ns(topic_id INTEGER PRIMARY KEY, ns TEXT NOT "
+          "NULL); DELETE FROM prune_ns;",
+          "pruning");
+    }
+    Stmt insert(db_, "INSERT INTO prune_ns(topic_id, ns) VALUES (?, ?);");
+    for (size_t k = 0; st.ok() && k < topics.size(); ++k) {
+      const std::string& name = topics[k].name;
+      const size_t slash = name.rfind('/');
+      const std::string ns = slash == std::string::npos ? std::string() : name.substr(0, slash);
+      sqlite3_reset(insert.get());
+      sqlite3_bind_int64(insert.get(), 1, topics[k].id);
+      sqlite3_bind_text(insert.get(), 2, ns.c_str(), static_cast<int>(ns.size()), SQLITE_TRANSIENT);
+      if (!insert.ok() || sqlite3_step(insert.get()) != SQLITE_DONE) {
+        st = SqlError(db_, db_path_, "listing topic namespaces to prune");
+      }
+    }
+    if (!st.ok()) {
+      Exec("ROLLBACK;", "pruning");
+      return st;
+    }
+  }
   for (const std::string& rule : rules) {
     // In sequence, so the total limit counts what the per-topic one kept.
     Stmt sum(db_, "SELECT COUNT(*), COALESCE(SUM(length(data)), 0) FROM messages WHERE id IN (" +

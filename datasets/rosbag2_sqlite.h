@@ -58,7 +58,10 @@ struct BagMessage {
 struct BagRetention {
   int64_t max_age_ns = 0;           // messages older than now - max_age_ns
   int64_t max_bytes_per_topic = 0;  // per topic, the newest that fit are kept
-  int64_t max_total_bytes = 0;      // then over all topics
+  // Then per namespace: the topics whose names agree up to their last '/'
+  // ("/ns/a" and "/ns/b" share "/ns"), as one recorded stream's do.
+  int64_t max_bytes_per_namespace = 0;
+  int64_t max_total_bytes = 0;  // then over all topics
 };
 
 struct BagPruneResult {

@@ -78,6 +78,7 @@ RecordingOptions RecordingOptionsFromConfig(const proto::RecordingConfig& c, int
   o.queue_capacity = c.queue_capacity();
   o.max_age_ns = c.max_age_ms() * 1'000'000;
   o.max_bytes_per_topic = c.max_bytes_per_topic();
+  o.max_bytes_per_stream = c.max_bytes_per_stream();
   o.max_total_bytes = c.max_total_bytes();
   o.prune_interval_ns = int64_t{c.prune_interval_ms()} * 1'000'000;
   o.nice = c.nice();
@@ -225,8 +226,11 @@ Status RecordingStore::Prune() {
   datasets::BagRetention r;
   r.max_age_ns = options_.max_age_ns;
   r.max_bytes_per_topic = options_.max_bytes_per_topic;
+  // A stream's two topics share its namespace, /pn4d_store/<S>.
+  r.max_bytes_per_namespace = options_.max_bytes_per_stream;
   r.max_total_bytes = options_.max_total_bytes;
-  if (r.max_age_ns == 0 && r.max_bytes_per_topic == 0 && r.max_total_bytes == 0) {
+  if (r.max_age_ns == 0 && r.max_bytes_per_topic == 0 && r.max_bytes_per_namespace == 0 &&
+      r.max_total_bytes == 0) {
     return Status::Ok();
   }
   datasets::BagPruneResult res;

@@ -39,6 +39,7 @@ struct RecordingOptions {
   int queue_capacity = 4096;  // frames waiting for the writer
   int64_t max_age_ns = 0;     // 0: no limit
   int64_t max_bytes_per_topic = 0;
+  int64_t max_bytes_per_stream = 0;  // a stream's clouds and labels together
   int64_t max_total_bytes = 0;
   int64_t prune_interval_ns = 1'000'000'000;
   int64_t commit_interval_ns = 200'000'000;  // a partial batch is committed after this long

@@ -170,6 +170,8 @@ Status ValidateServeConfig(const proto::ServeConfig& c) {
   PN4D_RETURN_IF_ERROR(
       Range("recording.max_bytes_per_topic", r.max_bytes_per_topic(), 0, int64_t{1} << 50));
   PN4D_RETURN_IF_ERROR(
+      Range("recording.max_bytes_per_stream", r.max_bytes_per_stream(), 0, int64_t{1} << 50));
+  PN4D_RETURN_IF_ERROR(
       Range("recording.max_total_bytes", r.max_total_bytes(), 0, int64_t{1} << 50));
   PN4D_RETURN_IF_ERROR(Range("recording.prune_interval_ms", r.prune_interval_ms(), 1, 86'400'000));
   PN4D_RETURN_IF_ERROR(Range("recording.nice", r.nice(), 0, 19));

@@ -318,17 +318,22 @@ TEST(Rosbag2, RetentionDeletesExactlyWhatItsLimitsSay) {
     int64_t id, topic, stamp, bytes;
   };
   std::mt19937 rng(7);
-  for (int trial = 0; trial < 6; ++trial) {
+  for (int trial = 0; trial < 8; ++trial) {
     const std::string dir = TempDir("retention" + std::to_string(trial));
     std::unique_ptr<Rosbag2Writer> w;
     ASSERT_TRUE(Rosbag2Writer::Create(dir, {}, &w).ok());
-    int64_t topics[3];
-    for (int k = 0; k < 3; ++k) {
-      ASSERT_TRUE(w->AddTopic("/t" + std::to_string(k), kPointCloud2Type, "", &topics[k]).ok());
+    // Namespaces: /s0 holds /s0/t0 and /s0/t1, /s1 holds /s1/t2, "" holds /t3.
+    const char* names[4] = {"/s0/t0", "/s0/t1", "/s1/t2", "/t3"};
+    const int namespace_of[4] = {0, 0, 1, 2};
+    int64_t topics[4];
+    std::map<int64_t, int> ns_of_topic;
+    for (int k = 0; k < 4; ++k) {
+      ASSERT_TRUE(w->AddTopic(names[k], kPointCloud2Type, "", &topics[k]).ok());
+      ns_of_topic[topics[k]] = namespace_of[k];
     }
     std::vector<Msg> model;
     for (int i = 0; i < 300; ++i) {
-      const int64_t topic = topics[rng() % 3];
+      const int64_t topic = topics[rng() % 4];
       const int64_t stamp = 1'000 + static_cast<int64_t>(rng() % 500);  // ties happen
       const int64_t bytes = 1 + static_cast<int64_t>(rng() % 200);
       ASSERT_TRUE(w->Write(topic, stamp, std::vector<uint8_t>(bytes, 0x5a)).ok());
@@ -336,8 +341,11 @@ TEST(Rosbag2, RetentionDeletesExactlyWhatItsLimitsSay) {
     }
     BagRetention lim;
     lim.max_age_ns = trial % 2 ? 300 : 0;
-    lim.max_bytes_per_topic = trial % 3 ? 5'000 + 1'000 * trial : 0;
-    lim.max_total_bytes = trial >= 2 ? 9'000 : 0;
+    // Trials 4..7 add the namespace limit, tight enough to bind on /s0
+    // (two topics of about 7.5 kB each) after the per-topic one.
+    lim.max_bytes_per_topic = trial % 3 ? (trial < 4 ? 5'000 + 1'000 * trial : 4'000) : 0;
+    lim.max_bytes_per_namespace = trial >= 4 ? 3'000 + 500 * trial : 0;
+    lim.max_total_bytes = trial >= 2 && trial % 2 == 0 ? 9'000 + 2'000 * (trial >= 4) : 0;
     const int64_t now = 1'500;
 
     // The model: newest first, by (stamp, id) descending.
@@ -354,6 +362,15 @@ TEST(Rosbag2, RetentionDeletesExactlyWhatItsLimitsSay) {
       for (const Msg& m : kept) {
         newer[m.topic] += m.bytes;
         if (newer[m.topic] <= lim.max_bytes_per_topic) next.push_back(m);
+      }
+      kept = next;
+    }
+    if (lim.max_bytes_per_namespace) {
+      std::map<int, int64_t> newer;
+      std::vector<Msg> next;
+      for (const Msg& m : kept) {
+        newer[ns_of_topic[m.topic]] += m.bytes;
+        if (newer[ns_of_topic[m.topic]] <= lim.max_bytes_per_namespace) next.push_back(m);
       }
       kept = next;
     }

@@ -216,5 +216,71 @@ TEST(RecordingStore, RetentionKeepsTheNewestCloudsThatFit) {
   fs::remove_all(dir);
 }
 
+// max_bytes_per_stream holds a stream's clouds and labels together to the
+// limit: what is left of each stream is its newest frames, within it, and
+// one stream's traffic never deletes another's. (The rule itself is checked
+// against a brute-force model in Rosbag2.RetentionDeletesExactlyWhatItsLimitsSay.)
+TEST(RecordingStore, PerStreamRetentionCountsCloudsAndLabelsTogether) {
+  const auto model = testing::LoadModel(testing::WriteRandomModel("tiny", false, 3));
+  const fs::path dir = fs::temp_directory_path() / ("pn4d_store_ps_" + std::to_string(getpid()));
+  fs::remove_all(dir);
+  RecordingOptions ro;
+  ro.dir = dir.string();
+  ro.num_points = model->config().num_points();
+  ro.batch_messages = 8;
+  const int64_t cloud =
+      static_cast<int64_t>(datasets::SerializePointCloud2(
+                               datasets::PointCloud2FromXyz(PointCloud(ro.num_points, 3), "a", 0))
+                               .size());
+  ro.max_bytes_per_stream = cloud * 10;  // clouds and labels: a few frames
+  std::unique_ptr<RecordingStore> holder;
+  RecordingStore* store = nullptr;
+  RecordThroughPipeline(*model, ro, {"a", "c"}, 40, &store, &holder);
+  const std::string db = (dir / (dir.filename().string() + "_0.db3")).string();
+  for (const std::string id : {"a", "c"}) {
+    const std::string prefix = StoreTopicPrefix(id);
+    const std::string bytes =
+        Sqlite3(db,
+                "SELECT SUM(length(data)) FROM messages m JOIN topics t ON m.topic_id = t.id WHERE "
+                "t.name LIKE '" +
+                    prefix + "/%';");
+    EXPECT_LE(std::stoll(bytes), ro.max_bytes_per_stream) << id;
+    // Each kept cloud comes with a label (one more label at the cut, at most).
+    const int64_t clouds = std::stoll(Sqlite3(
+        db, "SELECT COUNT(*) FROM messages m JOIN topics t ON m.topic_id = t.id WHERE t.name = '" +
+                prefix + "/points';"));
+    const int64_t labels = std::stoll(Sqlite3(
+        db, "SELECT COUNT(*) FROM messages m JOIN topics t ON m.topic_id = t.id WHERE t.name = '" +
+                prefix + "/labels';"));
+    // As many as fit: one frame more would not have.
+    const int64_t biggest_label = std::stoll(
+        Sqlite3(db,
+                "SELECT MAX(length(data)) FROM messages m JOIN topics t ON m.topic_id = t.id WHERE "
+                "t.name = '" +
+                    prefix + "/labels';"));
+    EXPECT_GT(std::stoll(bytes) + cloud + biggest_label, ro.max_bytes_per_stream) << id;
+    EXPECT_GE(clouds, 2) << id;
+    EXPECT_TRUE(labels == clouds || labels == clouds + 1) << id << ": " << labels << " labels";
+    // ... and they are the newest: stamps 39, 38, ... without a hole.
+    std::unique_ptr<datasets::Rosbag2Reader> r;
+    ASSERT_TRUE(datasets::Rosbag2Reader::Open(dir.string(), &r).ok());
+    datasets::BagReadFilter f;
+    f.topic_ids = {r->FindTopic(prefix + "/points")->id};
+    std::vector<int64_t> stamps;
+    ASSERT_TRUE(r->Read(f, [&](const datasets::BagMessage& m) {
+                   datasets::RosPointCloud2 c;
+                   PN4D_RETURN_IF_ERROR(
+                       datasets::DeserializePointCloud2(m.data.data(), m.data.size(), &c));
+                   stamps.push_back(c.stamp_ns() - 1'000'000);
+                   return Status::Ok();
+                 }).ok());
+    ASSERT_EQ(static_cast<int64_t>(stamps.size()), clouds);
+    for (size_t k = 0; k < stamps.size(); ++k) {
+      EXPECT_EQ(stamps[k], 40 - clouds + static_cast<int64_t>(k)) << id;
+    }
+  }
+  fs::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace pn4d::service
