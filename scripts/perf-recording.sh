@@ -13,8 +13,8 @@
 #      store with one stream of 1k and 10k frames (100k with BIG=1), then
 #      `pn4d batch --stream S --from-store` asks a pn4d-serve on that store
 #      for the whole range, RUNS times, each beside `pn4d batch --bag` over
-#      the same store topic (same model, window and clouds): frames/s of
-#      each and their ratio per run.
+#      the same store topic (same model, window and clouds, run at the
+#      batch threads' niceness): frames/s of each and their ratio per run.
 # Usage: scripts/netns-exec.sh scripts/perf-recording.sh OUT_DIR
 # Env: RUNS (3), RATE (49.25 Hz per stream: half the 788 frames/s capacity
 # of docs/performance.md), STEP_S (10), DOMAIN (87), BIG (0), PARTS (the
@@ -146,7 +146,9 @@ print(sqlite3.connect(db).execute(
       2>"$out/sstore-svc-$n-$r.err" || true
     t1=$(date +%s.%N)
     echo "wall_s $(python3 -c "print($t1 - $t0)")" >>"$out/sstore-svc-$n-$r.md"
-    "$bin/pn4d" batch --bag "$store" --topic "$topic" --window 512 --overlap 128 \
+    # At the batch threads' niceness (batch.nice, 10): on a busy machine
+    # both get the same share of the cores.
+    nice -n 10 "$bin/pn4d" batch --bag "$store" --topic "$topic" --window 512 --overlap 128 \
       >"$out/sstore-bag-$n-$r.md" 2>/dev/null || true
   done
   kill -INT "$serve"
