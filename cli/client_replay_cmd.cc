@@ -60,11 +60,23 @@ Registration reg([](CLI::App& app) {
                   "Replay a ROS 2 bag (rosbag2 sqlite3, e.g. from `pn4d synth --bag DIR`): robot i "
                   "replays its i-th PointCloud2 topic, scored against the bag's ground truth")
       ->check(CLI::ExistingPath);
+  cmd->add_flag("--bag-topics", a->opt.bag_topics,
+                "--bag: publish as the bag's robots did: each PointCloud2 topic on its own name "
+                "with its recorded frame_id, one robot per topic (the service needs "
+                "--pointcloud2 <each topic>; --robots and --stream-prefix are unused)");
+  cmd->add_flag("--frame-id-streams", a->opt.stream_id_from_frame_id,
+                "--bag-topics: the service takes stream ids from frame_id (its "
+                "--frame-id-streams), not from the topic names");
   cmd->add_option("--speed", a->opt.speed,
                   "Pace a bag or recording by its timestamps, this many times faster (1 = as "
                   "recorded; default for --bag) instead of at --rate")
       ->check(CLI::Range(0.001, 100000.0));
   cmd->callback([a]() {
+    if ((a->opt.bag_topics || a->opt.stream_id_from_frame_id) && a->opt.bag.empty()) {
+      std::cerr << "pn4d replay: --bag-topics and --frame-id-streams need --bag\n";
+      SetExitCode(2);
+      return;
+    }
     if (!a->opt.bag.empty() && a->opt.speed == 0) a->opt.speed = 1;
     a->opt.format = a->format == "native" ? clients::ReplayFormat::kNative
                                           : clients::ReplayFormat::kPointCloud2;
@@ -76,8 +88,10 @@ Registration reg([](CLI::App& app) {
     clients::ReplayReport report;
     if (st.ok()) {
       if (!a->opt.bag.empty() || !a->opt.recording.empty()) {
-        std::cerr << "replaying " << a->opt.robots << " robots from "
-                  << (a->opt.bag.empty() ? a->opt.recording : a->opt.bag);
+        std::cerr << "replaying "
+                  << (a->opt.bag_topics ? std::string("each topic")
+                                        : std::to_string(a->opt.robots) + " robots")
+                  << " from " << (a->opt.bag.empty() ? a->opt.recording : a->opt.bag);
         if (a->opt.speed > 0) {
           std::cerr << " at " << a->opt.speed << "x the recorded rate\n";
         } else {

@@ -7,6 +7,7 @@
 #include <cstring>
 #include <map>
 #include <mutex>
+#include <set>
 #include <sstream>
 #include <thread>
 
@@ -14,6 +15,7 @@
 #include "common/format.h"
 #include "datasets/ros_cdr.h"
 #include "datasets/rosbag2_sqlite.h"
+#include "wire/topic_names.h"
 
 namespace pn4d::clients {
 namespace {
@@ -46,7 +48,8 @@ Status LoadRecording(const std::string& path,
 
 // Every PointCloud2 topic of a ROS 2 bag as a recorded stream (stamped with
 // its messages' timestamps), with the ground truth beside it, if any.
-Status LoadBag(const std::string& path, std::vector<std::vector<datasets::RecordedFrame>>* out) {
+Status LoadBag(const std::string& path, std::vector<std::vector<datasets::RecordedFrame>>* out,
+               std::vector<std::string>* topics) {
   std::unique_ptr<datasets::Rosbag2Reader> bag;
   PN4D_RETURN_IF_ERROR(datasets::Rosbag2Reader::Open(path, &bag));
   for (const datasets::BagTopic& topic : bag->topics()) {
@@ -87,7 +90,10 @@ Status LoadBag(const std::string& path, std::vector<std::vector<datasets::Record
       frames.push_back(std::move(r));
       return Status::Ok();
     }));
-    if (!frames.empty()) out->push_back(std::move(frames));
+    if (!frames.empty()) {
+      out->push_back(std::move(frames));
+      topics->push_back(topic.name);
+    }
   }
   if (out->empty()) {
     return Status::InvalidArgument("bag " + path + " holds no " +
@@ -139,24 +145,42 @@ Status RunReplay(Client* client, const ReplayOptions& opt,
   }
   std::unique_ptr<datasets::Synth4D> synth;
   std::vector<std::vector<datasets::RecordedFrame>> recorded;  // per recorded stream
+  std::vector<std::string> bag_topics;                         // the bag's, per recorded stream
   if (!opt.recording.empty() && !opt.bag.empty()) {
     return Status::InvalidArgument("replay takes a recording or a bag, not both");
   }
+  if (opt.bag_topics && opt.bag.empty()) {
+    return Status::InvalidArgument("replay: publishing on the bag's topics needs a bag");
+  }
   if (!opt.bag.empty()) {
-    PN4D_RETURN_IF_ERROR(LoadBag(opt.bag, &recorded));
+    PN4D_RETURN_IF_ERROR(LoadBag(opt.bag, &recorded, &bag_topics));
   } else if (!opt.recording.empty()) {
     PN4D_RETURN_IF_ERROR(LoadRecording(opt.recording, &recorded));
   } else {
     PN4D_RETURN_IF_ERROR(datasets::Synth4D::Create(opt.synth, &synth));
   }
 
+  // Robot r's stream id and, for PointCloud2, the ROS topic it publishes on.
+  const int num_robots = opt.bag_topics ? static_cast<int>(recorded.size()) : opt.robots;
+  std::vector<std::string> ids(num_robots), cloud_topics(num_robots, opt.cloud_topic);
+  for (int r = 0; r < num_robots; ++r) {
+    ids[r] = opt.stream_prefix + std::to_string(r);
+    if (!opt.bag_topics) continue;
+    cloud_topics[r] = bag_topics[r].substr(bag_topics[r].front() == '/' ? 1 : 0);
+    ids[r] = opt.stream_id_from_frame_id
+                 ? recorded[r].front().stream_id
+                 : wire::StreamIdFromRosTopic(wire::RosTopicName(cloud_topics[r]));
+  }
+  const ReplayFormat format = opt.bag_topics ? ReplayFormat::kPointCloud2 : opt.format;
   std::mutex mu;
   std::map<std::string, std::map<uint64_t, Sent>> sent;  // stream -> seq -> frame
   std::map<std::string, StreamReplayStats> stats;
   std::atomic<int64_t> frames_sent{0}, labels{0};
-  for (int r = 0; r < opt.robots; ++r) {
-    const std::string id = opt.stream_prefix + std::to_string(r);
-    stats[id].stream_id = id;
+  for (int r = 0; r < num_robots; ++r) stats[ids[r]].stream_id = ids[r];
+  if (static_cast<int>(stats.size()) != num_robots) {
+    return Status::InvalidArgument(
+        "replay: two of the bag's topics give the same stream id (" +
+        std::string(opt.stream_id_from_frame_id ? "frame ids" : "topic names") + ")");
   }
   PN4D_RETURN_IF_ERROR(client->SubscribeLabels([&](const msg::FrameLabels& l) {
     const auto now = Clock::now();
@@ -186,9 +210,15 @@ Status RunReplay(Client* client, const ReplayOptions& opt,
         break;
     }
   }));
-  const bool ready = opt.format == ReplayFormat::kNative
-                         ? client->WaitForService(10000, opt.replicas)
-                         : client->WaitForCloudReader(opt.cloud_topic, 10000);
+  bool ready = true;
+  if (format == ReplayFormat::kNative) {
+    ready = client->WaitForService(10000, opt.replicas);
+  } else {
+    for (const std::string& topic :
+         std::set<std::string>(cloud_topics.begin(), cloud_topics.end())) {
+      ready = ready && client->WaitForCloudReader(topic, 10000);
+    }
+  }
   if (!ready) {
     client->UnsubscribeLabels();
     return Status::IoError(
@@ -202,10 +232,10 @@ Status RunReplay(Client* client, const ReplayOptions& opt,
 
   const auto start = Clock::now();
   std::vector<std::thread> robots;
-  std::vector<Status> errors(opt.robots);
-  for (int r = 0; r < opt.robots; ++r) {
+  std::vector<Status> errors(num_robots);
+  for (int r = 0; r < num_robots; ++r) {
     robots.emplace_back([&, r] {
-      const std::string id = opt.stream_prefix + std::to_string(r);
+      const std::string& id = ids[r];
       const auto period = std::chrono::duration_cast<Clock::duration>(
           std::chrono::duration<double>(1.0 / opt.rate_hz));
       auto next = Clock::now();
@@ -239,15 +269,14 @@ Status RunReplay(Client* client, const ReplayOptions& opt,
                                     std::chrono::system_clock::now().time_since_epoch())
                                     .count();
           // PointCloud2 carries no seq: the service uses the stamp instead.
-          const uint64_t key =
-              opt.format == ReplayFormat::kNative ? seq : static_cast<uint64_t>(stamp);
+          const uint64_t key = format == ReplayFormat::kNative ? seq : static_cast<uint64_t>(stamp);
           {
             std::lock_guard lock(mu);
             sent[id][key] = Sent{ep.action_labels[t], Clock::now()};
             ++stats[id].frames_sent;
           }
           Status st;
-          if (opt.format == ReplayFormat::kNative) {
+          if (format == ReplayFormat::kNative) {
             msg::PointFrame f;
             f.stream_id(id);
             f.seq(seq);
@@ -256,7 +285,9 @@ Status RunReplay(Client* client, const ReplayOptions& opt,
             f.xyz().assign(ep.frames[t].data(), ep.frames[t].data() + ep.frames[t].size());
             st = client->PublishFrame(f);
           } else {
-            st = client->PublishCloud(opt.cloud_topic, ToCloud(ep.frames[t], id, stamp));
+            // As recorded: the bag's frame id, on the bag's topic.
+            const std::string& frame_id = opt.bag_topics ? recorded[r].front().stream_id : id;
+            st = client->PublishCloud(cloud_topics[r], ToCloud(ep.frames[t], frame_id, stamp));
           }
           if (!st.ok()) {
             errors[r] = st;

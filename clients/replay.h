@@ -43,6 +43,15 @@ struct ReplayOptions {
   // pn4d_msgs/msg/FrameLabels topic "<namespace>/ground_truth" beside it
   // (what `pn4d synth --bag` writes).
   std::string bag;
+  // With `bag`: publish as the bag's robots did, one robot per PointCloud2
+  // topic, each on that topic's own name (ROS topic "/ns/points" ->
+  // DDS "rt/ns/points") with its recorded header.frame_id; robots and
+  // stream_prefix are then unused. The service subscribes those topics
+  // (--pointcloud2 ns/points ...); its stream ids are the topic names
+  // ("ns/points"), or with stream_id_from_frame_id the frame ids, as the
+  // service's --frame-id-streams.
+  bool bag_topics = false;
+  bool stream_id_from_frame_id = false;
   // > 0: recorded streams are paced by their recorded timestamps, this many
   // times faster (1 = as recorded) instead of at rate_hz.
   double speed = 0;

@@ -112,6 +112,43 @@ TEST(ClientsE2E, ReplayMonitorAndBatchAgainstTheRealService) {
   EXPECT_EQ(accuracy_rows(ReadFile(dir + "/replay_bag.log")), direct_rows)
       << ReadFile(dir + "/replay_bag.log");
 
+  // The same bag as its robots published it: each topic on its own name,
+  // to a service that subscribes those topics and names the streams after
+  // them. Same frames, so the same accuracy, row for row.
+  {
+    const int bag_domain = domain + 1;
+    service::testing::ServeProcess by_topic(
+        {"--model", online, "--domain", std::to_string(bag_domain), "--dds-profiles", profiles,
+         "--dds-profile", "pn4d_shm", "--pointcloud2", "synth4d_0/points", "--pointcloud2",
+         "synth4d_1/points"},
+        dir + "/clients_serve_topics.log");
+    std::vector<std::string> argv = {PN4D_CLI_BIN,
+                                     "replay",
+                                     "--bag",
+                                     bag,
+                                     "--bag-topics",
+                                     "--speed",
+                                     "3",
+                                     "--domain",
+                                     std::to_string(bag_domain),
+                                     "--dds-profiles",
+                                     profiles,
+                                     "--dds-profile",
+                                     "pn4d_shm"};
+    ASSERT_EQ(RunToExit(argv, dir + "/replay_bag_topics.log", 60000), 0)
+        << ReadFile(dir + "/replay_bag_topics.log") << by_topic.Log();
+    std::string log = ReadFile(dir + "/replay_bag_topics.log");
+    EXPECT_NE(log.find("| synth4d_0/points | 12 | 12 |"), std::string::npos) << log;
+    // Rename the rows as the direct replay's to compare them.
+    for (const auto& [from, to] :
+         {std::pair<std::string, std::string>{"| synth4d_0/points ", "| same-0 "},
+          {"| synth4d_1/points ", "| same-1 "}}) {
+      log.replace(log.find(from), from.size(), to);
+    }
+    EXPECT_EQ(accuracy_rows(log), direct_rows) << log;
+    EXPECT_EQ(by_topic.Stop(SIGTERM, 15000), 0) << by_topic.Log();
+  }
+
   EXPECT_EQ(cli({"monitor", "--count", "2"}, "monitor.log"), 0) << ReadFile(dir + "/monitor.log");
   const std::string monitor = ReadFile(dir + "/monitor.log");
   EXPECT_NE(monitor.find("robot-0"), std::string::npos) << monitor;
