@@ -11,6 +11,7 @@
 #include <condition_variable>
 #include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <map>
 #include <memory>
@@ -132,6 +133,7 @@ class FleetE2E : public ::testing::Test {
                     ->SubscribeTelemetry([this](const msg::Telemetry& t) {
                       std::lock_guard lock(telemetry_mu_);
                       members_[t.service_id()] = t.fleet_members();
+                      batch_requests_[t.service_id()] = t.batch_requests();
                       telemetry_cv_.notify_all();
                     })
                     .ok());
@@ -281,6 +283,7 @@ class FleetE2E : public ::testing::Test {
   std::mutex telemetry_mu_;
   std::condition_variable telemetry_cv_;
   std::map<std::string, std::vector<std::string>> members_;
+  std::map<std::string, uint64_t> batch_requests_;  // by replica, from telemetry
   std::map<std::string, std::unique_ptr<testing::ServeProcess>> replicas_;
   std::vector<std::string> ids_;
   std::map<std::string, std::vector<std::vector<float>>> sent_;
@@ -346,6 +349,69 @@ TEST_F(FleetE2E, ThreeReplicasShareTwelveStreamsOneLabelPerFrameFromTheRendezvou
   // over many streams).
   for (const auto& id : fleet) EXPECT_GT(streams_per_replica[id], 0) << id;
   for (const auto& id : fleet) EXPECT_EQ(replicas_[id]->Stop(SIGINT, 15000), 0) << Logs();
+}
+
+// Batch in a fleet: a request about a stream (its recorded range in the
+// store, or its retained history) is answered by the stream's rendezvous
+// owner alone, from its own store, and an inline request by its request
+// id's owner alone. A second answer would show as a repeated chunk 0 in
+// BatchChunks, or in the replicas' batch_requests counts.
+TEST_F(FleetE2E, BatchRequestsAreAnsweredOnceByTheOwner) {
+  const std::vector<std::string> fleet = {"r0", "r1", "r2"};
+  const std::string stores = ::testing::TempDir() + "/fleet_stores_" + std::to_string(domain_);
+  std::filesystem::remove_all(stores);
+  for (const auto& id : fleet) {
+    StartReplica(id, "", "recording { enabled: true dir: \"" + stores + "/" + id + "\" }");
+  }
+  ASSERT_TRUE(WaitForMembers(fleet)) << Logs();
+  ASSERT_TRUE(robot_->WaitForService(15000));
+  constexpr int kFrames = 12;
+  for (int seq = 0; seq < kFrames; ++seq) SendRound(seq);
+  ASSERT_TRUE(labels_.WaitForSeq(ids_, kFrames - 1, 20000)) << Logs();
+  std::this_thread::sleep_for(std::chrono::milliseconds(600));  // the stores commit
+
+  int requests = 0;
+  auto answer = [&](msg::BatchRequest req, size_t frames) {
+    std::vector<msg::BatchReply> chunks;
+    const Status st =
+        robot_->BatchChunks(req, 20000, [&](const msg::BatchReply& c) { chunks.push_back(c); });
+    ++requests;
+    ASSERT_TRUE(st.ok()) << st.ToString() << "\n" << Logs();
+    ASSERT_EQ(chunks.back().status(), msg::BATCH_OK) << chunks.back().status_detail();
+    size_t labels = 0;
+    for (const auto& c : chunks) labels += c.frames().size();
+    EXPECT_EQ(labels, frames);
+  };
+  for (int i = 0; i < 4; ++i) {
+    msg::BatchRequest store;
+    store.stream_id(ids_[i]);
+    store.source(msg::BATCH_SOURCE_STORE);
+    store.last_seq(kFrames - 1);
+    answer(store, kFrames);
+    msg::BatchRequest history;
+    history.stream_id(ids_[i]);
+    history.first_seq(2);
+    history.last_seq(9);
+    answer(history, 8);
+  }
+  msg::BatchRequest inline_frames;
+  for (int t = 0; t < 5; ++t) {
+    msg::BatchFrame f;
+    f.seq(t);
+    f.xyz(sent_[ids_[0]][t]);
+    inline_frames.frames().push_back(f);
+  }
+  answer(inline_frames, 5);
+  // Every replica's count of requests handled, summed: each once.
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  uint64_t handled = 0;
+  {
+    std::lock_guard lock(telemetry_mu_);
+    for (const auto& id : fleet) handled += batch_requests_[id];
+  }
+  EXPECT_EQ(handled, static_cast<uint64_t>(requests)) << Logs();
+  for (const auto& id : fleet) EXPECT_EQ(replicas_[id]->Stop(SIGINT, 15000), 0) << Logs();
+  std::filesystem::remove_all(stores);
 }
 
 void FleetE2E::JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical() {
