@@ -28,6 +28,20 @@ class StepRateGate {
   // The next frame steps (a session reset).
   void Reset() { primed_ = false; }
 
+  // The gate's whole state, so that a stream that moves to another replica
+  // keeps its phase (service/pipeline.cc, StreamState).
+  struct State {
+    bool primed = false;
+    int64_t next_ns = 0;
+    int64_t last_stamp_ns = 0;
+  };
+  State state() const { return {primed_, next_ns_, last_stamp_ns_}; }
+  void Restore(const State& s) {
+    primed_ = s.primed;
+    next_ns_ = s.next_ns;
+    last_stamp_ns_ = s.last_stamp_ns;
+  }
+
  private:
   bool primed_ = false;
   int64_t next_ns_ = 0;

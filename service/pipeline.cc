@@ -399,6 +399,20 @@ void Pipeline::ApplyAdoption(Session* s, const msg::StreamState& state) {
     w.last_seq = state.last_seq();
     w.last_episode = state.last_episode();
     w.last_source_stamp_ns = state.last_source_stamp_ns();
+    w.step_gate.Restore({state.rate_primed(), state.rate_next_ns(), state.rate_last_stamp_ns()});
+    w.has_last_output = state.has_last_output();
+    if (w.has_last_output) {
+      auto vec = [](const std::vector<float>& v) {
+        return Vec(Eigen::Map<const Vec>(v.data(), static_cast<Eigen::Index>(v.size())));
+      };
+      w.last_output = FrameOutput();
+      w.last_output.frame_index = state.last_output_frame_index();
+      w.last_output.action_label = state.last_output_action_label();
+      w.last_output.action_probs = vec(state.last_output_action_probs());
+      w.last_output.clip_label = state.last_output_clip_label();
+      w.last_output.clip_probs = vec(state.last_output_clip_probs());
+      w.last_output.feature = vec(state.last_output_feature());
+    }
     // A hand-over overlaps: the sender labelled frames this replica holds.
     // A snapshot does not (its sender died); the frames it missed show as
     // the next label's seq_gap.
@@ -517,6 +531,23 @@ void Pipeline::FillState(const Session& s, msg::StreamState* state) {
   state->last_source_stamp_ns(w.last_source_stamp_ns);
   const std::string bytes = w.engine.Serialize();
   state->engine_state().assign(bytes.begin(), bytes.end());
+  const StepRateGate::State gate = w.step_gate.state();
+  state->rate_primed(gate.primed);
+  state->rate_next_ns(gate.next_ns);
+  state->rate_last_stamp_ns(gate.last_stamp_ns);
+  state->has_last_output(w.has_last_output);
+  if (w.has_last_output) {
+    const FrameOutput& o = w.last_output;
+    auto assign = [](const Vec& v, std::vector<float>* out) {
+      out->assign(v.data(), v.data() + v.size());
+    };
+    state->last_output_frame_index(o.frame_index);
+    state->last_output_action_label(o.action_label);
+    assign(o.action_probs, &state->last_output_action_probs());
+    state->last_output_clip_label(o.clip_label);
+    assign(o.clip_probs, &state->last_output_clip_probs());
+    assign(o.feature, &state->last_output_feature());
+  }
 }
 
 void Pipeline::SetSnapshotSink(int every_frames, std::function<void(msg::StreamState*)> sink) {

@@ -25,6 +25,8 @@
 #include "common/clock.h"
 #include "common/rendezvous.h"
 #include "engine/model.h"
+#include "engine/model_config.h"
+#include "engine/random_model.h"
 #include "pn4d_framesPubSubTypes.h"
 #include "service/pipeline.h"
 #include "service/stream_ownership.h"
@@ -781,6 +783,63 @@ TEST_F(FleetPipeline, TheAdopterContinuesBitIdenticalToOneUninterruptedSession) 
   EXPECT_EQ(b.streams_adopted(), 1u);
   ExpectAllServedBy(&sink_a_, "replica-a");
   ExpectAllServedBy(&sink_b_, "replica-b");
+}
+
+// Rate-aware stepping across a hand-over: a 30 Hz stream and a model
+// trained at 15 Hz step every other frame. Handed over after an odd number
+// of frames, the adopter steps exactly the frames one uninterrupted
+// pipeline steps, and labels the others from the sender's last step: every
+// label (stepped, frame_index, probabilities, classes) equal to it. A
+// state without the gate's phase would step the adopter's first frame.
+TEST_F(FleetPipeline, RateAwareStepsKeepTheirPhaseAcrossAHandOver) {
+  ModelConfig config;
+  ASSERT_TRUE(LoadPreset("tiny", &config).ok());
+  proto::ModelFile file = RandomModelFile(config, 13);
+  file.mutable_metadata()->set_frame_rate_hz(15);
+  std::unique_ptr<Model> model;
+  ASSERT_TRUE(Model::FromModelFile(file, &model).ok());
+  const std::string id = "fast-robot";
+  constexpr uint64_t kHandedAfter = 5, kFrames = 12;
+  auto frame = [&](uint64_t seq) {
+    FramePtr f = MakeFrame(id, seq);
+    f->source_stamp_ns = 1'000'000'000 + static_cast<int64_t>(seq * 1e9 / 30);
+    return f;
+  };
+  CollectingSink whole;
+  {
+    Pipeline p(*model, Options("replica-a"), &whole, &log_);
+    p.Start();
+    for (uint64_t seq = 0; seq < kFrames; ++seq) p.Submit(frame(seq));
+    ASSERT_TRUE(whole.WaitFor(id, kFrames));
+  }
+  auto state = std::make_unique<msg::StreamState>();
+  {
+    Pipeline a(*model, Options("replica-a"), &sink_a_, &log_);
+    a.Start();
+    for (uint64_t seq = 0; seq < kHandedAfter; ++seq) a.Submit(frame(seq));
+    ASSERT_TRUE(sink_a_.WaitFor(id, kHandedAfter));
+    ASSERT_EQ(HandOverWhenIdle(&a, id, "moved", state.get()),
+              Pipeline::HandOverOutcome::kHandedOver);
+  }
+  EXPECT_TRUE(state->has_last_output());
+  state->from_replica("replica-a");
+  Pipeline b(*model, Options("replica-b"), &sink_b_, &log_);
+  b.Start();
+  b.Adopt(std::move(state));
+  for (uint64_t seq = kHandedAfter; seq < kFrames; ++seq) b.Submit(frame(seq));
+  ASSERT_TRUE(sink_b_.WaitFor(id, kFrames - kHandedAfter));
+  const std::vector<msg::FrameLabels> want = whole.Of(id), got = sink_b_.Of(id);
+  ASSERT_EQ(got.size(), kFrames - kHandedAfter);
+  for (size_t i = 0; i < got.size(); ++i) {
+    const msg::FrameLabels& w = want[kHandedAfter + i];
+    EXPECT_EQ(got[i].seq(), w.seq());
+    EXPECT_EQ(got[i].stepped(), w.stepped()) << "seq " << w.seq();
+    EXPECT_EQ(got[i].frame_index(), w.frame_index()) << "seq " << w.seq();
+    EXPECT_EQ(Probs(got[i]), Probs(w)) << "seq " << w.seq();
+    EXPECT_EQ(got[i].action_label(), w.action_label()) << "seq " << w.seq();
+    EXPECT_EQ(got[i].clip_label(), w.clip_label()) << "seq " << w.seq();
+  }
+  EXPECT_FALSE(got.front().stepped()) << "frame 5 of a 30 Hz stream is not a 15 Hz step";
 }
 
 TEST_F(FleetPipeline, AHeldStreamWaitsForItsStateThenContinuesFromIt) {
