@@ -14,7 +14,9 @@ add_library(pn4d_service STATIC
   pointcloud2_decoder.cc
   frame_from_wire.cc
   latency_recorder.cc
+  read_epoch.cc
   session.cc
+  session_table.cc
   frame_processor.cc
   pipeline.cc
   telemetry_report.cc

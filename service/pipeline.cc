@@ -7,6 +7,7 @@
 #include <limits>
 
 #include "common/clock.h"
+#include "service/read_epoch.h"
 #include "service/telemetry_report.h"
 
 namespace pn4d::service {
@@ -70,10 +71,7 @@ size_t Pipeline::MaxBytesPerStream() const {
          options_.history_max_bytes + OnlineSession::StateBytes(model_.config());
 }
 
-size_t Pipeline::sessions_active() const {
-  std::shared_lock lock(table_mu_);
-  return table_.size();
-}
+size_t Pipeline::sessions_active() const { return table_.size(); }
 
 std::shared_ptr<Session> Pipeline::MakeSession(const std::string& stream_id) const {
   SessionOptions so;
@@ -94,53 +92,82 @@ void Pipeline::InstallLocked(const std::shared_ptr<Session>& s) {
       s->control.enqueue(std::move(req));
     }
   }
-  table_.emplace(s->stream_id(), s);
+  SessionTable::Map next = table_.Current();
+  next.emplace(s->stream_id(), s);
+  table_.Publish(std::move(next));
 }
 
 SubmitOutcome Pipeline::Submit(FramePtr frame) {
-  bool at_limit = false;
-  {
-    std::shared_lock lock(table_mu_);
-    if (!accepting_.load(std::memory_order_acquire)) {
-      totals_.rejected_shutdown.fetch_add(1, std::memory_order_relaxed);
-      return SubmitOutcome::kRejectedShutdown;
-    }
-    auto it = table_.find(frame->stream_id);
-    if (it != table_.end()) return Enqueue(it->second.get(), std::move(frame));
-    at_limit = table_.size() >= static_cast<size_t>(options_.max_sessions);
-  }
-  // A new stream. Its engine state (523 KB at the small preset) is built
-  // before the exclusive lock, so that other streams' producers are not
-  // held up while it is allocated and zeroed.
-  std::shared_ptr<Session> fresh = at_limit ? nullptr : MakeSession(frame->stream_id);
-  std::unique_lock lock(table_mu_);
+  // The section spans the whole call, so that Drain, which closes intake
+  // and then waits for every section, knows no push is still under way.
+  EpochReadSection read;
   if (!accepting_.load(std::memory_order_acquire)) {
     totals_.rejected_shutdown.fetch_add(1, std::memory_order_relaxed);
     return SubmitOutcome::kRejectedShutdown;
   }
-  auto it = table_.find(frame->stream_id);
-  if (it != table_.end()) return Enqueue(it->second.get(), std::move(frame));
-  if (table_.size() >= static_cast<size_t>(options_.max_sessions)) {
-    lock.unlock();
-    totals_.rejected_session_limit.fetch_add(1, std::memory_order_relaxed);
-    const std::string detail = "session limit: " + std::to_string(options_.max_sessions) +
-                               " streams active (pipeline.max_sessions)";
-    log_->Warn(Problem::kSessionLimit, "stream '" + frame->stream_id + "' refused, " + detail);
-    msg::FrameLabels label;
-    FrameProcessor::FillStatusLabel(frame->stream_id, frame->seq, frame->source_stamp_ns,
-                                    frame->episode_id, msg::STATUS_REJECTED_SESSION_LIMIT, detail,
-                                    &label);
-    if (!SendLabel(&label)) totals_.publish_failures.fetch_add(1);
-    sink_->StreamEnded(frame->stream_id);
-    return SubmitOutcome::kRejectedSessionLimit;
+  const SessionTable::Map& table = table_.Read();
+  auto it = table.find(frame->stream_id);
+  if (it != table.end() && it->second->TryPin()) {
+    Session* s = it->second.get();
+    const SubmitOutcome outcome = Enqueue(s, std::move(frame));
+    s->Unpin();
+    return outcome;
   }
-  if (!fresh) fresh = MakeSession(frame->stream_id);  // the limit freed up meanwhile
-  InstallLocked(fresh);
-  return Enqueue(fresh.get(), std::move(frame));
+  // No session, or one being ended (closed) by a writer right now.
+  return SubmitNewStream(std::move(frame));
 }
 
-// Called with the table lock held (shared or exclusive), so eviction, which
-// takes it exclusively, never sees a half-pushed frame.
+SubmitOutcome Pipeline::SubmitNewStream(FramePtr frame) {
+  const std::string& id = frame->stream_id;
+  const auto limit = static_cast<size_t>(options_.max_sessions);
+  // Built before the writer lock: its engine state (523 KB at the small
+  // preset) is allocated and zeroed while everyone else goes on.
+  std::shared_ptr<Session> fresh = table_.size() >= limit ? nullptr : MakeSession(id);
+  for (;;) {
+    std::unique_lock lock = table_.LockWriters();
+    if (!accepting_.load(std::memory_order_acquire)) {
+      totals_.rejected_shutdown.fetch_add(1, std::memory_order_relaxed);
+      return SubmitOutcome::kRejectedShutdown;
+    }
+    const SessionTable::Map& table = table_.Current();
+    auto it = table.find(id);
+    std::shared_ptr<Session> target;
+    if (it != table.end()) {
+      target = it->second;  // another producer installed it meanwhile
+    } else if (table.size() >= limit) {
+      lock.unlock();
+      totals_.rejected_session_limit.fetch_add(1, std::memory_order_relaxed);
+      const std::string detail = "session limit: " + std::to_string(options_.max_sessions) +
+                                 " streams active (pipeline.max_sessions)";
+      log_->Warn(Problem::kSessionLimit, "stream '" + id + "' refused, " + detail);
+      msg::FrameLabels label;
+      FrameProcessor::FillStatusLabel(id, frame->seq, frame->source_stamp_ns, frame->episode_id,
+                                      msg::STATUS_REJECTED_SESSION_LIMIT, detail, &label);
+      if (!SendLabel(&label)) totals_.publish_failures.fetch_add(1);
+      sink_->StreamEnded(id);
+      return SubmitOutcome::kRejectedSessionLimit;
+    } else if (!fresh) {
+      // The limit freed up meanwhile: build it outside the lock, then look again.
+      lock.unlock();
+      fresh = MakeSession(id);
+      continue;
+    } else {
+      InstallLocked(fresh);
+      target = std::move(fresh);
+    }
+    // Writers close a session only under the writer lock and remove it in
+    // the same hold, so a session in the table here is open.
+    const bool pinned = target->TryPin();
+    lock.unlock();
+    if (!pinned) continue;
+    const SubmitOutcome outcome = Enqueue(target.get(), std::move(frame));
+    target->Unpin();
+    return outcome;
+  }
+}
+
+// Called with the session pinned, so a writer that removes it (which must
+// close it first) never sees a half-pushed frame.
 SubmitOutcome Pipeline::Enqueue(Session* s, FramePtr frame) {
   s->counters.frames_in.fetch_add(1, std::memory_order_relaxed);
   s->last_input_steady_ns.store(frame->received_steady_ns, std::memory_order_relaxed);
@@ -278,6 +305,10 @@ void Pipeline::FinishFrame(Session* s, FramePtr frame, bool labelled, msg::Frame
 void Pipeline::EndTurn(std::shared_ptr<Session> s) {
   s->last_input_steady_ns.store(std::max(s->last_input_steady_ns.load(), SteadyNs()),
                                 std::memory_order_relaxed);
+  ReleaseScheduled(std::move(s));
+}
+
+void Pipeline::ReleaseScheduled(std::shared_ptr<Session> s) {
   s->scheduled.store(false, std::memory_order_seq_cst);
   std::atomic_thread_fence(std::memory_order_seq_cst);
   if ((s->ring.SizeApprox() > 0 || s->control.size_approx() > 0) &&
@@ -425,11 +456,14 @@ void Pipeline::SetNewStreamPolicy(std::function<NewStream(const std::string&)> p
 void Pipeline::Adopt(std::unique_ptr<msg::StreamState> state) {
   // Built before the lock, as in Submit; unused when the stream has a session.
   std::shared_ptr<Session> fresh = MakeSession(state->stream_id());
-  std::unique_lock lock(table_mu_);
+  std::unique_lock lock = table_.LockWriters();
   if (!accepting_.load(std::memory_order_acquire)) return;
-  auto it = table_.find(state->stream_id());
-  std::shared_ptr<Session> s = it != table_.end() ? it->second : fresh;
+  const SessionTable::Map& table = table_.Current();
+  auto it = table.find(state->stream_id());
+  std::shared_ptr<Session> s = it != table.end() ? it->second : fresh;
   if (s == fresh) InstallLocked(fresh);
+  // Under the writer lock the session is open (writers close and remove it
+  // in one hold), so the request cannot land in a session being ended.
   ControlRequest req;
   req.adopt = std::move(state);
   s->control.enqueue(std::move(req));
@@ -440,46 +474,69 @@ void Pipeline::Adopt(std::unique_ptr<msg::StreamState> state) {
 
 bool Pipeline::RequestState(const std::string& stream_id,
                             std::function<void(msg::StreamState*)> done) {
-  std::shared_lock lock(table_mu_);
-  auto it = table_.find(stream_id);
-  if (it == table_.end()) return false;
+  EpochReadSection read;
+  const SessionTable::Map& table = table_.Read();
+  auto it = table.find(stream_id);
+  if (it == table.end() || !it->second->TryPin()) return false;
+  Session* s = it->second.get();
   ControlRequest req;
   req.copy_state = std::move(done);
-  it->second->control.enqueue(std::move(req));
-  Schedule(it->second.get());
+  s->control.enqueue(std::move(req));
+  Schedule(s);
+  s->Unpin();
   return true;
 }
 
 void Pipeline::ReleaseExpiredHolds(int64_t now) {
-  std::shared_lock lock(table_mu_);
-  for (const auto& [id, s] : table_) {
+  EpochReadSection read;
+  for (const auto& [id, s] : table_.Read()) {
     const int64_t hold = s->hold_until_ns.load(std::memory_order_acquire);
     if (hold == 0 || now < hold) continue;
     int64_t expected = hold;
     if (!s->hold_until_ns.compare_exchange_strong(expected, 0)) continue;
     // The session's first label says why (NewStream::failover, set when it
-    // was created held).
+    // was created held). A session being ended meanwhile is claimed, so
+    // Schedule leaves it alone.
     Schedule(s.get());
   }
+}
+
+bool Pipeline::ClaimForRemoval(const std::shared_ptr<Session>& s,
+                               const std::function<bool(const Session&)>& removable) {
+  if (!removable(*s)) return false;
+  bool expected = false;
+  // Claiming `scheduled` keeps every worker away from the session.
+  if (!s->scheduled.compare_exchange_strong(expected, true)) return false;
+  // Closing it keeps every producer away. A producer that pushed since the
+  // first look has left its frame in the ring, and the second look sees it.
+  if (!s->TryClose()) {
+    ReleaseScheduled(s);
+    return false;
+  }
+  if (!removable(*s)) {
+    s->Reopen();
+    ReleaseScheduled(s);
+    return false;
+  }
+  return true;
 }
 
 Pipeline::HandOverOutcome Pipeline::HandOver(const std::string& stream_id,
                                              const std::string& detail, msg::StreamState* state) {
   std::shared_ptr<Session> s;
   {
-    std::unique_lock lock(table_mu_);
-    auto it = table_.find(stream_id);
-    if (it == table_.end()) return HandOverOutcome::kNotFound;
-    Session* candidate = it->second.get();
-    bool expected = false;
-    // As in EvictIdle: claiming `scheduled` keeps every worker away.
-    if (candidate->ring.SizeApprox() != 0 || candidate->control.size_approx() != 0 ||
-        candidate->hold_until_ns.load() != 0 ||
-        !candidate->scheduled.compare_exchange_strong(expected, true)) {
-      return HandOverOutcome::kBusy;
-    }
+    std::unique_lock lock = table_.LockWriters();
+    SessionTable::Map next = table_.Current();
+    auto it = next.find(stream_id);
+    if (it == next.end()) return HandOverOutcome::kNotFound;
+    auto quiet = [](const Session& c) {
+      return c.ring.SizeApprox() == 0 && c.control.size_approx() == 0 &&
+             c.hold_until_ns.load() == 0;
+    };
+    if (!ClaimForRemoval(it->second, quiet)) return HandOverOutcome::kBusy;
     s = std::move(it->second);
-    table_.erase(it);
+    next.erase(it);
+    table_.Publish(std::move(next));
   }
   FillState(*s, state);
   EndSession(s, msg::STATUS_END_OF_SESSION_MOVED, detail);
@@ -489,20 +546,18 @@ Pipeline::HandOverOutcome Pipeline::HandOver(const std::string& stream_id,
 bool Pipeline::DiscardIfStale(const std::string& stream_id, int64_t stale_ns, int64_t now) {
   std::shared_ptr<Session> s;
   {
-    std::unique_lock lock(table_mu_);
-    auto it = table_.find(stream_id);
-    if (it == table_.end()) return false;
-    Session* candidate = it->second.get();
-    if (now - candidate->last_input_steady_ns.load(std::memory_order_relaxed) <= stale_ns) {
-      return false;
-    }
-    bool expected = false;
-    if (candidate->ring.SizeApprox() != 0 || candidate->control.size_approx() != 0 ||
-        !candidate->scheduled.compare_exchange_strong(expected, true)) {
-      return false;
-    }
+    std::unique_lock lock = table_.LockWriters();
+    SessionTable::Map next = table_.Current();
+    auto it = next.find(stream_id);
+    if (it == next.end()) return false;
+    auto stale = [&](const Session& c) {
+      return now - c.last_input_steady_ns.load(std::memory_order_relaxed) > stale_ns &&
+             c.ring.SizeApprox() == 0 && c.control.size_approx() == 0;
+    };
+    if (!ClaimForRemoval(it->second, stale)) return false;
     s = std::move(it->second);
-    table_.erase(it);
+    next.erase(it);
+    table_.Publish(std::move(next));
   }
   EndSession(s, msg::STATUS_END_OF_SESSION_MOVED, "stale after a partition", false);
   return true;
@@ -525,10 +580,11 @@ void Pipeline::SetSnapshotSink(int every_frames, std::function<void(msg::StreamS
 }
 
 std::vector<std::string> Pipeline::StreamIds() const {
-  std::shared_lock lock(table_mu_);
+  EpochReadSection read;
+  const SessionTable::Map& table = table_.Read();
   std::vector<std::string> ids;
-  ids.reserve(table_.size());
-  for (const auto& [id, s] : table_) ids.push_back(id);
+  ids.reserve(table.size());
+  for (const auto& [id, s] : table) ids.push_back(id);
   return ids;
 }
 
@@ -552,10 +608,12 @@ void Pipeline::RefuseInvalid(const std::string& stream_id, uint64_t seq, int64_t
   totals_.rejected_invalid.fetch_add(1, std::memory_order_relaxed);
   bool live = false;
   {
-    std::shared_lock lock(table_mu_);
-    auto it = table_.find(stream_id);
-    if (it != table_.end()) {
+    EpochReadSection read;
+    const SessionTable::Map& table = table_.Read();
+    auto it = table.find(stream_id);
+    if (it != table.end() && it->second->TryPin()) {
       it->second->counters.rejected_invalid.fetch_add(1, std::memory_order_relaxed);
+      it->second->Unpin();
       live = true;
     }
   }
@@ -597,9 +655,11 @@ void Pipeline::EndSession(const std::shared_ptr<Session>& s, msg::LabelStatus st
 }
 
 void Pipeline::RetireCounters(Session* s) {
-  // The session is out of the table: no telemetry read can race this drain.
-  StreamRow last = ReadStream(s);
+  // The session is out of the table, and a report that read the table
+  // before it left holds retired_mu_ until it is done: no telemetry read
+  // can race this drain, nor count the session twice.
   std::lock_guard lock(retired_mu_);
+  StreamRow last = ReadStream(s);
   AddCounters(s->counters, &retired_);
   auto keep = [](std::vector<uint64_t>* from, std::vector<uint64_t>* into) {
     // Bounded: a flood of short streams cannot grow this without limit.
@@ -620,30 +680,31 @@ int Pipeline::EvictIdle(int64_t now) {
                options_.idle_timeout_ns &&
            s.ring.SizeApprox() == 0 && s.control.size_approx() == 0;
   };
-  // The scan (every 100 ms) runs under the reader lock, so that producers
-  // are held up only when there is something to end.
-  std::vector<std::string> candidates;
+  // The scan (every 100 ms) takes no lock; only a stream found idle is
+  // looked at again under the writer lock, which producers of other streams
+  // never take.
+  std::vector<std::shared_ptr<Session>> candidates;
   {
-    std::shared_lock lock(table_mu_);
-    for (const auto& [id, s] : table_) {
-      if (idle(*s)) candidates.push_back(id);
+    EpochReadSection read;
+    for (const auto& [id, s] : table_.Read()) {
+      if (idle(*s)) candidates.push_back(s);
     }
   }
   std::vector<std::shared_ptr<Session>> ended;
-  if (!candidates.empty()) {
-    std::unique_lock lock(table_mu_);
-    for (const std::string& id : candidates) {
-      auto it = table_.find(id);
-      if (it == table_.end()) continue;
-      Session* s = it->second.get();
-      bool expected = false;
-      // Claiming `scheduled` keeps every worker away from the session from
-      // here on; producers cannot reach it while we hold the lock.
-      if (idle(*s) && s->scheduled.compare_exchange_strong(expected, true)) {
-        ended.push_back(std::move(it->second));
-        table_.erase(it);
+  {
+    std::unique_lock lock = table_.LockWriters();
+    if (!candidates.empty()) {
+      SessionTable::Map next = table_.Current();
+      for (const std::shared_ptr<Session>& s : candidates) {
+        auto it = next.find(s->stream_id());
+        if (it == next.end() || it->second != s) continue;
+        if (!ClaimForRemoval(s, idle)) continue;
+        ended.push_back(s);
+        next.erase(it);
       }
+      if (!ended.empty()) table_.Publish(std::move(next));
     }
+    table_.Reclaim();
   }
   for (const auto& s : ended) {
     totals_.sessions_evicted.fetch_add(1, std::memory_order_relaxed);
@@ -664,13 +725,15 @@ HistorySlice Pipeline::FetchHistory(const std::string& stream_id, uint64_t first
   req.history->last_seq = last_seq;
   std::future<HistorySlice> reply = req.history->reply.get_future();
   {
-    std::shared_lock lock(table_mu_);
-    auto it = table_.find(stream_id);
-    if (it == table_.end() || !accepting_.load()) {
+    EpochReadSection read;
+    const SessionTable::Map& table = table_.Read();
+    auto it = table.find(stream_id);
+    if (it == table.end() || !accepting_.load() || !it->second->TryPin()) {
       return HistorySlice{Status::NotFound("stream '" + stream_id + "' has no live session"), {}};
     }
     it->second->control.enqueue(std::move(req));
     Schedule(it->second.get());
+    it->second->Unpin();
   }
   if (reply.wait_for(std::chrono::nanoseconds(timeout_ns)) != std::future_status::ready) {
     return HistorySlice{Status::IoError("stream '" + stream_id + "' history not served within " +
@@ -683,9 +746,11 @@ HistorySlice Pipeline::FetchHistory(const std::string& stream_id, uint64_t first
 bool Pipeline::Drain(int64_t timeout_ns) {
   if (drained_.exchange(true)) return true;
   {
-    std::unique_lock lock(table_mu_);
-    accepting_.store(false, std::memory_order_release);
+    std::unique_lock lock = table_.LockWriters();
+    accepting_.store(false, std::memory_order_seq_cst);
   }
+  // Every Submit that saw intake open is done pushing once its section ends.
+  EpochWaitPassed(EpochRetireTag());
   // A stream held for a hand-over gets no state now: its frames are
   // processed like the rest (the first label says RESET_FAILOVER).
   ReleaseExpiredHolds(std::numeric_limits<int64_t>::max());
@@ -694,8 +759,8 @@ bool Pipeline::Drain(int64_t timeout_ns) {
   while (!done) {
     done = true;
     {
-      std::shared_lock lock(table_mu_);
-      for (const auto& [id, s] : table_) {
+      EpochReadSection read;
+      for (const auto& [id, s] : table_.Read()) {
         if (s->ring.SizeApprox() > 0 || s->scheduled.load()) {
           done = false;
           break;
@@ -710,25 +775,31 @@ bool Pipeline::Drain(int64_t timeout_ns) {
   workers_.clear();
   std::vector<std::shared_ptr<Session>> all;
   {
-    std::unique_lock lock(table_mu_);
-    for (auto& [id, s] : table_) all.push_back(std::move(s));
-    table_.clear();
+    std::unique_lock lock = table_.LockWriters();
+    for (const auto& [id, s] : table_.Current()) {
+      // Closed, so that a late RequestState or FetchHistory finds nothing.
+      while (!s->TryClose()) std::this_thread::yield();
+      all.push_back(s);
+    }
+    table_.Publish({});
   }
+  table_.WaitForReaders();
   for (const auto& s : all) EndSession(s, msg::STATUS_END_OF_SESSION_SHUTDOWN, "service shutdown");
   return done;
 }
 
 void Pipeline::CollectTelemetry(int max_streams, msg::Telemetry* report) {
   std::vector<StreamRow> rows;
-  {
-    std::shared_lock lock(table_mu_);
-    rows.reserve(table_.size());
-    for (const auto& [id, s] : table_) rows.push_back(ReadStream(s.get()));
-    report->sessions_active(static_cast<uint32_t>(table_.size()));
-  }
   msg::StreamTelemetry total;
   {
     std::lock_guard lock(retired_mu_);
+    {
+      EpochReadSection read;
+      const SessionTable::Map& table = table_.Read();
+      rows.reserve(table.size() + 1);
+      for (const auto& [id, s] : table) rows.push_back(ReadStream(s.get()));
+      report->sessions_active(static_cast<uint32_t>(table.size()));
+    }
     total = retired_;
     // Ended streams' last samples count in the totals, not as rows.
     StreamRow ended = std::move(retired_samples_);

@@ -7,9 +7,12 @@
 // Thread-safety: Submit, Refuse, FetchHistory, CollectTelemetry and EvictIdle
 // may be called from any thread at any time between Start and Drain. Frames
 // of one stream are stepped by one worker at a time; different streams run
-// in parallel. The per-frame path takes no mutex: only a reader lock on the
-// session table (writers are stream creation and eviction), a lock-free
-// ring, and a lock-free run queue.
+// in parallel. The per-frame path of a stream with a session takes no lock:
+// a read of the copy-on-write session table inside an epoch read section,
+// a pin on the session, a lock-free ring and a lock-free run queue
+// (docs/design/admission.md). Only a stream new to the table (or one whose
+// session is being ended right then) takes the table's writer lock, and
+// never while its engine state is built.
 #pragma once
 
 #include <atomic>
@@ -17,7 +20,6 @@
 #include <functional>
 #include <memory>
 #include <mutex>
-#include <shared_mutex>
 #include <string>
 #include <thread>
 #include <unordered_map>
@@ -35,6 +37,7 @@
 #include "service/rate_limited_log.h"
 #include "service/recording_store.h"
 #include "service/session.h"
+#include "service/session_table.h"
 #include "service/telemetry_report.h"
 
 namespace pn4d::service {
@@ -114,7 +117,9 @@ class Pipeline {
     // in its detail, and its seq_gap counts the frames the snapshot missed.
     std::unique_ptr<msg::StreamState> restore;
   };
-  // Called under the table lock for every new stream; set before Start.
+  // Called once for every session put in the table, under the table's
+  // writer lock (so it must not call back into the pipeline); frames of
+  // streams that already have a session go on meanwhile. Set before Start.
   void SetNewStreamPolicy(std::function<NewStream(const std::string& stream_id)> policy);
 
   // Every labelled frame (not model errors) also goes to `store`
@@ -181,8 +186,21 @@ class Pipeline {
 
   // A new stream's session, built without the table lock.
   std::shared_ptr<Session> MakeSession(const std::string& stream_id) const;
-  // Applies the new-stream policy to `s` and puts it in the table. Exclusive lock held.
+  // Submit for a stream with no open session in the table: builds one
+  // outside the writer lock, then installs it (or finds the one another
+  // producer installed meanwhile).
+  SubmitOutcome SubmitNewStream(FramePtr frame);
+  // Applies the new-stream policy to `s` and puts it in the table. Writer lock held.
   void InstallLocked(const std::shared_ptr<Session>& s);
+  // Writer lock held, `s` in the table: takes it away from workers (claims
+  // `scheduled`) and producers (closes it) when `removable` holds once no
+  // producer can reach it any more; otherwise leaves it as it was and
+  // returns false. The caller then removes it from the table.
+  bool ClaimForRemoval(const std::shared_ptr<Session>& s,
+                       const std::function<bool(const Session&)>& removable);
+  // Lets go of `scheduled`, putting the session back on the run queue if
+  // work arrived while it was held.
+  void ReleaseScheduled(std::shared_ptr<Session> s);
   // Worker: restores a handed-over state; false (logged) when refused.
   void ApplyAdoption(Session* s, const msg::StreamState& state);
   // The stream's engine state and sequence bookkeeping, for a hand-over or
@@ -221,8 +239,7 @@ class Pipeline {
   RateLimitedLog* log_;
   FrameProcessor processor_;
 
-  mutable std::shared_mutex table_mu_;
-  std::unordered_map<std::string, std::shared_ptr<Session>> table_;
+  SessionTable table_;
   std::atomic<bool> accepting_{true};  // intake is open from construction to Drain
 
   moodycamel::BlockingConcurrentQueue<std::shared_ptr<Session>> run_queue_;
@@ -233,7 +250,9 @@ class Pipeline {
   Totals totals_;
   LatencyHistograms histograms_;
   // Counters of ended sessions, so totals stay cumulative. Touched when a
-  // stream ends and once per report, never per frame.
+  // stream ends and once per report, never per frame. A report holds it
+  // while it reads the table, so that a session ending meanwhile is counted
+  // either in its row or in retired_, never in both.
   std::mutex retired_mu_;
   msg::StreamTelemetry retired_;
   // Latency samples of streams that ended since the last report, so the

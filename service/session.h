@@ -5,7 +5,8 @@
 //
 // Ownership and thread-safety, field by field:
 //  - ring, control, scheduled, the atomics in Counters, last_input_steady_ns
-//    and the latency recorders may be touched from any thread;
+//    and the latency recorders may be touched from any thread; a producer
+//    pushes into ring or control only while it holds a pin (TryPin);
 //  - everything in `worker` belongs to whichever worker holds the session,
 //    i.e. the thread that moved `scheduled` from false to true and dequeued
 //    it from the run queue. There is at most one such thread at a time, so
@@ -85,6 +86,25 @@ class Session : public std::enable_shared_from_this<Session> {
   const std::string& stream_id() const { return stream_id_; }
   const SessionOptions& options() const { return options_; }
 
+  // Admission (docs/design/admission.md). A producer pins the session for
+  // the span of one push; TryPin fails once the session is closed, and the
+  // producer then treats the stream as one without a session. TryClose
+  // succeeds only while no producer holds a pin, so that the writer who
+  // closes a session (to remove it from the table) sees every push that
+  // was made and no push can follow. Reopen undoes a TryClose that found
+  // work after all. Pins never wait.
+  bool TryPin() {
+    if ((admission_.fetch_add(1, std::memory_order_acq_rel) & kClosed) == 0) return true;
+    admission_.fetch_sub(1, std::memory_order_release);
+    return false;
+  }
+  void Unpin() { admission_.fetch_sub(1, std::memory_order_release); }
+  bool TryClose() {
+    uint32_t open_unpinned = 0;
+    return admission_.compare_exchange_strong(open_unpinned, kClosed, std::memory_order_acq_rel);
+  }
+  void Reopen() { admission_.fetch_and(~kClosed, std::memory_order_acq_rel); }
+
   BoundedRing<FramePtr> ring;
   moodycamel::ConcurrentQueue<ControlRequest> control;
   // Fleet: while non-zero (a steady-clock deadline), the session's frames
@@ -136,6 +156,9 @@ class Session : public std::enable_shared_from_this<Session> {
   void ClearHistory();
 
  private:
+  static constexpr uint32_t kClosed = 1u << 31;
+  // Pins held (low bits) and the closed flag (high bit).
+  std::atomic<uint32_t> admission_{0};
   const std::string stream_id_;
   const SessionOptions options_;
 };
