@@ -535,11 +535,12 @@ Pipeline::HandOverOutcome Pipeline::HandOver(const std::string& stream_id,
     };
     if (!ClaimForRemoval(it->second, quiet)) return HandOverOutcome::kBusy;
     s = std::move(it->second);
+    FillState(*s, state);
+    EndSession(s, msg::STATUS_END_OF_SESSION_MOVED, detail);
     next.erase(it);
     table_.Publish(std::move(next));
   }
-  FillState(*s, state);
-  EndSession(s, msg::STATUS_END_OF_SESSION_MOVED, detail);
+  RetireCounters(s.get());
   return HandOverOutcome::kHandedOver;
 }
 
@@ -556,10 +557,11 @@ bool Pipeline::DiscardIfStale(const std::string& stream_id, int64_t stale_ns, in
     };
     if (!ClaimForRemoval(it->second, stale)) return false;
     s = std::move(it->second);
+    EndSession(s, msg::STATUS_END_OF_SESSION_MOVED, "stale after a partition", false);
     next.erase(it);
     table_.Publish(std::move(next));
   }
-  EndSession(s, msg::STATUS_END_OF_SESSION_MOVED, "stale after a partition", false);
+  RetireCounters(s.get());
   return true;
 }
 
@@ -651,7 +653,6 @@ void Pipeline::EndSession(const std::shared_ptr<Session>& s, msg::LabelStatus st
   }
   if (publish_label && !SendLabel(&label)) totals_.publish_failures.fetch_add(1);
   sink_->StreamEnded(s->stream_id());
-  RetireCounters(s.get());
 }
 
 void Pipeline::RetireCounters(Session* s) {
@@ -699,6 +700,9 @@ int Pipeline::EvictIdle(int64_t now) {
         auto it = next.find(s->stream_id());
         if (it == next.end() || it->second != s) continue;
         if (!ClaimForRemoval(s, idle)) continue;
+        EndSession(
+            s, msg::STATUS_END_OF_SESSION_IDLE,
+            "idle for more than " + std::to_string(options_.idle_timeout_ns / 1'000'000) + " ms");
         ended.push_back(s);
         next.erase(it);
       }
@@ -707,12 +711,10 @@ int Pipeline::EvictIdle(int64_t now) {
     table_.Reclaim();
   }
   for (const auto& s : ended) {
+    RetireCounters(s.get());
     totals_.sessions_evicted.fetch_add(1, std::memory_order_relaxed);
     spdlog::info("stream '{}' ended after {} ms idle ({} frames processed)", s->stream_id(),
                  options_.idle_timeout_ns / 1'000'000, s->counters.frames_processed.load());
-    EndSession(
-        s, msg::STATUS_END_OF_SESSION_IDLE,
-        "idle for more than " + std::to_string(options_.idle_timeout_ns / 1'000'000) + " ms");
   }
   return static_cast<int>(ended.size());
 }
@@ -779,12 +781,13 @@ bool Pipeline::Drain(int64_t timeout_ns) {
     for (const auto& [id, s] : table_.Current()) {
       // Closed, so that a late RequestState or FetchHistory finds nothing.
       while (!s->TryClose()) std::this_thread::yield();
+      EndSession(s, msg::STATUS_END_OF_SESSION_SHUTDOWN, "service shutdown");
       all.push_back(s);
     }
     table_.Publish({});
   }
   table_.WaitForReaders();
-  for (const auto& s : all) EndSession(s, msg::STATUS_END_OF_SESSION_SHUTDOWN, "service shutdown");
+  for (const auto& s : all) RetireCounters(s.get());
   return done;
 }
 

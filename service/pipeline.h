@@ -225,8 +225,14 @@ class Pipeline {
   void Publish(Session* s, msg::FrameLabels* label);
   // Every label goes out through here: it names this replica.
   bool SendLabel(msg::FrameLabels* label);
+  // Tells a claimed and closed session's stream that it ended (its last
+  // label, pending history requests, the sink). Writer lock held, before the
+  // session leaves the table: the stream's next session, which can only be
+  // made after that, labels nothing before this label.
   void EndSession(const std::shared_ptr<Session>& s, msg::LabelStatus status,
                   const std::string& detail, bool publish_label = true);
+  // Moves an ended session's counters into the cumulative totals. After it
+  // left the table.
   void RetireCounters(Session* s);
 
   std::function<NewStream(const std::string&)> new_stream_policy_;

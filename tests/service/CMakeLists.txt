@@ -10,7 +10,7 @@ add_dependencies(pn4d_service_testing pn4d-serve)
 pn4d_add_test(NAME service_unit_test
   SOURCES bounded_ring_test.cc latency_recorder_test.cc frame_validator_test.cc
           pointcloud2_decoder_test.cc serve_config_test.cc pipeline_test.cc batch_service_test.cc
-          sample_bounds_test.cc recording_store_test.cc
+          sample_bounds_test.cc recording_store_test.cc read_epoch_test.cc
   LIBS pn4d_service pn4d_service_testing)
 
 # Oversized and malformed samples against the real daemon

@@ -7,6 +7,8 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <future>
 #include <map>
 #include <mutex>
 #include <random>
@@ -527,6 +529,161 @@ TEST_P(PipelineTest, RateAwareSessionsStepAtTheModelRate) {
       EXPECT_EQ(labels[s].frame_index(), static_cast<uint64_t>(s));
     }
   }
+}
+
+// Admission (docs/design/admission.md): a writer holding the session
+// table's writer lock, here a new stream whose policy is held blocked, does
+// not hold up the frames of a stream that already has a session. With a
+// table lock that readers share with writers, stream A's Submit would wait
+// for B's creation, and this test would time out.
+TEST_P(PipelineTest, LiveStreamsAreAdmittedWhileANewStreamIsBeingCreated) {
+  Pipeline p(*model_, Options(), &sink_, &log_);
+  std::promise<void> b_entered;
+  std::promise<void> release_b;
+  std::shared_future<void> released = release_b.get_future().share();
+  p.SetNewStreamPolicy([&](const std::string& id) {
+    if (id == "b") {
+      b_entered.set_value();
+      released.wait();
+    }
+    return Pipeline::NewStream{};
+  });
+  p.Start();
+  ASSERT_EQ(p.Submit(MakeFrame("a", 0)), SubmitOutcome::kQueued);
+  std::thread creating_b([&] { EXPECT_EQ(p.Submit(MakeFrame("b", 0)), SubmitOutcome::kQueued); });
+  b_entered.get_future().wait();  // B's creation now holds the writer lock
+  constexpr int kFrames = 20;
+  auto a_frames = std::async(std::launch::async, [&] {
+    for (int s = 1; s <= kFrames; ++s) {
+      if (p.Submit(MakeFrame("a", s)) != SubmitOutcome::kQueued) return false;
+    }
+    return true;
+  });
+  const bool admitted = a_frames.wait_for(std::chrono::seconds(10)) == std::future_status::ready;
+  // A's frames are stepped and labelled meanwhile, too.
+  const bool labelled = admitted && sink_.WaitFor(kFrames + 1, 10000);
+  const size_t b_labels_while_blocked = sink_.Of("b").size();
+  release_b.set_value();
+  creating_b.join();
+  ASSERT_TRUE(admitted) << "stream a's frames waited for stream b's creation";
+  EXPECT_TRUE(a_frames.get());
+  EXPECT_TRUE(labelled);
+  EXPECT_EQ(b_labels_while_blocked, 0u);
+  ASSERT_TRUE(sink_.WaitFor(kFrames + 2));
+  const auto a = sink_.Of("a");
+  ASSERT_EQ(a.size(), static_cast<size_t>(kFrames + 1));
+  for (int s = 0; s <= kFrames; ++s) EXPECT_EQ(a[s].seq(), static_cast<uint64_t>(s));
+  ASSERT_EQ(sink_.Of("b").size(), 1u);
+  EXPECT_EQ(sink_.Of("b")[0].status(), msg::STATUS_OK);
+}
+
+std::string ProducerStream(int producer, int k) {
+  char id[32];
+  std::snprintf(id, sizeof(id), "p%d-%d", producer, k);
+  return id;
+}
+
+// Eviction racing producers: with an idle timeout of zero, an evictor ends
+// every session the moment its ring is empty and no worker holds it, while
+// four producers keep pushing. Every accepted frame must get exactly one
+// label, in order, and no session may end with frames still queued (they
+// would be counted as dropped_shutdown in its end label). Without the pin
+// (or with the eviction's second look skipped), frames land in sessions
+// already out of the table.
+TEST_P(PipelineTest, EvictionRacingProducersLosesAndDuplicatesNoFrame) {
+  PipelineOptions o = Options();
+  o.idle_timeout_ns = 0;
+  o.ring_capacity = 512;
+  o.max_sessions = 64;
+  Pipeline p(*model_, o, &sink_, &log_);
+  p.Start();
+  constexpr int kProducers = 4;
+  constexpr int kStreamsEach = 2;
+  constexpr int kFrames = 150;
+  std::atomic<bool> producing{true};
+  std::atomic<int> evicted{0};
+  std::thread evictor([&] {
+    while (producing.load()) {
+      evicted += p.EvictIdle(SteadyNs() + 1);
+      std::this_thread::yield();
+    }
+  });
+  std::atomic<int> accepted{0};
+  auto ended_idle = [&](const std::string& id) {
+    int n = 0;
+    for (const auto& l : sink_.Of(id)) n += l.status() == msg::STATUS_END_OF_SESSION_IDLE;
+    return n;
+  };
+  std::vector<std::thread> producers;
+  for (int t = 0; t < kProducers; ++t) {
+    producers.emplace_back([&, t] {
+      std::mt19937 rng(t);
+      for (int s = 0; s < kFrames; ++s) {
+        for (int k = 0; k < kStreamsEach; ++k) {
+          const std::string id = ProducerStream(t, k);
+          if (p.Submit(MakeFrame(id, s, 0, 32)) == SubmitOutcome::kQueued) ++accepted;
+        }
+        // Pauses of every length: most end while the worker still holds the
+        // stream or just after; every tenth frame waits until the evictor
+        // has ended both streams, so that every stream is evicted and comes
+        // back many times.
+        if (s % 10 == 9) {
+          for (int k = 0; k < kStreamsEach; ++k) {
+            const std::string id = ProducerStream(t, k);
+            for (int i = 0; i < 2000 && ended_idle(id) <= s / 10; ++i) {
+              std::this_thread::sleep_for(std::chrono::milliseconds(1));
+            }
+          }
+        } else {
+          std::this_thread::sleep_for(std::chrono::microseconds(rng() % 300));
+        }
+      }
+    });
+  }
+  for (auto& t : producers) t.join();
+  ASSERT_EQ(accepted.load(), kProducers * kStreamsEach * kFrames);
+  // Let the workers label what is queued, then stop evicting.
+  auto frame_labels = [&] {
+    size_t n = 0;
+    for (int t = 0; t < kProducers; ++t)
+      for (int k = 0; k < kStreamsEach; ++k)
+        for (const auto& l : sink_.Of(ProducerStream(t, k)))
+          n += l.status() != msg::STATUS_END_OF_SESSION_IDLE &&
+               l.status() != msg::STATUS_END_OF_SESSION_SHUTDOWN;
+    return n;
+  };
+  for (int i = 0; i < 2000 && frame_labels() < static_cast<size_t>(accepted.load()); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  producing = false;
+  evictor.join();
+  EXPECT_TRUE(p.Drain(10'000'000'000));
+  // Every stream was ended at each of its long pauses at least.
+  EXPECT_GE(evicted.load(), kStreamsEach * kProducers * (kFrames / 10)) << "too few evictions";
+  for (int t = 0; t < kProducers; ++t) {
+    for (int k = 0; k < kStreamsEach; ++k) {
+      const std::string id = ProducerStream(t, k);
+      std::vector<uint64_t> seqs;
+      uint64_t dropped = 0;
+      for (const auto& l : sink_.Of(id)) {
+        dropped += l.dropped_shutdown() + l.dropped_queue_full();
+        if (l.status() == msg::STATUS_END_OF_SESSION_IDLE ||
+            l.status() == msg::STATUS_END_OF_SESSION_SHUTDOWN) {
+          continue;
+        }
+        seqs.push_back(l.seq());
+      }
+      EXPECT_EQ(dropped, 0u) << id;
+      ASSERT_EQ(seqs.size(), static_cast<size_t>(kFrames)) << id << ": lost or duplicated";
+      for (int s = 0; s < kFrames; ++s) EXPECT_EQ(seqs[s], static_cast<uint64_t>(s)) << id;
+    }
+  }
+  EXPECT_EQ(sink_.overlaps(), 0);
+  msg::Telemetry t;
+  p.CollectTelemetry(64, &t);
+  EXPECT_EQ(t.total().frames_in(), static_cast<uint64_t>(accepted.load()));
+  EXPECT_EQ(t.total().frames_processed(), static_cast<uint64_t>(accepted.load()));
+  EXPECT_EQ(t.sessions_evicted(), static_cast<uint64_t>(evicted.load()));
 }
 
 INSTANTIATE_TEST_SUITE_P(Workers, PipelineTest, ::testing::Values(1, 8), [](const auto& info) {
