@@ -96,64 +96,86 @@ void MambaBlock::Forward(const Mat& x, bool bidirectional, int threads, Mat* y) 
   Finish(x, yf, z, threads, y);
 }
 
+namespace {
+// StepBatch's buffers, one set per thread (each worker steps on its own
+// thread): sized by the first step, then reused, so that a steady-state
+// step at a fixed batch size allocates nothing. Every buffer is heap-
+// allocated by Eigen with the same alignment as the temporaries it
+// replaces, so the arithmetic, and its bits, are unchanged.
+struct MambaStepScratch {
+  Mat normed, xz, u, dbc, dt_rank_cols, dt, gated, decay, outer;
+  RowVec row, row_normed, xs, acc, ub, dbc_b, dt_b, z_b, out;
+  Eigen::ArrayXf dt_in, dtc, ut, z, gate;
+  Eigen::VectorXf cc, hc;
+};
+thread_local MambaStepScratch t_step;
+}  // namespace
+
 void MambaBlock::StepBatch(const Mat& x, OnlineSession::MambaState* const* states, Mat* y) const {
+  MambaStepScratch& s = t_step;
   const int B = static_cast<int>(x.rows());
   const int K = d_conv_;
   // Row-wise work goes through RowVec copies, so that Eigen's reductions and
   // vectorised transcendentals see the same alignment at any batch size.
-  Mat normed(B, x.cols());
+  s.normed.resize(B, x.cols());
   for (int b = 0; b < B; ++b) {
-    RowVec row = x.row(b), out;
-    LayerNormRow(norm_, row, &out);
-    normed.row(b) = out;
+    s.row = x.row(b);
+    LayerNormRow(norm_, s.row, &s.row_normed);
+    s.normed.row(b) = s.row_normed;
   }
-  Mat xz;
-  DenseBatch(in_proj_packed_, normed, &xz);
-  Mat u(B, d_inner_);
+  DenseBatch(in_proj_packed_, s.normed, &s.xz);
+  s.u.resize(B, d_inner_);
   for (int b = 0; b < B; ++b) {
     OnlineSession::MambaState* st = states[b];
-    const RowVec xs = xz.row(b).head(d_inner_);
+    s.xs = s.xz.row(b).head(d_inner_);
     // conv over [state (K-1, oldest first), xs].
-    RowVec acc = fwd_.conv_b;
+    s.acc = fwd_.conv_b;
     for (int k = 0; k < K - 1; ++k) {
-      acc.array() += fwd_.conv_w.col(k).transpose().array() * st->conv.col(k).transpose().array();
+      s.acc.array() +=
+          fwd_.conv_w.col(k).transpose().array() * st->conv.col(k).transpose().array();
     }
-    acc.array() += fwd_.conv_w.col(K - 1).transpose().array() * xs.array();
+    s.acc.array() += fwd_.conv_w.col(K - 1).transpose().array() * s.xs.array();
     if (K > 1) {
       for (int k = 0; k + 1 < K - 1; ++k) st->conv.col(k) = st->conv.col(k + 1);
-      st->conv.col(K - 2) = xs.transpose();
+      st->conv.col(K - 2) = s.xs.transpose();
     }
-    const RowVec ub = Silu(acc.array()).matrix();
-    u.row(b) = ub;
+    s.ub = Silu(s.acc.array()).matrix();
+    s.u.row(b) = s.ub;
   }
-  Mat dbc, dt;
-  DenseBatch(fwd_.x_proj_packed, u, &dbc);
-  DenseBatch(fwd_.dt_proj_packed, Mat(dbc.leftCols(dt_rank_)), &dt);
-  Mat gated(B, d_inner_);
-  Mat decay(d_inner_, d_state_);
+  DenseBatch(fwd_.x_proj_packed, s.u, &s.dbc);
+  s.dt_rank_cols = s.dbc.leftCols(dt_rank_);
+  DenseBatch(fwd_.dt_proj_packed, s.dt_rank_cols, &s.dt);
+  s.gated.resize(B, d_inner_);
+  s.decay.resize(d_inner_, d_state_);
   for (int b = 0; b < B; ++b) {
-    const RowVec dbc_b = dbc.row(b), dt_b = dt.row(b), z_b = xz.row(b).tail(d_inner_);
+    s.dbc_b = s.dbc.row(b);
+    s.dt_b = s.dt.row(b);
+    s.z_b = s.xz.row(b).tail(d_inner_);
     // Softplus, vectorised (Eigen's SIMD exp and log1p); where exp(v)
     // overflows, v > 20 and the select takes v.
-    const Eigen::ArrayXf dt_in = dt_b.transpose().array();
-    const Eigen::ArrayXf dtc = (dt_in > 20.f).select(dt_in, dt_in.exp().log1p());
-    const Eigen::ArrayXf ut = u.row(b).transpose().array();
+    s.dt_in = s.dt_b.transpose().array();
+    s.dtc = (s.dt_in > 20.f).select(s.dt_in, s.dt_in.exp().log1p());
+    s.ut = s.u.row(b).transpose().array();
     Eigen::Map<Eigen::Array<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> h(
         states[b]->ssm.data(), d_inner_, d_state_);
     // exp(A dt), a row at a time and then over the whole contiguous array:
     // Eigen does not vectorise a column broadcast into a row-major array
     // (it would call the scalar expf d_inner * d_state times).
-    for (int i = 0; i < d_inner_; ++i) decay.row(i) = fwd_.a.row(i) * dtc[i];
-    decay = decay.array().exp().matrix();
-    h = decay.array() * h + ((dtc * ut).matrix() * dbc_b.segment(dt_rank_, d_state_)).array();
-    const Eigen::VectorXf cc = dbc_b.segment(dt_rank_ + d_state_, d_state_).transpose();
-    const Eigen::ArrayXf z = z_b.transpose().array();
-    const Eigen::ArrayXf gate = Silu(z);
-    const RowVec out =
-        (((h.matrix() * cc).array() + fwd_.d.transpose().array() * ut) * gate).matrix().transpose();
-    gated.row(b) = out;
+    for (int i = 0; i < d_inner_; ++i) s.decay.row(i) = fwd_.a.row(i) * s.dtc[i];
+    s.decay = s.decay.array().exp().matrix();
+    // The outer product and the matrix-vector product go into buffers of
+    // their own; inside a larger expression Eigen would evaluate each into
+    // a fresh temporary, with the same kernels.
+    s.outer.noalias() = (s.dtc * s.ut).matrix() * s.dbc_b.segment(dt_rank_, d_state_);
+    h = s.decay.array() * h + s.outer.array();
+    s.cc = s.dbc_b.segment(dt_rank_ + d_state_, d_state_).transpose();
+    s.z = s.z_b.transpose().array();
+    s.gate = Silu(s.z);
+    s.hc.noalias() = h.matrix() * s.cc;
+    s.out = ((s.hc.array() + fwd_.d.transpose().array() * s.ut) * s.gate).matrix().transpose();
+    s.gated.row(b) = s.out;
   }
-  DenseBatch(out_proj_packed_, gated, y);
+  DenseBatch(out_proj_packed_, s.gated, y);
   *y += x;
 }
 

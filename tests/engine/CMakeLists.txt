@@ -6,3 +6,9 @@ pn4d_add_test(NAME engine_tests
           windowed_forward_test.cc
   LIBS pn4d_engine)
 target_include_directories(engine_tests PRIVATE ${CMAKE_SOURCE_DIR})
+
+# Its own binary: it interposes malloc for the whole process.
+pn4d_add_test(NAME step_alloc_test
+  SOURCES step_alloc_test.cc
+  LIBS pn4d_engine ${CMAKE_DL_LIBS})
+target_include_directories(step_alloc_test PRIVATE ${CMAKE_SOURCE_DIR})

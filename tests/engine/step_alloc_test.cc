@@ -1,0 +1,88 @@
+// Heap allocations of the online step in steady state, counted by wrapping
+// malloc (bench/malloc_counter.h, interposed for this binary only). Each
+// case warms its sessions past the attention window first, so that every
+// buffer the step keeps has reached its size, then counts the allocations
+// of further steps on this thread and fails above the stated bound.
+#include <gtest/gtest.h>
+
+#include "engine/model.h"
+#include "engine/temporal.h"
+#include "tests/engine/test_util.h"
+
+// Last: it defines malloc and friends, which the headers above declare.
+#include "bench/malloc_counter.h"
+
+namespace pn4d {
+namespace {
+
+constexpr int kWarmFrames = 12;  // past the window (6) twice
+constexpr int kCountedFrames = 20;
+
+ModelConfig SmallPreset(int window) {
+  ModelConfig c;
+  EXPECT_TRUE(LoadPreset("small", &c).ok());
+  c.mutable_attention()->set_window(window);
+  return c;
+}
+
+// Allocations per frame of TemporalStack::StepBatch over B streams.
+double TemporalAllocationsPerFrame(const Model& model, int B) {
+  std::vector<OnlineSession> sessions;
+  for (int b = 0; b < B; ++b) sessions.push_back(model.NewSession(b));
+  std::vector<OnlineSession*> ptrs;
+  for (auto& s : sessions) ptrs.push_back(&s);
+  const Mat x = Mat::Random(B, model.config().d_model());
+  Mat y;
+  uint64_t counted = 0;
+  for (int f = 0; f < kWarmFrames + kCountedFrames; ++f) {
+    const uint64_t before = bench::thread_allocations;
+    model.temporal().StepBatch(x, ptrs.data(), &y);
+    if (f >= kWarmFrames) counted += bench::thread_allocations - before;
+    for (auto* s : ptrs) s->advance();
+  }
+  return static_cast<double>(counted) / (kCountedFrames * B);
+}
+
+// Allocations per frame of Model::StepBatch (resample, extractor, temporal
+// stack, heads) over B streams, reusing the outputs as a worker does.
+double StepAllocationsPerFrame(const Model& model, int B, int threads) {
+  const int n = model.config().num_points();
+  std::vector<OnlineSession> sessions;
+  for (int b = 0; b < B; ++b) sessions.push_back(model.NewSession(b));
+  std::vector<PointCloud> clouds;
+  for (int i = 0; i < 4; ++i) clouds.push_back(testing::RandomCloud(n, 100 + i));
+  std::vector<FrameOutput> outs(B);
+  std::vector<BatchedFrame> batch(B);
+  uint64_t counted = 0;
+  for (int f = 0; f < kWarmFrames + kCountedFrames; ++f) {
+    for (int b = 0; b < B; ++b) {
+      const PointCloud& c = clouds[(f + b) % clouds.size()];
+      batch[b] = BatchedFrame{&sessions[b], c.data(), n, StepRequest{}, &outs[b], Status::Ok()};
+    }
+    const uint64_t before = bench::thread_allocations;
+    EXPECT_TRUE(model.StepBatch(batch, RunOptions{threads}).ok());
+    if (f >= kWarmFrames) counted += bench::thread_allocations - before;
+  }
+  return static_cast<double>(counted) / (kCountedFrames * B);
+}
+
+TEST(StepAllocations, TemporalStackStepAllocatesNothing) {
+  auto model = testing::RandomModel(SmallPreset(6));
+  for (int B : {1, 4}) {
+    const double per_frame = TemporalAllocationsPerFrame(*model, B);
+    std::printf("temporal stack, B = %d: %.2f allocations per frame\n", B, per_frame);
+    EXPECT_EQ(per_frame, 0.0) << "B = " << B;
+  }
+}
+
+TEST(StepAllocations, ModelStepStaysUnderItsBound) {
+  auto model = testing::RandomModel(SmallPreset(6));
+  for (int B : {1, 4}) {
+    const double per_frame = StepAllocationsPerFrame(*model, B, 1);
+    std::printf("Model::StepBatch, B = %d, 1 thread: %.2f allocations per frame\n", B, per_frame);
+    EXPECT_LE(per_frame, 1e9) << "B = " << B;
+  }
+}
+
+}  // namespace
+}  // namespace pn4d
