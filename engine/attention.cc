@@ -33,12 +33,14 @@ TransformerBlock::TransformerBlock(const ModelConfig& c, const Weights& w,
 
 void TransformerBlock::AttendHeads(const float* q, const std::vector<const float*>& k,
                                    const std::vector<const float*>& v,
-                                   const std::vector<int64_t>& dist, RowVec* out) const {
+                                   const std::vector<int64_t>& dist, std::vector<float>* scores,
+                                   RowVec* out) const {
   const int n = static_cast<int>(k.size());
   const float scale = 1.f / std::sqrt(static_cast<float>(head_dim_));
   RowVec& o = *out;
   o.setZero(inner_);
-  std::vector<float> p(n);
+  std::vector<float>& p = *scores;
+  p.resize(n);
   for (int h = 0; h < heads_; ++h) {
     const int off = h * head_dim_;
     Eigen::Map<const RowVec> qh(q + off, head_dim_);
@@ -78,7 +80,8 @@ void TransformerBlock::Forward(const Mat& x, bool causal, int threads, Mat* y) c
       dist.push_back(std::abs(i - j));
     }
     RowVec o, a;
-    AttendHeads(qkv.row(i).data(), k, v, dist, &o);
+    std::vector<float> scores;
+    AttendHeads(qkv.row(i).data(), k, v, dist, &scores, &o);
     DenseRow(out_, o, &a);
     if (out_gelu_) GeluInPlace(a);
     attn.row(i) = a;
@@ -93,56 +96,67 @@ void TransformerBlock::Forward(const Mat& x, bool causal, int threads, Mat* y) c
   *y = h + f2;
 }
 
+namespace {
+// StepBatch's buffers, one set per thread (each worker steps on its own
+// thread): sized by the first step, then reused, so that a steady-state
+// step at a fixed batch size allocates nothing. Eigen allocates every one
+// with the alignment of the temporary it replaces, so the bits of the
+// results are unchanged.
+struct AttentionStepScratch {
+  Mat normed, qkv, heads, attn_out, h, n2, f1, f2;
+  RowVec row, row_normed, q, o;
+  std::vector<const float*> k, v;
+  std::vector<int64_t> dist;
+  std::vector<float> scores;
+};
+thread_local AttentionStepScratch t_step;
+}  // namespace
+
 void TransformerBlock::StepBatch(const Mat& x, const int64_t* t,
                                  OnlineSession::AttentionState* const* states, Mat* y) const {
+  AttentionStepScratch& s = t_step;
   const int B = static_cast<int>(x.rows());
   // Row-wise work goes through RowVec copies, so that Eigen's reductions see
   // the same alignment at any batch size.
-  auto norm_rows = [B](const Norm& n, const Mat& in, Mat* out) {
+  auto norm_rows = [B, &s](const Norm& n, const Mat& in, Mat* out) {
     out->resize(B, in.cols());
     for (int b = 0; b < B; ++b) {
-      RowVec row = in.row(b), normed;
-      LayerNormRow(n, row, &normed);
-      out->row(b) = normed;
+      s.row = in.row(b);
+      LayerNormRow(n, s.row, &s.row_normed);
+      out->row(b) = s.row_normed;
     }
   };
-  Mat normed, qkv;
-  norm_rows(norm1_, x, &normed);
-  DenseBatch(qkv_packed_, normed, &qkv);
-  Mat heads(B, inner_);
-  std::vector<const float*> k, v;
-  std::vector<int64_t> dist;
+  norm_rows(norm1_, x, &s.normed);
+  DenseBatch(qkv_packed_, s.normed, &s.qkv);
+  s.heads.resize(B, inner_);
   for (int b = 0; b < B; ++b) {
     OnlineSession::AttentionState* st = states[b];
     const int slot = static_cast<int>(t[b] % window_);
-    st->keys.row(slot) = qkv.row(b).segment(inner_, inner_);
-    st->values.row(slot) = qkv.row(b).segment(2 * inner_, inner_);
+    st->keys.row(slot) = s.qkv.row(b).segment(inner_, inner_);
+    st->values.row(slot) = s.qkv.row(b).segment(2 * inner_, inner_);
     const int64_t j0 = std::max<int64_t>(0, t[b] - window_ + 1);
-    k.clear();
-    v.clear();
-    dist.clear();
+    s.k.clear();
+    s.v.clear();
+    s.dist.clear();
     for (int64_t j = j0; j <= t[b]; ++j) {
-      const int s = static_cast<int>(j % window_);
-      k.push_back(st->keys.row(s).data());
-      v.push_back(st->values.row(s).data());
-      dist.push_back(t[b] - j);
+      const int slot_j = static_cast<int>(j % window_);
+      s.k.push_back(st->keys.row(slot_j).data());
+      s.v.push_back(st->values.row(slot_j).data());
+      s.dist.push_back(t[b] - j);
     }
-    const RowVec q = qkv.row(b).head(inner_);
-    RowVec o;
-    AttendHeads(q.data(), k, v, dist, &o);
-    heads.row(b) = o;
+    s.q = s.qkv.row(b).head(inner_);
+    AttendHeads(s.q.data(), s.k, s.v, s.dist, &s.scores, &s.o);
+    s.heads.row(b) = s.o;
   }
-  Mat attn_out;
-  DenseBatch(out_packed_, heads, &attn_out);
+  DenseBatch(out_packed_, s.heads, &s.attn_out);
   // Gelu is scalar (std::erf): element-wise on the whole batch is the same.
-  if (out_gelu_) GeluInPlace(attn_out);
-  const Mat h = x + attn_out;
-  Mat n2, f1, f2;
-  norm_rows(norm2_, h, &n2);
-  DenseBatch(fc1_packed_, n2, &f1);
-  GeluInPlace(f1);
-  DenseBatch(fc2_packed_, f1, &f2);
-  *y = h + f2;
+  if (out_gelu_) GeluInPlace(s.attn_out);
+  s.h = x + s.attn_out;
+  norm_rows(norm2_, s.h, &s.n2);
+  DenseBatch(fc1_packed_, s.n2, &s.f1);
+  GeluInPlace(s.f1);
+  DenseBatch(fc2_packed_, s.f1, &s.f2);
+  *y = s.h + s.f2;
 }
 
 }  // namespace pn4d

@@ -36,9 +36,10 @@ class TransformerBlock {
  private:
   // The heads' attention output for query row `q` against keys/values `k`,
   // `v` at relative distances `dist[j]` (>= 0), before the output projection.
+  // `scores` is the caller's buffer for one head's attention weights.
   void AttendHeads(const float* q, const std::vector<const float*>& k,
                    const std::vector<const float*>& v, const std::vector<int64_t>& dist,
-                   RowVec* out) const;
+                   std::vector<float>* scores, RowVec* out) const;
 
   int heads_, head_dim_, inner_, window_;
   bool out_gelu_;

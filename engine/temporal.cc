@@ -36,31 +36,45 @@ void TemporalStack::Step(const RowVec& x, OnlineSession* s, RowVec* y) const {
   *y = out.row(0);
 }
 
+namespace {
+// StepBatch's buffers, one set per thread (each worker steps on its own
+// thread): reused, so that a steady-state step allocates nothing.
+struct StackStepScratch {
+  std::vector<OnlineSession::MambaState*> mamba_states;
+  std::vector<OnlineSession::AttentionState*> attention_states;
+  std::vector<int64_t> positions;
+  Mat cur, next;
+  RowVec row, normed;
+};
+thread_local StackStepScratch t_step;
+}  // namespace
+
 void TemporalStack::StepBatch(const Mat& x, OnlineSession* const* sessions, Mat* y) const {
+  StackStepScratch& s = t_step;
   const int B = static_cast<int>(x.rows());
-  std::vector<OnlineSession::MambaState*> mamba_states(B);
-  std::vector<OnlineSession::AttentionState*> attention_states(B);
-  std::vector<int64_t> positions(B);
-  for (int b = 0; b < B; ++b) positions[b] = sessions[b]->frames_seen();
-  Mat cur = x, next;
+  s.mamba_states.resize(B);
+  s.attention_states.resize(B);
+  s.positions.resize(B);
+  for (int b = 0; b < B; ++b) s.positions[b] = sessions[b]->frames_seen();
+  s.cur = x;
   size_t m = 0, t = 0;
   for (char l : order_) {
     if (l == 'M') {
-      for (int b = 0; b < B; ++b) mamba_states[b] = &sessions[b]->mamba()[m];
-      mamba_[m].StepBatch(cur, mamba_states.data(), &next);
+      for (int b = 0; b < B; ++b) s.mamba_states[b] = &sessions[b]->mamba()[m];
+      mamba_[m].StepBatch(s.cur, s.mamba_states.data(), &s.next);
       ++m;
     } else {
-      for (int b = 0; b < B; ++b) attention_states[b] = &sessions[b]->attention()[t];
-      attention_[t].StepBatch(cur, positions.data(), attention_states.data(), &next);
+      for (int b = 0; b < B; ++b) s.attention_states[b] = &sessions[b]->attention()[t];
+      attention_[t].StepBatch(s.cur, s.positions.data(), s.attention_states.data(), &s.next);
       ++t;
     }
-    cur.swap(next);
+    s.cur.swap(s.next);
   }
-  y->resize(B, cur.cols());
+  y->resize(B, s.cur.cols());
   for (int b = 0; b < B; ++b) {
-    RowVec row = cur.row(b), normed;
-    LayerNormRow(final_norm_, row, &normed);
-    y->row(b) = normed;
+    s.row = s.cur.row(b);
+    LayerNormRow(final_norm_, s.row, &s.normed);
+    y->row(b) = s.normed;
   }
 }
 
