@@ -131,8 +131,7 @@ void MambaBlock::StepBatch(const Mat& x, OnlineSession::MambaState* const* state
     // conv over [state (K-1, oldest first), xs].
     s.acc = fwd_.conv_b;
     for (int k = 0; k < K - 1; ++k) {
-      s.acc.array() +=
-          fwd_.conv_w.col(k).transpose().array() * st->conv.col(k).transpose().array();
+      s.acc.array() += fwd_.conv_w.col(k).transpose().array() * st->conv.col(k).transpose().array();
     }
     s.acc.array() += fwd_.conv_w.col(K - 1).transpose().array() * s.xs.array();
     if (K > 1) {
