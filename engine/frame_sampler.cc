@@ -37,7 +37,10 @@ Status ResampleFrame(const float* xyz, int num_points, int target_points, uint64
     return Status::InvalidArgument("frame has " + std::to_string(num_points) +
                                    " points; expected at least 1");
   }
-  std::vector<int> valid;
+  // Per-thread index buffers, reused: a steady-state step allocates nothing here.
+  thread_local std::vector<int> valid;
+  thread_local std::vector<int> chosen;
+  valid.clear();
   valid.reserve(num_points);
   for (int i = 0; i < num_points; ++i) {
     const float* p = xyz + 3 * static_cast<size_t>(i);
@@ -53,7 +56,7 @@ Status ResampleFrame(const float* xyz, int num_points, int target_points, uint64
                                    " points, all NaN or Inf)");
   }
   SplitMix64 rng{seed};
-  std::vector<int> chosen;
+  chosen.clear();
   chosen.reserve(target_points);
   if (m >= target_points) {
     if (m == target_points) {

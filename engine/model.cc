@@ -46,6 +46,14 @@ Status Model::FromModelFile(const proto::ModelFile& file, std::unique_ptr<Model>
   m->action_head_runs_ = h.action_seg_classes() > 0 && trained("action_seg");
   m->clip_head_runs_ = h.action_rec_classes() > 0 && trained("action_rec");
   m->point_head_runs_ = h.sem_seg_classes() > 0 && trained("sem_seg");
+  if (h.action_seg_classes() > 0) {
+    m->action_w_ = m->weights_->Matrix("heads.action_seg.weight");
+    m->action_b_ = m->weights_->Row("heads.action_seg.bias").transpose();
+  }
+  if (h.action_rec_classes() > 0) {
+    m->clip_w_ = m->weights_->Matrix("heads.action_rec.weight");
+    m->clip_b_ = m->weights_->Row("heads.action_rec.bias").transpose();
+  }
   *model = std::move(m);
   return Status::Ok();
 }
@@ -54,13 +62,34 @@ OnlineSession Model::NewSession(uint64_t sample_seed) const {
   return OnlineSession(config_, sample_seed);
 }
 
+namespace {
+// Softmax of `logits` into `probs` (resized only when its size differs), with
+// Softmax's arithmetic.
+void SoftmaxInto(const Vec& logits, Vec* probs) {
+  if (logits.size() == 0) {
+    probs->resize(0);
+    return;
+  }
+  *probs = (logits.array() - logits.maxCoeff()).exp();
+  *probs /= probs->sum();
+}
+}  // namespace
+
 void Model::RunHeads(const Vec& feature, FrameOutput* out) const {
   if (action_head_runs_) {
-    const Mat& w = weights_->Matrix("heads.action_seg.weight");
-    Vec logits = w * feature + weights_->Row("heads.action_seg.bias").transpose();
-    out->action_probs = Softmax(logits);
+    thread_local Vec logits;
+    logits.noalias() = action_w_ * feature;
+    logits += action_b_;
+    SoftmaxInto(logits, &out->action_probs);
     out->action_probs.maxCoeff(&out->action_label);
   }
+}
+
+void Model::RunClipHead(const Vec& pooled, Vec* logits, Vec* probs, int* label) const {
+  logits->noalias() = clip_w_ * pooled;
+  *logits += clip_b_;
+  SoftmaxInto(*logits, probs);
+  probs->maxCoeff(label);
 }
 
 namespace {
@@ -84,6 +113,21 @@ std::vector<int> PointLabels(const Weights& w, const Mat& fp, const Vec& tempora
   return labels;
 }
 
+// Model::StepBatch's buffers, one set per thread (each worker steps on its
+// own thread): reused, so that a steady-state step allocates only what the
+// extractor does (tests/engine/step_alloc_test.cc).
+struct StepScratch {
+  std::vector<OnlineSession*> distinct, sessions;
+  std::vector<PointCloud> sampled;
+  std::vector<ResampleInfo> info;
+  std::vector<Extractor::Levels> levels;
+  std::vector<int64_t> extract_ns;
+  std::vector<int> rows;
+  Mat x, valid, h;
+  Vec feature, pooled, clip_logits;
+};
+thread_local StepScratch t_step;
+
 void ClipHead(const Weights& w, const Vec& pooled, Vec* probs, int* label) {
   Vec logits =
       w.Matrix("heads.action_rec.weight") * pooled + w.Row("heads.action_rec.bias").transpose();
@@ -104,9 +148,10 @@ Status Model::StepBatch(std::span<BatchedFrame> frames, const RunOptions& opt) c
     return Status::InvalidArgument(
         "Step needs a causal (online) model; this model is bidirectional (use Forward)");
   }
+  StepScratch& sc = t_step;
   const int B = static_cast<int>(frames.size());
-  std::vector<OnlineSession*> distinct;
-  distinct.reserve(B);
+  std::vector<OnlineSession*>& distinct = sc.distinct;
+  distinct.clear();
   for (const BatchedFrame& f : frames) distinct.push_back(f.session);
   std::sort(distinct.begin(), distinct.end());
   if (std::adjacent_find(distinct.begin(), distinct.end()) != distinct.end()) {
@@ -117,11 +162,15 @@ Status Model::StepBatch(std::span<BatchedFrame> frames, const RunOptions& opt) c
     return std::chrono::duration_cast<std::chrono::nanoseconds>(d).count();
   };
   const int d = config_.d_model();
-  Mat x(B, d);
-  std::vector<PointCloud> sampled(B);
-  std::vector<ResampleInfo> info(B);
-  std::vector<Extractor::Levels> levels(B);
-  std::vector<int64_t> extract_ns(B, 0);
+  Mat& x = sc.x;
+  x.resize(B, d);
+  // Grown, never shrunk, so that their buffers survive a smaller batch.
+  if (static_cast<int>(sc.sampled.size()) < B) {
+    sc.sampled.resize(B);
+    sc.info.resize(B);
+    sc.levels.resize(B);
+  }
+  sc.extract_ns.assign(B, 0);
   // A lone frame gets the threads inside its extractor; a batch runs its
   // frames in parallel, each single-threaded (the result is the same).
   const int inner_threads = B == 1 ? opt.threads : 1;
@@ -131,17 +180,21 @@ Status Model::StepBatch(std::span<BatchedFrame> frames, const RunOptions& opt) c
     const auto t0 = Clock::now();
     f.status = ResampleFrame(f.xyz, f.num_points, config_.num_points(),
                              FrameSeed(f.session->sample_seed(), f.session->frames_seen()),
-                             &sampled[b], &info[b]);
+                             &sc.sampled[b], &sc.info[b]);
     if (!f.status.ok()) continue;
     const bool want_points = f.request.point_labels && point_head_runs_;
-    Vec feature;
-    extractor_->Forward(sampled[b], inner_threads, &feature, want_points ? &levels[b] : nullptr);
+    // The calling thread's buffer at B = 1; other threads keep their own.
+    thread_local Vec feature;
+    extractor_->Forward(sc.sampled[b], inner_threads, &feature,
+                        want_points ? &sc.levels[b] : nullptr);
     x.row(b) = feature.transpose();
-    extract_ns[b] = ns(Clock::now() - t0);
+    sc.extract_ns[b] = ns(Clock::now() - t0);
   }
   // The temporal stack over the frames that extracted, as one batch.
-  std::vector<int> rows;
-  std::vector<OnlineSession*> sessions;
+  std::vector<int>& rows = sc.rows;
+  std::vector<OnlineSession*>& sessions = sc.sessions;
+  rows.clear();
+  sessions.clear();
   for (int b = 0; b < B; ++b) {
     if (!frames[b].status.ok()) continue;
     rows.push_back(b);
@@ -149,13 +202,13 @@ Status Model::StepBatch(std::span<BatchedFrame> frames, const RunOptions& opt) c
   }
   if (rows.empty()) return Status::Ok();
   const auto t_stack = Clock::now();
-  Mat h;
+  Mat& h = sc.h;
   if (static_cast<int>(rows.size()) == B) {
     temporal_->StepBatch(x, sessions.data(), &h);
   } else {
-    Mat valid(static_cast<int>(rows.size()), d);
-    for (size_t i = 0; i < rows.size(); ++i) valid.row(i) = x.row(rows[i]);
-    temporal_->StepBatch(valid, sessions.data(), &h);
+    sc.valid.resize(static_cast<int>(rows.size()), d);
+    for (size_t i = 0; i < rows.size(); ++i) sc.valid.row(i) = x.row(rows[i]);
+    temporal_->StepBatch(sc.valid, sessions.data(), &h);
   }
   const int64_t stack_ns = ns(Clock::now() - t_stack);
   for (size_t i = 0; i < rows.size(); ++i) {
@@ -166,25 +219,33 @@ Status Model::StepBatch(std::span<BatchedFrame> frames, const RunOptions& opt) c
     const int64_t t = session->frames_seen();
     session->clip_sum() += h.row(i).transpose();
     session->advance();
-    *out = FrameOutput();
+    // Every field as a fresh FrameOutput would have it, keeping the
+    // buffers of the ones this step fills again.
     out->frame_index = t;
     out->feature = h.row(i).transpose();
-    out->points_in = info[rows[i]].points_in;
-    out->points_invalid = info[rows[i]].points_invalid;
+    out->points_in = sc.info[rows[i]].points_in;
+    out->points_invalid = sc.info[rows[i]].points_invalid;
+    out->action_label = -1;
+    out->clip_label = -1;
+    if (!action_head_runs_) out->action_probs.resize(0);
+    if (!clip_head_runs_) out->clip_probs.resize(0);
     RunHeads(out->feature, out);
     if (clip_head_runs_) {
-      ClipHead(*weights_, session->clip_sum() / static_cast<float>(session->frames_seen()),
-               &out->clip_probs, &out->clip_label);
+      sc.pooled = session->clip_sum() / static_cast<float>(session->frames_seen());
+      RunClipHead(sc.pooled, &sc.clip_logits, &out->clip_probs, &out->clip_label);
     }
     const auto t_points = Clock::now();
     if (f.request.point_labels && point_head_runs_) {
       Mat fp;
-      extractor_->PropagateToPoints(levels[rows[i]], opt.threads, &fp);
+      extractor_->PropagateToPoints(sc.levels[rows[i]], opt.threads, &fp);
       out->point_labels = PointLabels(*weights_, fp, out->feature);
-      out->sampled_points = std::move(sampled[rows[i]]);
+      out->sampled_points = sc.sampled[rows[i]];
+    } else {
+      out->point_labels.clear();
+      out->sampled_points.resize(0, 3);
     }
     out->temporal_ns = stack_ns + ns(t_points - t_heads);
-    out->extract_ns = extract_ns[rows[i]] + ns(Clock::now() - t_points);
+    out->extract_ns = sc.extract_ns[rows[i]] + ns(Clock::now() - t_points);
   }
   return Status::Ok();
 }

@@ -129,9 +129,14 @@ class Model {
  private:
   Model() = default;
   void RunHeads(const Vec& feature, FrameOutput* out) const;
+  // The clip head on `pooled` into `probs`, `label`, through `logits`.
+  void RunClipHead(const Vec& pooled, Vec* logits, Vec* probs, int* label) const;
 
   ModelConfig config_;
   std::unique_ptr<Weights> weights_;
+  // The heads' weights, looked up once at load (empty when the head is absent).
+  Mat action_w_, clip_w_;
+  Vec action_b_, clip_b_;
   std::unique_ptr<Extractor> extractor_;
   std::unique_ptr<TemporalStack> temporal_;
   std::vector<std::string> action_classes_, clip_classes_, point_classes_;
