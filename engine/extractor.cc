@@ -38,40 +38,80 @@ Extractor::Extractor(const ModelConfig& c, const Weights& w) {
   }
 }
 
-void Extractor::RunMlp(const std::vector<Dense>& mlp, Mat* x, size_t first) const {
-  Mat y;
+namespace {
+// Forward's buffers, one set per thread (each worker, and each OpenMP thread
+// of a multi-threaded extraction, has its own): sized by the first frame,
+// then reused. A buffer per layer output (rather than two that swap) keeps
+// each at one size, so a steady-state frame allocates nothing here; what is
+// left is inside Eigen's GEMM (its packing buffers, when they exceed its
+// stack limit). Same arithmetic as before, same bits.
+struct LevelScratch {
+  PointColumns columns;
+  Eigen::ArrayXf fps_dist;
+  std::vector<int> centroid_idx;
+  PointCloud centroids;
+  Mat point_term, centroid_term, pooled;
+};
+struct ForwardScratch {
+  std::vector<LevelScratch> levels;
+  Mat global_in;
+  std::vector<Mat> global_out;
+  RowVec global, projected;
+  Mat no_features;
+};
+struct BlockScratch {
+  std::vector<int> idx;
+  Mat x;
+  std::vector<Mat> out;
+};
+thread_local ForwardScratch t_forward;
+thread_local BlockScratch t_block;
+
+// The MLP's layers `first..` on `x`, each into its own buffer of `out`;
+// returns the last output (`x` itself when there is no layer to run).
+const Mat& RunMlpInto(const std::vector<Dense>& mlp, const Mat& x, size_t first,
+                      std::vector<Mat>* out) {
+  if (out->size() < mlp.size()) out->resize(mlp.size());
+  const Mat* in = &x;
   for (size_t j = first; j < mlp.size(); ++j) {
     const Dense& d = mlp[j];
-    y.resize(x->rows(), d.out());
-    y.noalias() = *x * d.wt;
+    Mat& y = (*out)[j];
+    y.resize(in->rows(), d.out());
+    y.noalias() = *in * d.wt;
     y.rowwise() += d.b;
     ReluInPlace(y);
-    x->swap(y);
+    in = &y;
   }
+  return *in;
 }
+}  // namespace
 
 void Extractor::Forward(const PointCloud& points, int threads, Vec* feature, Levels* levels) const {
-  PointCloud xyz = points;
-  Mat feat;  // empty at level 0
+  ForwardScratch& sc = t_forward;
+  if (sc.levels.size() < sa_.size()) sc.levels.resize(sa_.size());
+  const PointCloud* xyz = &points;
+  const Mat* feat = &sc.no_features;  // empty at level 0
   if (levels) {
     levels->xyz.assign(1, points);
     levels->features.assign(1, Mat());
   }
-  RowVec global;
-  for (const SaLevel& level : sa_) {
-    const int c_in = 3 + static_cast<int>(feat.cols());
+  for (size_t li = 0; li < sa_.size(); ++li) {
+    const SaLevel& level = sa_[li];
+    LevelScratch& ls = sc.levels[li];
+    const int c_in = 3 + static_cast<int>(feat->cols());
     if (level.global) {
-      Mat x(xyz.rows(), c_in);
-      x.leftCols(3) = xyz;
-      if (feat.cols()) x.rightCols(feat.cols()) = feat;
-      RunMlp(level.mlp, &x);
-      global = x.colwise().maxCoeff();
+      Mat& x = sc.global_in;
+      x.resize(xyz->rows(), c_in);
+      x.leftCols(3) = *xyz;
+      if (feat->cols()) x.rightCols(feat->cols()) = *feat;
+      sc.global = RunMlpInto(level.mlp, x, 0, &sc.global_out).colwise().maxCoeff();
       break;
     }
-    std::vector<int> centroid_idx = FarthestPointSample(xyz, level.npoint);
-    PointCloud centroids = GatherPoints(xyz, centroid_idx);
+    ls.columns.Assign(*xyz);
+    FarthestPointSample(ls.columns, level.npoint, &ls.fps_dist, &ls.centroid_idx);
+    GatherPoints(*xyz, ls.centroid_idx, &ls.centroids);
+    const PointCloud& centroids = ls.centroids;
     const int m = level.npoint, ns = level.nsample;
-    std::vector<int> nbr(static_cast<size_t>(m) * ns);
     const int c_out = level.mlp.back().out();
     // The first layer is linear in its input [p_j - c, f_j], so it splits
     // into a term per point and a term per centroid:
@@ -80,43 +120,48 @@ void Extractor::Forward(const PointCloud& points, int threads, Vec* feature, Lev
     // pair: nsample * npoint / N times fewer FLOPs for that layer (8x at
     // the small preset), and no gathered copy of the input features.
     const Dense& first = level.mlp.front();
-    Mat point_term = xyz * first.wt.topRows<3>();
-    if (feat.cols()) point_term.noalias() += feat * first.wt.bottomRows(feat.cols());
-    Mat centroid_term = centroids * first.wt.topRows<3>();
+    Mat& point_term = ls.point_term;
+    point_term.noalias() = *xyz * first.wt.topRows<3>();
+    if (feat->cols()) point_term.noalias() += *feat * first.wt.bottomRows(feat->cols());
+    Mat& centroid_term = ls.centroid_term;
+    centroid_term.noalias() = centroids * first.wt.topRows<3>();
     if (first.b.size()) centroid_term.rowwise() -= first.b;
-    Mat pooled(m, c_out);
+    Mat& pooled = ls.pooled;
+    pooled.resize(m, c_out);
+    const PointColumns& columns = ls.columns;
     const int blocks = (m + kCentroidBlock - 1) / kCentroidBlock;
 #pragma omp parallel for num_threads(threads) if (threads > 1) schedule(dynamic)
     for (int b = 0; b < blocks; ++b) {
+      BlockScratch& bs = t_block;
       const int c0 = b * kCentroidBlock;
       const int nc = std::min(kCentroidBlock, m - c0);
-      std::vector<int> idx = BallQuery(xyz, centroids.middleRows(c0, nc), level.radius, ns);
-      Mat x(static_cast<int>(nc) * ns, first.out());
+      BallQuery(columns, centroids, c0, nc, level.radius, ns, &bs.idx);
+      Mat& x = bs.x;
+      x.resize(static_cast<int>(nc) * ns, first.out());
       for (int c = 0; c < nc; ++c) {
         for (int s = 0; s < ns; ++s) {
-          const int j = idx[static_cast<size_t>(c) * ns + s];
+          const int j = bs.idx[static_cast<size_t>(c) * ns + s];
           x.row(c * ns + s) = (point_term.row(j) - centroid_term.row(c0 + c)).cwiseMax(0.0f);
         }
       }
-      RunMlp(level.mlp, &x, /*first=*/1);
+      const Mat& y = RunMlpInto(level.mlp, x, /*first=*/1, &bs.out);
       for (int c = 0; c < nc; ++c) {
-        pooled.row(c0 + c) = x.middleRows(c * ns, ns).colwise().maxCoeff();
+        pooled.row(c0 + c) = y.middleRows(c * ns, ns).colwise().maxCoeff();
       }
     }
-    xyz = std::move(centroids);
-    feat = std::move(pooled);
+    xyz = &ls.centroids;
+    feat = &ls.pooled;
     if (levels) {
-      levels->xyz.push_back(xyz);
-      levels->features.push_back(feat);
+      levels->xyz.push_back(*xyz);
+      levels->features.push_back(*feat);
     }
   }
-  if (levels) levels->global = global;
+  if (levels) levels->global = sc.global;
   if (has_proj_) {
-    RowVec f;
-    DenseRow(proj_, global, &f);
-    *feature = f.transpose();
+    DenseRow(proj_, sc.global, &sc.projected);
+    *feature = sc.projected.transpose();
   } else {
-    *feature = global.transpose();
+    *feature = sc.global.transpose();
   }
 }
 

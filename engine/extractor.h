@@ -40,9 +40,6 @@ class Extractor {
     bool global = false;
     std::vector<Dense> mlp;  // BN folded
   };
-  // Layers mlp[first..] on the rows of x, in place (each: x W + b, ReLU).
-  void RunMlp(const std::vector<Dense>& mlp, Mat* x, size_t first = 0) const;
-
   std::vector<SaLevel> sa_;
   std::vector<std::vector<Dense>> fp_;
   bool has_proj_ = false;

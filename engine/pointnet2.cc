@@ -5,17 +5,27 @@
 
 namespace pn4d {
 
-std::vector<int> FarthestPointSample(const PointCloud& points, int npoint) {
-  const int n = static_cast<int>(points.rows());
-  std::vector<int> picked(std::max(npoint, 0), 0);
-  if (n == 0 || npoint <= 0) return picked;
+void PointColumns::Assign(const PointCloud& points) {
+  x = points.col(0);
+  y = points.col(1);
+  z = points.col(2);
+}
+
+void FarthestPointSample(const PointColumns& points, int npoint, Eigen::ArrayXf* dist_buffer,
+                         std::vector<int>* picked) {
+  const int n = static_cast<int>(points.x.size());
+  picked->assign(std::max(npoint, 0), 0);
+  if (n == 0 || npoint <= 0) return;
   // Structure of arrays so that the distance update and the max vectorise;
   // the index of the max is then the first point that equals it (ties: lowest).
-  const Eigen::ArrayXf x = points.col(0), y = points.col(1), z = points.col(2);
-  Eigen::ArrayXf dist = Eigen::ArrayXf::Constant(n, std::numeric_limits<float>::infinity());
+  const Eigen::ArrayXf& x = points.x;
+  const Eigen::ArrayXf& y = points.y;
+  const Eigen::ArrayXf& z = points.z;
+  Eigen::ArrayXf& dist = *dist_buffer;
+  dist.setConstant(n, std::numeric_limits<float>::infinity());
   int last = 0;
   for (int k = 0; k < npoint; ++k) {
-    picked[k] = last;
+    (*picked)[k] = last;
     if (k + 1 == npoint) break;
     dist = dist.min((x - x[last]).square() + (y - y[last]).square() + (z - z[last]).square());
     const float best_d = dist.maxCoeff();
@@ -23,16 +33,26 @@ std::vector<int> FarthestPointSample(const PointCloud& points, int npoint) {
     while (dist[best] != best_d) ++best;
     last = best;
   }
+}
+
+std::vector<int> FarthestPointSample(const PointCloud& points, int npoint) {
+  PointColumns columns;
+  columns.Assign(points);
+  Eigen::ArrayXf dist;
+  std::vector<int> picked;
+  FarthestPointSample(columns, npoint, &dist, &picked);
   return picked;
 }
 
-std::vector<int> BallQuery(const PointCloud& points, const PointCloud& centroids, float radius,
-                           int nsample) {
-  const int n = static_cast<int>(points.rows());
-  const int m = static_cast<int>(centroids.rows());
+void BallQuery(const PointColumns& points, const PointCloud& centroids, int c0, int m, float radius,
+               int nsample, std::vector<int>* index_out) {
+  const int n = static_cast<int>(points.x.size());
   const float r2 = radius * radius;
-  std::vector<int> index(static_cast<size_t>(m) * nsample, 0);
-  const Eigen::ArrayXf x = points.col(0), y = points.col(1), z = points.col(2);
+  std::vector<int>& index = *index_out;
+  index.assign(static_cast<size_t>(m) * nsample, 0);
+  const Eigen::ArrayXf& x = points.x;
+  const Eigen::ArrayXf& y = points.y;
+  const Eigen::ArrayXf& z = points.z;
   // Distances are computed a chunk at a time (vectorised), then scanned in
   // index order without branches, stopping once nsample are found.
   constexpr int kChunk = 128;
@@ -40,7 +60,7 @@ std::vector<int> BallQuery(const PointCloud& points, const PointCloud& centroids
   int hits[kChunk];
   for (int c = 0; c < m; ++c) {
     int* out = index.data() + static_cast<size_t>(c) * nsample;
-    const float cx = centroids(c, 0), cy = centroids(c, 1), cz = centroids(c, 2);
+    const float cx = centroids(c0 + c, 0), cy = centroids(c0 + c, 1), cz = centroids(c0 + c, 2);
     int found = 0;
     for (int i0 = 0; i0 < n && found < nsample; i0 += kChunk) {
       const int len = std::min(kChunk, n - i0);
@@ -72,6 +92,14 @@ std::vector<int> BallQuery(const PointCloud& points, const PointCloud& centroids
     }
     for (int k = found; k < nsample; ++k) out[k] = out[0];
   }
+}
+
+std::vector<int> BallQuery(const PointCloud& points, const PointCloud& centroids, float radius,
+                           int nsample) {
+  PointColumns columns;
+  columns.Assign(points);
+  std::vector<int> index;
+  BallQuery(columns, centroids, 0, static_cast<int>(centroids.rows()), radius, nsample, &index);
   return index;
 }
 
@@ -118,9 +146,14 @@ NeighborWeights ThreeNearest(const PointCloud& targets, const PointCloud& source
   return nw;
 }
 
+void GatherPoints(const PointCloud& points, const std::vector<int>& index, PointCloud* out) {
+  out->resize(static_cast<int>(index.size()), 3);
+  for (size_t i = 0; i < index.size(); ++i) out->row(i) = points.row(index[i]);
+}
+
 PointCloud GatherPoints(const PointCloud& points, const std::vector<int>& index) {
-  PointCloud out(static_cast<int>(index.size()), 3);
-  for (size_t i = 0; i < index.size(); ++i) out.row(i) = points.row(index[i]);
+  PointCloud out;
+  GatherPoints(points, index, &out);
   return out;
 }
 

@@ -36,4 +36,19 @@ NeighborWeights ThreeNearest(const PointCloud& targets, const PointCloud& source
 // Rows of `points` at `index`.
 PointCloud GatherPoints(const PointCloud& points, const std::vector<int>& index);
 
+// The same operations into the caller's buffers, for a step that allocates
+// nothing once its buffers have their sizes. Same arithmetic, same results.
+// `PointColumns` holds a cloud's x, y and z as separate arrays (the layout
+// the distance loops vectorise on), computed once and shared by the queries.
+struct PointColumns {
+  Eigen::ArrayXf x, y, z;
+  void Assign(const PointCloud& points);
+};
+void FarthestPointSample(const PointColumns& points, int npoint, Eigen::ArrayXf* dist,
+                         std::vector<int>* picked);
+// Centroids `c0 .. c0 + nc - 1` of `centroids`.
+void BallQuery(const PointColumns& points, const PointCloud& centroids, int c0, int nc,
+               float radius, int nsample, std::vector<int>* index);
+void GatherPoints(const PointCloud& points, const std::vector<int>& index, PointCloud* out);
+
 }  // namespace pn4d

@@ -75,12 +75,19 @@ TEST(StepAllocations, TemporalStackStepAllocatesNothing) {
   }
 }
 
+// The whole step is not at zero: what is left (10 per frame at the small
+// preset, from 406 before issue 21's scratch buffers) is inside the
+// extractor's Eigen GEMMs, which allocate their packing buffers on the heap
+// when those exceed Eigen's stack limit. The bound fails on any new
+// allocation per frame.
+constexpr double kMaxStepAllocationsPerFrame = 10;
+
 TEST(StepAllocations, ModelStepStaysUnderItsBound) {
   auto model = testing::RandomModel(SmallPreset(6));
   for (int B : {1, 4}) {
     const double per_frame = StepAllocationsPerFrame(*model, B, 1);
     std::printf("Model::StepBatch, B = %d, 1 thread: %.2f allocations per frame\n", B, per_frame);
-    EXPECT_LE(per_frame, 1e9) << "B = " << B;
+    EXPECT_LE(per_frame, kMaxStepAllocationsPerFrame) << "B = " << B;
   }
 }
 
