@@ -114,6 +114,11 @@ class Model {
   // InvalidArgument in its `status` and leaves its session untouched; the
   // others step. Returns InvalidArgument, stepping nothing, for a
   // bidirectional model or a session that appears twice.
+  // Safe from many threads at once (on distinct sessions): the step's
+  // buffers are per thread, kept between calls and resized only when the
+  // batch size or the model changes, so that a steady-state step at a
+  // fixed batch size allocates only inside Eigen's GEMMs
+  // (tests/engine/step_alloc_test.cc).
   Status StepBatch(std::span<BatchedFrame> frames, const RunOptions& opt) const;
 
   // The whole sequence at once. A causal model runs causal Mamba and windowed
