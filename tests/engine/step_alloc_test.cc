@@ -75,11 +75,12 @@ TEST(StepAllocations, TemporalStackStepAllocatesNothing) {
   }
 }
 
-// The whole step is not at zero: what is left (10 per frame at the small
-// preset, from 406 before issue 21's scratch buffers) is inside the
-// extractor's Eigen GEMMs, which allocate their packing buffers on the heap
-// when those exceed Eigen's stack limit. The bound fails on any new
-// allocation per frame.
+// The whole step is not at zero: 10 per frame are left at the small
+// preset (from 406 before issue 21's scratch buffers). 9 of them are in
+// the extractor, where Eigen's GEMMs put their packing buffers on the
+// heap when those exceed Eigen's stack limit (docs/performance.md,
+// "Allocations and admission"). The bound fails on any new allocation
+// per frame.
 constexpr double kMaxStepAllocationsPerFrame = 10;
 
 TEST(StepAllocations, ModelStepStaysUnderItsBound) {
