@@ -65,7 +65,8 @@ struct BlockScratch {
   std::vector<Mat> out;
 };
 thread_local ForwardScratch t_forward;
-thread_local BlockScratch t_block;
+// One per SA level, so that each keeps that level's sizes.
+thread_local std::vector<BlockScratch> t_blocks;
 
 // The MLP's layers `first..` on `x`, each into its own buffer of `out`;
 // returns the last output (`x` itself when there is no layer to run).
@@ -132,7 +133,8 @@ void Extractor::Forward(const PointCloud& points, int threads, Vec* feature, Lev
     const int blocks = (m + kCentroidBlock - 1) / kCentroidBlock;
 #pragma omp parallel for num_threads(threads) if (threads > 1) schedule(dynamic)
     for (int b = 0; b < blocks; ++b) {
-      BlockScratch& bs = t_block;
+      if (t_blocks.size() < sa_.size()) t_blocks.resize(sa_.size());
+      BlockScratch& bs = t_blocks[li];
       const int c0 = b * kCentroidBlock;
       const int nc = std::min(kCentroidBlock, m - c0);
       BallQuery(columns, centroids, c0, nc, level.radius, ns, &bs.idx);

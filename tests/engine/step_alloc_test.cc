@@ -75,13 +75,13 @@ TEST(StepAllocations, TemporalStackStepAllocatesNothing) {
   }
 }
 
-// The whole step is not at zero: 10 per frame are left at the small
-// preset (from 406 before issue 21's scratch buffers). 9 of them are in
+// The whole step is not at zero: 4 per frame are left at the small
+// preset (from 406 before issue 21's scratch buffers). 3 of them are in
 // the extractor, where Eigen's GEMMs put their packing buffers on the
 // heap when those exceed Eigen's stack limit (docs/performance.md,
 // "Allocations and admission"). The bound fails on any new allocation
 // per frame.
-constexpr double kMaxStepAllocationsPerFrame = 10;
+constexpr double kMaxStepAllocationsPerFrame = 4;
 
 TEST(StepAllocations, ModelStepStaysUnderItsBound) {
   auto model = testing::RandomModel(SmallPreset(6));
