@@ -114,6 +114,11 @@ class Model {
   // InvalidArgument in its `status` and leaves its session untouched; the
   // others step. Returns InvalidArgument, stepping nothing, for a
   // bidirectional model or a session that appears twice.
+  // Safe from many threads at once (on distinct sessions): the step's
+  // buffers are per thread, kept between calls and resized only when the
+  // batch size or the model changes, so that a steady-state step at a
+  // fixed batch size allocates only inside Eigen's GEMMs
+  // (tests/engine/step_alloc_test.cc).
   Status StepBatch(std::span<BatchedFrame> frames, const RunOptions& opt) const;
 
   // The whole sequence at once. A causal model runs causal Mamba and windowed
@@ -129,9 +134,14 @@ class Model {
  private:
   Model() = default;
   void RunHeads(const Vec& feature, FrameOutput* out) const;
+  // The clip head on `pooled` into `probs`, `label`, through `logits`.
+  void RunClipHead(const Vec& pooled, Vec* logits, Vec* probs, int* label) const;
 
   ModelConfig config_;
   std::unique_ptr<Weights> weights_;
+  // The heads' weights, looked up once at load (empty when the head is absent).
+  Mat action_w_, clip_w_;
+  Vec action_b_, clip_b_;
   std::unique_ptr<Extractor> extractor_;
   std::unique_ptr<TemporalStack> temporal_;
   std::vector<std::string> action_classes_, clip_classes_, point_classes_;
