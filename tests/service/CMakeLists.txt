@@ -102,3 +102,9 @@ add_dependencies(security_e2e_test pn4d)
 target_compile_definitions(security_e2e_test PRIVATE PN4D_SERVE_BIN="$<TARGET_FILE:pn4d-serve>"
                                                    PN4D_CLI_BIN="$<TARGET_FILE:pn4d>"
                                                    PN4D_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+
+# The overload soak's hostile peer (scripts/soak.sh): every oversized and
+# malformed input class at a steady rate, and the service's final counters.
+add_executable(pn4d-hostile-peer hostile_peer.cc)
+target_link_libraries(pn4d-hostile-peer PRIVATE pn4d_clients pn4d_wire CLI11::CLI11)
+set_target_properties(pn4d-hostile-peer PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)

@@ -15,7 +15,6 @@
 #include <fastdds/dds/domain/DomainParticipant.hpp>
 #include <fastdds/dds/publisher/DataWriter.hpp>
 #include <fastdds/dds/publisher/Publisher.hpp>
-#include <fastdds/dds/topic/TopicDataType.hpp>
 #include <fastdds/dds/topic/TypeSupport.hpp>
 #include <fstream>
 #include <map>
@@ -26,6 +25,7 @@
 #include "pn4d_framesPubSubTypes.h"
 #include "sensor_msgs_pointcloud2PubSubTypes.h"
 #include "tests/service/label_collector.h"
+#include "tests/service/raw_sample_type.h"
 #include "tests/service/serve_process.h"
 #include "tests/service/test_model.h"
 #include "wire/participant.h"
@@ -36,52 +36,16 @@ namespace pn4d::service {
 namespace {
 
 namespace dds = eprosima::fastdds::dds;
-using eprosima::fastrtps::rtps::InstanceHandle_t;
-using eprosima::fastrtps::rtps::SerializedPayload_t;
 
-// A sample of a raw writer: the bytes sent as the serialised payload
-// (encapsulation included), and the instance it is written under.
-struct RawSample {
-  std::vector<uint8_t> bytes;
-  uint8_t instance = 0;
-};
-
-class RawType : public dds::TopicDataType {
- public:
-  RawType(const std::string& name, bool keyed) {
-    setName(name.c_str());
-    m_typeSize = 1 << 16;
-    m_isGetKeyDefined = keyed;
-  }
-  bool serialize(void* data, SerializedPayload_t* payload) override {
-    const auto* s = static_cast<RawSample*>(data);
-    if (payload->max_size < s->bytes.size()) return false;
-    std::memcpy(payload->data, s->bytes.data(), s->bytes.size());
-    payload->length = static_cast<uint32_t>(s->bytes.size());
-    payload->encapsulation = CDR_LE;
-    return true;
-  }
-  bool deserialize(SerializedPayload_t*, void*) override { return false; }
-  std::function<uint32_t()> getSerializedSizeProvider(void* data) override {
-    return [data] { return static_cast<uint32_t>(static_cast<RawSample*>(data)->bytes.size()); };
-  }
-  void* createData() override { return new RawSample(); }
-  void deleteData(void* data) override { delete static_cast<RawSample*>(data); }
-  bool getKey(void* data, InstanceHandle_t* handle, bool) override {
-    std::memset(handle->value, 0, 16);
-    handle->value[0] = static_cast<RawSample*>(data)->instance;
-    handle->value[15] = 1;
-    return true;
-  }
-};
+using testing::RawSample;
+using RawType = testing::RawSampleType;
 
 // Serialises a real sample the way its writer would.
 template <typename Type, typename Sample>
 std::vector<uint8_t> Serialise(Sample sample) {
-  Type type;
-  SerializedPayload_t payload(type.getSerializedSizeProvider(&sample)());
-  EXPECT_TRUE(type.serialize(&sample, &payload));
-  return std::vector<uint8_t>(payload.data, payload.data + payload.length);
+  std::vector<uint8_t> bytes = testing::SerialiseSample<Type>(std::move(sample));
+  EXPECT_FALSE(bytes.empty());
+  return bytes;
 }
 
 using Labels = testing::LabelCollector;

@@ -1,0 +1,215 @@
+#!/usr/bin/env bash
+# Overload soak (issue 19, docs/performance.md "Overload soak"): pn4d-serve
+# under a sustained offered load above its capacity (`pn4d loadgen`) mixed
+# with hostile input (tests/service/hostile_peer.cc: oversized, invalid and
+# malformed frames and clouds, and a 48 MiB frame every HUGE_EVERY_S) for
+# MINUTES, then RECOVERY_S at a quarter of that load, then SIGTERM. Checks:
+#   - RSS bounded: VmRSS sampled every second; the last sample within 5% of
+#     the first one after WARMUP_S (and the least-squares slope reported);
+#   - every legitimate stream labelled in both steps, and every frame
+#     accounted for (loadgen's lost = 0);
+#   - drops counted: the overload step drops frames (dropped_queue_full > 0,
+#     else the load was not above capacity), and the service's telemetry
+#     counts the hostile samples (samples_oversized, samples_malformed);
+#   - a clean exit on SIGTERM (exit code 0, the final telemetry report sent).
+# Prints one markdown table; the RSS curve (rss.tsv), the loadgen and peer
+# reports and the service log stay in OUT_DIR. Runs inside a private
+# network namespace (re-executes itself under scripts/netns-exec.sh).
+#   scripts/soak.sh BUILD_DIR MINUTES [OUT_DIR]
+# Environment: STREAMS (16) x RATE (100 Hz) of POINTS (1024) points: 1600
+# frames/s, about 2x the 788 frames/s capacity of docs/performance.md on an
+# idle 2-core machine (more on a loaded one); HOSTILE_RATE (20 samples/s),
+# HUGE_EVERY_S (30; 0: none), WARMUP_S (30), RECOVERY_S (10), WORKERS (2),
+# DOMAIN (214).
+set -euo pipefail
+usage() {
+  echo "usage: soak.sh BUILD_DIR MINUTES [OUT_DIR]   (BUILD_DIR holding bin/pn4d, bin/pn4d-serve, tests/pn4d-hostile-peer)" >&2
+  exit 2
+}
+[ $# -ge 2 ] && [ $# -le 3 ] || usage
+build=$1 minutes=$2
+[[ "$minutes" =~ ^[0-9]+([.][0-9]+)?$ ]] || { echo "soak.sh: MINUTES '$minutes' is not a number" >&2; exit 2; }
+out=${3:-$build/perf-results/soak-$(date -u +%Y%m%dT%H%M%SZ)}
+for b in bin/pn4d bin/pn4d-serve tests/pn4d-hostile-peer; do
+  [ -x "$build/$b" ] || { echo "soak.sh: $build/$b not built (ninja -C $build pn4d pn4d-serve pn4d-hostile-peer)" >&2; exit 2; }
+done
+if [ -z "${PN4D_IN_NETNS:-}" ]; then
+  exec scripts/netns-exec.sh env PN4D_IN_NETNS=1 STREAMS="${STREAMS:-}" RATE="${RATE:-}" \
+    POINTS="${POINTS:-}" HOSTILE_RATE="${HOSTILE_RATE:-}" HUGE_EVERY_S="${HUGE_EVERY_S:-}" \
+    WARMUP_S="${WARMUP_S:-}" RECOVERY_S="${RECOVERY_S:-}" WORKERS="${WORKERS:-}" \
+    DOMAIN="${DOMAIN:-}" "$0" "$@"
+fi
+streams=${STREAMS:-16} rate=${RATE:-100} points=${POINTS:-1024}
+hostile_rate=${HOSTILE_RATE:-20} huge_every=${HUGE_EVERY_S:-30}
+warmup=${WARMUP_S:-30} recovery=${RECOVERY_S:-10} workers=${WORKERS:-2} domain=${DOMAIN:-214}
+soak_s=$(python3 -c "print(int(round($minutes * 60)))")
+[ "$soak_s" -gt "$warmup" ] || { echo "soak.sh: MINUTES must be longer than WARMUP_S ($warmup s)" >&2; exit 2; }
+bin=$build/bin
+mkdir -p "$out"
+log() { echo "== $(date -u +%H:%M:%S) $*" >&2; }
+profiles=(--dds-profiles config/dds/pn4d_profiles.xml --dds-profile pn4d_default)
+cloud_topic=pn4d/soak/lidar
+{
+  echo "date: $(date -u +%Y-%m-%dT%H:%M:%SZ)"
+  echo "host: $(hostname), $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)"
+  echo "commit: $(git rev-parse --short HEAD 2>/dev/null || echo unknown)$(git diff --quiet 2>/dev/null || echo -dirty)"
+  echo "load average at start: $(cut -d' ' -f1-3 /proc/loadavg)"
+  echo "command: scripts/soak.sh $build $minutes $out (STREAMS=$streams RATE=$rate POINTS=$points HOSTILE_RATE=$hostile_rate HUGE_EVERY_S=$huge_every WARMUP_S=$warmup RECOVERY_S=$recovery WORKERS=$workers)"
+} > "$out/machine.txt"
+cat "$out/machine.txt" >&2
+
+"$bin/pn4d" init-model --preset small --seed 1 --out "$out/small.pn4d" >/dev/null
+cat > "$out/serve.textproto" <<EOF
+service_id: "pn4d-soak"
+domain_id: $domain
+dds_profiles_file: "config/dds/pn4d_profiles.xml"
+dds_participant_profile: "pn4d_default"
+model: "$out/small.pn4d"
+offline_model: "$out/small.pn4d"
+topics { pointcloud2: "$cloud_topic" }
+pipeline { workers: $workers max_points: $points max_sessions: 128 }
+telemetry_period_ms: 1000
+EOF
+
+serve="" sampler="" peer=""
+cleanup() {
+  for p in $peer $sampler $serve; do kill -KILL "$p" 2>/dev/null || true; done
+}
+trap cleanup EXIT
+"$bin/pn4d-serve" -c "$out/serve.textproto" --log-level warn > "$out/serve.log" 2>&1 &
+serve=$!
+(
+  t0=$(date +%s%N)
+  while [ -r "/proc/$serve/status" ]; do  # seconds since start, VmRSS KiB
+    rss=$(awk '/^VmRSS:/ {print $2}' "/proc/$serve/status" 2>/dev/null || true)
+    ms=$((($(date +%s%N) - t0) / 1000000))
+    [ -n "$rss" ] && echo "$((ms / 1000)).$((ms % 1000 / 100)) $rss"
+    sleep 1
+  done
+) > "$out/rss.tsv" &
+sampler=$!
+sleep 2
+kill -0 "$serve" 2>/dev/null || { echo "soak.sh: pn4d-serve did not start:" >&2; cat "$out/serve.log" >&2; exit 1; }
+
+log "hostile peer: $hostile_rate samples/s for $soak_s s, a 48 MiB frame every ${huge_every}s"
+"$build/tests/pn4d-hostile-peer" --domain "$domain" "${profiles[@]}" --duration "$soak_s" \
+  --rate "$hostile_rate" --max-points "$points" --cloud-topic "$cloud_topic" \
+  --huge-every-s "$huge_every" --wait-final-s $((soak_s + recovery + 120)) --require-final \
+  > "$out/peer.json" 2> "$out/peer.log" &
+peer=$!
+
+log "overload: $streams streams x $rate Hz of $points points for $soak_s s"
+set +e
+"$bin/pn4d" loadgen --domain "$domain" "${profiles[@]}" --streams "$streams" --rate "$rate" \
+  --points "$points" --duration "$soak_s" --stream-prefix soak- --json "$out/overload.json" \
+  > "$out/overload.md" 2> "$out/overload.log"
+overload_rc=$?
+quarter=$(python3 -c "print($rate / 4)")
+log "recovery: $streams streams x $quarter Hz for $recovery s"
+"$bin/pn4d" loadgen --domain "$domain" "${profiles[@]}" --streams "$streams" --rate "$quarter" \
+  --points "$points" --duration "$recovery" --stream-prefix soak- --json "$out/recovery.json" \
+  > "$out/recovery.md" 2> "$out/recovery.log"
+recovery_rc=$?
+set -e
+
+log "SIGTERM to pn4d-serve"
+t0=$(date +%s.%N)
+kill -TERM "$serve"
+serve_rc=-1
+for _ in $(seq 1 300); do
+  if ! kill -0 "$serve" 2>/dev/null; then
+    set +e; wait "$serve"; serve_rc=$?; set -e
+    break
+  fi
+  sleep 0.1
+done
+stop_s=$(python3 -c "print(f'{$(date +%s.%N) - $t0:.1f}')")
+[ "$serve_rc" -ne -1 ] || kill -KILL "$serve" 2>/dev/null || true
+serve=""
+set +e; wait "$sampler"; wait "$peer"; peer_rc=$?; set -e
+sampler="" peer=""
+
+python3 - "$out" "$warmup" "$overload_rc" "$recovery_rc" "$serve_rc" "$stop_s" "$peer_rc" <<'PY'
+import json, sys
+out, warmup = sys.argv[1], float(sys.argv[2])
+overload_rc, recovery_rc, serve_rc, stop_s, peer_rc = sys.argv[3], sys.argv[4], int(sys.argv[5]), sys.argv[6], int(sys.argv[7])
+rss = [tuple(map(float, l.split())) for l in open(f"{out}/rss.tsv") if len(l.split()) == 2]
+after = [(t, kib) for t, kib in rss if t >= warmup]
+failures = []
+def mib(kib): return kib / 1024
+if len(after) < 2:
+    failures.append("fewer than two RSS samples after the warm-up")
+    start = end = peak = slope = 0.0
+else:
+    start, end = after[0][1], after[-1][1]
+    peak = max(k for _, k in after)
+    n = len(after); mt = sum(t for t, _ in after) / n; mk = sum(k for _, k in after) / n
+    slope = sum((t - mt) * (k - mk) for t, k in after) / max(1e-9, sum((t - mt) ** 2 for t, _ in after)) * 60
+    if end > 1.05 * start:
+        failures.append(f"RSS grew {100 * (end / start - 1):.1f}% after the warm-up (bound 5%)")
+first = rss[0][1] if rss else 0
+def step(name):
+    try:
+        return json.load(open(f"{out}/{name}.json"))["steps"][0]
+    except (OSError, ValueError, KeyError, IndexError) as e:
+        failures.append(f"{name}: no loadgen report ({e})")
+        return None
+rows = []
+for name, rc in (("overload", overload_rc), ("recovery", recovery_rc)):
+    s = step(name)
+    if s is None:
+        continue
+    refused = sum(s["refused"].values())
+    dropped = s["dropped_queue_full"] + s["dropped_duplicate"] + s["dropped_shutdown"]
+    e2e = s["latency"]["end_to_end"]
+    rows.append(f"| {name} | {s['offered_fps']} | {s['sent_fps']} | {s['labelled_fps']} | {s['sent']} | {s['labelled']} | {dropped} | {refused} | {s['lost']} | {s['streams_with_labels']}/{s['streams']} | {e2e['p50_ms']} | {e2e['p99_ms']} | {rc} |")
+    if s["streams_with_labels"] != s["streams"]:
+        failures.append(f"{name}: {s['streams'] - s['streams_with_labels']} streams got no label")
+    if s["lost"] != 0:
+        failures.append(f"{name}: {s['lost']} frames lost (neither labelled nor reported dropped)")
+    if name == "overload" and dropped == 0:
+        failures.append("overload: no frame dropped: the offered load was not above capacity")
+peer = {}
+try:
+    peer = json.load(open(f"{out}/peer.json"))
+except (OSError, ValueError) as e:
+    failures.append(f"hostile peer: no report ({e})")
+if peer:
+    sent, tel = peer["sent"], peer["telemetry"]
+    sent_oversized = sent["oversized_frames"] + sent["oversized_clouds"] + sent["huge_frames"]
+    sent_malformed = sent["malformed_frames"] + sent["malformed_clouds"]
+    if not tel["final_report"]:
+        failures.append("no final telemetry report on SIGTERM")
+    if tel["samples_oversized"] == 0 or tel["samples_oversized"] > sent_oversized:
+        failures.append(f"samples_oversized {tel['samples_oversized']}, sent {sent_oversized}")
+    if tel["samples_malformed"] == 0 or tel["samples_malformed"] > sent_malformed:
+        failures.append(f"samples_malformed {tel['samples_malformed']}, sent {sent_malformed}")
+if serve_rc != 0:
+    failures.append(f"pn4d-serve exited {serve_rc} on SIGTERM (expected 0)")
+if peer_rc != 0:
+    failures.append(f"hostile peer exited {peer_rc} (see {out}/peer.log)")
+print()
+print(f"RSS (MiB): first {mib(first):.1f}, at the end of the {warmup:.0f} s warm-up {mib(start):.1f}, "
+      f"max after it {mib(peak):.1f}, end {mib(end):.1f} ({100 * (end / start - 1) if start else 0:+.1f}%), "
+      f"slope {slope / 1024:+.2f} MiB/min over {len(after)} samples")
+print()
+print("| step | offered fps | sent fps | labelled fps | sent | labelled | dropped | refused | lost | streams labelled | e2e p50 ms | e2e p99 ms | loadgen rc |")
+print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+print("\n".join(rows))
+if peer:
+    print()
+    print(f"hostile peer sent: {sent_oversized} oversized ({sent['oversized_frames']} frames, {sent['oversized_clouds']} clouds, "
+          f"{sent['huge_frames']} of 48 MiB), {sent['invalid_frames']} over max_points, {sent_malformed} malformed; "
+          f"service telemetry ({'final' if tel['final_report'] else 'last'} report): samples_oversized {tel['samples_oversized']}, "
+          f"samples_malformed {tel['samples_malformed']}, rejected_invalid {tel['rejected_invalid']}, "
+          f"dropped_queue_full {tel['dropped_queue_full']}, frames_in {tel['frames_in']}, processed {tel['frames_processed']}, "
+          f"dds_samples_lost {tel['dds_samples_lost']}, dds_samples_rejected {tel['dds_samples_rejected']}")
+print(f"SIGTERM: pn4d-serve exited {serve_rc} after {stop_s} s")
+print()
+if failures:
+    print("soak: FAIL")
+    for f in failures:
+        print(f"  - {f}")
+    sys.exit(1)
+print("soak: pass")
+PY
