@@ -16,6 +16,9 @@ using eprosima::fastcdr::Cdr;
 using eprosima::fastrtps::rtps::SerializedPayload_t;
 
 thread_local RefusedSample last_refused;
+// The sample the last refused deserialisation on this thread wrote into,
+// for BoundedPointFrameType::getKey to tell Fast DDS's key pass.
+thread_local const void* last_malformed_into = nullptr;
 std::atomic<uint64_t> malformed_samples{0};
 
 // CDR sizes, each with the worst-case alignment padding before it.
@@ -70,8 +73,18 @@ bool Guarded(Sample* sample, Deserialize deserialize) {
   }
   *sample = Sample();
   last_refused.malformed = true;
+  last_malformed_into = sample;
   malformed_samples.fetch_add(1, std::memory_order_relaxed);
   return false;
+}
+
+// Every deserialisation starts from a clean refusal, so that what the take
+// loop reads describes the sample the take returned: Fast DDS drops a
+// sample whose deserialisation failed and goes on to the next one in the
+// same take, which must not inherit the refusal.
+void BeginDeserialisation() {
+  last_refused = RefusedSample();
+  last_malformed_into = nullptr;
 }
 
 bool Oversized(SerializedPayload_t* payload, uint32_t bound) {
@@ -124,6 +137,7 @@ Status OversizedStatus(const RefusedSample& o, const std::string& what,
 uint64_t MalformedSamples() { return malformed_samples.load(std::memory_order_relaxed); }
 
 bool BoundedPointFrameType::deserialize(SerializedPayload_t* payload, void* data) {
+  BeginDeserialisation();
   auto* sample = static_cast<msg::PointFrame*>(data);
   if (Oversized(payload, bound_)) {
     *sample = msg::PointFrame();
@@ -136,7 +150,21 @@ bool BoundedPointFrameType::deserialize(SerializedPayload_t* payload, void* data
   return Guarded(sample, [&] { return msg::PointFramePubSubType::deserialize(payload, data); });
 }
 
+// A PointFrame that came without a key hash is deserialised twice by Fast
+// DDS 2.9: once in the receive thread into a scratch sample, only to compute
+// its key with getKey on it, then again at the take. A refusal counts once:
+// the key pass's is taken back here.
+bool BoundedPointFrameType::getKey(void* data, eprosima::fastrtps::rtps::InstanceHandle_t* handle,
+                                   bool force_md5) {
+  if (data != nullptr && data == last_malformed_into) {
+    malformed_samples.fetch_sub(1, std::memory_order_relaxed);
+    last_malformed_into = nullptr;
+  }
+  return msg::PointFramePubSubType::getKey(data, handle, force_md5);
+}
+
 bool BoundedPointCloud2Type::deserialize(SerializedPayload_t* payload, void* data) {
+  BeginDeserialisation();
   auto* cloud = static_cast<sensor_msgs::msg::dds_::PointCloud2_*>(data);
   if (Oversized(payload, bound_)) {
     *cloud = sensor_msgs::msg::dds_::PointCloud2_();
@@ -152,6 +180,7 @@ bool BoundedPointCloud2Type::deserialize(SerializedPayload_t* payload, void* dat
 }
 
 bool BoundedBatchRequestType::deserialize(SerializedPayload_t* payload, void* data) {
+  BeginDeserialisation();
   auto* request = static_cast<msg::BatchRequest*>(data);
   if (Oversized(payload, bound_)) {
     *request = msg::BatchRequest();

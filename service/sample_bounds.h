@@ -72,13 +72,16 @@ Status OversizedStatus(const RefusedSample& oversized, const std::string& what,
                        const std::string& bound_from);
 
 // Payloads refused as undecodable by any of these type supports, since the
-// process started (for telemetry).
+// process started (for telemetry): each sample once, though Fast DDS may
+// deserialise a keyed one twice (BoundedPointFrameType::getKey).
 uint64_t MalformedSamples();
 
 class BoundedPointFrameType : public msg::PointFramePubSubType {
  public:
   explicit BoundedPointFrameType(uint32_t bound_bytes) : bound_(bound_bytes) {}
   bool deserialize(eprosima::fastrtps::rtps::SerializedPayload_t* payload, void* data) override;
+  bool getKey(void* data, eprosima::fastrtps::rtps::InstanceHandle_t* handle,
+              bool force_md5) override;
 
  private:
   const uint32_t bound_;

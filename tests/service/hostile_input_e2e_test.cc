@@ -295,6 +295,15 @@ TEST_F(HostileInput, EveryOversizedOrMalformedSampleIsRefusedAndTheDaemonStaysUp
   EXPECT_TRUE(WaitTelemetry(3, 4, &t))
       << "oversized " << t.samples_oversized() << ", malformed " << t.samples_malformed() << "\n"
       << process_->Log();
+  // Each refused sample counts once. Fast DDS deserialises a keyed sample
+  // sent without a key hash twice (once for its key), and the malformed
+  // frames were once counted twice (found by the overload soak).
+  std::this_thread::sleep_for(std::chrono::milliseconds(600));  // three reports
+  ASSERT_TRUE(WaitTelemetry(3, 4, &t));
+  EXPECT_EQ(t.samples_malformed(), 4u) << "3 malformed frames and 1 malformed cloud were sent";
+  EXPECT_EQ(t.samples_oversized(), large_labelled ? 4u : 3u)
+      << "a frame, a cloud and a batch request over their bounds were sent"
+      << (large_labelled ? ", and the 48 MiB frame" : "");
   EXPECT_GE(t.total().rejected_invalid(), 3u);
   EXPECT_NE(process_->Log().find("refused before decoding"), std::string::npos);
 }

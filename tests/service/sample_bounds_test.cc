@@ -153,6 +153,58 @@ TEST(SampleBounds, UndecodablePayloadsAreRefusedNotThrown) {
   EXPECT_EQ(got.xyz().size(), 3u);
 }
 
+// Found by the overload soak (scripts/soak.sh): Fast DDS 2.9 deserialises a
+// PointFrame that came without a key hash twice, once into a scratch sample
+// for getKey and once at the take, and telemetry counted every malformed
+// frame twice.
+TEST(SampleBounds, AMalformedFrameCountsOnceThoughFastDdsDecodesItForItsKey) {
+  msg::PointFrame f;
+  f.stream_id("robot");
+  f.xyz({1, 2, 3});
+  std::vector<uint8_t> bad_bool = Serialise<msg::PointFramePubSubType>(f);
+  bad_bool[bad_bool.size() - 2] = 7;
+  BoundedPointFrameType bounded(PointFrameSampleBound(Limits()));
+  SerializedPayload_t payload;
+  ToPayload(bad_bool, &payload);
+  const uint64_t before = MalformedSamples();
+  msg::PointFrame key_scratch;
+  msg::PointFrame got;
+  EXPECT_FALSE(bounded.deserialize(&payload, &key_scratch));
+  eprosima::fastrtps::rtps::InstanceHandle_t handle;
+  bounded.getKey(&key_scratch, &handle, false);
+  EXPECT_FALSE(bounded.deserialize(&payload, &got));
+  EXPECT_TRUE(TakeRefusedSample().malformed);
+  EXPECT_EQ(MalformedSamples(), before + 1);
+  // getKey on a sample that decoded takes nothing back.
+  f.stream_id("other");
+  ToPayload(Serialise<msg::PointFramePubSubType>(f), &payload);
+  EXPECT_TRUE(bounded.deserialize(&payload, &got));
+  bounded.getKey(&got, &handle, false);
+  EXPECT_EQ(MalformedSamples(), before + 1);
+}
+
+// Fast DDS drops a sample whose deserialisation failed and goes on to the
+// next in the same take: that one must not inherit the refusal (the take
+// loop would skip a valid frame).
+TEST(SampleBounds, ADecodedSampleClearsTheRefusalOfTheOneBefore) {
+  msg::PointFrame f;
+  f.stream_id("robot");
+  f.xyz({1, 2, 3});
+  const std::vector<uint8_t> good = Serialise<msg::PointFramePubSubType>(f);
+  std::vector<uint8_t> bad_encapsulation = good;
+  bad_encapsulation[1] = 0x07;
+  BoundedPointFrameType bounded(PointFrameSampleBound(Limits()));
+  SerializedPayload_t payload;
+  msg::PointFrame got;
+  ToPayload(bad_encapsulation, &payload);
+  EXPECT_FALSE(bounded.deserialize(&payload, &got));
+  ToPayload(good, &payload);
+  EXPECT_TRUE(bounded.deserialize(&payload, &got));
+  const RefusedSample refused = TakeRefusedSample();
+  EXPECT_FALSE(refused.malformed);
+  EXPECT_FALSE(refused.oversized());
+}
+
 Cloud LargestCloud(const FrameLimits& l) {
   Cloud c;
   c.header().frame_id(std::string(kMaxFrameIdBytes, 'f'));
