@@ -49,6 +49,14 @@ if(PN4D_SANITIZE)
   # -O1 and line tables only: what the sanitizers need for reports with
   # file and line, at a fraction of an -O3 -g build's compile time.
   add_compile_options(-fsanitize=${PN4D_SANITIZE} -fno-omit-frame-pointer -O1 -g1)
+  if(PN4D_SANITIZE MATCHES "thread" AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    # GCC 12 warns (-Wtsan) that TSan does not model std::atomic_thread_fence,
+    # which moodycamel's ConcurrentQueue (Debian's concurrentqueue-dev, the
+    # label gate's queue) uses; -Werror would stop the build. What a fence
+    # orders there is then invisible to TSan: a report through that queue's
+    # internals is looked at against scripts/sanitizers/tsan.supp.
+    add_compile_options(-Wno-tsan)
+  endif()
   if(PN4D_SANITIZE MATCHES "undefined")
     add_compile_options(-fno-sanitize-recover=undefined)
   endif()

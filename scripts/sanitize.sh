@@ -3,12 +3,19 @@
 # under them, timing each part:
 #   asan  ASan + UBSan (build-asan/) over the unit tests and the service tests
 #   tsan  TSan (build-tsan/) over the pipeline unit tests and the service tests
-# A sanitizer report fails the test binary it happens in; the summary table
-# names each step's time and result, and each binary's log stays in
-# <build>/sanitize-logs/.
+# A sanitizer report fails the test binary it happens in, also one from a
+# child process (the e2e tests' pn4d-serve): every process writes its
+# reports to <build>/sanitize-logs/<test>.report.<pid> (log_path), and any
+# such file fails the binary even when its exit code was 0. The summary
+# table names each step's time and result; each binary's output stays in
+# <build>/sanitize-logs/<test>.log. Third-party findings are suppressed,
+# narrowly and with the reason, in scripts/sanitizers/*.supp.
 #
 # Usage: scripts/sanitize.sh [asan|tsan|all]
-#   PN4D_JOBS        build parallelism (nproc)
+#   PN4D_JOBS              build parallelism (nproc)
+#   PN4D_SANITIZE_TESTS    run only these test binaries (space-separated)
+#   PN4D_SANITIZE_TIMEOUT  seconds a binary may run before it is stopped and
+#                          counted as a timeout (1800)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 which="${1:-all}"
@@ -34,9 +41,13 @@ asan_netns=(serve_e2e_test hostile_input_e2e_test fleet_e2e_test cyclone_interop
 tsan_unit=(service_unit_test fleet_unit_test)
 tsan_netns=(serve_e2e_test hostile_input_e2e_test)
 
-export ASAN_OPTIONS="detect_leaks=1:abort_on_error=1${ASAN_OPTIONS:+:$ASAN_OPTIONS}"
-export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1${UBSAN_OPTIONS:+:$UBSAN_OPTIONS}"
-export TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1${TSAN_OPTIONS:+:$TSAN_OPTIONS}"
+supp="$root/scripts/sanitizers"
+asan_options="detect_leaks=1:abort_on_error=1${ASAN_OPTIONS:+:$ASAN_OPTIONS}"
+ubsan_options="print_stacktrace=1:halt_on_error=1:suppressions=$supp/ubsan.supp${UBSAN_OPTIONS:+:$UBSAN_OPTIONS}"
+lsan_options="suppressions=$supp/lsan.supp:print_suppressions=0${LSAN_OPTIONS:+:$LSAN_OPTIONS}"
+tsan_options="halt_on_error=1:second_deadlock_stack=1:suppressions=$supp/tsan.supp${TSAN_OPTIONS:+:$TSAN_OPTIONS}"
+timeout_s="${PN4D_SANITIZE_TIMEOUT:-1800}"
+selected() { [ -z "${PN4D_SANITIZE_TESTS:-}" ] || printf '%s\n' $PN4D_SANITIZE_TESTS | grep -qx "$1"; }
 # The engine's OpenMP (libgomp) is not instrumented: its barriers are
 # invisible to TSan, so TSan runs the engine single-threaded.
 tsan_env=(OMP_NUM_THREADS=1)
@@ -57,19 +68,30 @@ run() {  # name build-dir sanitizers unit-array netns-array [env...]
   logdir="$dir/sanitize-logs"
   mkdir -p "$logdir"
   for test in "${unit[@]}" "${netns[@]}"; do
+    selected "$test" || continue
     [ -x "$dir/tests/$test" ] || { summary+=("| $name | $test | 0 | not built |"); continue; }
     local wrap=()
     if printf '%s\n' "${netns[@]}" | grep -qx "$test"; then wrap=("$root/scripts/netns-exec.sh"); fi
     t=$(date +%s)
+    rm -f "$logdir/$test".report.*
+    local report="log_path=$logdir/$test.report"
     set +e
-    (cd "$root" && env "${env[@]}" "${wrap[@]}" "$dir/tests/$test") >"$logdir/$test.log" 2>&1
+    (cd "$root" && env ASAN_OPTIONS="$asan_options:$report" UBSAN_OPTIONS="$ubsan_options:$report" \
+      LSAN_OPTIONS="$lsan_options" TSAN_OPTIONS="$tsan_options:$report" "${env[@]}" \
+      timeout -k 10 "$timeout_s" "${wrap[@]}" "$dir/tests/$test") >"$logdir/$test.log" 2>&1
     rc=$?
     set -e
-    if [ $rc -eq 0 ]; then
+    local reports first
+    reports=$(find "$logdir" -maxdepth 1 -name "$test.report.*" -size +0 | sort)
+    first=$(cat /dev/null $reports "$logdir/$test.log" | grep -m1 -oE '(ERROR|WARNING): [A-Za-z]+Sanitizer: [^(]+|runtime error: .{0,80}|\[  FAILED  \] [^ ]+' | head -1)
+    if [ $rc -eq 0 ] && [ -z "$reports" ]; then
       summary+=("| $name | $test | $(($(date +%s) - t)) | pass |")
+    elif [ $rc -eq 124 ] || [ $rc -eq 137 ]; then
+      failed=1
+      summary+=("| $name | $test | $(($(date +%s) - t)) | TIMEOUT after ${timeout_s} s ($logdir/$test.log) |")
     else
       failed=1
-      summary+=("| $name | $test | $(($(date +%s) - t)) | FAIL rc $rc: $(grep -m1 -oE '(ERROR|WARNING): [A-Za-z]+Sanitizer: [^(]+|runtime error: .{0,80}|\[  FAILED  \] [^ ]+' "$logdir/$test.log" | head -1) ($logdir/$test.log) |")
+      summary+=("| $name | $test | $(($(date +%s) - t)) | FAIL rc $rc, $(echo "$reports" | grep -c .) report file(s): $first ($logdir/$test.log) |")
     fi
   done
 }
