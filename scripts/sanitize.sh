@@ -46,6 +46,14 @@ asan_options="detect_leaks=1:abort_on_error=1${ASAN_OPTIONS:+:$ASAN_OPTIONS}"
 ubsan_options="print_stacktrace=1:halt_on_error=1:suppressions=$supp/ubsan.supp${UBSAN_OPTIONS:+:$UBSAN_OPTIONS}"
 lsan_options="suppressions=$supp/lsan.supp:print_suppressions=0${LSAN_OPTIONS:+:$LSAN_OPTIONS}"
 tsan_options="halt_on_error=1:second_deadlock_stack=1:suppressions=$supp/tsan.supp${TSAN_OPTIONS:+:$TSAN_OPTIONS}"
+# Fast DDS 2.9 (Debian's libfastrtps.so.2.9, not instrumented) deletes the
+# 64-byte members block that StatisticsReaderImpl allocates as a 56-byte
+# type in ~RTPSReader: ASan's new-delete-type-mismatch, in every process
+# that deletes a DDS reader. ASan's suppression files cannot name this
+# check, so it is turned off, and only for the binaries that open a DDS
+# participant (the netns ones, and the pn4d-serve they start); the unit
+# tests keep it.
+asan_dds_options="new_delete_type_mismatch=0"
 timeout_s="${PN4D_SANITIZE_TIMEOUT:-1800}"
 selected() { [ -z "${PN4D_SANITIZE_TESTS:-}" ] || printf '%s\n' $PN4D_SANITIZE_TESTS | grep -qx "$1"; }
 # The engine's OpenMP (libgomp) is not instrumented: its barriers are
@@ -70,13 +78,16 @@ run() {  # name build-dir sanitizers unit-array netns-array [env...]
   for test in "${unit[@]}" "${netns[@]}"; do
     selected "$test" || continue
     [ -x "$dir/tests/$test" ] || { summary+=("| $name | $test | 0 | not built |"); continue; }
-    local wrap=()
-    if printf '%s\n' "${netns[@]}" | grep -qx "$test"; then wrap=("$root/scripts/netns-exec.sh"); fi
+    local wrap=() asan_extra=""
+    if printf '%s\n' "${netns[@]}" | grep -qx "$test"; then
+      wrap=("$root/scripts/netns-exec.sh")
+      asan_extra=":$asan_dds_options"
+    fi
     t=$(date +%s)
     rm -f "$logdir/$test".report.*
     local report="log_path=$logdir/$test.report"
     set +e
-    (cd "$root" && env ASAN_OPTIONS="$asan_options:$report" UBSAN_OPTIONS="$ubsan_options:$report" \
+    (cd "$root" && env ASAN_OPTIONS="$asan_options$asan_extra:$report" UBSAN_OPTIONS="$ubsan_options:$report" \
       LSAN_OPTIONS="$lsan_options" TSAN_OPTIONS="$tsan_options:$report" "${env[@]}" \
       timeout -k 10 "$timeout_s" "${wrap[@]}" "$dir/tests/$test") >"$logdir/$test.log" 2>&1
     rc=$?
