@@ -7,7 +7,9 @@
 #   - RSS bounded: VmRSS sampled every second; the last sample within 5% of
 #     the first one after WARMUP_S (and the least-squares slope reported);
 #   - every legitimate stream labelled in both steps, and every frame
-#     accounted for (loadgen's lost = 0);
+#     accounted for: labelled, reported dropped or refused on a label, or
+#     lost in DDS before the take and counted in the service's telemetry
+#     (loadgen's lost <= dds_samples_lost);
 #   - drops counted: the overload step drops frames (dropped_queue_full > 0,
 #     else the load was not above capacity), and the service's telemetry
 #     counts the hostile samples (samples_oversized, samples_malformed);
@@ -154,21 +156,6 @@ def step(name):
     except (OSError, ValueError, KeyError, IndexError) as e:
         failures.append(f"{name}: no loadgen report ({e})")
         return None
-rows = []
-for name, rc in (("overload", overload_rc), ("recovery", recovery_rc)):
-    s = step(name)
-    if s is None:
-        continue
-    refused = sum(s["refused"].values())
-    dropped = s["dropped_queue_full"] + s["dropped_duplicate"] + s["dropped_shutdown"]
-    e2e = s["latency"]["end_to_end"]
-    rows.append(f"| {name} | {s['offered_fps']} | {s['sent_fps']} | {s['labelled_fps']} | {s['sent']} | {s['labelled']} | {dropped} | {refused} | {s['lost']} | {s['streams_with_labels']}/{s['streams']} | {e2e['p50_ms']} | {e2e['p99_ms']} | {rc} |")
-    if s["streams_with_labels"] != s["streams"]:
-        failures.append(f"{name}: {s['streams'] - s['streams_with_labels']} streams got no label")
-    if s["lost"] != 0:
-        failures.append(f"{name}: {s['lost']} frames lost (neither labelled nor reported dropped)")
-    if name == "overload" and dropped == 0:
-        failures.append("overload: no frame dropped: the offered load was not above capacity")
 peer = {}
 try:
     peer = json.load(open(f"{out}/peer.json"))
@@ -184,6 +171,27 @@ if peer:
         failures.append(f"samples_oversized {tel['samples_oversized']}, sent {sent_oversized}")
     if tel["samples_malformed"] == 0 or tel["samples_malformed"] > sent_malformed:
         failures.append(f"samples_malformed {tel['samples_malformed']}, sent {sent_malformed}")
+dds_lost = peer["telemetry"]["dds_samples_lost"] if peer else 0
+lost_total = 0
+rows = []
+for name, rc in (("overload", overload_rc), ("recovery", recovery_rc)):
+    s = step(name)
+    if s is None:
+        continue
+    refused = sum(s["refused"].values())
+    dropped = s["dropped_queue_full"] + s["dropped_duplicate"] + s["dropped_shutdown"]
+    e2e = s["latency"]["end_to_end"]
+    rows.append(f"| {name} | {s['offered_fps']} | {s['sent_fps']} | {s['labelled_fps']} | {s['sent']} | {s['labelled']} | {dropped} | {refused} | {s['lost']} | {s['streams_with_labels']}/{s['streams']} | {e2e['p50_ms']} | {e2e['p99_ms']} | {rc} |")
+    if s["streams_with_labels"] != s["streams"]:
+        failures.append(f"{name}: {s['streams'] - s['streams_with_labels']} streams got no label")
+    # A frame DDS lost before the service took it (best-effort input, a
+    # reader history or transport full) has no label to carry its count: the
+    # service reports those in telemetry (dds_samples_lost), not per stream.
+    lost_total += s["lost"]
+    if name == "overload" and dropped == 0:
+        failures.append("overload: no frame dropped: the offered load was not above capacity")
+if lost_total > dds_lost:
+    failures.append(f"{lost_total} frames lost, {dds_lost} of them reported by the service (dds_samples_lost)")
 if serve_rc != 0:
     failures.append(f"pn4d-serve exited {serve_rc} on SIGTERM (expected 0)")
 if peer_rc != 0:
@@ -192,6 +200,10 @@ print()
 print(f"RSS (MiB): first {mib(first):.1f}, at the end of the {warmup:.0f} s warm-up {mib(start):.1f}, "
       f"max after it {mib(peak):.1f}, end {mib(end):.1f} ({100 * (end / start - 1) if start else 0:+.1f}%), "
       f"slope {slope / 1024:+.2f} MiB/min over {len(after)} samples")
+by_minute = {}
+for t, kib in rss:
+    by_minute.setdefault(int(t // 60), []).append(kib)
+print("RSS by minute (MiB, max in each): " + ", ".join(f"{m}: {mib(max(v)):.0f}" for m, v in sorted(by_minute.items())))
 print()
 print("| step | offered fps | sent fps | labelled fps | sent | labelled | dropped | refused | lost | streams labelled | e2e p50 ms | e2e p99 ms | loadgen rc |")
 print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
