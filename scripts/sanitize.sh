@@ -94,7 +94,9 @@ run() {  # name build-dir sanitizers unit-array netns-array [env...]
     set -e
     local reports first
     reports=$(find "$logdir" -maxdepth 1 -name "$test.report.*" -size +0 | sort)
-    first=$(cat /dev/null $reports "$logdir/$test.log" | grep -m1 -oE '(ERROR|WARNING): [A-Za-z]+Sanitizer: [^(]+|runtime error: .{0,80}|\[  FAILED  \] [^ ]+' | head -1)
+    # shellcheck disable=SC2086 # one path a line, none with spaces
+    first=$(cat /dev/null $reports "$logdir/$test.log" |
+      grep -m1 -oE '(ERROR|WARNING): [A-Za-z]+Sanitizer: [^(]+|runtime error: .{0,80}|\[  FAILED  \] [^ ]+' || true)
     if [ $rc -eq 0 ] && [ -z "$reports" ]; then
       summary+=("| $name | $test | $(($(date +%s) - t)) | pass |")
     elif [ $rc -eq 124 ] || [ $rc -eq 137 ]; then
@@ -102,7 +104,7 @@ run() {  # name build-dir sanitizers unit-array netns-array [env...]
       summary+=("| $name | $test | $(($(date +%s) - t)) | TIMEOUT after ${timeout_s} s ($logdir/$test.log) |")
     else
       failed=1
-      summary+=("| $name | $test | $(($(date +%s) - t)) | FAIL rc $rc, $(echo "$reports" | grep -c .) report file(s): $first ($logdir/$test.log) |")
+      summary+=("| $name | $test | $(($(date +%s) - t)) | FAIL rc $rc, $(echo "$reports" | grep -c . || true) report file(s): $first ($logdir/$test.log) |")
     fi
   done
 }
