@@ -110,6 +110,11 @@ struct Sent {
 };
 
 int Run(const PeerArgs& a) {
+  // Declared before the client, so destroyed after its listener stopped.
+  std::mutex mu;
+  std::condition_variable cv;
+  msg::Telemetry last;
+  uint64_t reports = 0;
   clients::ClientOptions options = a.flags.ToOptions("pn4d-hostile-peer");
   std::unique_ptr<clients::Client> client;
   Status st = clients::Client::Create(options, &client);
@@ -117,10 +122,6 @@ int Run(const PeerArgs& a) {
     std::cerr << "pn4d-hostile-peer: " << st.ToString() << "\n";
     return 1;
   }
-  std::mutex mu;
-  std::condition_variable cv;
-  msg::Telemetry last;
-  uint64_t reports = 0;
   st = client->SubscribeTelemetry([&](const msg::Telemetry& t) {
     std::lock_guard lock(mu);
     last = t;

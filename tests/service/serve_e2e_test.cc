@@ -37,12 +37,16 @@ using testing::RandomPoints;
 
 using Labels = testing::LabelCollector;
 
+// The client comes after what its listeners write to, so it is destroyed
+// (its listeners stopped) first: a test that fails early leaves the daemon
+// labelling, and a label must not land in a destroyed collector (found by
+// LeakSanitizer: a label copied into the collector's freed map, leaked).
 struct Daemon {
   std::unique_ptr<testing::ServeProcess> process;
-  std::unique_ptr<Client> client;
   Labels labels;
   std::mutex telemetry_mu;
   std::vector<msg::Telemetry> telemetry;
+  std::unique_ptr<Client> client;
   int domain = 0;
 };
 
