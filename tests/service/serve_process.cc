@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -25,6 +26,9 @@ ServeProcess::ServeProcess(const std::string& binary, const std::vector<std::str
   const int fd = open(log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   pid_ = fork();
   if (pid_ == 0) {
+    // A test that aborts (a sanitizer report, a crash) runs no destructor:
+    // without this its daemons outlive it, still serving its DDS domain.
+    prctl(PR_SET_PDEATHSIG, SIGKILL);
     if (fd >= 0) {
       dup2(fd, 1);
       dup2(fd, 2);
