@@ -160,6 +160,7 @@ bool BoundedPointFrameType::getKey(void* data, eprosima::fastrtps::rtps::Instanc
     malformed_samples.fetch_sub(1, std::memory_order_relaxed);
     last_malformed_into = nullptr;
   }
+  std::lock_guard<std::mutex> lock(key_mu_);
   return msg::PointFramePubSubType::getKey(data, handle, force_md5);
 }
 

@@ -23,6 +23,8 @@
 // calling thread's last deserialisation, which is the take just made on it.
 #pragma once
 
+#include <mutex>
+
 #include <cstdint>
 #include <string>
 
@@ -80,11 +82,13 @@ class BoundedPointFrameType : public msg::PointFramePubSubType {
  public:
   explicit BoundedPointFrameType(uint32_t bound_bytes) : bound_(bound_bytes) {}
   bool deserialize(eprosima::fastrtps::rtps::SerializedPayload_t* payload, void* data) override;
+  // Thread-safe (wire/key_locked_type.h): the receive threads call it.
   bool getKey(void* data, eprosima::fastrtps::rtps::InstanceHandle_t* handle,
               bool force_md5) override;
 
  private:
   const uint32_t bound_;
+  std::mutex key_mu_;
 };
 
 class BoundedPointCloud2Type : public sensor_msgs::msg::dds_::PointCloud2_PubSubType {

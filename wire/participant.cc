@@ -15,6 +15,7 @@
 #include "pn4d_labelsPubSubTypes.h"
 #include "pn4d_telemetryPubSubTypes.h"
 #include "sensor_msgs_pointcloud2PubSubTypes.h"
+#include "wire/key_locked_type.h"
 
 namespace pn4d::wire {
 namespace dds = eprosima::fastdds::dds;
@@ -172,13 +173,14 @@ Status RegisterTypes(dds::DomainParticipant* participant, const ServiceNames& na
     if (!keyed) t->m_isGetKeyDefined = false;
     return dds::TypeSupport(t).register_type(participant, name) == ReturnCode_t::RETCODE_OK;
   };
-  if (!reg(new msg::PointFramePubSubType(), names.frames.type, names.frames.keyed) ||
-      !reg(new msg::FrameLabelsPubSubType(), names.labels.type, names.labels.keyed) ||
+  if (!reg(new KeyLockedType<msg::PointFramePubSubType>(), names.frames.type, names.frames.keyed) ||
+      !reg(new KeyLockedType<msg::FrameLabelsPubSubType>(), names.labels.type,
+           names.labels.keyed) ||
       !reg(new msg::TelemetryPubSubType(), names.telemetry.type) ||
       !reg(new msg::BatchRequestPubSubType(), names.batch_request.type) ||
       !reg(new msg::BatchReplyPubSubType(), names.batch_reply.type) ||
-      !reg(new msg::ReplicaAnnouncePubSubType(), names.replicas.type, true) ||
-      !reg(new msg::StreamStatePubSubType(), names.stream_state.type, true) ||
+      !reg(new KeyLockedType<msg::ReplicaAnnouncePubSubType>(), names.replicas.type, true) ||
+      !reg(new KeyLockedType<msg::StreamStatePubSubType>(), names.stream_state.type, true) ||
       !reg(new sensor_msgs::msg::dds_::PointCloud2_PubSubType(), kPointCloud2TypeName)) {
     return Status::IoError("cannot register the pn4d DDS types");
   }

@@ -8,11 +8,15 @@
 #include <fastcdr/exceptions/Exception.h>
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <string>
+#include <thread>
 #include <vector>
 
+#include "pn4d_labelsPubSubTypes.h"
 #include "service/batch_validator.h"
 #include "service/frame_from_wire.h"
+#include "wire/key_locked_type.h"
 
 namespace pn4d::service {
 namespace {
@@ -203,6 +207,34 @@ TEST(SampleBounds, ADecodedSampleClearsTheRefusalOfTheOneBefore) {
   const RefusedSample refused = TakeRefusedSample();
   EXPECT_FALSE(refused.malformed);
   EXPECT_FALSE(refused.oversized());
+}
+
+// Found by TSan: Fast DDS calls getKey from every writing thread (the
+// service's workers all publish labels), and the generated getKey uses
+// member buffers. Two threads' keys must each be their own.
+TEST(SampleBounds, KeysComputedOnTwoThreadsAtOnceAreEachTheirOwn) {
+  wire::KeyLockedType<msg::FrameLabelsPubSubType> type;
+  msg::FrameLabels a;
+  a.stream_id(std::string(200, 'a'));
+  msg::FrameLabels b;
+  b.stream_id(std::string(200, 'b'));
+  eprosima::fastrtps::rtps::InstanceHandle_t want_a, want_b;
+  type.getKey(&a, &want_a, false);
+  type.getKey(&b, &want_b, false);
+  ASSERT_NE(want_a, want_b);
+  std::atomic<int> wrong{0};
+  auto run = [&](msg::FrameLabels* l, const eprosima::fastrtps::rtps::InstanceHandle_t& want) {
+    for (int i = 0; i < 20000; ++i) {
+      eprosima::fastrtps::rtps::InstanceHandle_t got;
+      type.getKey(l, &got, false);
+      if (got != want) wrong.fetch_add(1);
+    }
+  };
+  std::thread ta(run, &a, want_a);
+  std::thread tb(run, &b, want_b);
+  ta.join();
+  tb.join();
+  EXPECT_EQ(wrong.load(), 0);
 }
 
 Cloud LargestCloud(const FrameLimits& l) {
