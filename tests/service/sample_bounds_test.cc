@@ -8,11 +8,15 @@
 #include <fastcdr/exceptions/Exception.h>
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <string>
+#include <thread>
 #include <vector>
 
+#include "pn4d_labelsPubSubTypes.h"
 #include "service/batch_validator.h"
 #include "service/frame_from_wire.h"
+#include "wire/key_locked_type.h"
 
 namespace pn4d::service {
 namespace {
@@ -151,6 +155,86 @@ TEST(SampleBounds, UndecodablePayloadsAreRefusedNotThrown) {
   ToPayload(good, &payload);
   EXPECT_TRUE(bounded.deserialize(&payload, &got));
   EXPECT_EQ(got.xyz().size(), 3u);
+}
+
+// Found by the overload soak (scripts/soak.sh): Fast DDS 2.9 deserialises a
+// PointFrame that came without a key hash twice, once into a scratch sample
+// for getKey and once at the take, and telemetry counted every malformed
+// frame twice.
+TEST(SampleBounds, AMalformedFrameCountsOnceThoughFastDdsDecodesItForItsKey) {
+  msg::PointFrame f;
+  f.stream_id("robot");
+  f.xyz({1, 2, 3});
+  std::vector<uint8_t> bad_bool = Serialise<msg::PointFramePubSubType>(f);
+  bad_bool[bad_bool.size() - 2] = 7;
+  BoundedPointFrameType bounded(PointFrameSampleBound(Limits()));
+  SerializedPayload_t payload;
+  ToPayload(bad_bool, &payload);
+  const uint64_t before = MalformedSamples();
+  msg::PointFrame key_scratch;
+  msg::PointFrame got;
+  EXPECT_FALSE(bounded.deserialize(&payload, &key_scratch));
+  eprosima::fastrtps::rtps::InstanceHandle_t handle;
+  bounded.getKey(&key_scratch, &handle, false);
+  EXPECT_FALSE(bounded.deserialize(&payload, &got));
+  EXPECT_TRUE(TakeRefusedSample().malformed);
+  EXPECT_EQ(MalformedSamples(), before + 1);
+  // getKey on a sample that decoded takes nothing back.
+  f.stream_id("other");
+  ToPayload(Serialise<msg::PointFramePubSubType>(f), &payload);
+  EXPECT_TRUE(bounded.deserialize(&payload, &got));
+  bounded.getKey(&got, &handle, false);
+  EXPECT_EQ(MalformedSamples(), before + 1);
+}
+
+// Fast DDS drops a sample whose deserialisation failed and goes on to the
+// next in the same take: that one must not inherit the refusal (the take
+// loop would skip a valid frame).
+TEST(SampleBounds, ADecodedSampleClearsTheRefusalOfTheOneBefore) {
+  msg::PointFrame f;
+  f.stream_id("robot");
+  f.xyz({1, 2, 3});
+  const std::vector<uint8_t> good = Serialise<msg::PointFramePubSubType>(f);
+  std::vector<uint8_t> bad_encapsulation = good;
+  bad_encapsulation[1] = 0x07;
+  BoundedPointFrameType bounded(PointFrameSampleBound(Limits()));
+  SerializedPayload_t payload;
+  msg::PointFrame got;
+  ToPayload(bad_encapsulation, &payload);
+  EXPECT_FALSE(bounded.deserialize(&payload, &got));
+  ToPayload(good, &payload);
+  EXPECT_TRUE(bounded.deserialize(&payload, &got));
+  const RefusedSample refused = TakeRefusedSample();
+  EXPECT_FALSE(refused.malformed);
+  EXPECT_FALSE(refused.oversized());
+}
+
+// Found by TSan: Fast DDS calls getKey from every writing thread (the
+// service's workers all publish labels), and the generated getKey uses
+// member buffers. Two threads' keys must each be their own.
+TEST(SampleBounds, KeysComputedOnTwoThreadsAtOnceAreEachTheirOwn) {
+  wire::KeyLockedType<msg::FrameLabelsPubSubType> type;
+  msg::FrameLabels a;
+  a.stream_id(std::string(200, 'a'));
+  msg::FrameLabels b;
+  b.stream_id(std::string(200, 'b'));
+  eprosima::fastrtps::rtps::InstanceHandle_t want_a, want_b;
+  type.getKey(&a, &want_a, false);
+  type.getKey(&b, &want_b, false);
+  ASSERT_NE(want_a, want_b);
+  std::atomic<int> wrong{0};
+  auto run = [&](msg::FrameLabels* l, const eprosima::fastrtps::rtps::InstanceHandle_t& want) {
+    for (int i = 0; i < 20000; ++i) {
+      eprosima::fastrtps::rtps::InstanceHandle_t got;
+      type.getKey(l, &got, false);
+      if (got != want) wrong.fetch_add(1);
+    }
+  };
+  std::thread ta(run, &a, want_a);
+  std::thread tb(run, &b, want_b);
+  ta.join();
+  tb.join();
+  EXPECT_EQ(wrong.load(), 0);
 }
 
 Cloud LargestCloud(const FrameLimits& l) {
