@@ -18,7 +18,8 @@
 # Usage: scripts/netns-exec.sh scripts/perf-recording.sh OUT_DIR
 # Env: RUNS (3), RATE (49.25 Hz per stream: half the 788 frames/s capacity
 # of docs/performance.md), STEP_S (10), DOMAIN (87), BIG (0), PARTS (the
-# parts to run: "latency batch stitch store").
+# parts to run: "latency batch stitch store"), SERVE_CONFIG (the service's
+# config, config/serve.textproto).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bin="$root/build/bin"
@@ -32,6 +33,7 @@ cd "$root"
 log() { echo "== $*" >&2; }
 dds=(--domain "$domain" --dds-profiles config/dds/pn4d_profiles.xml --dds-profile pn4d_shm)
 parts="${PARTS:-latency batch stitch store}"
+serve_config="${SERVE_CONFIG:-config/serve.textproto}"
 part() { [[ " $parts " == *" $1 "* ]]; }
 
 if part latency; then
@@ -43,7 +45,7 @@ for r in $(seq 1 "$runs"); do
       record=(--record "$out/store-$r")
     fi
     log "run $r, recording $mode"
-    "$bin/pn4d-serve" -c config/serve.textproto "${dds[@]}" --log-level warn "${record[@]}" \
+    "$bin/pn4d-serve" -c "$serve_config" "${dds[@]}" --log-level warn "${record[@]}" \
       >"$out/serve-$mode-$r.log" 2>&1 &
     serve=$!
     "$bin/pn4d" loadgen "${dds[@]}" --streams 8 --rate "$rate" --duration "$step_s" \
@@ -121,7 +123,7 @@ for n in "${sizes[@]}"; do
   store="$out/sstore-$n"
   rm -rf "$store"
   log "store batch: recording $n frames of one stream at $fill_rate Hz"
-  "$bin/pn4d-serve" -c config/serve.textproto "${dds[@]}" --log-level warn --record "$store" \
+  "$bin/pn4d-serve" -c "$serve_config" "${dds[@]}" --log-level warn --record "$store" \
     >"$out/sstore-fill-$n.log" 2>&1 &
   serve=$!
   "$bin/pn4d" loadgen "${dds[@]}" --streams 1 --rate "$fill_rate" \
@@ -135,7 +137,7 @@ db = next(os.path.join(sys.argv[1], f) for f in os.listdir(sys.argv[1]) if f.end
 print(sqlite3.connect(db).execute(
     "SELECT name FROM topics WHERE name LIKE '"'"'/pn4d_store/%/points'"'"'").fetchone()[0])
 ' "$store")
-  "$bin/pn4d-serve" -c config/serve.textproto "${dds[@]}" --log-level warn --record "$store" \
+  "$bin/pn4d-serve" -c "$serve_config" "${dds[@]}" --log-level warn --record "$store" \
     >"$out/sstore-serve-$n.log" 2>&1 &
   serve=$!
   for r in $(seq 1 "$runs"); do
