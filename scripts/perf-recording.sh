@@ -19,7 +19,8 @@
 # Env: RUNS (3), RATE (49.25 Hz per stream: half the 788 frames/s capacity
 # of docs/performance.md), STEP_S (10), DOMAIN (87), BIG (0), PARTS (the
 # parts to run: "latency batch stitch store"), SERVE_CONFIG (the service's
-# config, config/serve.textproto).
+# config, config/serve.textproto), STORE_SIZES (part 5's stream lengths,
+# "1000 10000"), FILL_RATE (part 5's recording rate, 200 Hz).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bin="$root/build/bin"
@@ -116,9 +117,9 @@ EOF
 fi
 
 if part store; then
-sizes=(1000 10000)
+read -r -a sizes <<<"${STORE_SIZES:-1000 10000}"
 if [ "${BIG:-0}" = 1 ]; then sizes+=(100000); fi
-fill_rate=200
+fill_rate="${FILL_RATE:-200}"
 for n in "${sizes[@]}"; do
   store="$out/sstore-$n"
   rm -rf "$store"
