@@ -175,6 +175,26 @@ TEST(RecordingStore, EveryLabelledFrameAsTheModelSawItWithItsLabel) {
   fs::remove_all(dir);
 }
 
+// The frames (source stamp less 1 ms, as RecordThroughPipeline stamps them)
+// of the clouds stored for stream `id`, in store order.
+std::vector<int64_t> StoredCloudFrames(const std::string& dir, const std::string& id) {
+  std::unique_ptr<datasets::Rosbag2Reader> r;
+  EXPECT_TRUE(datasets::Rosbag2Reader::Open(dir, &r).ok());
+  std::vector<int64_t> frames;
+  const datasets::BagTopic* topic = r ? r->FindTopic(StoreTopicPrefix(id) + "/points") : nullptr;
+  if (topic == nullptr) return frames;
+  datasets::BagReadFilter f;
+  f.topic_ids = {topic->id};
+  EXPECT_TRUE(r->Read(f, [&](const datasets::BagMessage& m) {
+                 datasets::RosPointCloud2 c;
+                 PN4D_RETURN_IF_ERROR(
+                     datasets::DeserializePointCloud2(m.data.data(), m.data.size(), &c));
+                 frames.push_back(c.stamp_ns() - 1'000'000);
+                 return Status::Ok();
+               }).ok());
+  return frames;
+}
+
 TEST(RecordingStore, RetentionKeepsTheNewestCloudsThatFit) {
   const auto model = testing::LoadModel(testing::WriteRandomModel("tiny", false, 3));
   const fs::path dir = fs::temp_directory_path() / ("pn4d_store_ret_" + std::to_string(getpid()));
@@ -193,20 +213,10 @@ TEST(RecordingStore, RetentionKeepsTheNewestCloudsThatFit) {
   std::unique_ptr<RecordingStore> holder;
   RecordingStore* store = nullptr;
   RecordThroughPipeline(*model, ro, {"a", "c"}, 40, &store, &holder);
-  std::unique_ptr<datasets::Rosbag2Reader> r;
-  ASSERT_TRUE(datasets::Rosbag2Reader::Open(dir.string(), &r).ok());
   for (const std::string id : {"a", "c"}) {
-    datasets::BagReadFilter f;
-    f.topic_ids = {r->FindTopic(StoreTopicPrefix(id) + "/points")->id};
-    std::vector<int64_t> stamps;
-    ASSERT_TRUE(r->Read(f, [&](const datasets::BagMessage& m) {
-                   datasets::RosPointCloud2 c;
-                   PN4D_RETURN_IF_ERROR(
-                       datasets::DeserializePointCloud2(m.data.data(), m.data.size(), &c));
-                   stamps.push_back(c.stamp_ns() - 1'000'000);
-                   return Status::Ok();
-                 }).ok());
-    EXPECT_EQ(stamps, (std::vector<int64_t>{33, 34, 35, 36, 37, 38, 39})) << id;
+    EXPECT_EQ(StoredCloudFrames(dir.string(), id),
+              (std::vector<int64_t>{33, 34, 35, 36, 37, 38, 39}))
+        << id;
   }
   // 2 x 33 clouds, and the labels the same limit removed.
   EXPECT_GE(store->retention_messages_deleted(), 66u);
@@ -261,19 +271,8 @@ TEST(RecordingStore, PerStreamRetentionCountsCloudsAndLabelsTogether) {
     EXPECT_GT(std::stoll(bytes) + cloud + biggest_label, ro.max_bytes_per_stream) << id;
     EXPECT_GE(clouds, 2) << id;
     EXPECT_TRUE(labels == clouds || labels == clouds + 1) << id << ": " << labels << " labels";
-    // ... and they are the newest: stamps 39, 38, ... without a hole.
-    std::unique_ptr<datasets::Rosbag2Reader> r;
-    ASSERT_TRUE(datasets::Rosbag2Reader::Open(dir.string(), &r).ok());
-    datasets::BagReadFilter f;
-    f.topic_ids = {r->FindTopic(prefix + "/points")->id};
-    std::vector<int64_t> stamps;
-    ASSERT_TRUE(r->Read(f, [&](const datasets::BagMessage& m) {
-                   datasets::RosPointCloud2 c;
-                   PN4D_RETURN_IF_ERROR(
-                       datasets::DeserializePointCloud2(m.data.data(), m.data.size(), &c));
-                   stamps.push_back(c.stamp_ns() - 1'000'000);
-                   return Status::Ok();
-                 }).ok());
+    // ... and they are the newest: frames ..., 38, 39 without a hole.
+    const std::vector<int64_t> stamps = StoredCloudFrames(dir.string(), id);
     ASSERT_EQ(static_cast<int64_t>(stamps.size()), clouds);
     for (size_t k = 0; k < stamps.size(); ++k) {
       EXPECT_EQ(stamps[k], 40 - clouds + static_cast<int64_t>(k)) << id;
