@@ -25,8 +25,6 @@
 #include "common/clock.h"
 #include "common/rendezvous.h"
 #include "engine/model.h"
-#include "engine/model_config.h"
-#include "engine/random_model.h"
 #include "pn4d_framesPubSubTypes.h"
 #include "service/pipeline.h"
 #include "service/stream_ownership.h"
@@ -792,12 +790,8 @@ TEST_F(FleetPipeline, TheAdopterContinuesBitIdenticalToOneUninterruptedSession) 
 // label (stepped, frame_index, probabilities, classes) equal to it. A
 // state without the gate's phase would step the adopter's first frame.
 TEST_F(FleetPipeline, RateAwareStepsKeepTheirPhaseAcrossAHandOver) {
-  ModelConfig config;
-  ASSERT_TRUE(LoadPreset("tiny", &config).ok());
-  proto::ModelFile file = RandomModelFile(config, 13);
-  file.mutable_metadata()->set_frame_rate_hz(15);
-  std::unique_ptr<Model> model;
-  ASSERT_TRUE(Model::FromModelFile(file, &model).ok());
+  const std::unique_ptr<Model> model = testing::RandomModelAtRate("tiny", 13, 15);
+  ASSERT_NE(model, nullptr);
   const std::string id = "fast-robot";
   constexpr uint64_t kHandedAfter = 5, kFrames = 12;
   auto frame = [&](uint64_t seq) {

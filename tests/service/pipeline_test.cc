@@ -14,8 +14,6 @@
 #include <random>
 #include <thread>
 
-#include "engine/model_config.h"
-#include "engine/random_model.h"
 #include "tests/service/test_model.h"
 
 namespace pn4d::service {
@@ -476,12 +474,8 @@ TEST_P(PipelineTest, ALoneStreamNeverWaitsForCompany) {
 // last step's classes and frame_index. A 10 Hz stream steps every frame,
 // and STEP_RATE_EVERY_FRAME (rate_aware off) steps every frame of any rate.
 TEST_P(PipelineTest, RateAwareSessionsStepAtTheModelRate) {
-  ModelConfig config;
-  ASSERT_TRUE(LoadPreset("tiny", &config).ok());
-  proto::ModelFile file = RandomModelFile(config, 7);
-  file.mutable_metadata()->set_frame_rate_hz(15);
-  std::unique_ptr<Model> model;
-  ASSERT_TRUE(Model::FromModelFile(file, &model).ok());
+  const std::unique_ptr<Model> model = testing::RandomModelAtRate("tiny", 7, 15);
+  ASSERT_NE(model, nullptr);
   auto run = [&](const std::string& id, double source_hz, bool rate_aware) {
     PipelineOptions o = Options();
     o.workers = 1;

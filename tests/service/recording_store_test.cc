@@ -195,20 +195,28 @@ std::vector<int64_t> StoredCloudFrames(const std::string& dir, const std::string
   return frames;
 }
 
-TEST(RecordingStore, RetentionKeepsTheNewestCloudsThatFit) {
-  const auto model = testing::LoadModel(testing::WriteRandomModel("tiny", false, 3));
-  const fs::path dir = fs::temp_directory_path() / ("pn4d_store_ret_" + std::to_string(getpid()));
+// The options of a retention test's store in a fresh `dir`, and the
+// payload size of one stored cloud (every cloud of a one-letter stream has
+// it: N points, one frame_id).
+RecordingOptions RetentionOptions(const fs::path& dir, const Model& model, int64_t* cloud) {
   fs::remove_all(dir);
   RecordingOptions ro;
   ro.dir = dir.string();
-  ro.num_points = model->config().num_points();
+  ro.num_points = model.config().num_points();
   ro.batch_messages = 8;
-  // Every cloud of one stream has the same size (N points, one frame_id):
-  // a limit of 7.5 clouds keeps exactly the newest 7 of each stream.
-  const int64_t cloud =
+  *cloud =
       static_cast<int64_t>(datasets::SerializePointCloud2(
                                datasets::PointCloud2FromXyz(PointCloud(ro.num_points, 3), "a", 0))
                                .size());
+  return ro;
+}
+
+TEST(RecordingStore, RetentionKeepsTheNewestCloudsThatFit) {
+  const auto model = testing::LoadModel(testing::WriteRandomModel("tiny", false, 3));
+  const fs::path dir = fs::temp_directory_path() / ("pn4d_store_ret_" + std::to_string(getpid()));
+  int64_t cloud = 0;
+  RecordingOptions ro = RetentionOptions(dir, *model, &cloud);
+  // A limit of 7.5 clouds keeps exactly the newest 7 of each stream.
   ro.max_bytes_per_topic = cloud * 15 / 2;
   std::unique_ptr<RecordingStore> holder;
   RecordingStore* store = nullptr;
@@ -233,15 +241,8 @@ TEST(RecordingStore, RetentionKeepsTheNewestCloudsThatFit) {
 TEST(RecordingStore, PerStreamRetentionCountsCloudsAndLabelsTogether) {
   const auto model = testing::LoadModel(testing::WriteRandomModel("tiny", false, 3));
   const fs::path dir = fs::temp_directory_path() / ("pn4d_store_ps_" + std::to_string(getpid()));
-  fs::remove_all(dir);
-  RecordingOptions ro;
-  ro.dir = dir.string();
-  ro.num_points = model->config().num_points();
-  ro.batch_messages = 8;
-  const int64_t cloud =
-      static_cast<int64_t>(datasets::SerializePointCloud2(
-                               datasets::PointCloud2FromXyz(PointCloud(ro.num_points, 3), "a", 0))
-                               .size());
+  int64_t cloud = 0;
+  RecordingOptions ro = RetentionOptions(dir, *model, &cloud);
   ro.max_bytes_per_stream = cloud * 10;  // clouds and labels: a few frames
   std::unique_ptr<RecordingStore> holder;
   RecordingStore* store = nullptr;

@@ -31,6 +31,19 @@ std::unique_ptr<Model> LoadModel(const std::string& path) {
   return m;
 }
 
+std::unique_ptr<Model> RandomModelAtRate(const std::string& preset, uint64_t seed,
+                                         double frame_rate_hz) {
+  ModelConfig config;
+  Status st = LoadPreset(preset, &config);
+  EXPECT_TRUE(st.ok()) << st.ToString();
+  proto::ModelFile file = RandomModelFile(config, seed);
+  file.mutable_metadata()->set_frame_rate_hz(frame_rate_hz);
+  std::unique_ptr<Model> model;
+  st = Model::FromModelFile(file, &model);
+  EXPECT_TRUE(st.ok()) << st.ToString();
+  return model;
+}
+
 std::vector<float> RandomPoints(uint32_t seed, int n) {
   std::mt19937 rng(seed);
   std::uniform_real_distribution<float> u(-1.0f, 1.0f);

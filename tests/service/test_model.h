@@ -18,6 +18,11 @@ std::string WriteRandomModel(const std::string& preset, bool bidirectional, uint
 
 std::unique_ptr<Model> LoadModel(const std::string& path);
 
+// A random causal model of `preset` whose file records that it was trained
+// at `frame_rate_hz` (rate-aware stepping), built in memory.
+std::unique_ptr<Model> RandomModelAtRate(const std::string& preset, uint64_t seed,
+                                         double frame_rate_hz);
+
 // n points (3n floats) uniform in [-1, 1)^3, the same for the same seed.
 std::vector<float> RandomPoints(uint32_t seed, int n);
 
