@@ -91,7 +91,11 @@ int Run(LoadgenArgs& a) {
   std::unique_ptr<clients::LoadFramePool> pool;
   Status st = clients::LoadFramePool::Create(a.pool, &pool);
   std::unique_ptr<clients::Client> client;
-  if (st.ok()) st = clients::Client::Create(a.flags.ToOptions("pn4d-loadgen"), &client);
+  if (st.ok()) {
+    clients::ClientOptions options = a.flags.ToOptions("pn4d-loadgen");
+    if (a.pool.format == clients::LoadFormat::kNative) options.max_frame_points = pool->max_points();
+    st = clients::Client::Create(options, &client);
+  }
   std::unique_ptr<clients::LoadGenerator> gen;
   if (st.ok()) st = clients::LoadGenerator::Create(client.get(), pool.get(), a.opt, &gen);
   if (st.ok()) st = gen->WaitForService(a.wait_ms);

@@ -84,7 +84,13 @@ Registration reg([](CLI::App& app) {
     a->opt.synth.frames = a->frames;
     a->opt.synth.points = a->points;
     std::unique_ptr<clients::Client> client;
-    Status st = clients::Client::Create(a->flags.ToOptions("pn4d-replay"), &client);
+    clients::ClientOptions options = a->flags.ToOptions("pn4d-replay");
+    // Synth4D frames have --points each; a bag's or a store's are not known.
+    if (a->opt.bag.empty() && a->opt.recording.empty() &&
+        a->opt.format == clients::ReplayFormat::kNative) {
+      options.max_frame_points = a->points;
+    }
+    Status st = clients::Client::Create(options, &client);
     clients::ReplayReport report;
     if (st.ok()) {
       if (!a->opt.bag.empty() || !a->opt.recording.empty()) {

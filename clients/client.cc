@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <iostream>
 #include <thread>
 
 #include "pn4d_batchPubSubTypes.h"
@@ -22,6 +23,13 @@
 
 namespace pn4d::clients {
 namespace dds = eprosima::fastdds::dds;
+
+namespace {
+
+// A PointFrame of `points` points (xyz, no channels) serialised, roughly.
+size_t FrameBytes(int points) { return 64 + 128 + 12 * static_cast<size_t>(points); }
+
+}  // namespace
 
 // Enough instances for any fleet a client watches.
 constexpr int kClientInstances = 4096;
@@ -120,6 +128,16 @@ Status Client::Init(const ClientOptions& opt) {
   po.security = opt.security;
   PN4D_RETURN_IF_ERROR(wire::CreateParticipant(po, &participant_));
   PN4D_RETURN_IF_ERROR(wire::RegisterTypes(participant_, names_));
+  max_filtered_frame_bytes_ = wire::MaxFilteredSampleBytes(participant_->get_qos());
+  if (options_.fleet_filter && options_.publish_frames && options_.max_frame_points > 0 &&
+      FrameBytes(options_.max_frame_points) > max_filtered_frame_bytes_) {
+    std::cerr << "pn4d client: frames of " << options_.max_frame_points << " points ("
+              << FrameBytes(options_.max_frame_points) << " B) are over the "
+              << max_filtered_frame_bytes_
+              << " B that Fast DDS 2.9 sends to readers filtering on the writer's side; "
+                 "the fleet's replicas filter these frames themselves (docs/design/fleet.md)\n";
+    options_.fleet_filter = false;
+  }
   // With the fleet's filter class known here, this robot's frame writer
   // evaluates each replica's filter itself and sends a frame only to the
   // replicas that serve its stream (docs/design/fleet.md).
@@ -153,6 +171,18 @@ Status Client::PublishFrame(const msg::PointFrame& frame) {
   if (frames_writer_ == nullptr) {
     return Status::InvalidArgument(
         "this client was made without a frames writer (publish_frames false)");
+  }
+  if (options_.fleet_filter) {
+    size_t bytes = 64 + frame.stream_id().size() + 4 * frame.xyz().size();
+    for (const auto& c : frame.channels()) bytes += 8 + c.name().size() + 4 * c.values().size();
+    if (bytes > max_filtered_frame_bytes_) {
+      return Status::InvalidArgument(
+          "frame seq " + std::to_string(frame.seq()) + " of '" + frame.stream_id() + "': " +
+          std::to_string(bytes) + " B, over the " + std::to_string(max_filtered_frame_bytes_) +
+          " B that the fleet's writer-side filter can send (Fast DDS 2.9, docs/design/fleet.md); "
+          "publish without it (--no-fleet-filter, ClientOptions::fleet_filter false, or "
+          "max_frame_points set)");
+    }
   }
   if (!frames_writer_->write(const_cast<msg::PointFrame*>(&frame))) {
     return Status::IoError("frame seq " + std::to_string(frame.seq()) + " of '" +

@@ -45,6 +45,11 @@ struct ClientOptions {
   // Registers the fleet's filter class, so that frames go only to the
   // replicas that serve their stream (docs/design/fleet.md).
   bool fleet_filter = true;
+  // The most points one of this client's frames carries (0: not known).
+  // Fast DDS 2.9 cannot send a sample over one datagram (about 5,000
+  // points) to a reader that filters on the writer's side: above that,
+  // Init turns fleet_filter off and says so, and the replicas filter.
+  int max_frame_points = 0;
   std::string discovery_servers;   // "IP:PORT;...": discovery servers, not multicast
   std::string initial_peers;       // "IP[:PORT];...": unicast peers (wire/participant.h)
   wire::SecurityOptions security;  // set: DDS Security as this identity
@@ -108,6 +113,8 @@ class Client {
   std::string NotPermittedHint() const;
 
   ClientOptions options_;
+  // With fleet_filter: the largest frame the filtered writer can send.
+  uint32_t max_filtered_frame_bytes_ = 0;
   wire::ServiceNames names_;
   eprosima::fastdds::dds::DomainParticipant* participant_ = nullptr;
   eprosima::fastdds::dds::Publisher* publisher_ = nullptr;

@@ -29,6 +29,7 @@ log() { echo "container-test: $*" >&2; }
 fail() { echo "container-test: FAIL: $*" >&2; exit 1; }
 now() { date +%s.%N; }
 took() { awk -v a="$1" -v b="$(now)" 'BEGIN { printf "%.0f", b - a }'; }
+export CONTAINERS_CONF="$state/containers.conf" CONTAINERS_STORAGE_CONF="$state/storage.conf"
 
 setup() {
   # dnsname: containers on a compose project's network find each other by
@@ -44,30 +45,31 @@ setup() {
     apt-get update -qq
     DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${missing[@]}"
   fi
-  mkdir -p /etc/containers "$state"
+  mkdir -p "$state"
   # crun and runc refuse podman's default nofile (1048576) above this
-  # machine's hard limit; podman-compose calls plain podman, so the engine
-  # settings live here rather than in flags.
-  if ! grep -q 'pn4d container-test' /etc/containers/containers.conf 2>/dev/null; then
-    cat >/etc/containers/containers.conf <<'EOF'
-# Written by pn4d scripts/container-test.sh (pn4d container-test)
+  # machine's hard limit. The settings are this script's own files, named
+  # by CONTAINERS_CONF and CONTAINERS_STORAGE_CONF (exported above), which
+  # podman-compose's plain `podman` calls inherit: /etc/containers is left
+  # as the machine's operator has it.
+  cat >"$CONTAINERS_CONF" <<'CONF'
+# Written by pn4d scripts/container-test.sh
 [containers]
 default_ulimits = []
 [engine]
 runtime = "runc"
 cgroup_manager = "cgroupfs"
 events_logger = "file"
-EOF
-  fi
-  if ! grep -q 'pn4d container-test' /etc/containers/storage.conf 2>/dev/null; then
-    cat >/etc/containers/storage.conf <<EOF
-# Written by pn4d scripts/container-test.sh (pn4d container-test)
+tmp_dir = "/run/pn4d-containers/libpod"
+CONF
+  # Its own image store too (vfs: overlay does not nest in containers and
+  # namespaces), so a machine whose podman uses another driver keeps its.
+  cat >"$CONTAINERS_STORAGE_CONF" <<'CONF'
+# Written by pn4d scripts/container-test.sh
 [storage]
 driver = "vfs"
-runroot = "/run/containers/storage"
-graphroot = "/var/lib/containers/storage"
-EOF
-  fi
+runroot = "/run/pn4d-containers"
+graphroot = "/var/lib/pn4d-containers/storage"
+CONF
   if ! podman image exists docker.io/library/debian:12-slim; then
     local rootfs="$state/bookworm-minbase" start
     start=$(now)
@@ -179,7 +181,15 @@ compose_in_netns() {
   tmp=$(mktemp -d)
   export PN4D_DOMAIN=0
   pc() { podman-compose -p "$p" -f docker/compose.yaml "$@"; }
-  trap 'pc down -t 20 >/dev/null 2>&1 || true; rm -rf "$tmp"' EXIT
+  # Each container's log is kept in $state/compose-logs for a failed run.
+  keep_logs() {
+    rm -rf "$state/compose-logs" && mkdir -p "$state/compose-logs"
+    local c
+    for c in discovery r0 r1 r2 robots monitor prometheus; do
+      podman logs "${p}_${c}_1" >"$state/compose-logs/$c.log" 2>&1 || true
+    done
+  }
+  trap 'keep_logs; pc down -t 20 >/dev/null 2>&1 || true; rm -rf "$tmp"' EXIT
   # A network left from an earlier run may predate the dnsname plugin.
   podman network rm -f "${p}_default" >/dev/null 2>&1 || true
   pc up -d >"$tmp/up.log" 2>&1 || { cat "$tmp/up.log"; fail "podman-compose up"; }
@@ -226,10 +236,20 @@ compose_in_netns() {
     fail "Prometheus's frames processed ($processed) below the $labelled the robots counted"
   log "compose: Prometheus scrapes 3 replicas; frames processed over all runs: $processed"
   # A replica dies in the middle of a run: its streams resume at the others
-  # within the lease; the frames of that moment may go unlabelled.
+  # within the lease; the frames of that moment may go unlabelled. It dies
+  # once the robots have matched all three and the replicas have processed
+  # 20 of the run's frames (a second), not after a fixed time: under load,
+  # discovery alone can outlast one, and a robot still waiting for three
+  # replicas when one dies never starts.
+  local before done_now
+  before=$(prom_query 'sum(pn4d_frames_processed_total{job="pn4d-serve"})')
   podman start -a "${p}_robots_1" >"$tmp/kill" 2>"$tmp/kill.err" &
   local robots=$!
-  sleep 5
+  for _ in $(seq 120); do
+    done_now=$(prom_query 'sum(pn4d_frames_processed_total{job="pn4d-serve"})')
+    [ -n "$done_now" ] && [ "${done_now%.*}" -ge $((${before%.*} + 20)) ] && break
+    sleep 0.5
+  done
   podman kill "${p}_r2_1" >/dev/null
   wait "$robots" || true
   read -r sent labelled < <(replay_total "$tmp/kill") || true

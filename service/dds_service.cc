@@ -307,7 +307,10 @@ Status DdsService::OpenWriters() {
   // A replica that dies leaves the fleet when its participant's lease
   // lapses: DDS then unmatches its writers and its membership instance
   // goes NOT_ALIVE (docs/design/fleet.md).
-  if (ownership_ != nullptr) po.lease_ms = config_.fleet().lease_ms();
+  if (ownership_ != nullptr) {
+    po.lease_ms = config_.fleet().lease_ms();
+    po.filtered_writers = true;  // states, addressed by a filter (below)
+  }
   PN4D_RETURN_IF_ERROR(wire::CreateParticipant(po, &participant_));
 
   PN4D_RETURN_IF_ERROR(RegisterBoundedTypes());
@@ -333,7 +336,18 @@ Status DdsService::OpenWriters() {
     proto::DdsQos state_qos;
     state_qos.set_reliable(true);
     state_qos.set_depth(1);
-    PN4D_RETURN_IF_ERROR(writer(names_.stream_state, state_qos, max_instances_, &state_writer_));
+    // Each state goes to its addressee alone (wire::kAddresseeFilterClass,
+    // evaluated here): states are over 64 KB, so through the filtered flow
+    // controller (wire/qos.h), or UDP could never carry them.
+    dds::Topic* state_topic = MakeTopic(names_.stream_state.topic, names_.stream_state.type);
+    if (state_topic == nullptr) {
+      return Status::IoError("cannot create DDS topic " + names_.stream_state.topic);
+    }
+    state_writer_ = publisher_->create_datawriter(
+        state_topic, wire::FilteredWriterQos(state_qos, max_instances_));
+    if (state_writer_ == nullptr) {
+      return Status::IoError("cannot create a DDS writer on " + names_.stream_state.topic);
+    }
     membership_ = std::make_unique<FleetMembership>(announce_);
     PN4D_RETURN_IF_ERROR(
         membership_->Start(participant_, publisher_, subscriber_, names_.replicas));

@@ -16,6 +16,7 @@
 #include "pn4d_telemetryPubSubTypes.h"
 #include "sensor_msgs_pointcloud2PubSubTypes.h"
 #include "wire/key_locked_type.h"
+#include "wire/qos.h"
 
 namespace pn4d::wire {
 namespace dds = eprosima::fastdds::dds;
@@ -109,6 +110,7 @@ Status CreateParticipant(const ParticipantOptions& opt, dds::DomainParticipant**
     discovery.leaseDuration_announcementperiod =
         eprosima::fastrtps::Duration_t(opt.lease_ms * 1e-3 / 3);
   }
+  if (opt.filtered_writers) AddFilteredFlowController(&qos);
   dds::DomainParticipant* p =
       opt.security.enabled()
           ? factory->create_participant(opt.domain_id, qos, SecurityDiscoveryListener(),

@@ -34,6 +34,9 @@ struct ParticipantOptions {
   // multicast, and so that peers find each other again after a link that
   // went down comes back.
   std::string initial_peers;
+  // The participant has writers that readers filter on (FilteredWriterQos):
+  // it gets their flow controller (wire/qos.h).
+  bool filtered_writers = false;
   // Set: DDS Security with this PKI directory and identity
   // (docs/design/security.md); unset: a plain participant.
   SecurityOptions security;

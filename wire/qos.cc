@@ -1,6 +1,11 @@
 #include "wire/qos.h"
 
+#include <fastdds/rtps/flowcontrol/FlowControllerDescriptor.hpp>
+#include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
+
 #include <algorithm>
+#include <memory>
+#include <string>
 
 namespace pn4d::wire {
 namespace dds = eprosima::fastdds::dds;
@@ -64,6 +69,45 @@ dds::DataReaderQos ReaderQos(const proto::DdsQos& q, int max_instances) {
   dds::DataReaderQos qos = dds::DATAREADER_QOS_DEFAULT;
   Apply(q, &qos);
   Limit(max_instances, q.depth(), &qos);
+  return qos;
+}
+
+uint32_t FilteredFlowBytes(const dds::DomainParticipantQos& qos) {
+  uint32_t smallest = 0;
+  const auto& transports = qos.transport();
+  if (transports.use_builtin_transports) {
+    smallest = eprosima::fastdds::rtps::UDPv4TransportDescriptor().maxMessageSize;
+  }
+  for (const auto& t : transports.user_transports) {
+    if (smallest == 0 || t->max_message_size() < smallest) smallest = t->max_message_size();
+  }
+  if (smallest == 0) smallest = eprosima::fastdds::rtps::UDPv4TransportDescriptor().maxMessageSize;
+  // A transport of small messages still leaves fragments of some size.
+  return std::max(smallest, 2 * kFilterInfoRoom) - kFilterInfoRoom;
+}
+
+uint32_t MaxFilteredSampleBytes(const dds::DomainParticipantQos& qos) {
+  // RTPS header, INFO_DST, INFO_TS and the DATA submessage's own header,
+  // with room to spare.
+  constexpr uint32_t kHeaders = 256;
+  return FilteredFlowBytes(qos) - kHeaders;
+}
+
+void AddFilteredFlowController(dds::DomainParticipantQos* qos) {
+  for (const auto& d : qos->flow_controllers()) {
+    if (d->name != nullptr && std::string(d->name) == kFilteredFlowController) return;
+  }
+  auto d = std::make_shared<eprosima::fastdds::rtps::FlowControllerDescriptor>();
+  d->name = kFilteredFlowController;
+  d->max_bytes_per_period = static_cast<int32_t>(FilteredFlowBytes(*qos));
+  d->period_ms = 1;
+  qos->flow_controllers().push_back(d);
+}
+
+dds::DataWriterQos FilteredWriterQos(const proto::DdsQos& q, int max_instances) {
+  dds::DataWriterQos qos = WriterQos(q, max_instances);
+  qos.publish_mode().kind = dds::ASYNCHRONOUS_PUBLISH_MODE;
+  qos.publish_mode().flow_controller_name = kFilteredFlowController;
   return qos;
 }
 

@@ -3,6 +3,7 @@
 // defaults of each endpoint. Pure functions, thread-safe.
 #pragma once
 
+#include <fastdds/dds/domain/qos/DomainParticipantQos.hpp>
 #include <fastdds/dds/publisher/qos/DataWriterQos.hpp>
 #include <fastdds/dds/subscriber/qos/DataReaderQos.hpp>
 
@@ -27,5 +28,32 @@ Status ValidateQos(const proto::DdsQos& qos, const std::string& field);
 // Fast DDS's own default is 10, far too few for a fleet.
 eprosima::fastdds::dds::DataWriterQos WriterQos(const proto::DdsQos& qos, int max_instances);
 eprosima::fastdds::dds::DataReaderQos ReaderQos(const proto::DdsQos& qos, int max_instances);
+
+// Writers whose readers filter on the writer's side (the fleet's frames and
+// states: wire/fleet_filter.h) send through a flow controller of this name.
+// Fast DDS 2.9 sizes a sample's fragments to the largest message less fixed
+// headers, without room for inline QoS, and writer-side filtering adds its
+// ContentFilterInfo as inline QoS to every DATA_FRAG: a sample over 64 KB
+// then never fits a UDP datagram. A best-effort writer drops it silently; a
+// reliable one retries, and logs "Buffer too small", forever. A limited flow
+// controller caps the fragment at its bytes per period, which this leaves
+// kFilterInfoRoom below the transports' message size (docs/design/fleet.md).
+inline constexpr char kFilteredFlowController[] = "pn4d_filtered";
+inline constexpr uint32_t kFilterInfoRoom = 4096;
+// Adds that controller to `qos`, with 1 ms periods (so at most about
+// 60 MB/s through each writer that uses it), its bytes per period the
+// smallest message size of `qos`'s transports less kFilterInfoRoom.
+void AddFilteredFlowController(eprosima::fastdds::dds::DomainParticipantQos* qos);
+// The bytes per period that AddFilteredFlowController gives `qos`.
+uint32_t FilteredFlowBytes(const eprosima::fastdds::dds::DomainParticipantQos& qos);
+// The largest serialised sample that a synchronous writer whose readers
+// filter on its side can send over `qos`'s transports: one datagram, with
+// room for the filter's inline QoS (samples over it would be fragmented,
+// and those fragments never fit: above).
+uint32_t MaxFilteredSampleBytes(const eprosima::fastdds::dds::DomainParticipantQos& qos);
+// WriterQos, asynchronous through kFilteredFlowController: the participant
+// must have it (ParticipantOptions::filtered_writers).
+eprosima::fastdds::dds::DataWriterQos FilteredWriterQos(const proto::DdsQos& qos,
+                                                         int max_instances);
 
 }  // namespace pn4d::wire

@@ -1,5 +1,6 @@
 #include "clients/loadgen/loadgen_frames.h"
 
+#include <algorithm>
 #include <cstring>
 
 #include "datasets/synth4d.h"
@@ -55,6 +56,7 @@ Status LoadFramePool::Create(const LoadFramePoolOptions& opt, std::unique_ptr<Lo
   double points = 0;
   for (const PointCloud& f : ep.frames) {
     points += static_cast<double>(f.rows());
+    pool->max_points_ = std::max(pool->max_points_, static_cast<int>(f.rows()));
     if (opt.format == LoadFormat::kNative) {
       msg::PointFrame m;
       m.xyz().assign(f.data(), f.data() + f.size());

@@ -40,6 +40,7 @@ class LoadFramePool {
     return clouds_[static_cast<size_t>(i)];
   }
   double mean_points() const { return mean_points_; }
+  int max_points() const { return max_points_; }
   // Serialised payload of one frame (xyz or PointCloud2 data), for the
   // report and for sizing the transport baseline.
   size_t mean_payload_bytes() const { return static_cast<size_t>(mean_points_ * 12); }
@@ -49,6 +50,7 @@ class LoadFramePool {
   std::vector<msg::PointFrame> native_;
   std::vector<sensor_msgs::msg::dds_::PointCloud2_> clouds_;
   double mean_points_ = 0;
+  int max_points_ = 0;
 };
 
 }  // namespace pn4d::clients
