@@ -93,7 +93,8 @@ int Run(LoadgenArgs& a) {
   std::unique_ptr<clients::Client> client;
   if (st.ok()) {
     clients::ClientOptions options = a.flags.ToOptions("pn4d-loadgen");
-    if (a.pool.format == clients::LoadFormat::kNative) options.max_frame_points = pool->max_points();
+    if (a.pool.format == clients::LoadFormat::kNative)
+      options.max_frame_points = pool->max_points();
     st = clients::Client::Create(options, &client);
   }
   std::unique_ptr<clients::LoadGenerator> gen;

@@ -54,6 +54,6 @@ uint32_t MaxFilteredSampleBytes(const eprosima::fastdds::dds::DomainParticipantQ
 // WriterQos, asynchronous through kFilteredFlowController: the participant
 // must have it (ParticipantOptions::filtered_writers).
 eprosima::fastdds::dds::DataWriterQos FilteredWriterQos(const proto::DdsQos& qos,
-                                                         int max_instances);
+                                                        int max_instances);
 
 }  // namespace pn4d::wire
