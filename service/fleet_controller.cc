@@ -27,6 +27,8 @@ std::vector<std::string> Minus(const std::vector<std::string>& a,
 }
 
 constexpr int64_t kMs = 1'000'000;
+// How long a starting replica waits for its peers to discover it, in leases.
+constexpr int64_t kUnseenWaitLeases = 10;
 // How much later than this replica another one may see the same change: a
 // main-loop tick (20 ms) and the sample's delivery, with room to spare.
 constexpr int64_t kTickMarginMs = 100;
@@ -63,6 +65,24 @@ void FleetController::Tick(int64_t now) {
   live.erase(std::remove(live.begin(), live.end(), self), live.end());
   if (!serving_ && !leaving_) {
     if (now < start_ns_ + config_.settle_ms() * kMs) return;
+    // Not before every replica it sees has matched it and read its
+    // announcement: one that had not would go on labelling the streams
+    // this one takes (docs/design/fleet.md, "Joining"). A peer that never
+    // does (a one-way link) is waited for kUnseenWaitLeases leases.
+    const std::vector<std::string> unseen = membership_->NotYetSeenBy(live);
+    if (!unseen.empty()) {
+      if (now < start_ns_ + (config_.settle_ms() + kUnseenWaitLeases * config_.lease_ms()) * kMs) {
+        if (!unseen_logged_) {
+          spdlog::info("fleet: replica '{}' waits until {} discover it", self, Join(unseen));
+          unseen_logged_ = true;
+        }
+        return;
+      }
+      spdlog::warn(
+          "fleet: {} have not discovered replica '{}' after {} ms; it serves anyway, and the "
+          "streams it takes may be labelled twice until they do",
+          Join(unseen), self, config_.settle_ms() + kUnseenWaitLeases * config_.lease_ms());
+    }
     // The fleet as it was before this replica: the streams it takes from
     // the others are then held for their state (NewStreamPolicy).
     if (!live.empty()) ownership_->SetMembers(live, now);

@@ -92,6 +92,7 @@ class FleetController {
   Outputs outputs_;
   const int64_t start_ns_;
   bool serving_ = false;
+  bool unseen_logged_ = false;  // "waits until ... discover it", once
   bool leaving_ = false;
   uint64_t handed_over_ = 0;
   std::shared_ptr<std::atomic<uint64_t>> copied_ = std::make_shared<std::atomic<uint64_t>>(0);

@@ -45,11 +45,29 @@ class FleetMembership::WriterListener : public dds::DataWriterListener {
   explicit WriterListener(std::atomic<bool>* matched) : matched_(matched) {}
   void on_publication_matched(dds::DataWriter*,
                               const dds::PublicationMatchedStatus& info) override {
+    const auto reader = eprosima::fastrtps::rtps::iHandle2GUID(info.last_subscription_handle);
+    {
+      std::lock_guard lock(mu_);
+      if (info.current_count_change > 0) {
+        ++readers_of_[reader.guidPrefix];
+      } else if (info.current_count_change < 0) {
+        auto it = readers_of_.find(reader.guidPrefix);
+        if (it != readers_of_.end() && --it->second == 0) readers_of_.erase(it);
+      }
+    }
     if (info.current_count_change > 0) matched_->store(true, std::memory_order_release);
+  }
+
+  // Whether a reader of participant `p` is matched to this writer.
+  bool Matched(const eprosima::fastrtps::rtps::GuidPrefix_t& p) {
+    std::lock_guard lock(mu_);
+    return readers_of_.count(p) > 0;
   }
 
  private:
   std::atomic<bool>* matched_;
+  std::mutex mu_;  // Fast DDS's listener thread against the main loop
+  std::map<eprosima::fastrtps::rtps::GuidPrefix_t, int> readers_of_;
 };
 
 FleetMembership::FleetMembership(msg::ReplicaAnnounce self) : self_(std::move(self)) {}
@@ -111,6 +129,8 @@ std::vector<std::string> FleetMembership::Live(std::vector<std::string>* mismatc
       const msg::ReplicaAnnounce& r = data[i];
       ids_by_instance_[infos[i].instance_handle] = r.replica_id();
       started_ns_[r.replica_id()] = r.started_ns();
+      participant_of_[r.replica_id()] =
+          eprosima::fastrtps::rtps::iHandle2GUID(infos[i].publication_handle).guidPrefix;
       if (infos[i].instance_state != dds::ALIVE_INSTANCE_STATE || !r.serving()) continue;
       live.push_back(r.replica_id());
       if (mismatched && r.model_fingerprint() != self_.model_fingerprint()) {
@@ -122,6 +142,24 @@ std::vector<std::string> FleetMembership::Live(std::vector<std::string>* mismatc
   std::sort(live.begin(), live.end());
   live.erase(std::unique(live.begin(), live.end()), live.end());
   return live;
+}
+
+std::vector<std::string> FleetMembership::NotYetSeenBy(const std::vector<std::string>& ids) {
+  std::vector<std::string> pending;
+  if (writer_ == nullptr) return ids;
+  // Every matched reader has the last announcement: then a matched peer
+  // has it too.
+  const bool acked = writer_->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(0, 0)) ==
+                     ReturnCode_t::RETCODE_OK;
+  auto* listener = static_cast<WriterListener*>(writer_listener_.get());
+  for (const std::string& id : ids) {
+    if (id == self_.replica_id()) continue;
+    auto it = participant_of_.find(id);
+    if (!acked || it == participant_of_.end() || !listener->Matched(it->second)) {
+      pending.push_back(id);
+    }
+  }
+  return pending;
 }
 
 Status FleetMembership::StartServing() {

@@ -22,6 +22,8 @@
 #include <atomic>
 #include <map>
 #include <memory>
+#include <mutex>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -45,6 +47,16 @@ class FleetMembership {
 
   // From announcing to serving: writes `serving: true` (after settling).
   Status StartServing();
+
+  // Of `ids` (replicas read by Live), those that may not have this
+  // replica's announcement yet: their membership reader has not matched
+  // this replica's writer, or some matched reader has not acknowledged its
+  // last announcement. Empty: every one of them has it, so each counts
+  // this replica within one sample's delivery once it serves. Discovery is
+  // not symmetric (across hosts one side can match seconds before the
+  // other); a replica that served before its peers knew it would label
+  // what they still label (docs/design/fleet.md, "Joining"). Main loop.
+  std::vector<std::string> NotYetSeenBy(const std::vector<std::string>& ids);
 
   // The replica ids DDS reports alive and serving now, sorted (this one
   // once it serves and its own announcement has come back).
@@ -83,6 +95,8 @@ class FleetMembership {
   eprosima::fastdds::dds::DataReader* reader_ = nullptr;
   std::map<eprosima::fastdds::dds::InstanceHandle_t, std::string> ids_by_instance_;
   std::map<std::string, int64_t> started_ns_;
+  // The participant each replica announces from (its writer's GUID prefix).
+  std::map<std::string, eprosima::fastrtps::rtps::GuidPrefix_t> participant_of_;
 };
 
 }  // namespace pn4d::service
