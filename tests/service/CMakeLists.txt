@@ -79,6 +79,13 @@ add_test(NAME fleet_hosts_test
          WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
 set_tests_properties(fleet_hosts_test PROPERTIES TIMEOUT 180)
 
+# The fleet over UDP alone across hosts, as containers run it: samples over
+# one datagram (96 KB frames, states) and a hand-over.
+add_test(NAME fleet_udp_hosts_test
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/fleet_udp_hosts_test.sh ${CMAKE_BINARY_DIR}
+         WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+set_tests_properties(fleet_udp_hosts_test PROPERTIES TIMEOUT 180)
+
 # A partition: one replica's link cut on its network-namespace host.
 add_test(NAME fleet_partition_test
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/fleet_partition_test.sh ${CMAKE_BINARY_DIR}
