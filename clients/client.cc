@@ -172,16 +172,18 @@ Status Client::PublishFrame(const msg::PointFrame& frame) {
     return Status::InvalidArgument(
         "this client was made without a frames writer (publish_frames false)");
   }
-  if (options_.fleet_filter) {
+  if (options_.fleet_filter && !warned_unfilterable_.load(std::memory_order_relaxed)) {
     size_t bytes = 64 + frame.stream_id().size() + 4 * frame.xyz().size();
     for (const auto& c : frame.channels()) bytes += 8 + c.name().size() + 4 * c.values().size();
-    if (bytes > max_filtered_frame_bytes_) {
-      return Status::InvalidArgument(
-          "frame seq " + std::to_string(frame.seq()) + " of '" + frame.stream_id() + "': " +
-          std::to_string(bytes) + " B, over the " + std::to_string(max_filtered_frame_bytes_) +
-          " B that the fleet's writer-side filter can send (Fast DDS 2.9, docs/design/fleet.md); "
-          "publish without it (--no-fleet-filter, ClientOptions::fleet_filter false, or "
-          "max_frame_points set)");
+    // Shared memory carries it to a replica on this host; UDP to another
+    // host cannot (wire/qos.h). Said once; the frame is still written.
+    if (bytes > max_filtered_frame_bytes_ && !warned_unfilterable_.exchange(true)) {
+      std::cerr << "pn4d client: frame seq " << frame.seq() << " of '" << frame.stream_id()
+                << "' is " << bytes << " B, over the " << max_filtered_frame_bytes_
+                << " B that Fast DDS 2.9 sends over UDP to a reader filtering on the writer's "
+                   "side: replicas on other hosts will not receive such frames; publish them "
+                   "without the fleet filter (--no-fleet-filter, ClientOptions::fleet_filter "
+                   "or max_frame_points; docs/design/fleet.md)\n";
     }
   }
   if (!frames_writer_->write(const_cast<msg::PointFrame*>(&frame))) {

@@ -13,6 +13,7 @@
 #include <fastdds/dds/publisher/DataWriter.hpp>
 #include <fastdds/dds/subscriber/DataReader.hpp>
 
+#include <atomic>
 #include <condition_variable>
 #include <deque>
 #include <functional>
@@ -47,8 +48,9 @@ struct ClientOptions {
   bool fleet_filter = true;
   // The most points one of this client's frames carries (0: not known).
   // Fast DDS 2.9 cannot send a sample over one datagram (about 5,000
-  // points) to a reader that filters on the writer's side: above that,
-  // Init turns fleet_filter off and says so, and the replicas filter.
+  // points) by UDP to a reader that filters on the writer's side: above
+  // that, Init turns fleet_filter off and says so, and the replicas filter.
+  // Not known (0): PublishFrame says so once, at the first such frame.
   int max_frame_points = 0;
   std::string discovery_servers;   // "IP:PORT;...": discovery servers, not multicast
   std::string initial_peers;       // "IP[:PORT];...": unicast peers (wire/participant.h)
@@ -115,6 +117,7 @@ class Client {
   ClientOptions options_;
   // With fleet_filter: the largest frame the filtered writer can send.
   uint32_t max_filtered_frame_bytes_ = 0;
+  std::atomic<bool> warned_unfilterable_{false};  // a frame over it was published
   wire::ServiceNames names_;
   eprosima::fastdds::dds::DomainParticipant* participant_ = nullptr;
   eprosima::fastdds::dds::Publisher* publisher_ = nullptr;

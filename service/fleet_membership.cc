@@ -88,6 +88,10 @@ Status FleetMembership::Start(dds::DomainParticipant* participant, dds::Publishe
   if (topic == nullptr) return Status::IoError("cannot create DDS topic " + names.topic);
   dds::DataWriterQos wq = dds::DATAWRITER_QOS_DEFAULT;
   MembershipQos(&wq);
+  // Readers acknowledge on a heartbeat: at Fast DDS's 3 s period a
+  // starting replica would wait up to 3 s to learn that its peers have its
+  // announcement (NotYetSeenBy). A few samples, so the traffic is small.
+  wq.reliable_writer_qos().times.heartbeatPeriod = eprosima::fastrtps::Duration_t(0, 100'000'000);
   writer_listener_ = std::make_unique<WriterListener>(&matched_);
   writer_ = publisher->create_datawriter(topic, wq, writer_listener_.get(),
                                          dds::StatusMask::publication_matched());
