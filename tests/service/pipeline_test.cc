@@ -4,6 +4,8 @@
 #include "service/pipeline.h"
 
 #include <gtest/gtest.h>
+#include <malloc.h>
+#include <spdlog/spdlog.h>
 
 #include <chrono>
 #include <cmath>
@@ -15,6 +17,17 @@
 #include <thread>
 
 #include "tests/service/test_model.h"
+
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+#define PN4D_SANITIZER_HEAP 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
+#define PN4D_SANITIZER_HEAP 1
+#endif
+#endif
+#ifdef PN4D_SANITIZER_HEAP
+#include <sanitizer/allocator_interface.h>
+#endif
 
 namespace pn4d::service {
 namespace {
@@ -678,6 +691,127 @@ TEST_P(PipelineTest, EvictionRacingProducersLosesAndDuplicatesNoFrame) {
   EXPECT_EQ(t.total().frames_in(), static_cast<uint64_t>(accepted.load()));
   EXPECT_EQ(t.total().frames_processed(), static_cast<uint64_t>(accepted.load()));
   EXPECT_EQ(t.sessions_evicted(), static_cast<uint64_t>(evicted.load()));
+}
+
+// Bytes the process holds in malloc'd blocks now (every arena, and the
+// blocks malloc maps on their own). Under ASan or TSan, whose allocator
+// replaces malloc's, that allocator's own count.
+size_t HeapBytesInUse() {
+#ifdef PN4D_SANITIZER_HEAP
+  return __sanitizer_get_current_allocated_bytes();
+#else
+  const struct mallinfo2 m = mallinfo2();
+  return m.uordblks + m.hblkhd;
+#endif
+}
+
+// Counts what the churn test needs and keeps nothing per label, so that the
+// sink itself does not grow with the streams.
+class CountingSink : public LabelSink {
+ public:
+  bool PublishLabel(const msg::FrameLabels& label) override {
+    if (label.status() == msg::STATUS_END_OF_SESSION_IDLE) {
+      ended_idle_.fetch_add(1);
+    } else if (label.status() == msg::STATUS_OK) {
+      labelled_.fetch_add(1);
+    } else {
+      other_.fetch_add(1);
+    }
+    return true;
+  }
+  void StreamEnded(const std::string&) override { streams_ended_.fetch_add(1); }
+  uint64_t labelled() const { return labelled_.load(); }
+  uint64_t ended_idle() const { return ended_idle_.load(); }
+  uint64_t other() const { return other_.load(); }
+  uint64_t streams_ended() const { return streams_ended_.load(); }
+
+ private:
+  std::atomic<uint64_t> labelled_{0}, ended_idle_{0}, other_{0}, streams_ended_{0};
+};
+
+// Stream churn (issue 19, item 7): waves of short-lived streams, each
+// opened by two frames and ended by the idle scan, 5,000 distinct streams
+// in all. After every wave the table is empty; after the last, the heap in
+// use is back within a bound of where it stood after the first wave (the
+// allocator's and the engine's one-time costs paid). The bound is 0.5% of
+// what the evicted sessions would hold if eviction kept them, measured in
+// this run from a wave alive (~60 KiB a session with this model, its
+// latency recorders alone 12 KiB): a pipeline that took sessions out of
+// the table but kept them anywhere (the session table's retired maps, the
+// run queue, a counter row, the sink) fails it, and so does one that kept
+// one session in 200. Measured here: +6 to +26 KiB against a bound of
+// ~1.4 MiB.
+TEST_P(PipelineTest, ThousandsOfEvictedStreamsLeaveNoSessionAndNoMemoryBehind) {
+  const spdlog::level::level_enum level = spdlog::get_level();
+  spdlog::set_level(spdlog::level::warn);  // one info line per eviction otherwise
+  constexpr int kWaves = 20;
+  constexpr int kStreamsPerWave = 250;
+  constexpr int kFramesPerStream = 2;
+  PipelineOptions o = Options();
+  o.max_sessions = kStreamsPerWave;
+  o.ring_capacity = 8;
+  CountingSink sink;
+  Pipeline p(*model_, o, &sink, &log_);
+  p.Start();
+  msg::Telemetry t;
+  size_t heap_after_first = 0, heap_live_wave = 0, heap_before_live = 0;
+  for (int wave = 0; wave < kWaves; ++wave) {
+    const size_t heap_before = HeapBytesInUse();
+    for (int k = 0; k < kStreamsPerWave; ++k) {
+      const std::string id = "churn-" + std::to_string(wave) + "-" + std::to_string(k);
+      for (int f = 0; f < kFramesPerStream; ++f) {
+        ASSERT_EQ(p.Submit(MakeFrame(id, f, 0, 32)), SubmitOutcome::kQueued) << id;
+      }
+    }
+    const uint64_t want = static_cast<uint64_t>(wave + 1) * kStreamsPerWave * kFramesPerStream;
+    for (int i = 0; i < 4000 && sink.labelled() < want; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    ASSERT_EQ(sink.labelled(), want) << "wave " << wave;
+    ASSERT_EQ(p.sessions_active(), static_cast<size_t>(kStreamsPerWave));
+    if (wave == 1) {
+      heap_before_live = heap_before;
+      heap_live_wave = HeapBytesInUse();
+    }
+    // As the service's main loop does: scans until every stream has been
+    // ended (a worker may still be finishing its turn after the last
+    // label), and a telemetry report, which takes the ended streams' rows.
+    for (int i = 0; i < 2000 && p.sessions_active() > 0; ++i) {
+      if (p.EvictIdle(SteadyNs() + 61'000'000'000) == 0) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(1));
+      }
+    }
+    ASSERT_EQ(p.sessions_active(), 0u) << "wave " << wave << ": sessions left in the table";
+    p.CollectTelemetry(16, &t);
+    ASSERT_EQ(t.sessions_active(), 0u);
+    if (wave == 0) heap_after_first = HeapBytesInUse();
+  }
+  const size_t heap_end = HeapBytesInUse();
+  constexpr uint64_t kStreams = static_cast<uint64_t>(kWaves) * kStreamsPerWave;
+  EXPECT_EQ(sink.ended_idle(), kStreams);
+  EXPECT_EQ(sink.streams_ended(), kStreams);
+  EXPECT_EQ(sink.other(), 0u);
+  EXPECT_EQ(t.sessions_evicted(), kStreams);
+  EXPECT_EQ(t.total().frames_processed(), kStreams * kFramesPerStream);
+
+  // What one session holds, seen from the heap: a wave alive against the
+  // heap just before it. Never less than its latency recorders, or the
+  // heap count does not see the sessions and the bound below means nothing.
+  const double per_session =
+      (static_cast<double>(heap_live_wave) - static_cast<double>(heap_before_live)) /
+      kStreamsPerWave;
+  ASSERT_GE(per_session, static_cast<double>(sizeof(SessionLatency)))
+      << "the heap count does not see the sessions";
+  const double growth = static_cast<double>(heap_end) - static_cast<double>(heap_after_first);
+  const double leaked_if_kept = per_session * static_cast<double>(kStreams - kStreamsPerWave);
+  std::printf(
+      "churn: %llu streams; heap %.2f MiB after the first wave, %.2f MiB at the end (%+.1f KiB); "
+      "a live session holds %.1f KiB, so %.1f MiB if evicted sessions were kept\n",
+      static_cast<unsigned long long>(kStreams), heap_after_first / 1048576.0, heap_end / 1048576.0,
+      growth / 1024.0, per_session / 1024.0, leaked_if_kept / 1048576.0);
+  EXPECT_LT(growth, 0.005 * leaked_if_kept) << "the heap grew with the evicted streams";
+  EXPECT_TRUE(p.Drain(10'000'000'000));
+  spdlog::set_level(level);
 }
 
 INSTANTIATE_TEST_SUITE_P(Workers, PipelineTest, ::testing::Values(1, 8), [](const auto& info) {
