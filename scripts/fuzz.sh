@@ -33,9 +33,11 @@ build="${PN4D_FUZZ_BUILD_DIR:-$root/build-fuzz}"
 rss="${PN4D_FUZZ_RSS_MB:-2048}"
 launcher=()
 if command -v ccache >/dev/null; then launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache -DCMAKE_C_COMPILER_LAUNCHER=ccache); fi
+t_start=$(date +%s)
 CC=clang CXX=clang++ cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release \
   -DPN4D_FUZZ=ON -DPN4D_BUILD_TRAIN=OFF -DPN4D_NATIVE=OFF -DPN4D_WERROR=ON "${launcher[@]}" >/dev/null
 cmake --build "$build" -j "${PN4D_JOBS:-$(nproc)}" --target pn4d_fuzzers
+build_s=$(($(date +%s) - t_start))
 
 work="$build/fuzz-work"
 artifacts="$build/fuzz-artifacts"
@@ -84,4 +86,7 @@ for h in "${harnesses[@]}"; do
   fi
   echo "| $h | $seconds | ${runs:-?} | $rate | $cov | $ft | $corp | $result |"
 done
+echo
+echo "fuzz.sh: build (configure + harnesses) ${build_s} s, seeds and runs $(($(date +%s) - t_start - build_s)) s;" \
+  "load average $(cut -d' ' -f1-3 /proc/loadavg), $(nproc) cores"
 exit $failed

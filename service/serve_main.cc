@@ -25,6 +25,7 @@
 #include "service/metrics_http.h"
 #include "service/pipeline.h"
 #include "service/serve_config.h"
+#include "wire/security.h"
 
 namespace {
 
@@ -237,6 +238,15 @@ int main(int argc, char** argv) {
     return Fail("invalid config: " + st.message());
   }
   spdlog::set_level(spdlog::level::from_str(config.log_level()));
+  // Fast DDS's security refusals (wire/security.h) in this log, with its
+  // time stamps and levels, rather than beside it on stderr.
+  pn4d::wire::SetSecurityLogSink([](bool is_error, const std::string& line) {
+    if (is_error) {
+      spdlog::error("{}", line);
+    } else {
+      spdlog::warn("{}", line);
+    }
+  });
   // Relative paths in the config name shipped files: found from the current
   // directory or on the data search path (an installed daemon).
   config.set_model(pn4d::ResolveDataFile(config.model()));

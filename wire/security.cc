@@ -5,12 +5,15 @@
 #include <openssl/pkcs7.h>
 #include <openssl/x509.h>
 #include <openssl/x509_vfy.h>
+#include <fastdds/dds/domain/DomainParticipant.hpp>
 #include <fastdds/dds/domain/DomainParticipantListener.hpp>
 #include <fastdds/dds/log/Log.hpp>
 
 #include <algorithm>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -92,49 +95,168 @@ Status CheckOwnCredentials(const fs::path& identity_ca, const fs::path& cert_fil
   return Status::Ok();
 }
 
-// Remote endpoints by GUID, as discovery reported them: Fast DDS's line
-// for a refused remote endpoint names only its GUID.
-class RemoteEndpoints {
+// Endpoints and participants as discovery reported them. Fast DDS's line
+// for a refused match names one endpoint by GUID only, and which one it is
+// (this process's or the peer's) changes what was refused.
+class DiscoveredEndpoints {
  public:
-  static RemoteEndpoints& Get() {
-    static RemoteEndpoints* r = new RemoteEndpoints();
+  struct Endpoint {
+    bool local = false;  // this process's own
+    bool writer = false;
+    std::string topic;
+    std::string participant;  // GUID prefix, as Fast DDS prints it
+    uint64_t order = 0;       // discovery order
+  };
+
+  static DiscoveredEndpoints& Get() {
+    static DiscoveredEndpoints* r = new DiscoveredEndpoints();
     return *r;
   }
-  void Note(const eprosima::fastrtps::rtps::GUID_t& guid, const std::string& what) {
-    std::ostringstream key;
+  void Note(const eprosima::fastrtps::rtps::GUID_t& guid, Endpoint e) {
+    std::ostringstream key, prefix;
     key << guid;
+    prefix << guid.guidPrefix;
+    e.participant = prefix.str();
     std::lock_guard lock(mu_);
-    if (by_guid_.size() >= kMaxEndpoints) by_guid_.clear();  // bounded; only names are lost
-    by_guid_[key.str()] = what;
+    if (by_guid_.size() >= kMaxEntries) by_guid_.clear();  // bounded; only names are lost
+    e.order = ++order_;
+    by_guid_[key.str()] = std::move(e);
   }
-  // "writer on pn4d/replicas" for a line that names the endpoint's GUID.
-  std::string Find(const std::string& line) {
+  void NoteParticipant(const eprosima::fastrtps::rtps::GuidPrefix_t& prefix,
+                       const std::string& subject) {
+    std::ostringstream key;
+    key << prefix;
     std::lock_guard lock(mu_);
-    for (const auto& [guid, what] : by_guid_) {
-      if (line.find(guid) != std::string::npos) return what;
+    if (subjects_.size() >= kMaxEntries) subjects_.clear();
+    subjects_[key.str()] = subject;
+  }
+  // The endpoint whose GUID is `guid` (as Fast DDS prints it), if known.
+  bool Find(const std::string& guid, Endpoint* out) {
+    std::lock_guard lock(mu_);
+    auto it = by_guid_.find(guid);
+    if (it == by_guid_.end()) return false;
+    *out = it->second;
+    return true;
+  }
+  // "/CN=robot-1 (participant 01.0f...)" for a participant's GUID prefix.
+  std::string Peer(const std::string& participant) {
+    std::lock_guard lock(mu_);
+    auto it = subjects_.find(participant);
+    return (it == subjects_.end() ? std::string("a participant") : it->second) + " (participant " +
+           participant + ")";
+  }
+  // The peer of the remote endpoint of that kind discovered last on `topic`.
+  std::string LatestPeerOn(const std::string& topic, bool writer) {
+    std::string participant;
+    {
+      std::lock_guard lock(mu_);
+      uint64_t latest = 0;
+      for (const auto& [guid, e] : by_guid_) {
+        if (!e.local && e.writer == writer && e.topic == topic && e.order > latest) {
+          latest = e.order;
+          participant = e.participant;
+        }
+      }
     }
-    return "";
+    return participant.empty() ? "" : Peer(participant);
   }
 
  private:
-  static constexpr size_t kMaxEndpoints = 4096;
+  static constexpr size_t kMaxEntries = 4096;
   std::mutex mu_;
-  std::map<std::string, std::string> by_guid_;
+  uint64_t order_ = 0;
+  std::map<std::string, Endpoint> by_guid_;
+  std::map<std::string, std::string> subjects_;  // GUID prefix -> certificate subject
 };
 
 class DiscoveryNotes : public dds::DomainParticipantListener {
  public:
-  void on_publisher_discovery(dds::DomainParticipant*,
-                              eprosima::fastrtps::rtps::WriterDiscoveryInfo&& info) override {
-    RemoteEndpoints::Get().Note(info.info.guid(),
-                                "writer on " + std::string(info.info.topicName().c_str()));
+  void on_participant_discovery(
+      dds::DomainParticipant*, eprosima::fastrtps::rtps::ParticipantDiscoveryInfo&& info) override {
+    using eprosima::fastrtps::rtps::DataHolderHelper;
+    if (const std::string* subject =
+            DataHolderHelper::find_property_value(info.info.identity_token_, "dds.cert.sn")) {
+      DiscoveredEndpoints::Get().NoteParticipant(info.info.m_guid.guidPrefix, *subject);
+    }
   }
-  void on_subscriber_discovery(dds::DomainParticipant*,
+  void on_publisher_discovery(dds::DomainParticipant* p,
+                              eprosima::fastrtps::rtps::WriterDiscoveryInfo&& info) override {
+    DiscoveredEndpoints::Endpoint e;
+    e.local = p != nullptr && info.info.guid().guidPrefix == p->guid().guidPrefix;
+    e.writer = true;
+    e.topic = info.info.topicName().c_str();
+    DiscoveredEndpoints::Get().Note(info.info.guid(), std::move(e));
+  }
+  void on_subscriber_discovery(dds::DomainParticipant* p,
                                eprosima::fastrtps::rtps::ReaderDiscoveryInfo&& info) override {
-    RemoteEndpoints::Get().Note(info.info.guid(),
-                                "reader on " + std::string(info.info.topicName().c_str()));
+    DiscoveredEndpoints::Endpoint e;
+    e.local = p != nullptr && info.info.guid().guidPrefix == p->guid().guidPrefix;
+    e.writer = false;
+    e.topic = info.info.topicName().c_str();
+    DiscoveredEndpoints::Get().Note(info.info.guid(), std::move(e));
   }
 };
+
+// Fast DDS 2.9 logs "Security manager returns an error for reader G" when
+// the security manager refuses to pair a discovered remote writer with
+// local reader G (the two sides' endpoint security attributes differ, or
+// the peer's permissions do not grant the topic), and "... for writer G"
+// for a remote reader refused by local writer G; for its built-in
+// endpoints G is the remote one. `rest` is the text after "for ".
+std::string EndpointRefusalReason(const std::string& rest) {
+  std::istringstream words(rest);
+  std::string kind, guid;
+  words >> kind >> guid;
+  const bool writer = kind == "writer";
+  DiscoveredEndpoints::Endpoint e;
+  if (!DiscoveredEndpoints::Get().Find(guid, &e)) {
+    return "refused to match a " + kind + " (" + guid +
+           ") with a peer's endpoint: their security attributes (governance) or the peer's "
+           "permissions do not match";
+  }
+  if (!e.local) {
+    return "refused the " + std::string(writer ? "writer" : "reader") + " on " + e.topic + " of " +
+           DiscoveredEndpoints::Get().Peer(e.participant) +
+           ": its security attributes (governance) or permissions do not match this side's";
+  }
+  // This process's endpoint refused the peer's of the other kind.
+  // Fast DDS does not say which peer's endpoint it refused: the one
+  // discovered last on the topic is named, as the likely one.
+  const std::string peer = DiscoveredEndpoints::Get().LatestPeerOn(e.topic, !writer);
+  const std::string kind_there = writer ? "reader" : "writer";
+  const std::string who =
+      peer.empty() ? "" : "; the latest " + kind_there + " discovered on it: " + peer;
+  if (writer) {
+    return "refused a remote reader on " + e.topic +
+           ": the peer may not subscribe to this topic (its permissions do not grant it, or its "
+           "governance does not protect the topic as this side's does)" +
+           who;
+  }
+  return "refused a remote writer on " + e.topic +
+         ": the peer may not publish on this topic (its permissions do not grant it, or its "
+         "governance does not protect the topic as this side's does: a DDS stack that skipped "
+         "its own access-control check)" +
+         who;
+}
+
+std::mutex& SinkMutex() {
+  static std::mutex* mu = new std::mutex();
+  return *mu;
+}
+std::function<void(bool, const std::string&)>& Sink() {
+  static auto* sink = new std::function<void(bool, const std::string&)>();
+  return *sink;
+}
+
+void Emit(bool is_error, const std::string& line) {
+  std::lock_guard lock(SinkMutex());
+  if (Sink()) {
+    Sink()(is_error, line);
+    return;
+  }
+  std::fprintf(stderr, "%s\n", line.c_str());
+  std::fflush(stderr);
+}
 
 class SecurityLogConsumer : public dds::LogConsumer {
  public:
@@ -147,23 +269,36 @@ class SecurityLogConsumer : public dds::LogConsumer {
         (!security || e.message.find("No key material yet") != std::string::npos)) {
       return;
     }
-    const char* kind = e.kind == dds::Log::Kind::Error ? "error" : "warning";
+    const bool is_error = e.kind == dds::Log::Kind::Error;
+    const char* kind = is_error ? "error" : "warning";
     std::string reason = SecurityRefusalReason(e.message);
-    if (!reason.empty() &&
-        e.message.find("Security manager returns an error for") != std::string::npos) {
-      const std::string endpoint = RemoteEndpoints::Get().Find(e.message);
-      if (!endpoint.empty()) reason += " (the peer's " + endpoint + ")";
+    // A refused remote endpoint, named by its GUID: its topic and its peer.
+    static const char* kRemoteChecks[] = {"Error checking create remote writer ",
+                                          "Error checking create remote reader "};
+    for (const char* check : kRemoteChecks) {
+      const size_t at = e.message.find(check);
+      if (reason.empty() || at == std::string::npos) continue;
+      std::istringstream words(e.message.substr(at + std::strlen(check)));
+      std::string guid;
+      words >> guid;
+      DiscoveredEndpoints::Endpoint ep;
+      if (DiscoveredEndpoints::Get().Find(guid, &ep)) {
+        reason += " (the " + std::string(ep.writer ? "writer" : "reader") + " on " + ep.topic +
+                  " of " + DiscoveredEndpoints::Get().Peer(ep.participant) + ")";
+      }
     }
+    char line[4096];
     if (!reason.empty()) {
-      std::fprintf(stderr, "pn4d security: %s [Fast DDS %s %s: %s]\n", reason.c_str(),
-                   category.c_str(), kind, e.message.c_str());
+      std::snprintf(line, sizeof(line), "pn4d security: %s [Fast DDS %s %s: %s]", reason.c_str(),
+                    category.c_str(), kind, e.message.c_str());
     } else if (security) {
-      std::fprintf(stderr, "pn4d security: Fast DDS %s %s: %s\n", category.c_str(), kind,
-                   e.message.c_str());
+      std::snprintf(line, sizeof(line), "pn4d security: Fast DDS %s %s: %s", category.c_str(), kind,
+                    e.message.c_str());
     } else {
-      std::fprintf(stderr, "Fast DDS %s %s: %s\n", category.c_str(), kind, e.message.c_str());
+      std::snprintf(line, sizeof(line), "Fast DDS %s %s: %s", category.c_str(), kind,
+                    e.message.c_str());
     }
-    std::fflush(stderr);
+    Emit(is_error, line);
   }
 };
 
@@ -234,6 +369,11 @@ dds::DomainParticipantListener* SecurityDiscoveryListener() {
   return listener;
 }
 
+void SetSecurityLogSink(std::function<void(bool is_error, const std::string& line)> sink) {
+  std::lock_guard lock(SinkMutex());
+  Sink() = std::move(sink);
+}
+
 void InstallSecurityLog() {
   static std::once_flag once;
   std::call_once(once, [] {
@@ -274,12 +414,6 @@ std::string SecurityRefusalReason(const std::string& m) {
       {"Error verifying signature",
        "refused: a signed document (governance or permissions) does not verify (edited after "
        "signing, or signed by another CA)"},
-      {"Security manager returns an error for writer",
-       "refused a remote writer: the peer may not publish on this topic (its permissions, or its "
-       "governance, do not match)"},
-      {"Security manager returns an error for reader",
-       "refused a remote reader: the peer may not subscribe to this topic (its permissions, or its "
-       "governance, do not match)"},
       {"Error checking create remote writer",
        "refused a remote writer: the peer's permissions do not allow it to publish on this topic"},
       {"Error checking create remote reader",
@@ -293,6 +427,10 @@ std::string SecurityRefusalReason(const std::string& m) {
   };
   for (const auto& r : kReasons) {
     if (m.find(r.fastdds) != std::string::npos) return r.reason;
+  }
+  static const std::string kPairing = "Security manager returns an error for ";
+  if (const size_t at = m.find(kPairing); at != std::string::npos) {
+    return EndpointRefusalReason(m.substr(at + kPairing.size()));
   }
   return "";
 }

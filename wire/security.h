@@ -10,6 +10,7 @@
 
 #include <fastdds/dds/domain/DomainParticipantListener.hpp>
 #include <fastdds/dds/domain/qos/DomainParticipantQos.hpp>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -31,16 +32,24 @@ std::vector<std::string> SecurityIdentities(const std::string& dir);
 // properties to `qos`. Every missing piece is named with its path.
 Status ApplySecurity(const SecurityOptions& opt, eprosima::fastdds::dds::DomainParticipantQos* qos);
 
-// Makes Fast DDS's security errors visible and clear: each becomes one line
-// on stderr, "pn4d security: <what was refused and why> [Fast DDS: ...]".
-// Other Fast DDS errors and warnings are printed as Fast DDS prints them.
-// Idempotent; called by CreateParticipant for secure participants.
+// Makes Fast DDS's security errors visible and clear: each becomes one line,
+// "pn4d security: <what was refused and why> [Fast DDS: ...]", given to the
+// sink (SetSecurityLogSink; stderr without one). Other Fast DDS errors and
+// warnings are passed on as Fast DDS words them. Idempotent; called by
+// CreateParticipant for secure participants.
 void InstallSecurityLog();
 
+// Where the lines of InstallSecurityLog go: `sink(is_error, line)`, called
+// on Fast DDS's logging thread (pn4d-serve hands them to its spdlog log).
+// Empty: stderr. Call before the first secure participant is created.
+void SetSecurityLogSink(std::function<void(bool is_error, const std::string& line)> sink);
+
 // The participant listener CreateParticipant gives a secure participant:
-// it notes each remote endpoint's topic, so that the refusal line for a
-// remote endpoint (which Fast DDS names by GUID only) names its topic. It
-// overrides no status callback. Lives as long as the process.
+// it notes each discovered endpoint's topic, whether it is this process's
+// or a peer's, and each peer's certificate subject (its identity token), so
+// that a refusal line, in which Fast DDS names one endpoint by GUID only,
+// names the topic, the direction and the peer. It overrides no status
+// callback. Lives as long as the process.
 eprosima::fastdds::dds::DomainParticipantListener* SecurityDiscoveryListener();
 
 // The plain-words reason for a Fast DDS security log message, or "" when

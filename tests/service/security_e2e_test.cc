@@ -384,9 +384,10 @@ TEST_F(SecurityE2E, BadCredentialsAreRefusedWithAClearLineOnTheService) {
   // A valid robot asking to publish on a service-only topic. Its own stack
   // refuses the writer (the line is the robot's: "refused a writer of this
   // process ... pn4d/replicas topic not found in allow rule"). A stack that
-  // skips that check (the lax governance) makes it, and the service never
-  // matches it, so the fake replica never joins the fleet; Fast DDS 2.9
-  // logs nothing on the service for it (docs/design/security.md).
+  // skips that check (the lax governance) makes it; the service's security
+  // manager refuses to pair it with the service's pn4d/replicas reader,
+  // says so in the service's log naming the topic and the robot's
+  // certificate, and the fake replica never joins the fleet.
   {
     Status st;
     RawWriter honest(domain_, *pki_, "robot-1", names.replicas, &st);
@@ -396,7 +397,12 @@ TEST_F(SecurityE2E, BadCredentialsAreRefusedWithAClearLineOnTheService) {
     Status st;
     RawWriter w(domain_, *pki_ + "/test/lax", "robot-1", names.replicas, &st);
     ASSERT_TRUE(st.ok()) << st.message();
-    std::this_thread::sleep_for(std::chrono::milliseconds(2000));
+    // One line in the service's own (spdlog) log, at Fast DDS's level.
+    EXPECT_TRUE(ServiceLogged(
+        {"] [error] pn4d security: refused a remote writer on pn4d/replicas",
+         "may not publish on this topic", "discovered on it: /CN=robot-1 (participant "},
+        20000))
+        << serve_->Log();
     w.writer()->write(&fake);
     std::this_thread::sleep_for(std::chrono::milliseconds(1500));
     EXPECT_EQ(w.matched(), 0);
