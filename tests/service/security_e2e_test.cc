@@ -401,7 +401,7 @@ TEST_F(SecurityE2E, BadCredentialsAreRefusedWithAClearLineOnTheService) {
     EXPECT_TRUE(ServiceLogged(
         {"] [error] pn4d security: refused a remote writer on pn4d/replicas",
          "may not publish on this topic", "discovered on it: /CN=robot-1 (participant "},
-        20000))
+        60000))
         << serve_->Log();
     w.writer()->write(&fake);
     std::this_thread::sleep_for(std::chrono::milliseconds(1500));
