@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Sets up and runs every test: installs the Debian packages, builds
-# (Release, -Wall -Wextra -Werror), checks formatting, runs ctest. Tests that
+# (Release, -Wall -Wextra -Werror), checks formatting, runs ctest, and
+# with PN4D_CONTAINER_TEST=1 builds and runs the container image. Tests that
 # open DDS participants run inside private network namespaces (ctest wraps
 # them with scripts/netns-exec.sh).
 set -euo pipefail
@@ -11,6 +12,11 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$root/scripts/build.sh"
 cd "${PN4D_BUILD_DIR:-$root/build}"
 ctest --output-on-failure -j "${PN4D_TEST_JOBS:-2}" --timeout 600
+# PN4D_CONTAINER_TEST=1: then the container image, built from this checkout
+# and run as an operator would (docs/deploy.md, section 7): the compose
+# fleet, a replica killed and restarted, the Kubernetes Deployment under
+# podman. About 20 minutes cold; not yet on in CI (section 7 says why).
+if [ "${PN4D_CONTAINER_TEST:-0}" = 1 ]; then "$root/scripts/container-test.sh"; fi
 # Opt-in: each libFuzzer harness for this many seconds (scripts/fuzz.sh;
 # a clang build of its own, docs/design/hostile-input.md has the cost).
 if [ -n "${PN4D_CI_FUZZ_SECONDS:-}" ]; then "$root/scripts/fuzz.sh" "$PN4D_CI_FUZZ_SECONDS"; fi

@@ -246,8 +246,13 @@ bool Pipeline::NextFrame(Session* s, FramePtr* frame) {
     if (w.adopted) {
       // The overlap of a hand-over: the replica the stream came from
       // labelled these. The first later frame ends it, so that a seq that
-      // steps back afterwards resets as in an uninterrupted session.
-      if ((*frame)->episode_id == w.adopted_episode && (*frame)->seq <= w.adopted_through_seq) {
+      // steps back afterwards resets as in an uninterrupted session. Later
+      // in source time is later too: a robot that starts its episode again
+      // (seq 0, the same episode id) after the hand-over sends frames
+      // stamped after the sender's last, and they are new.
+      const bool stamped = w.adopted_through_stamp_ns != 0 && (*frame)->source_stamp_ns != 0;
+      if ((*frame)->episode_id == w.adopted_episode && (*frame)->seq <= w.adopted_through_seq &&
+          (!stamped || (*frame)->source_stamp_ns <= w.adopted_through_stamp_ns)) {
         continue;
       }
       w.adopted = false;
@@ -455,6 +460,7 @@ void Pipeline::ApplyAdoption(Session* s, const msg::StreamState& state) {
     }
     w.adopted_through_seq = state.last_seq();
     w.adopted_episode = state.last_episode();
+    w.adopted_through_stamp_ns = state.last_source_stamp_ns();
     w.pending_failover.clear();
     totals_.streams_adopted.fetch_add(1, std::memory_order_relaxed);
     spdlog::info("stream '{}': continues from replica '{}' after seq {} ({} frames of state)",

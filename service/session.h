@@ -134,6 +134,7 @@ class Session : public std::enable_shared_from_this<Session> {
     bool adopted = false;
     uint64_t adopted_through_seq = 0;
     uint64_t adopted_episode = 0;
+    int64_t adopted_through_stamp_ns = 0;  // the sender's last source stamp; 0: none
     // Non-empty: the next label is STATUS_SESSION_RESET_FAILOVER, saying this.
     std::string pending_failover;
     // Non-empty: the next label's status_detail (a restore from a snapshot).

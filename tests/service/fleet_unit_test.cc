@@ -976,6 +976,35 @@ TEST_F(FleetPipeline, AfterAnAdoptionASeqStepBackResetsAsInAnUninterruptedSessio
   EXPECT_EQ(step_back.frame_index(), 0u);
 }
 
+// A robot that starts its episode again right after a hand-over (seq 0,
+// the same episode id: `pn4d replay` run twice) sends frames that look like
+// the hand-over's overlap by seq alone; their source stamps are later than
+// the sender's last, so they are new frames, labelled, the first as a reset.
+// Frames of the overlap (stamped up to the sender's last) are still dropped.
+// Before, every one of them was dropped unlabelled (the compose fleet's
+// rejoin: 0 of 128 frames of the adopted streams labelled).
+TEST_F(FleetPipeline, AfterAnAdoptionARestartedEpisodeIsLabelledTheOverlapIsNot) {
+  const std::string id = "robot-1";
+  std::unique_ptr<msg::StreamState> state =
+      std::make_unique<msg::StreamState>(ServedByAThenHandedOver(id, 5, &sink_a_));
+  ASSERT_EQ(state->last_seq(), 4u);
+  Pipeline b(*model_, Options("replica-b"), &sink_b_, &log_);
+  b.Start();
+  b.Adopt(std::move(state));
+  b.Submit(MakeFrame(id, 3));  // the overlap: replica-a labelled it
+  for (uint64_t seq = 0; seq < 3; ++seq) {
+    FramePtr f = MakeFrame(id, seq);
+    f->source_stamp_ns += 1'000'000;  // the episode again, later
+    b.Submit(std::move(f));
+  }
+  ASSERT_TRUE(sink_b_.WaitFor(id, 3, 2000)) << "the restarted episode got no labels";
+  const std::vector<msg::FrameLabels> labels = sink_b_.Of(id);
+  ASSERT_EQ(labels.size(), 3u);
+  for (size_t i = 0; i < labels.size(); ++i) EXPECT_EQ(labels[i].seq(), i);
+  EXPECT_EQ(labels[0].status(), msg::STATUS_SESSION_RESET_SEQ);
+  EXPECT_EQ(labels[0].frame_index(), 0u);
+}
+
 TEST_F(FleetPipeline, RefusalLabelsNameTheReplicaToo) {
   PipelineOptions o = Options("replica-b");
   o.max_sessions = 1;
