@@ -89,15 +89,8 @@ cleanup() {
 trap cleanup EXIT
 "$bin/pn4d-serve" -c "$out/serve.textproto" --log-level warn > "$out/serve.log" 2>&1 &
 serve=$!
-(
-  t0=$(date +%s%N)
-  while [ -r "/proc/$serve/status" ]; do  # seconds since start, VmRSS KiB
-    rss=$(awk '/^VmRSS:/ {print $2}' "/proc/$serve/status" 2>/dev/null || true)
-    ms=$((($(date +%s%N) - t0) / 1000000))
-    [ -n "$rss" ] && echo "$((ms / 1000)).$((ms % 1000 / 100)) $rss"
-    sleep 1
-  done
-) > "$out/rss.tsv" &
+source "$(dirname "${BASH_SOURCE[0]}")/lib/rss-sampler.bash"
+sample_rss "$serve" "$out/rss.tsv"  # seconds since start, VmRSS KiB
 sampler=$!
 
 metric() {  # metric NAME: the sum of its series in /metrics, or empty
