@@ -40,6 +40,21 @@ void Limit(int max_instances, int depth, Qos* qos) {
   rl.allocated_samples = std::min(rl.max_samples, 64);
 }
 
+// The bytes per period that AddFilteredFlowController gives `qos`.
+uint32_t FilteredFlowBytes(const dds::DomainParticipantQos& qos) {
+  uint32_t smallest = 0;
+  const auto& transports = qos.transport();
+  if (transports.use_builtin_transports) {
+    smallest = eprosima::fastdds::rtps::UDPv4TransportDescriptor().maxMessageSize;
+  }
+  for (const auto& t : transports.user_transports) {
+    if (smallest == 0 || t->max_message_size() < smallest) smallest = t->max_message_size();
+  }
+  if (smallest == 0) smallest = eprosima::fastdds::rtps::UDPv4TransportDescriptor().maxMessageSize;
+  // A transport of small messages still leaves fragments of some size.
+  return std::max(smallest, 2 * kFilterInfoRoom) - kFilterInfoRoom;
+}
+
 }  // namespace
 
 proto::DdsQos DefaultInputQos() { return Make(false, 5, false); }
@@ -70,20 +85,6 @@ dds::DataReaderQos ReaderQos(const proto::DdsQos& q, int max_instances) {
   Apply(q, &qos);
   Limit(max_instances, q.depth(), &qos);
   return qos;
-}
-
-uint32_t FilteredFlowBytes(const dds::DomainParticipantQos& qos) {
-  uint32_t smallest = 0;
-  const auto& transports = qos.transport();
-  if (transports.use_builtin_transports) {
-    smallest = eprosima::fastdds::rtps::UDPv4TransportDescriptor().maxMessageSize;
-  }
-  for (const auto& t : transports.user_transports) {
-    if (smallest == 0 || t->max_message_size() < smallest) smallest = t->max_message_size();
-  }
-  if (smallest == 0) smallest = eprosima::fastdds::rtps::UDPv4TransportDescriptor().maxMessageSize;
-  // A transport of small messages still leaves fragments of some size.
-  return std::max(smallest, 2 * kFilterInfoRoom) - kFilterInfoRoom;
 }
 
 uint32_t MaxFilteredSampleBytes(const dds::DomainParticipantQos& qos) {

@@ -44,8 +44,6 @@ inline constexpr uint32_t kFilterInfoRoom = 4096;
 // 60 MB/s through each writer that uses it), its bytes per period the
 // smallest message size of `qos`'s transports less kFilterInfoRoom.
 void AddFilteredFlowController(eprosima::fastdds::dds::DomainParticipantQos* qos);
-// The bytes per period that AddFilteredFlowController gives `qos`.
-uint32_t FilteredFlowBytes(const eprosima::fastdds::dds::DomainParticipantQos& qos);
 // The largest serialised sample that a synchronous writer whose readers
 // filter on its side can send over `qos`'s transports: one datagram, with
 // room for the filter's inline QoS (samples over it would be fragmented,
