@@ -5,6 +5,7 @@ find_path(PN4D_CONCURRENTQUEUE_DIR concurrentqueue/blockingconcurrentqueue.h REQ
 add_library(pn4d_service STATIC
   stream_ownership.cc
   label_gate.cc
+  instance_releaser.cc
   fleet_membership.cc
   fleet_controller.cc
   serve_config.cc

@@ -256,6 +256,7 @@ DdsService::DdsService(const proto::ServeConfig& config, RateLimitedLog* log)
 
 DdsService::~DdsService() {
   CloseReaders();
+  releaser_.reset();  // before its writer goes
   wire::DeleteParticipant(participant_);
 }
 
@@ -330,6 +331,14 @@ Status DdsService::OpenWriters() {
   };
   PN4D_RETURN_IF_ERROR(
       writer(names_.labels, config_.labels_qos(), max_instances_, &labels_writer_));
+  // Unkeyed labels (ROS naming) have no instances to release. A
+  // transient-local writer keeps acknowledged labels in its history, where
+  // no unregistration is safe in Fast DDS 2.9 (service/instance_releaser.h):
+  // its streams keep their instances, max_instances_ of them.
+  if (names_.labels.keyed && !config_.labels_qos().transient_local()) {
+    releaser_ = std::make_unique<InstanceReleaser>(
+        labels_writer_, [this](const std::string& id) { return UnregisterLabels(id); });
+  }
   if (ownership_ != nullptr) {
     PN4D_RETURN_IF_ERROR(wire::RegisterFleetFilter(participant_));
     // One sample per moving stream, reliable so it always arrives.
@@ -490,18 +499,33 @@ void DdsService::CloseReaders() {
   listeners_.clear();
 }
 
+bool DdsService::WriteLabel(const msg::FrameLabels& label) {
+  auto write = [&] { return labels_writer_->write(const_cast<msg::FrameLabels*>(&label)); };
+  return releaser_ != nullptr ? releaser_->Write(label.stream_id(), write) : write();
+}
+
 bool DdsService::PublishLabel(const msg::FrameLabels& label) {
   if (gate_ != nullptr) return gate_->Route(label, SteadyNs());
-  return labels_writer_->write(const_cast<msg::FrameLabels*>(&label));
+  return WriteLabel(label);
 }
 
 void DdsService::StreamEnded(const std::string& stream_id) {
   if (gate_ != nullptr) gate_->Forget(stream_id);
-  if (!names_.labels.keyed) return;  // no instances to release
+  // Frees the writer's instance slot once that is safe (InstanceReleaser);
+  // labels already written stay queued.
+  if (releaser_ != nullptr) releaser_->Release(stream_id);
+}
+
+bool DdsService::UnregisterLabels(const std::string& stream_id) {
   msg::FrameLabels key;
   key.stream_id(stream_id);
-  // Frees the writer's instance slot; labels already written stay queued.
-  labels_writer_->unregister_instance(&key, dds::HANDLE_NIL);
+  const ReturnCode_t rc = labels_writer_->unregister_instance(&key, dds::HANDLE_NIL);
+  if (rc == ReturnCode_t::RETCODE_OK) return true;
+  log_->Warn(Problem::kPublish, "stream '" + stream_id +
+                                    "': its labels instance could not be released "
+                                    "(unregister_instance returned " +
+                                    std::to_string(rc()) + ")");
+  return false;
 }
 
 void DdsService::EnableFleet(StreamOwnership* ownership, msg::ReplicaAnnounce announce) {
@@ -513,9 +537,7 @@ void DdsService::EnableFleet(StreamOwnership* ownership, msg::ReplicaAnnounce an
     gate_ = std::make_unique<LabelGate>(
         ownership_, static_cast<size_t>(f.standby_retain_frames()),
         int64_t{1'000'000} * (f.handover_grace_ms() + f.handover_timeout_ms()),
-        [this](const msg::FrameLabels& label) {
-          return labels_writer_->write(const_cast<msg::FrameLabels*>(&label));
-        });
+        [this](const msg::FrameLabels& label) { return WriteLabel(label); });
   }
 }
 

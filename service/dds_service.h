@@ -29,6 +29,7 @@
 #include "pn4d_telemetry.h"
 #include "service/batch_service.h"
 #include "service/fleet_membership.h"
+#include "service/instance_releaser.h"
 #include "service/label_gate.h"
 #include "service/label_sink.h"
 #include "service/pipeline.h"
@@ -104,6 +105,10 @@ class DdsService : public LabelSink, public BatchReplySink {
   eprosima::fastdds::dds::Topic* MakeTopic(const std::string& name, const std::string& type);
   // Whether this replica serves the stream now; counts the frames it drops.
   bool Serves(const std::string& stream_id, int64_t now_ns);
+  // A label on the labels writer (through the releaser when there is one).
+  bool WriteLabel(const msg::FrameLabels& label);
+  // The releaser's unregistration of a stream's labels instance.
+  bool UnregisterLabels(const std::string& stream_id);
   // The input types with their sample bounds, registered before the rest.
   Status RegisterBoundedTypes();
 
@@ -119,6 +124,7 @@ class DdsService : public LabelSink, public BatchReplySink {
   eprosima::fastdds::dds::Publisher* publisher_ = nullptr;
   eprosima::fastdds::dds::Subscriber* subscriber_ = nullptr;
   eprosima::fastdds::dds::DataWriter* labels_writer_ = nullptr;
+  std::unique_ptr<InstanceReleaser> releaser_;  // keyed labels only
   eprosima::fastdds::dds::DataWriter* telemetry_writer_ = nullptr;
   eprosima::fastdds::dds::DataWriter* state_writer_ = nullptr;
   eprosima::fastdds::dds::ContentFilteredTopic* frames_filter_ = nullptr;

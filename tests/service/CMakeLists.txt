@@ -115,3 +115,9 @@ target_compile_definitions(security_e2e_test PRIVATE PN4D_SERVE_BIN="$<TARGET_FI
 add_executable(pn4d-hostile-peer hostile_peer.cc)
 target_link_libraries(pn4d-hostile-peer PRIVATE pn4d_clients pn4d_wire CLI11::CLI11)
 set_target_properties(pn4d-hostile-peer PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
+
+# The labels writer's instances of ended streams, freed while readers
+# acknowledge (service/instance_releaser.h), over real DDS.
+pn4d_add_netns_test(NAME instance_releaser_test TIMEOUT 120
+  SOURCES instance_releaser_test.cc
+  LIBS pn4d_service pn4d_service_testing)

@@ -1,0 +1,83 @@
+// InstanceReleaser: frees a keyed DataWriter's instance of each stream that
+// ended, at a moment when doing so cannot corrupt the writer's history.
+//
+// Why not unregister_instance at once: Fast DDS 2.9 (StatefulWriter::
+// check_acked_status) tells the DataWriter of the changes every reader has
+// acknowledged by walking its history backwards with an iterator; for an
+// unregistration it removes that instance's earlier changes as well
+// (DataWriterHistory::remove_instance_changes). When those are still in the
+// history, i.e. in the same acknowledgement as the unregistration, as a
+// stream's last label and its unregistration usually are, the removal
+// shifts the history under the iterator: later changes are skipped, never
+// removed, and their instances never freed. Measured (scripts/churn.sh):
+// after ~2,300 distinct streams, the labels writer had no free instance
+// and every label of a new stream failed (docs/design/hostile-input.md).
+//
+// So an ended stream waits here until every change written before it ended
+// has been acknowledged by every matched reader (DataWriter::
+// wait_for_acknowledgments): its earlier changes have then left a volatile
+// writer's history, and its unregistration, acknowledged later, removes
+// only itself. A stream written again before that (it came back) is no
+// longer pending. Writes of a stream and its unregistration are serialised
+// by one mutex, so an unregistration never follows a change that was
+// written after the acknowledgement it relies on.
+//
+// Thread-safety: Write and Release from any thread; one background thread
+// waits and unregisters. The writer outlives the releaser.
+#pragma once
+
+#include <fastdds/dds/publisher/DataWriter.hpp>
+
+#include <atomic>
+#include <condition_variable>
+#include <cstdint>
+#include <functional>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <unordered_map>
+
+namespace pn4d::service {
+
+class InstanceReleaser {
+ public:
+  // `unregister(stream_id)` unregisters that stream's instance on `writer`
+  // and returns whether it did; it runs on the releaser's thread, with the
+  // write mutex held.
+  InstanceReleaser(eprosima::fastdds::dds::DataWriter* writer,
+                   std::function<bool(const std::string&)> unregister, int64_t round_ms = 100);
+  ~InstanceReleaser();  // stops the thread; pending streams stay registered
+  InstanceReleaser(const InstanceReleaser&) = delete;
+  InstanceReleaser& operator=(const InstanceReleaser&) = delete;
+
+  // Runs `write` (a write of `stream_id`'s sample on the writer) with the
+  // write mutex held; the stream is no longer pending.
+  bool Write(const std::string& stream_id, const std::function<bool()>& write);
+  // `stream_id` ended: unregister its instance once that is safe.
+  void Release(const std::string& stream_id);
+
+  size_t pending() const;
+  uint64_t released() const { return released_.load(std::memory_order_relaxed); }
+  uint64_t failed() const { return failed_.load(std::memory_order_relaxed); }
+  // Rounds in which a reader still had unacknowledged changes.
+  uint64_t rounds_waited() const { return rounds_waited_.load(std::memory_order_relaxed); }
+
+ private:
+  void Loop();
+
+  eprosima::fastdds::dds::DataWriter* writer_;
+  std::function<bool(const std::string&)> unregister_;
+  const int64_t round_ms_;
+  mutable std::mutex mu_;
+  std::condition_variable wake_;
+  bool stop_ = false;
+  uint64_t round_ = 0;
+  // Pending stream -> the round during which it ended.
+  std::unordered_map<std::string, uint64_t> pending_;
+  std::atomic<uint64_t> released_{0};
+  std::atomic<uint64_t> failed_{0};
+  std::atomic<uint64_t> rounds_waited_{0};
+  std::thread thread_;
+};
+
+}  // namespace pn4d::service

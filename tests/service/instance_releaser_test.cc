@@ -1,0 +1,186 @@
+// InstanceReleaser over real Fast DDS: a keyed writer with room for 16
+// instances serves hundreds of streams that come and go, each ended by the
+// releaser, while reliable readers acknowledge, leave and join. Unregistering
+// each stream right after its last label instead (what the service did
+// before) leaves the writer without a free instance after a few hundred
+// streams (Fast DDS 2.9, service/instance_releaser.h).
+#include "service/instance_releaser.h"
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <chrono>
+#include <fastdds/dds/domain/DomainParticipant.hpp>
+#include <fastdds/dds/publisher/DataWriter.hpp>
+#include <fastdds/dds/publisher/Publisher.hpp>
+#include <fastdds/dds/subscriber/DataReader.hpp>
+#include <fastdds/dds/subscriber/DataReaderListener.hpp>
+#include <fastdds/dds/subscriber/SampleInfo.hpp>
+#include <fastdds/dds/subscriber/Subscriber.hpp>
+#include <fastdds/dds/topic/Topic.hpp>
+#include <memory>
+#include <string>
+#include <thread>
+
+#include "pn4d_labels.h"
+#include "tests/service/serve_process.h"
+#include "wire/participant.h"
+#include "wire/qos.h"
+#include "wire/topic_names.h"
+
+namespace pn4d::service {
+namespace {
+
+namespace dds = eprosima::fastdds::dds;
+
+constexpr int kInstances = 16;
+
+struct Peer {
+  dds::DomainParticipant* participant = nullptr;
+  dds::Topic* topic = nullptr;
+  explicit Peer(const std::string& profile) {
+    wire::ParticipantOptions o;
+    o.domain_id = testing::TestDomain();
+    o.profiles_file = testing::ProfilesFile();
+    o.profile = profile;
+    EXPECT_TRUE(wire::CreateParticipant(o, &participant).ok());
+    const wire::ServiceNames names = wire::ResolveNames(proto::ServeTopics());
+    EXPECT_TRUE(wire::RegisterTypes(participant, names).ok());
+    topic =
+        participant->create_topic(names.labels.topic, names.labels.type, dds::TOPIC_QOS_DEFAULT);
+  }
+  ~Peer() { wire::DeleteParticipant(participant); }
+};
+
+// A reliable labels subscriber that takes (and so acknowledges) everything.
+class Subscriber : public dds::DataReaderListener {
+ public:
+  explicit Subscriber(const std::string& profile) : peer_(profile) {
+    dds::Subscriber* sub = peer_.participant->create_subscriber(dds::SUBSCRIBER_QOS_DEFAULT);
+    reader_ =
+        sub->create_datareader(peer_.topic, wire::ReaderQos(wire::DefaultLabelsQos(), 4096), this);
+    EXPECT_NE(reader_, nullptr);
+  }
+  ~Subscriber() override { reader_->set_listener(nullptr); }
+  void on_data_available(dds::DataReader* reader) override {
+    msg::FrameLabels label;
+    dds::SampleInfo info;
+    while (reader->take_next_sample(&label, &info) == ReturnCode_t::RETCODE_OK) {
+      if (info.valid_data) labels_.fetch_add(1);
+    }
+  }
+  int labels() const { return labels_.load(); }
+
+ private:
+  Peer peer_;
+  dds::DataReader* reader_ = nullptr;
+  std::atomic<int> labels_{0};
+};
+
+bool WaitMatched(dds::DataWriter* w, size_t n) {
+  for (int i = 0; i < 1000; ++i) {
+    // (get_matched_subscriptions is unsupported in Fast DDS 2.9.)
+    dds::PublicationMatchedStatus status;
+    w->get_publication_matched_status(status);
+    if (static_cast<size_t>(status.current_count) == n) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return false;
+}
+
+std::string StreamId(int wave, int i) {
+  std::string id = "robot-";
+  id += std::to_string(wave);
+  id += '-';
+  id += std::to_string(i);
+  return id;
+}
+
+class InstanceReleaserDds : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(InstanceReleaserDds, StreamsThatComeAndGoNeverRunTheWriterOutOfInstances) {
+  Peer peer(GetParam());
+  dds::Publisher* pub = peer.participant->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
+  dds::DataWriter* writer =
+      pub->create_datawriter(peer.topic, wire::WriterQos(wire::DefaultLabelsQos(), kInstances));
+  ASSERT_NE(writer, nullptr);
+  InstanceReleaser releaser(
+      writer,
+      [writer](const std::string& id) {
+        msg::FrameLabels key;
+        key.stream_id(id);
+        return writer->unregister_instance(&key, dds::HANDLE_NIL) == ReturnCode_t::RETCODE_OK;
+      },
+      20);
+  auto stays = std::make_unique<Subscriber>(GetParam());
+  ASSERT_TRUE(WaitMatched(writer, 1));
+  std::unique_ptr<Subscriber> comes_and_goes;
+
+  constexpr int kWaves = 40, kPerWave = 8, kLabels = 4;
+  int failed = 0, written = 0;
+  for (int wave = 0; wave < kWaves; ++wave) {
+    // Every fifth wave a second subscriber joins, and the next one it leaves
+    // (with unacknowledged labels, as a robot that powers off).
+    if (wave % 5 == 0) {
+      comes_and_goes = std::make_unique<Subscriber>(GetParam());
+      ASSERT_TRUE(WaitMatched(writer, 2)) << "wave " << wave;
+    }
+    for (int i = 0; i < kPerWave; ++i) {
+      msg::FrameLabels label;
+      label.stream_id(StreamId(wave, i));
+      for (int k = 0; k < kLabels; ++k) {
+        label.seq(k);
+        ++written;
+        if (!releaser.Write(label.stream_id(), [&] { return writer->write(&label); })) ++failed;
+      }
+      releaser.Release(label.stream_id());
+    }
+    if (wave % 5 == 1) comes_and_goes.reset();
+    std::this_thread::sleep_for(std::chrono::milliseconds(30));
+  }
+  EXPECT_EQ(failed, 0) << "of " << written << " labels, with room for " << kInstances
+                       << " instances";
+  for (int i = 0; i < 500 && releaser.pending() > 0; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  EXPECT_EQ(releaser.pending(), 0u);
+  EXPECT_EQ(releaser.released(), static_cast<uint64_t>(kWaves * kPerWave));
+  EXPECT_EQ(releaser.failed(), 0u);
+  // The subscriber that stayed got every label.
+  for (int i = 0; i < 500 && stays->labels() < written; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  EXPECT_EQ(stays->labels(), written);
+}
+
+TEST_P(InstanceReleaserDds, AStreamWrittenAgainBeforeItsReleaseKeepsItsInstance) {
+  Peer peer(GetParam());
+  dds::Publisher* pub = peer.participant->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
+  dds::DataWriter* writer =
+      pub->create_datawriter(peer.topic, wire::WriterQos(wire::DefaultLabelsQos(), kInstances));
+  std::atomic<int> unregistered{0};
+  // A long round: the stream is written again while its release waits.
+  InstanceReleaser releaser(
+      writer, [&](const std::string&) { return unregistered.fetch_add(1), true; }, 300);
+  msg::FrameLabels label;
+  label.stream_id("back");
+  ASSERT_TRUE(releaser.Write("back", [&] { return writer->write(&label); }));
+  releaser.Release("back");
+  EXPECT_EQ(releaser.pending(), 1u);
+  ASSERT_TRUE(releaser.Write("back", [&] { return writer->write(&label); }));
+  EXPECT_EQ(releaser.pending(), 0u);
+  std::this_thread::sleep_for(std::chrono::milliseconds(800));
+  EXPECT_EQ(unregistered.load(), 0);
+  // Ended for good, it is released.
+  releaser.Release("back");
+  for (int i = 0; i < 300 && unregistered.load() == 0; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  EXPECT_EQ(unregistered.load(), 1);
+}
+
+INSTANTIATE_TEST_SUITE_P(Transports, InstanceReleaserDds,
+                         ::testing::Values("pn4d_udp", "pn4d_default"));
+
+}  // namespace
+}  // namespace pn4d::service
