@@ -256,7 +256,8 @@ DdsService::DdsService(const proto::ServeConfig& config, RateLimitedLog* log)
 
 DdsService::~DdsService() {
   CloseReaders();
-  releaser_.reset();  // before its writer goes
+  releaser_.reset();  // before their writers go
+  state_releaser_.reset();
   wire::DeleteParticipant(participant_);
 }
 
@@ -357,6 +358,19 @@ Status DdsService::OpenWriters() {
     if (state_writer_ == nullptr) {
       return Status::IoError("cannot create a DDS writer on " + names_.stream_state.topic);
     }
+    // Each stream's state instance is freed when it ends here, as its labels'.
+    state_releaser_ =
+        std::make_unique<InstanceReleaser>(state_writer_, [this](const std::string& id) {
+          msg::StreamState key;
+          key.stream_id(id);
+          const ReturnCode_t rc = state_writer_->unregister_instance(&key, dds::HANDLE_NIL);
+          if (rc == ReturnCode_t::RETCODE_OK) return true;
+          log_->Warn(Problem::kPublish, "stream '" + id +
+                                            "': its state instance could not be released "
+                                            "(unregister_instance returned " +
+                                            std::to_string(rc()) + ")");
+          return false;
+        });
     membership_ = std::make_unique<FleetMembership>(announce_);
     PN4D_RETURN_IF_ERROR(
         membership_->Start(participant_, publisher_, subscriber_, names_.replicas));
@@ -514,6 +528,7 @@ void DdsService::StreamEnded(const std::string& stream_id) {
   // Frees the writer's instance slot once that is safe (InstanceReleaser);
   // labels already written stay queued.
   if (releaser_ != nullptr) releaser_->Release(stream_id);
+  if (state_releaser_ != nullptr) state_releaser_->Release(stream_id);
 }
 
 bool DdsService::UnregisterLabels(const std::string& stream_id) {
@@ -572,7 +587,10 @@ std::unique_ptr<msg::StreamState> DdsService::TakeSnapshot(const std::string& st
 }
 
 bool DdsService::PublishState(const msg::StreamState& state) {
-  return state_writer_ != nullptr && state_writer_->write(const_cast<msg::StreamState*>(&state));
+  if (state_writer_ == nullptr) return false;
+  return state_releaser_->Write(state.stream_id(), [&] {
+    return state_writer_->write(const_cast<msg::StreamState*>(&state));
+  });
 }
 
 bool DdsService::PublishReply(const msg::BatchReply& reply) {

@@ -127,6 +127,7 @@ class DdsService : public LabelSink, public BatchReplySink {
   std::unique_ptr<InstanceReleaser> releaser_;  // keyed labels only
   eprosima::fastdds::dds::DataWriter* telemetry_writer_ = nullptr;
   eprosima::fastdds::dds::DataWriter* state_writer_ = nullptr;
+  std::unique_ptr<InstanceReleaser> state_releaser_;  // with state_writer_
   eprosima::fastdds::dds::ContentFilteredTopic* frames_filter_ = nullptr;
   std::vector<std::string> filter_params_;
   StreamOwnership* ownership_ = nullptr;

@@ -26,12 +26,15 @@ InstanceReleaser::~InstanceReleaser() {
 bool InstanceReleaser::Write(const std::string& stream_id, const std::function<bool()>& write) {
   std::lock_guard lock(mu_);
   if (!pending_.empty()) pending_.erase(stream_id);
-  return write();
+  if (!write()) return false;
+  if (written_.find(stream_id) == written_.end()) written_.insert(stream_id);
+  return true;
 }
 
 void InstanceReleaser::Release(const std::string& stream_id) {
   {
     std::lock_guard lock(mu_);
+    if (written_.erase(stream_id) == 0) return;  // it has no instance here
     pending_[stream_id] = round_;
   }
   wake_.notify_one();

@@ -36,6 +36,7 @@
 #include <string>
 #include <thread>
 #include <unordered_map>
+#include <unordered_set>
 
 namespace pn4d::service {
 
@@ -53,7 +54,8 @@ class InstanceReleaser {
   // Runs `write` (a write of `stream_id`'s sample on the writer) with the
   // write mutex held; the stream is no longer pending.
   bool Write(const std::string& stream_id, const std::function<bool()>& write);
-  // `stream_id` ended: unregister its instance once that is safe.
+  // `stream_id` ended: unregister its instance once that is safe (nothing,
+  // if nothing of it was written).
   void Release(const std::string& stream_id);
 
   size_t pending() const;
@@ -72,6 +74,8 @@ class InstanceReleaser {
   std::condition_variable wake_;
   bool stop_ = false;
   uint64_t round_ = 0;
+  // Streams with an instance on the writer, not yet released.
+  std::unordered_set<std::string> written_;
   // Pending stream -> the round during which it ended.
   std::unordered_map<std::string, uint64_t> pending_;
   std::atomic<uint64_t> released_{0};
