@@ -330,15 +330,26 @@ Status DdsService::OpenWriters() {
     if (*out == nullptr) return Status::IoError("cannot create a DDS writer on " + n.topic);
     return Status::Ok();
   };
-  PN4D_RETURN_IF_ERROR(
-      writer(names_.labels, config_.labels_qos(), max_instances_, &labels_writer_));
+  {
+    dds::Topic* topic = MakeTopic(names_.labels.topic, names_.labels.type);
+    if (topic == nullptr) return Status::IoError("cannot create DDS topic " + names_.labels.topic);
+    dds::DataWriterQos qos = wire::WriterQos(config_.labels_qos(), max_instances_);
+    // Readers acknowledge when the writer heartbeats; the releaser's held
+    // writes wait for that (InstanceReleaser::Options::pause_ms).
+    qos.reliable_writer_qos().times.heartbeatPeriod = eprosima::fastrtps::Duration_t(0, 20'000'000);
+    labels_writer_ = publisher_->create_datawriter(topic, qos);
+    if (labels_writer_ == nullptr) {
+      return Status::IoError("cannot create a DDS writer on " + names_.labels.topic);
+    }
+  }
   // Unkeyed labels (ROS naming) have no instances to release. A
   // transient-local writer keeps acknowledged labels in its history, where
   // no unregistration is safe in Fast DDS 2.9 (service/instance_releaser.h):
   // its streams keep their instances, max_instances_ of them.
   if (names_.labels.keyed && !config_.labels_qos().transient_local()) {
     releaser_ = std::make_unique<InstanceReleaser>(
-        labels_writer_, [this](const std::string& id) { return UnregisterLabels(id); });
+        labels_writer_, [this](const std::string& id) { return UnregisterLabels(id); },
+        InstanceReleaser::Options{});
   }
   if (ownership_ != nullptr) {
     PN4D_RETURN_IF_ERROR(wire::RegisterFleetFilter(participant_));
@@ -353,14 +364,18 @@ Status DdsService::OpenWriters() {
     if (state_topic == nullptr) {
       return Status::IoError("cannot create DDS topic " + names_.stream_state.topic);
     }
-    state_writer_ = publisher_->create_datawriter(
-        state_topic, wire::FilteredWriterQos(state_qos, max_instances_));
+    dds::DataWriterQos state_writer_qos = wire::FilteredWriterQos(state_qos, max_instances_);
+    // As the labels writer's, for its releaser (below).
+    state_writer_qos.reliable_writer_qos().times.heartbeatPeriod =
+        eprosima::fastrtps::Duration_t(0, 20'000'000);
+    state_writer_ = publisher_->create_datawriter(state_topic, state_writer_qos);
     if (state_writer_ == nullptr) {
       return Status::IoError("cannot create a DDS writer on " + names_.stream_state.topic);
     }
     // Each stream's state instance is freed when it ends here, as its labels'.
-    state_releaser_ =
-        std::make_unique<InstanceReleaser>(state_writer_, [this](const std::string& id) {
+    state_releaser_ = std::make_unique<InstanceReleaser>(
+        state_writer_,
+        [this](const std::string& id) {
           msg::StreamState key;
           key.stream_id(id);
           const ReturnCode_t rc = state_writer_->unregister_instance(&key, dds::HANDLE_NIL);
@@ -370,7 +385,8 @@ Status DdsService::OpenWriters() {
                                             "(unregister_instance returned " +
                                             std::to_string(rc()) + ")");
           return false;
-        });
+        },
+        InstanceReleaser::Options{});
     membership_ = std::make_unique<FleetMembership>(announce_);
     PN4D_RETURN_IF_ERROR(
         membership_->Start(participant_, publisher_, subscriber_, names_.replicas));

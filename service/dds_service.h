@@ -78,6 +78,9 @@ class DdsService : public LabelSink, public BatchReplySink {
   // out of the cache; null when none came. Any thread.
   std::unique_ptr<msg::StreamState> TakeSnapshot(const std::string& stream_id);
   uint64_t frames_not_served() const { return frames_not_served_.load(); }
+  // The labels writer's instance releaser; null for unkeyed or
+  // transient-local labels.
+  const InstanceReleaser* label_releaser() const { return releaser_.get(); }
   // Replication 2's label arbitration; null otherwise.
   LabelGate* label_gate() { return gate_.get(); }
 

@@ -3,14 +3,16 @@
 #include <chrono>
 #include <vector>
 
+#include "common/clock.h"
+
 namespace pn4d::service {
 
 namespace dds = eprosima::fastdds::dds;
 
 InstanceReleaser::InstanceReleaser(dds::DataWriter* writer,
                                    std::function<bool(const std::string&)> unregister,
-                                   int64_t round_ms)
-    : writer_(writer), unregister_(std::move(unregister)), round_ms_(round_ms) {
+                                   Options options)
+    : writer_(writer), unregister_(std::move(unregister)), options_(options) {
   thread_ = std::thread([this] { Loop(); });
 }
 
@@ -35,7 +37,7 @@ void InstanceReleaser::Release(const std::string& stream_id) {
   {
     std::lock_guard lock(mu_);
     if (written_.erase(stream_id) == 0) return;  // it has no instance here
-    pending_[stream_id] = round_;
+    pending_[stream_id] = Pending{round_, SteadyNs()};
   }
   wake_.notify_one();
 }
@@ -45,38 +47,67 @@ size_t InstanceReleaser::pending() const {
   return pending_.size();
 }
 
+void InstanceReleaser::ReleaseBefore(uint64_t round) {
+  for (auto it = pending_.begin(); it != pending_.end();) {
+    if (it->second.round >= round) {
+      ++it;
+      continue;
+    }
+    if (unregister_(it->first)) {
+      released_.fetch_add(1, std::memory_order_relaxed);
+    } else {
+      failed_.fetch_add(1, std::memory_order_relaxed);
+    }
+    it = pending_.erase(it);
+  }
+}
+
+bool InstanceReleaser::PauseDue(int64_t now_ns) const {
+  if (pending_.size() >= options_.pause_at_pending) return true;
+  for (const auto& [id, p] : pending_) {
+    if (now_ns - p.since_ns >= options_.pause_at_age_ms * 1'000'000) return true;
+  }
+  return false;
+}
+
 void InstanceReleaser::Loop() {
-  const eprosima::fastrtps::Duration_t wait(0, static_cast<uint32_t>(round_ms_ * 1000000));
+  auto duration = [](int64_t ms) {
+    return eprosima::fastrtps::Duration_t(static_cast<int32_t>(ms / 1000),
+                                          static_cast<uint32_t>(ms % 1000 * 1'000'000));
+  };
   std::unique_lock lock(mu_);
   while (!stop_) {
     wake_.wait(lock, [this] { return stop_ || !pending_.empty(); });
     // A round's pause first: readers acknowledge meanwhile, and a stream
     // that comes straight back keeps its instance.
-    wake_.wait_for(lock, std::chrono::milliseconds(round_ms_), [this] { return stop_; });
+    wake_.wait_for(lock, std::chrono::milliseconds(options_.round_ms), [this] { return stop_; });
     if (stop_) break;
     // Every stream pending now ended, and wrote its last change, before
     // this round began; an acknowledgement of everything after that
     // covers them all.
     const uint64_t round = ++round_;
     lock.unlock();
-    const bool acked = writer_->wait_for_acknowledgments(wait) == ReturnCode_t::RETCODE_OK;
+    const bool acked =
+        writer_->wait_for_acknowledgments(duration(options_.round_ms)) == ReturnCode_t::RETCODE_OK;
     lock.lock();
     if (stop_) break;
-    if (!acked) {
-      rounds_waited_.fetch_add(1, std::memory_order_relaxed);
+    if (acked) {
+      ReleaseBefore(round);
       continue;
     }
-    for (auto it = pending_.begin(); it != pending_.end();) {
-      if (it->second >= round) {
-        ++it;
-        continue;
-      }
-      if (unregister_(it->first)) {
-        released_.fetch_add(1, std::memory_order_relaxed);
-      } else {
-        failed_.fetch_add(1, std::memory_order_relaxed);
-      }
-      it = pending_.erase(it);
+    rounds_waited_.fetch_add(1, std::memory_order_relaxed);
+    // Under a steady flow of labels there is always one unacknowledged:
+    // hold the writes (this mutex) until the readers have acknowledged the
+    // last, then release every pending stream. Bounded by pause_ms; a
+    // reader that does not answer makes it time out, and streams wait.
+    if (!PauseDue(SteadyNs())) continue;
+    const uint64_t paused_round = ++round_;
+    pauses_.fetch_add(1, std::memory_order_relaxed);
+    if (writer_->wait_for_acknowledgments(duration(options_.pause_ms)) ==
+        ReturnCode_t::RETCODE_OK) {
+      ReleaseBefore(paused_round);
+    } else {
+      pauses_timed_out_.fetch_add(1, std::memory_order_relaxed);
     }
   }
 }

@@ -15,12 +15,17 @@
 //
 // So an ended stream waits here until every change written before it ended
 // has been acknowledged by every matched reader (DataWriter::
-// wait_for_acknowledgments): its earlier changes have then left a volatile
-// writer's history, and its unregistration, acknowledged later, removes
-// only itself. A stream written again before that (it came back) is no
-// longer pending. Writes of a stream and its unregistration are serialised
-// by one mutex, so an unregistration never follows a change that was
-// written after the acknowledgement it relies on.
+// wait_for_acknowledgments, the only acknowledgement Fast DDS 2.9 shows
+// safely): its earlier changes have then left a volatile writer's
+// history, and its unregistration, acknowledged later, removes only
+// itself. Under a steady flow of labels some label is always in flight,
+// so when streams have waited long enough (Options) the releaser holds
+// every write for at most pause_ms until the readers have acknowledged the
+// last one; the writer's heartbeat period must be well under pause_ms for
+// that to succeed. A stream written again before its release (it came
+// back) is no longer pending. Writes and unregistrations are serialised by
+// one mutex, so an unregistration never follows a change that was written
+// after the acknowledgement it relies on.
 //
 // Thread-safety: Write and Release from any thread; one background thread
 // waits and unregisters. The writer outlives the releaser.
@@ -42,11 +47,19 @@ namespace pn4d::service {
 
 class InstanceReleaser {
  public:
+  struct Options {
+    int64_t round_ms = 100;  // a round: a pause, then an unblocked wait this long
+    // A round that found a label in flight holds the writes (for at most
+    // pause_ms) when this many streams wait, or one has waited this long.
+    size_t pause_at_pending = 256;
+    int64_t pause_at_age_ms = 10'000;
+    int64_t pause_ms = 40;
+  };
   // `unregister(stream_id)` unregisters that stream's instance on `writer`
   // and returns whether it did; it runs on the releaser's thread, with the
   // write mutex held.
   InstanceReleaser(eprosima::fastdds::dds::DataWriter* writer,
-                   std::function<bool(const std::string&)> unregister, int64_t round_ms = 100);
+                   std::function<bool(const std::string&)> unregister, Options options);
   ~InstanceReleaser();  // stops the thread; pending streams stay registered
   InstanceReleaser(const InstanceReleaser&) = delete;
   InstanceReleaser& operator=(const InstanceReleaser&) = delete;
@@ -63,24 +76,34 @@ class InstanceReleaser {
   uint64_t failed() const { return failed_.load(std::memory_order_relaxed); }
   // Rounds in which a reader still had unacknowledged changes.
   uint64_t rounds_waited() const { return rounds_waited_.load(std::memory_order_relaxed); }
+  // Rounds that held the writes, and those of them that timed out.
+  uint64_t pauses() const { return pauses_.load(std::memory_order_relaxed); }
+  uint64_t pauses_timed_out() const { return pauses_timed_out_.load(std::memory_order_relaxed); }
 
  private:
+  struct Pending {
+    uint64_t round;    // the round during which it ended
+    int64_t since_ns;  // when it ended
+  };
   void Loop();
+  void ReleaseBefore(uint64_t round);   // mu_ held
+  bool PauseDue(int64_t now_ns) const;  // mu_ held
 
   eprosima::fastdds::dds::DataWriter* writer_;
   std::function<bool(const std::string&)> unregister_;
-  const int64_t round_ms_;
+  const Options options_;
   mutable std::mutex mu_;
   std::condition_variable wake_;
   bool stop_ = false;
   uint64_t round_ = 0;
   // Streams with an instance on the writer, not yet released.
   std::unordered_set<std::string> written_;
-  // Pending stream -> the round during which it ended.
-  std::unordered_map<std::string, uint64_t> pending_;
+  std::unordered_map<std::string, Pending> pending_;
   std::atomic<uint64_t> released_{0};
   std::atomic<uint64_t> failed_{0};
   std::atomic<uint64_t> rounds_waited_{0};
+  std::atomic<uint64_t> pauses_{0};
+  std::atomic<uint64_t> pauses_timed_out_{0};
   std::thread thread_;
 };
 

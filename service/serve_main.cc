@@ -444,6 +444,13 @@ int main(int argc, char** argv) {
   }
   Report(config, pipeline, batch, dds, ownership, fleet.get(), http.get(), store.get(),
          report_index, true);
+  if (const svc::InstanceReleaser* r = dds.label_releaser()) {
+    spdlog::info(
+        "labels instances of ended streams: {} released, {} failed, {} pending; {} rounds "
+        "waited for an acknowledgement, {} held the writes ({} timed out)",
+        r->released(), r->failed(), r->pending(), r->rounds_waited(), r->pauses(),
+        r->pauses_timed_out());
+  }
   // Give reliable readers a moment to acknowledge the last labels and report.
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
   // Everything a subscriber needs is published. Fast DDS 2.9 can deadlock

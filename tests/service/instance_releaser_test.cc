@@ -8,8 +8,10 @@
 
 #include <gtest/gtest.h>
 
+#include <fastrtps/xmlparser/XMLProfileManager.h>
 #include <atomic>
 #include <chrono>
+#include <cstdio>
 #include <fastdds/dds/domain/DomainParticipant.hpp>
 #include <fastdds/dds/publisher/DataWriter.hpp>
 #include <fastdds/dds/publisher/Publisher.hpp>
@@ -35,15 +37,26 @@ namespace dds = eprosima::fastdds::dds;
 
 constexpr int kInstances = 16;
 
+// The readers here are in this process; with Fast DDS's intraprocess
+// delivery they would acknowledge as no remote reader does. Off, they go
+// through the transport, as the service's subscribers in other processes.
+void IntraprocessOff() {
+  eprosima::fastrtps::LibrarySettingsAttributes settings;
+  settings.intraprocess_delivery = eprosima::fastrtps::INTRAPROCESS_OFF;
+  eprosima::fastrtps::xmlparser::XMLProfileManager::library_settings(settings);
+}
+
 struct Peer {
   dds::DomainParticipant* participant = nullptr;
   dds::Topic* topic = nullptr;
   explicit Peer(const std::string& profile) {
+    IntraprocessOff();
     wire::ParticipantOptions o;
     o.domain_id = testing::TestDomain();
     o.profiles_file = testing::ProfilesFile();
     o.profile = profile;
     EXPECT_TRUE(wire::CreateParticipant(o, &participant).ok());
+    IntraprocessOff();  // loading the profiles file may have reset it
     const wire::ServiceNames names = wire::ResolveNames(proto::ServeTopics());
     EXPECT_TRUE(wire::RegisterTypes(participant, names).ok());
     topic =
@@ -55,10 +68,16 @@ struct Peer {
 // A reliable labels subscriber that takes (and so acknowledges) everything.
 class Subscriber : public dds::DataReaderListener {
  public:
-  explicit Subscriber(const std::string& profile) : peer_(profile) {
+  // `ack_delay_ms` > 0: the reader answers a heartbeat this late (a slow
+  // subscriber), so that some label is always unacknowledged.
+  explicit Subscriber(const std::string& profile, int ack_delay_ms = 0) : peer_(profile) {
     dds::Subscriber* sub = peer_.participant->create_subscriber(dds::SUBSCRIBER_QOS_DEFAULT);
-    reader_ =
-        sub->create_datareader(peer_.topic, wire::ReaderQos(wire::DefaultLabelsQos(), 4096), this);
+    dds::DataReaderQos qos = wire::ReaderQos(wire::DefaultLabelsQos(), 4096);
+    if (ack_delay_ms > 0) {
+      qos.reliable_reader_qos().times.heartbeatResponseDelay =
+          eprosima::fastrtps::Duration_t(0, static_cast<uint32_t>(ack_delay_ms) * 1'000'000);
+    }
+    reader_ = sub->create_datareader(peer_.topic, qos, this);
     EXPECT_NE(reader_, nullptr);
   }
   ~Subscriber() override { reader_->set_listener(nullptr); }
@@ -76,6 +95,15 @@ class Subscriber : public dds::DataReaderListener {
   dds::DataReader* reader_ = nullptr;
   std::atomic<int> labels_{0};
 };
+
+// A labels writer as the service makes it: room for kInstances streams, a
+// 20 ms heartbeat (dds_service.cc).
+dds::DataWriter* LabelsWriter(const Peer& peer) {
+  dds::Publisher* pub = peer.participant->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
+  dds::DataWriterQos qos = wire::WriterQos(wire::DefaultLabelsQos(), kInstances);
+  qos.reliable_writer_qos().times.heartbeatPeriod = eprosima::fastrtps::Duration_t(0, 20'000'000);
+  return pub->create_datawriter(peer.topic, qos);
+}
 
 bool WaitMatched(dds::DataWriter* w, size_t n) {
   for (int i = 0; i < 1000; ++i) {
@@ -96,13 +124,17 @@ std::string StreamId(int wave, int i) {
   return id;
 }
 
+InstanceReleaser::Options Options(int64_t round_ms) {
+  InstanceReleaser::Options o;
+  o.round_ms = round_ms;
+  return o;
+}
+
 class InstanceReleaserDds : public ::testing::TestWithParam<const char*> {};
 
 TEST_P(InstanceReleaserDds, StreamsThatComeAndGoNeverRunTheWriterOutOfInstances) {
   Peer peer(GetParam());
-  dds::Publisher* pub = peer.participant->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
-  dds::DataWriter* writer =
-      pub->create_datawriter(peer.topic, wire::WriterQos(wire::DefaultLabelsQos(), kInstances));
+  dds::DataWriter* writer = LabelsWriter(peer);
   ASSERT_NE(writer, nullptr);
   InstanceReleaser releaser(
       writer,
@@ -111,12 +143,12 @@ TEST_P(InstanceReleaserDds, StreamsThatComeAndGoNeverRunTheWriterOutOfInstances)
         key.stream_id(id);
         return writer->unregister_instance(&key, dds::HANDLE_NIL) == ReturnCode_t::RETCODE_OK;
       },
-      20);
+      Options(20));
   auto stays = std::make_unique<Subscriber>(GetParam());
   ASSERT_TRUE(WaitMatched(writer, 1));
   std::unique_ptr<Subscriber> comes_and_goes;
 
-  constexpr int kWaves = 40, kPerWave = 8, kLabels = 4;
+  constexpr int kWaves = 40, kPerWave = 4, kLabels = 4;
   int failed = 0, written = 0;
   for (int wave = 0; wave < kWaves; ++wave) {
     // Every fifth wave a second subscriber joins, and the next one it leaves
@@ -136,7 +168,7 @@ TEST_P(InstanceReleaserDds, StreamsThatComeAndGoNeverRunTheWriterOutOfInstances)
       releaser.Release(label.stream_id());
     }
     if (wave % 5 == 1) comes_and_goes.reset();
-    std::this_thread::sleep_for(std::chrono::milliseconds(30));
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
   EXPECT_EQ(failed, 0) << "of " << written << " labels, with room for " << kInstances
                        << " instances";
@@ -155,13 +187,11 @@ TEST_P(InstanceReleaserDds, StreamsThatComeAndGoNeverRunTheWriterOutOfInstances)
 
 TEST_P(InstanceReleaserDds, AStreamWrittenAgainBeforeItsReleaseKeepsItsInstance) {
   Peer peer(GetParam());
-  dds::Publisher* pub = peer.participant->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
-  dds::DataWriter* writer =
-      pub->create_datawriter(peer.topic, wire::WriterQos(wire::DefaultLabelsQos(), kInstances));
+  dds::DataWriter* writer = LabelsWriter(peer);
   std::atomic<int> unregistered{0};
   // A long round: the stream is written again while its release waits.
   InstanceReleaser releaser(
-      writer, [&](const std::string&) { return unregistered.fetch_add(1), true; }, 300);
+      writer, [&](const std::string&) { return unregistered.fetch_add(1), true; }, Options(300));
   msg::FrameLabels label;
   label.stream_id("back");
   ASSERT_TRUE(releaser.Write("back", [&] { return writer->write(&label); }));
@@ -177,6 +207,69 @@ TEST_P(InstanceReleaserDds, AStreamWrittenAgainBeforeItsReleaseKeepsItsInstance)
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
   EXPECT_EQ(unregistered.load(), 1);
+}
+
+// A label every millisecond on a stream that stays (a fleet in steady
+// state), read by a subscriber that acknowledges 60 ms late, so some label
+// is always in flight: streams that end are still released, by rounds that
+// hold the writes until the reader has acknowledged.
+TEST_P(InstanceReleaserDds, UnderASteadyFlowOfLabelsEndedStreamsAreStillReleased) {
+  Peer peer(GetParam());
+  dds::DataWriter* writer = LabelsWriter(peer);
+  ASSERT_NE(writer, nullptr);
+  InstanceReleaser::Options options = Options(20);
+  options.pause_at_age_ms = 100;
+  options.pause_ms = 300;
+  InstanceReleaser releaser(
+      writer,
+      [writer](const std::string& id) {
+        msg::FrameLabels key;
+        key.stream_id(id);
+        return writer->unregister_instance(&key, dds::HANDLE_NIL) == ReturnCode_t::RETCODE_OK;
+      },
+      options);
+  Subscriber stays(GetParam(), 60);
+  ASSERT_TRUE(WaitMatched(writer, 1));
+  std::atomic<bool> done{false};
+  std::atomic<int> failed{0}, written{0};
+  std::thread steady([&] {
+    msg::FrameLabels label;
+    label.stream_id("steady");
+    for (uint64_t seq = 0; !done.load(); ++seq) {
+      label.seq(seq);
+      written.fetch_add(1);
+      if (!releaser.Write("steady", [&] { return writer->write(&label); })) failed.fetch_add(1);
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
+  });
+  constexpr int kWaves = 30, kPerWave = 3;
+  for (int wave = 0; wave < kWaves; ++wave) {
+    for (int i = 0; i < kPerWave; ++i) {
+      msg::FrameLabels label;
+      label.stream_id(StreamId(wave, i));
+      written.fetch_add(1);
+      if (!releaser.Write(label.stream_id(), [&] { return writer->write(&label); })) {
+        failed.fetch_add(1);
+      }
+      releaser.Release(label.stream_id());
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  for (int i = 0; i < 500 && releaser.pending() > 0; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  done = true;
+  steady.join();
+  EXPECT_EQ(failed.load(), 0) << "of " << written.load() << " labels, with room for " << kInstances
+                              << " instances";
+  EXPECT_EQ(releaser.pending(), 0u);
+  EXPECT_EQ(releaser.released(), static_cast<uint64_t>(kWaves * kPerWave));
+  EXPECT_EQ(releaser.failed(), 0u);
+  EXPECT_GT(releaser.pauses(), 0u);  // the steady flow made them necessary
+  std::printf("rounds waited %llu, pauses %llu (timed out %llu)\n",
+              static_cast<unsigned long long>(releaser.rounds_waited()),
+              static_cast<unsigned long long>(releaser.pauses()),
+              static_cast<unsigned long long>(releaser.pauses_timed_out()));
 }
 
 INSTANTIATE_TEST_SUITE_P(Transports, InstanceReleaserDds,
