@@ -27,7 +27,9 @@
 # RATE (2 Hz) x WAVE_S (1.5 s) of POINTS (256) points, IDLE_MS (1000),
 # WORKERS (2), RSS_BOUND_PCT (5), DOMAIN (215), METRICS_PORT (9471),
 # PROFILE (pn4d_default: UDP and shared memory; pn4d_udp: UDP only),
-# WATCHER (1: a `pn4d monitor` label subscriber stays for the whole run).
+# WATCHER (1: a `pn4d monitor` label subscriber stays for the whole run),
+# LOG_LEVEL (info: the service log ends with the count of label instances
+# released).
 set -euo pipefail
 usage() {
   echo "usage: churn.sh BUILD_DIR [OUT_DIR]   (BUILD_DIR holding bin/pn4d, bin/pn4d-serve)" >&2
@@ -43,7 +45,8 @@ if [ -z "${PN4D_IN_NETNS:-}" ]; then
   exec scripts/netns-exec.sh env PN4D_IN_NETNS=1 TOTAL="${TOTAL:-}" WAVE="${WAVE:-}" \
     RATE="${RATE:-}" WAVE_S="${WAVE_S:-}" POINTS="${POINTS:-}" IDLE_MS="${IDLE_MS:-}" \
     WORKERS="${WORKERS:-}" RSS_BOUND_PCT="${RSS_BOUND_PCT:-}" DOMAIN="${DOMAIN:-}" \
-    METRICS_PORT="${METRICS_PORT:-}" WATCHER="${WATCHER:-}" PROFILE="${PROFILE:-}" "$0" "$@"
+    METRICS_PORT="${METRICS_PORT:-}" WATCHER="${WATCHER:-}" PROFILE="${PROFILE:-}" \
+    LOG_LEVEL="${LOG_LEVEL:-}" "$0" "$@"
 fi
 total=${TOTAL:-10000} wave=${WAVE:-200} rate=${RATE:-2} wave_s=${WAVE_S:-1.5}
 points=${POINTS:-256} idle_ms=${IDLE_MS:-1000} workers=${WORKERS:-2}
@@ -87,7 +90,7 @@ cleanup() {
   for p in $watcher $sampler $serve; do kill -KILL "$p" 2>/dev/null || true; done
 }
 trap cleanup EXIT
-"$bin/pn4d-serve" -c "$out/serve.textproto" --log-level warn > "$out/serve.log" 2>&1 &
+"$bin/pn4d-serve" -c "$out/serve.textproto" --log-level "${LOG_LEVEL:-info}" > "$out/serve.log" 2>&1 &
 serve=$!
 source "$(dirname "${BASH_SOURCE[0]}")/lib/rss-sampler.bash"
 sample_rss "$serve" "$out/rss.tsv"  # seconds since start, VmRSS KiB

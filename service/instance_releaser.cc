@@ -1,5 +1,6 @@
 #include "service/instance_releaser.h"
 
+#include <algorithm>
 #include <chrono>
 #include <vector>
 
@@ -12,7 +13,10 @@ namespace dds = eprosima::fastdds::dds;
 InstanceReleaser::InstanceReleaser(dds::DataWriter* writer,
                                    std::function<bool(const std::string&)> unregister,
                                    Options options)
-    : writer_(writer), unregister_(std::move(unregister)), options_(options) {
+    : writer_(writer),
+      unregister_(std::move(unregister)),
+      options_(options),
+      pause_ms_(options.pause_ms) {
   thread_ = std::thread([this] { Loop(); });
 }
 
@@ -98,16 +102,23 @@ void InstanceReleaser::Loop() {
     rounds_waited_.fetch_add(1, std::memory_order_relaxed);
     // Under a steady flow of labels there is always one unacknowledged:
     // hold the writes (this mutex) until the readers have acknowledged the
-    // last, then release every pending stream. Bounded by pause_ms; a
-    // reader that does not answer makes it time out, and streams wait.
-    if (!PauseDue(SteadyNs())) continue;
+    // last, then release every pending stream. A reader too slow to answer
+    // within the hold doubles the next one (up to pause_max_ms), and a hold
+    // that timed out is followed by 24 times the next one's length without
+    // any, so that held writes take at most 4% of the time, even with a
+    // reader that never answers (until its lease ends).
+    const int64_t now_ns = SteadyNs();
+    if (now_ns < next_pause_ns_ || !PauseDue(now_ns)) continue;
     const uint64_t paused_round = ++round_;
     pauses_.fetch_add(1, std::memory_order_relaxed);
-    if (writer_->wait_for_acknowledgments(duration(options_.pause_ms)) ==
-        ReturnCode_t::RETCODE_OK) {
+    if (writer_->wait_for_acknowledgments(duration(pause_ms_)) == ReturnCode_t::RETCODE_OK) {
       ReleaseBefore(paused_round);
+      pause_ms_ = options_.pause_ms;
+      next_pause_ns_ = 0;
     } else {
       pauses_timed_out_.fetch_add(1, std::memory_order_relaxed);
+      pause_ms_ = std::min(2 * pause_ms_, options_.pause_max_ms);
+      next_pause_ns_ = SteadyNs() + 24 * pause_ms_ * 1'000'000;
     }
   }
 }

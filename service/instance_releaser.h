@@ -20,9 +20,10 @@
 // history, and its unregistration, acknowledged later, removes only
 // itself. Under a steady flow of labels some label is always in flight,
 // so when streams have waited long enough (Options) the releaser holds
-// every write for at most pause_ms until the readers have acknowledged the
-// last one; the writer's heartbeat period must be well under pause_ms for
-// that to succeed. A stream written again before its release (it came
+// every write for at most pause_ms (doubling up to pause_max_ms while holds
+// time out, and never more than 4% of the time) until the readers have
+// acknowledged the last one; the writer's heartbeat period must be well
+// under pause_ms for that to succeed. A stream written again before its release (it came
 // back) is no longer pending. Writes and unregistrations are serialised by
 // one mutex, so an unregistration never follows a change that was written
 // after the acknowledgement it relies on.
@@ -54,6 +55,7 @@ class InstanceReleaser {
     size_t pause_at_pending = 256;
     int64_t pause_at_age_ms = 10'000;
     int64_t pause_ms = 40;
+    int64_t pause_max_ms = 320;  // after holds that timed out, longer ones
   };
   // `unregister(stream_id)` unregisters that stream's instance on `writer`
   // and returns whether it did; it runs on the releaser's thread, with the
@@ -92,6 +94,8 @@ class InstanceReleaser {
   eprosima::fastdds::dds::DataWriter* writer_;
   std::function<bool(const std::string&)> unregister_;
   const Options options_;
+  int64_t pause_ms_;           // the next hold's bound (the loop's own)
+  int64_t next_pause_ns_ = 0;  // no hold before this
   mutable std::mutex mu_;
   std::condition_variable wake_;
   bool stop_ = false;

@@ -272,6 +272,53 @@ TEST_P(InstanceReleaserDds, UnderASteadyFlowOfLabelsEndedStreamsAreStillReleased
               static_cast<unsigned long long>(releaser.pauses_timed_out()));
 }
 
+// A subscriber that answers heartbeats only after 2 s (as good as never,
+// for a hold of 40 ms): the held writes still take at most ~4% of the time
+// (a hold that timed out is followed by 24 times the next one's length
+// without any).
+TEST_P(InstanceReleaserDds, AReaderThatDoesNotAnswerHoldsTheWritesAtMostAFewPercentOfTheTime) {
+  Peer peer(GetParam());
+  dds::DataWriter* writer = LabelsWriter(peer);
+  ASSERT_NE(writer, nullptr);
+  InstanceReleaser::Options options = Options(20);
+  options.pause_at_pending = 1;
+  InstanceReleaser releaser(
+      writer,
+      [writer](const std::string& id) {
+        msg::FrameLabels key;
+        key.stream_id(id);
+        return writer->unregister_instance(&key, dds::HANDLE_NIL) == ReturnCode_t::RETCODE_OK;
+      },
+      options);
+  Subscriber mute(GetParam(), 2000);
+  ASSERT_TRUE(WaitMatched(writer, 1));
+  msg::FrameLabels ended;
+  ended.stream_id("ended");
+  ASSERT_TRUE(releaser.Write("ended", [&] { return writer->write(&ended); }));
+  releaser.Release("ended");
+  msg::FrameLabels label;
+  label.stream_id("steady");
+  int64_t held_ns = 0;
+  const auto start = std::chrono::steady_clock::now();
+  for (uint64_t seq = 0; std::chrono::steady_clock::now() - start < std::chrono::seconds(4);
+       ++seq) {
+    label.seq(seq);
+    const auto t0 = std::chrono::steady_clock::now();
+    ASSERT_TRUE(releaser.Write("steady", [&] { return writer->write(&label); }));
+    const int64_t ns =
+        std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - t0)
+            .count();
+    if (ns > 5'000'000) held_ns += ns;  // a write that waited for a hold
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  const double held = static_cast<double>(held_ns) / 4e9;
+  std::printf("held %.1f%% of 4 s; pauses %llu (timed out %llu)\n", 100 * held,
+              static_cast<unsigned long long>(releaser.pauses()),
+              static_cast<unsigned long long>(releaser.pauses_timed_out()));
+  EXPECT_GT(releaser.pauses_timed_out(), 0u);
+  EXPECT_LT(held, 0.06);
+}
+
 INSTANTIATE_TEST_SUITE_P(Transports, InstanceReleaserDds,
                          ::testing::Values("pn4d_udp", "pn4d_default"));
 
