@@ -31,9 +31,10 @@ InstanceReleaser::~InstanceReleaser() {
 
 bool InstanceReleaser::Write(const std::string& stream_id, const std::function<bool()>& write) {
   std::lock_guard lock(mu_);
-  if (!pending_.empty()) pending_.erase(stream_id);
+  // A write that failed added nothing: a pending release stays safe.
   if (!write()) return false;
-  if (written_.find(stream_id) == written_.end()) written_.insert(stream_id);
+  if (!pending_.empty()) pending_.erase(stream_id);  // it came back before its release
+  written_.insert(stream_id);                        // a look-up when present: no allocation
   return true;
 }
 
