@@ -25,6 +25,22 @@ namespace dds = eprosima::fastdds::dds;
 
 namespace {
 
+// Unregisters `stream_id`'s instance on `writer` (an InstanceReleaser's
+// unregistration); logs why it could not.
+template <typename Sample>
+bool UnregisterStream(dds::DataWriter* writer, const std::string& stream_id, const char* what,
+                      RateLimitedLog* log) {
+  Sample key;
+  key.stream_id(stream_id);
+  const ReturnCode_t rc = writer->unregister_instance(&key, dds::HANDLE_NIL);
+  if (rc == ReturnCode_t::RETCODE_OK) return true;
+  log->Warn(Problem::kPublish, "stream '" + stream_id + "': its " + what +
+                                   " instance could not be released (unregister_instance "
+                                   "returned " +
+                                   std::to_string(rc()) + ")");
+  return false;
+}
+
 // Lost and rejected samples are DDS's own drops (a best-effort fragment that
 // never came, a reader resource limit): counted and logged, never silent.
 class CountingListener : public dds::DataReaderListener {
@@ -348,7 +364,10 @@ Status DdsService::OpenWriters() {
   // its streams keep their instances, max_instances_ of them.
   if (names_.labels.keyed && !config_.labels_qos().transient_local()) {
     releaser_ = std::make_unique<InstanceReleaser>(
-        labels_writer_, [this](const std::string& id) { return UnregisterLabels(id); },
+        labels_writer_,
+        [this](const std::string& id) {
+          return UnregisterStream<msg::FrameLabels>(labels_writer_, id, "labels", log_);
+        },
         InstanceReleaser::Options{});
   }
   if (ownership_ != nullptr) {
@@ -376,15 +395,7 @@ Status DdsService::OpenWriters() {
     state_releaser_ = std::make_unique<InstanceReleaser>(
         state_writer_,
         [this](const std::string& id) {
-          msg::StreamState key;
-          key.stream_id(id);
-          const ReturnCode_t rc = state_writer_->unregister_instance(&key, dds::HANDLE_NIL);
-          if (rc == ReturnCode_t::RETCODE_OK) return true;
-          log_->Warn(Problem::kPublish, "stream '" + id +
-                                            "': its state instance could not be released "
-                                            "(unregister_instance returned " +
-                                            std::to_string(rc()) + ")");
-          return false;
+          return UnregisterStream<msg::StreamState>(state_writer_, id, "state", log_);
         },
         InstanceReleaser::Options{});
     membership_ = std::make_unique<FleetMembership>(announce_);
@@ -545,18 +556,6 @@ void DdsService::StreamEnded(const std::string& stream_id) {
   // labels already written stay queued.
   if (releaser_ != nullptr) releaser_->Release(stream_id);
   if (state_releaser_ != nullptr) state_releaser_->Release(stream_id);
-}
-
-bool DdsService::UnregisterLabels(const std::string& stream_id) {
-  msg::FrameLabels key;
-  key.stream_id(stream_id);
-  const ReturnCode_t rc = labels_writer_->unregister_instance(&key, dds::HANDLE_NIL);
-  if (rc == ReturnCode_t::RETCODE_OK) return true;
-  log_->Warn(Problem::kPublish, "stream '" + stream_id +
-                                    "': its labels instance could not be released "
-                                    "(unregister_instance returned " +
-                                    std::to_string(rc()) + ")");
-  return false;
 }
 
 void DdsService::EnableFleet(StreamOwnership* ownership, msg::ReplicaAnnounce announce) {

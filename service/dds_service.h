@@ -110,8 +110,6 @@ class DdsService : public LabelSink, public BatchReplySink {
   bool Serves(const std::string& stream_id, int64_t now_ns);
   // A label on the labels writer (through the releaser when there is one).
   bool WriteLabel(const msg::FrameLabels& label);
-  // The releaser's unregistration of a stream's labels instance.
-  bool UnregisterLabels(const std::string& stream_id);
   // The input types with their sample bounds, registered before the rest.
   Status RegisterBoundedTypes();
 

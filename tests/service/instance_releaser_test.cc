@@ -20,6 +20,7 @@
 #include <fastdds/dds/subscriber/SampleInfo.hpp>
 #include <fastdds/dds/subscriber/Subscriber.hpp>
 #include <fastdds/dds/topic/Topic.hpp>
+#include <functional>
 #include <memory>
 #include <string>
 #include <thread>
@@ -105,6 +106,15 @@ dds::DataWriter* LabelsWriter(const Peer& peer) {
   return pub->create_datawriter(peer.topic, qos);
 }
 
+// The releaser's unregistration of a stream's labels on `writer`.
+std::function<bool(const std::string&)> Unregisters(dds::DataWriter* writer) {
+  return [writer](const std::string& id) {
+    msg::FrameLabels key;
+    key.stream_id(id);
+    return writer->unregister_instance(&key, dds::HANDLE_NIL) == ReturnCode_t::RETCODE_OK;
+  };
+}
+
 bool WaitMatched(dds::DataWriter* w, size_t n) {
   for (int i = 0; i < 1000; ++i) {
     // (get_matched_subscriptions is unsupported in Fast DDS 2.9.)
@@ -136,14 +146,7 @@ TEST_P(InstanceReleaserDds, StreamsThatComeAndGoNeverRunTheWriterOutOfInstances)
   Peer peer(GetParam());
   dds::DataWriter* writer = LabelsWriter(peer);
   ASSERT_NE(writer, nullptr);
-  InstanceReleaser releaser(
-      writer,
-      [writer](const std::string& id) {
-        msg::FrameLabels key;
-        key.stream_id(id);
-        return writer->unregister_instance(&key, dds::HANDLE_NIL) == ReturnCode_t::RETCODE_OK;
-      },
-      Options(20));
+  InstanceReleaser releaser(writer, Unregisters(writer), Options(20));
   auto stays = std::make_unique<Subscriber>(GetParam());
   ASSERT_TRUE(WaitMatched(writer, 1));
   std::unique_ptr<Subscriber> comes_and_goes;
@@ -220,14 +223,7 @@ TEST_P(InstanceReleaserDds, UnderASteadyFlowOfLabelsEndedStreamsAreStillReleased
   InstanceReleaser::Options options = Options(20);
   options.pause_at_age_ms = 100;
   options.pause_ms = 300;
-  InstanceReleaser releaser(
-      writer,
-      [writer](const std::string& id) {
-        msg::FrameLabels key;
-        key.stream_id(id);
-        return writer->unregister_instance(&key, dds::HANDLE_NIL) == ReturnCode_t::RETCODE_OK;
-      },
-      options);
+  InstanceReleaser releaser(writer, Unregisters(writer), options);
   Subscriber stays(GetParam(), 60);
   ASSERT_TRUE(WaitMatched(writer, 1));
   std::atomic<bool> done{false};
@@ -282,14 +278,7 @@ TEST_P(InstanceReleaserDds, AReaderThatDoesNotAnswerHoldsTheWritesAtMostAFewPerc
   ASSERT_NE(writer, nullptr);
   InstanceReleaser::Options options = Options(20);
   options.pause_at_pending = 1;
-  InstanceReleaser releaser(
-      writer,
-      [writer](const std::string& id) {
-        msg::FrameLabels key;
-        key.stream_id(id);
-        return writer->unregister_instance(&key, dds::HANDLE_NIL) == ReturnCode_t::RETCODE_OK;
-      },
-      options);
+  InstanceReleaser releaser(writer, Unregisters(writer), options);
   Subscriber mute(GetParam(), 2000);
   ASSERT_TRUE(WaitMatched(writer, 1));
   msg::FrameLabels ended;
