@@ -15,7 +15,7 @@ ctest --output-on-failure -j "${PN4D_TEST_JOBS:-2}" --timeout 600
 # PN4D_CONTAINER_TEST=1: then the container image, built from this checkout
 # and run as an operator would (docs/deploy.md, section 7): the compose
 # fleet, a replica killed and restarted, the Kubernetes Deployment under
-# podman. About 30 minutes cold here; not yet on in CI (section 7 says why).
+# podman. About 10 minutes cold on a quiet machine; on in CI (.ci/run).
 if [ "${PN4D_CONTAINER_TEST:-0}" = 1 ]; then "$root/scripts/container-test.sh"; fi
 # Opt-in: each libFuzzer harness for this many seconds (scripts/fuzz.sh;
 # a clang build of its own, docs/design/hostile-input.md has the cost).
