@@ -11,7 +11,8 @@
 // shifts the history under the iterator: later changes are skipped, never
 // removed, and their instances never freed. Measured (scripts/churn.sh):
 // after ~2,300 distinct streams, the labels writer had no free instance
-// and every label of a new stream failed (docs/design/hostile-input.md).
+// and every label of a new stream failed (docs/performance.md, "Stream
+// churn"; the design is in docs/design/service.md).
 //
 // So an ended stream waits here until every change written before it ended
 // has been acknowledged by every matched reader (DataWriter::
@@ -23,10 +24,10 @@
 // every write for at most pause_ms (doubling up to pause_max_ms while holds
 // time out, and never more than 4% of the time) until the readers have
 // acknowledged the last one; the writer's heartbeat period must be well
-// under pause_ms for that to succeed. A stream written again before its release (it came
-// back) is no longer pending. Writes and unregistrations are serialised by
-// one mutex, so an unregistration never follows a change that was written
-// after the acknowledgement it relies on.
+// under pause_ms for that to succeed. A stream written again before its
+// release (it came back) is no longer pending. Writes and unregistrations
+// are serialised by one mutex, so an unregistration never follows a change
+// that was written after the acknowledgement it relies on.
 //
 // Thread-safety: Write and Release from any thread; one background thread
 // waits and unregisters. The writer outlives the releaser.
