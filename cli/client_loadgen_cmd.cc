@@ -66,6 +66,7 @@ std::string Describe(const LoadgenArgs& a) {
   } else {
     o << " --rate " << a.opt.rate_hz;
   }
+  if (a.opt.window_s > 0) o << " --window-s " << a.opt.window_s;
   return o.str();
 }
 
@@ -234,6 +235,11 @@ Registration reg([](CLI::App& app) {
                   "--frame-id-streams)")
       ->capture_default_str();
   cmd->add_option("--stream-prefix", a->opt.stream_prefix, "Stream id prefix")
+      ->capture_default_str();
+  cmd->add_option("--window-s", a->opt.window_s,
+                  "Also report end-to-end latency per window of this many seconds of send time "
+                  "(JSON \"windows\"; 0: off), to time a recovery")
+      ->check(CLI::Range(0.0, 3600.0))
       ->capture_default_str();
   cmd->add_option("--drain-timeout", a->opt.drain_timeout_s,
                   "Seconds to wait for the last labels of a step")

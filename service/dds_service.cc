@@ -18,6 +18,7 @@
 #include "wire/fleet_filter.h"
 #include "wire/participant.h"
 #include "wire/qos.h"
+#include "wire/security.h"
 
 namespace pn4d::service {
 
@@ -271,10 +272,28 @@ DdsService::DdsService(const proto::ServeConfig& config, RateLimitedLog* log)
 }
 
 DdsService::~DdsService() {
+  // No drop is being handled once this returns (wire/security.h).
+  wire::SetReceptionDropHandler(nullptr);
   CloseReaders();
   releaser_.reset();  // before their writers go
   state_releaser_.reset();
   wire::DeleteParticipant(participant_);
+}
+
+void DdsService::OnReceptionDrop(uint64_t bytes, uint64_t limit) {
+  samples_oversized_.fetch_add(1);
+  const bool frame = limit == frame_payload_bytes_;
+  const bool cloud = limit == cloud_payload_bytes_;
+  const std::string what = frame ? "PointFrame" : cloud ? "PointCloud2" : "input";
+  const std::string from = frame   ? "pipeline.max_points, pipeline.max_stream_id_length"
+                           : cloud ? "pipeline.max_points x pipeline.max_point_step"
+                                   : "the input limits";
+  log_->Warn(Problem::kDroppedAtReception,
+             "a " + what + " sample of " + std::to_string(bytes) +
+                 " bytes was dropped by DDS as it arrived, before any allocation: over the "
+                 "reception limit of " +
+                 std::to_string(limit) + " bytes (twice the bound from " + from +
+                 ", and at least 33 MiB); it is not decoded, so no stream gets a label for it");
 }
 
 dds::Topic* DdsService::MakeTopic(const std::string& name, const std::string& type) {
@@ -305,6 +324,12 @@ Status DdsService::RegisterBoundedTypes() {
     return Status::IoError("cannot register the bounded input types");
   }
   malformed_at_start_ = MalformedSamples();
+  // Fast DDS adds 3 bytes of alignment to a reader's payload size.
+  frame_payload_bytes_ = static_cast<uint64_t>(ReceptionLimit(frame_bound)) + 3;
+  cloud_payload_bytes_ = static_cast<uint64_t>(ReceptionLimit(cloud_bound)) + 3;
+  wire::InstallFastDdsLog();
+  wire::SetReceptionDropHandler(
+      [this](uint64_t bytes, uint64_t limit) { OnReceptionDrop(bytes, limit); });
   spdlog::info("input samples bounded to {} B (frames), {} B (PointCloud2), {} B (batch requests)",
                frame_bound, cloud_bound, batch_bound);
   return Status::Ok();
@@ -426,6 +451,8 @@ Status DdsService::OpenReaders(Pipeline* pipeline, BatchService* batch) {
   auto reader = [&](const std::string& topic_name, const std::string& type, const proto::DdsQos& q,
                     int instances, std::unique_ptr<dds::DataReaderListener> listener,
                     bool fleet_filtered = false, bool addressed = false) -> Status {
+    // Robots' input has fixed-size payloads (wire::InputReaderQos).
+    const bool input = type == names_.frames.type || type == wire::kPointCloud2TypeName;
     dds::Topic* related = MakeTopic(topic_name, type);
     if (related == nullptr) return Status::IoError("cannot create DDS topic " + topic_name);
     dds::TopicDescription* topic = related;
@@ -452,8 +479,9 @@ Status DdsService::OpenReaders(Pipeline* pipeline, BatchService* batch) {
     }
     dds::StatusMask mask = dds::StatusMask::data_available()
                            << dds::StatusMask::sample_lost() << dds::StatusMask::sample_rejected();
-    dds::DataReader* r =
-        subscriber_->create_datareader(topic, wire::ReaderQos(q, instances), listener.get(), mask);
+    dds::DataReader* r = subscriber_->create_datareader(
+        topic, input ? wire::InputReaderQos(q, instances) : wire::ReaderQos(q, instances),
+        listener.get(), mask);
     if (r == nullptr) return Status::IoError("cannot create a DDS reader on " + topic_name);
     readers_.push_back(r);
     listeners_.push_back(std::move(listener));
@@ -509,7 +537,7 @@ void DdsService::UpdateCloudReaders(int64_t now_ns) {
                              << dds::StatusMask::sample_rejected();
       dds::DataReader* r = subscriber_->create_datareader(
           dynamic_cast<dds::Topic*>(participant_->lookup_topicdescription(t)),
-          wire::ReaderQos(config_.input_qos(), 1), listener.get(), mask);
+          wire::InputReaderQos(config_.input_qos(), 1), listener.get(), mask);
       if (r == nullptr) {
         spdlog::warn("fleet: cannot create a DDS reader on {}; its frames go unlabelled here", t);
         continue;

@@ -43,6 +43,9 @@ class DdsService : public LabelSink, public BatchReplySink {
  public:
   DdsService(const proto::ServeConfig& config, RateLimitedLog* log);
   ~DdsService() override;
+  // A sample over its reader's reception limit, dropped by DDS as it
+  // arrived (wire::SetReceptionDropHandler): counted oversized and logged.
+  void OnReceptionDrop(uint64_t bytes, uint64_t limit);
 
   // Participant, types, topics and writers.
   Status OpenWriters();
@@ -155,6 +158,10 @@ class DdsService : public LabelSink, public BatchReplySink {
   std::atomic<uint64_t> samples_rejected_{0};
   std::atomic<uint64_t> samples_oversized_{0};
   uint64_t malformed_at_start_ = 0;
+  // Fixed payload sizes of the frames and PointCloud2 readers, as Fast DDS
+  // reports them when it drops a larger sample (OnReceptionDrop).
+  uint64_t frame_payload_bytes_ = 0;
+  uint64_t cloud_payload_bytes_ = 0;
 };
 
 }  // namespace pn4d::service

@@ -24,6 +24,8 @@ const char* ProblemName(Problem p) {
       return "DDS sample lost";
     case Problem::kDdsSampleRejected:
       return "DDS sample rejected";
+    case Problem::kDroppedAtReception:
+      return "dropped at reception";
     case Problem::kBatch:
       return "batch";
     case Problem::kPublish:

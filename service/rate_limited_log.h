@@ -20,6 +20,7 @@ enum class Problem {
   kModelError,
   kDdsSampleLost,
   kDdsSampleRejected,
+  kDroppedAtReception,
   kBatch,
   kPublish,
   kCount

@@ -122,6 +122,20 @@ uint32_t BatchRequestSampleBound(const BatchLimits& l) {
                2 * kU32 + 2 * kU64 + kU32 + kSlack);
 }
 
+uint32_t ReceptionLimit(uint32_t bound) {
+  const uint64_t limit = std::max<uint64_t>(2 * static_cast<uint64_t>(bound), kMinReceptionLimit);
+  // Fast DDS adds 3 bytes of alignment to the payload size.
+  return Clamp(std::min<uint64_t>(limit, std::numeric_limits<uint32_t>::max() - 3u));
+}
+
+BoundedPointFrameType::BoundedPointFrameType(uint32_t bound_bytes) : bound_(bound_bytes) {
+  m_typeSize = ReceptionLimit(bound_);
+}
+
+BoundedPointCloud2Type::BoundedPointCloud2Type(uint32_t bound_bytes) : bound_(bound_bytes) {
+  m_typeSize = ReceptionLimit(bound_);
+}
+
 RefusedSample TakeRefusedSample() {
   RefusedSample out = last_refused;
   last_refused = RefusedSample();

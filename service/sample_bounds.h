@@ -69,6 +69,20 @@ struct RefusedSample {
   bool oversized() const { return bytes > bound; }
 };
 RefusedSample TakeRefusedSample();
+
+// The largest payload the frames and PointCloud2 readers receive at all:
+// twice the bound, and at least kMinReceptionLimit. Those readers keep
+// fixed-size payloads of this many bytes (wire::InputReaderQos), so Fast DDS
+// drops a larger sample as it arrives, before allocating for it; a sample
+// between the bound and this limit is received and refused with a label
+// that names the sizes (docs/design/hostile-input.md, "Refused at
+// reception").
+uint32_t ReceptionLimit(uint32_t bound);
+// Above glibc's largest mmap threshold (32 MiB on 64-bit, and what
+// KeepFreedMemory sets): Fast DDS callocs each payload, and a chunk this
+// large is mapped fresh, so it costs only the pages a sample writes. A
+// smaller one comes from the heap, whose calloc clears (touches) it whole.
+inline constexpr uint32_t kMinReceptionLimit = 33u << 20;
 // The refusal, naming the sizes and the config fields the bound comes from.
 Status OversizedStatus(const RefusedSample& oversized, const std::string& what,
                        const std::string& bound_from);
@@ -80,7 +94,8 @@ uint64_t MalformedSamples();
 
 class BoundedPointFrameType : public msg::PointFramePubSubType {
  public:
-  explicit BoundedPointFrameType(uint32_t bound_bytes) : bound_(bound_bytes) {}
+  // The reader's fixed payload size (m_typeSize) is ReceptionLimit(bound).
+  explicit BoundedPointFrameType(uint32_t bound_bytes);
   bool deserialize(eprosima::fastrtps::rtps::SerializedPayload_t* payload, void* data) override;
   // Thread-safe (wire/key_locked_type.h): the receive threads call it.
   bool getKey(void* data, eprosima::fastrtps::rtps::InstanceHandle_t* handle,
@@ -93,7 +108,8 @@ class BoundedPointFrameType : public msg::PointFramePubSubType {
 
 class BoundedPointCloud2Type : public sensor_msgs::msg::dds_::PointCloud2_PubSubType {
  public:
-  explicit BoundedPointCloud2Type(uint32_t bound_bytes) : bound_(bound_bytes) {}
+  // The reader's fixed payload size (m_typeSize) is ReceptionLimit(bound).
+  explicit BoundedPointCloud2Type(uint32_t bound_bytes);
   bool deserialize(eprosima::fastrtps::rtps::SerializedPayload_t* payload, void* data) override;
 
  private:

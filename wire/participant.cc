@@ -86,7 +86,7 @@ Status CreateParticipant(const ParticipantOptions& opt, dds::DomainParticipant**
   }
   if (opt.security.enabled()) {
     PN4D_RETURN_IF_ERROR(ApplySecurity(opt.security, &qos));
-    InstallSecurityLog();
+    InstallFastDdsLog();
   }
   if (!opt.discovery_servers.empty()) {
     auto& discovery = qos.wire_protocol().builtin.discovery_config;

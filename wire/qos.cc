@@ -87,6 +87,17 @@ dds::DataReaderQos ReaderQos(const proto::DdsQos& q, int max_instances) {
   return qos;
 }
 
+dds::DataReaderQos InputReaderQos(const proto::DdsQos& q, int max_instances) {
+  dds::DataReaderQos qos = ReaderQos(q, max_instances);
+  qos.endpoint().history_memory_policy = eprosima::fastrtps::rtps::PREALLOCATED_MEMORY_MODE;
+  // Each payload is allocated at the full limit: start with one history's
+  // worth and let the pool grow to what is in flight at once (the service
+  // takes every sample as it arrives).
+  auto& rl = qos.resource_limits();
+  rl.allocated_samples = std::min(rl.max_samples, std::max(q.depth(), 1));
+  return qos;
+}
+
 uint32_t MaxFilteredSampleBytes(const dds::DomainParticipantQos& qos) {
   // RTPS header, INFO_DST, INFO_TS and the DATA submessage's own header,
   // with room to spare.

@@ -28,6 +28,13 @@ Status ValidateQos(const proto::DdsQos& qos, const std::string& field);
 // Fast DDS's own default is 10, far too few for a fleet.
 eprosima::fastdds::dds::DataWriterQos WriterQos(const proto::DdsQos& qos, int max_instances);
 eprosima::fastdds::dds::DataReaderQos ReaderQos(const proto::DdsQos& qos, int max_instances);
+// A reader of robots' input (frames, PointCloud2): ReaderQos with payloads
+// of a fixed size, the type's m_typeSize (service/sample_bounds.h,
+// ReceptionLimit). Fast DDS then drops a larger sample as it arrives,
+// before allocating for it, and reports it lost. By default a reader grows
+// a payload to any size a peer announces and keeps it: one huge sample, even
+// one never completed, stays resident for good.
+eprosima::fastdds::dds::DataReaderQos InputReaderQos(const proto::DdsQos& qos, int max_instances);
 
 // Writers whose readers filter on the writer's side (the fleet's frames and
 // states: wire/fleet_filter.h) send through a flow controller of this name.

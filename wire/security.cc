@@ -258,10 +258,43 @@ void Emit(bool is_error, const std::string& line) {
   std::fflush(stderr);
 }
 
+std::function<void(uint64_t, uint64_t)>& DropHandler() {
+  static auto* handler = new std::function<void(uint64_t, uint64_t)>();
+  return *handler;
+}
+
+// Fast DDS 2.9's words (ReaderHistory::can_change_be_added_nts): "Change
+// payload size of 'N' bytes is larger than the history payload size of 'M'
+// bytes and cannot be resized."
+bool ParseReceptionDrop(const std::string& m, uint64_t* bytes, uint64_t* limit) {
+  static const char kHead[] = "Change payload size of '";
+  static const char kMiddle[] = "' bytes is larger than the history payload size of '";
+  const size_t a = m.find(kHead);
+  if (a == std::string::npos) return false;
+  const size_t b = m.find(kMiddle, a);
+  if (b == std::string::npos) return false;
+  try {
+    *bytes = std::stoull(m.substr(a + sizeof(kHead) - 1));
+    *limit = std::stoull(m.substr(b + sizeof(kMiddle) - 1));
+  } catch (const std::exception&) {
+    return false;
+  }
+  return true;
+}
+
 class SecurityLogConsumer : public dds::LogConsumer {
  public:
   void Consume(const dds::Log::Entry& e) override {
     const std::string category = e.context.category != nullptr ? e.context.category : "";
+    if (e.kind == dds::Log::Kind::Error && category == "RTPS_READER_HISTORY") {
+      uint64_t bytes = 0;
+      uint64_t limit = 0;
+      std::lock_guard lock(SinkMutex());
+      if (DropHandler() && ParseReceptionDrop(e.message, &bytes, &limit)) {
+        DropHandler()(bytes, limit);
+        return;
+      }
+    }
     const bool security = category.find("SECURITY") != std::string::npos;
     // Warnings are shown for security only (Fast DDS's default shows none),
     // and not the one every secure match logs while keys are exchanged.
@@ -374,7 +407,12 @@ void SetSecurityLogSink(std::function<void(bool is_error, const std::string& lin
   Sink() = std::move(sink);
 }
 
-void InstallSecurityLog() {
+void SetReceptionDropHandler(std::function<void(uint64_t bytes, uint64_t limit)> handler) {
+  std::lock_guard lock(SinkMutex());
+  DropHandler() = std::move(handler);
+}
+
+void InstallFastDdsLog() {
   static std::once_flag once;
   std::call_once(once, [] {
     dds::Log::ClearConsumers();

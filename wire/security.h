@@ -5,7 +5,7 @@
 // the files, after checking that they are there.
 //
 // Thread-safety: the functions are safe to call from any thread;
-// InstallSecurityLog's consumer runs on Fast DDS's logging thread.
+// InstallFastDdsLog's consumer runs on Fast DDS's logging thread.
 #pragma once
 
 #include <fastdds/dds/domain/DomainParticipantListener.hpp>
@@ -36,10 +36,19 @@ Status ApplySecurity(const SecurityOptions& opt, eprosima::fastdds::dds::DomainP
 // "pn4d security: <what was refused and why> [Fast DDS: ...]", given to the
 // sink (SetSecurityLogSink; stderr without one). Other Fast DDS errors and
 // warnings are passed on as Fast DDS words them. Idempotent; called by
-// CreateParticipant for secure participants.
-void InstallSecurityLog();
+// CreateParticipant for secure participants, and by pn4d-serve's DdsService
+// for every participant (its reception drops, below).
+void InstallFastDdsLog();
 
-// Where the lines of InstallSecurityLog go: `sink(is_error, line)`, called
+// A reader with fixed-size payloads (wire::InputReaderQos) drops a larger
+// sample as it arrives and says so only in Fast DDS's log, without naming
+// the reader. Once InstallFastDdsLog has run, each such drop calls
+// `handler(sample_bytes, payload_bytes)` on Fast DDS's logging thread,
+// instead of passing the line on. Empty: the line is passed on. One handler
+// per process (the last one set).
+void SetReceptionDropHandler(std::function<void(uint64_t bytes, uint64_t limit)> handler);
+
+// Where the lines of InstallFastDdsLog go: `sink(is_error, line)`, called
 // on Fast DDS's logging thread (pn4d-serve hands them to its spdlog log).
 // Empty: stderr. Call before the first secure participant is created.
 void SetSecurityLogSink(std::function<void(bool is_error, const std::string& line)> sink);

@@ -145,6 +145,8 @@ void LoadGenerator::OnLabel(const msg::FrameLabels& l) {
           received +
           static_cast<int64_t>(b.decode_ns() + b.queue_wait_ns() + b.step_ns() + b.publish_ns());
       r->stages[kEndToEnd].Record(now - l.source_stamp_ns());
+      if (opt_.window_s > 0)
+        e2e_by_send_.emplace_back(l.source_stamp_ns(), now - l.source_stamp_ns());
       r->stages[kTransportIn].Record(received - l.source_stamp_ns());
       r->stages[kDecode].Record(static_cast<int64_t>(b.decode_ns()));
       r->stages[kQueueWait].Record(static_cast<int64_t>(b.queue_wait_ns()));
@@ -228,6 +230,7 @@ Status LoadGenerator::RunStepOver(int m, double rate_hz, double duration_s,
     step_start_ns_ = WallNs();
     flush_start_ns_ = INT64_MAX;
     last_label_ns_ = 0;
+    e2e_by_send_.clear();
   }
   // Frame i of the step is due at i / (M R): streams interleaved round
   // robin, so the offered load is smooth rather than M frames at once.
@@ -257,6 +260,8 @@ Status LoadGenerator::RunStepOver(int m, double rate_hz, double duration_s,
       last_progress = SteadyClock::now();
     }
   }
+  result->first_send_wall_ns = start_wall;
+  result->last_send_wall_ns = last_send_wall;
   result->duration_s = 1e-9 * static_cast<double>(last_send_wall - start_wall);
   result->achieved_send_hz =
       result->duration_s > 0 ? static_cast<double>(result->sent - 1) / result->duration_s : 0;
@@ -309,7 +314,39 @@ Status LoadGenerator::RunStepOver(int m, double rate_hz, double duration_s,
   result->throughput_hz = span_s > 0 ? static_cast<double>(result->labelled) / span_s : 0;
   result->lost = result->sent - result->labelled - result->dropped_total();
   for (const StreamCounts& s : result->per_stream) result->streams_with_labels += s.labelled > 0;
+  if (opt_.window_s > 0) result->windows = Windows(e2e_by_send_, start_wall, opt_.window_s);
   return error;
+}
+
+std::vector<LatencyWindow> Windows(std::vector<std::pair<int64_t, int64_t>> e2e_by_send,
+                                   int64_t start_wall_ns, double window_s) {
+  std::vector<LatencyWindow> out;
+  const auto width = static_cast<int64_t>(window_s * 1e9);
+  if (width <= 0) return out;
+  std::sort(e2e_by_send.begin(), e2e_by_send.end());
+  size_t i = 0;
+  std::vector<int64_t> e2e;
+  while (i < e2e_by_send.size()) {
+    const int64_t w = std::max<int64_t>(0, (e2e_by_send[i].first - start_wall_ns) / width);
+    LatencyWindow win;
+    win.start_wall_ns = start_wall_ns + w * width;
+    e2e.clear();
+    for (; i < e2e_by_send.size() && e2e_by_send[i].first < win.start_wall_ns + width; ++i) {
+      e2e.push_back(e2e_by_send[i].second);
+    }
+    std::sort(e2e.begin(), e2e.end());
+    win.labelled = static_cast<int64_t>(e2e.size());
+    // Nearest rank, as LatencyHistogram's quantiles.
+    auto rank = [&](double q) {
+      const auto r = static_cast<size_t>(std::ceil(q * static_cast<double>(e2e.size())));
+      return e2e[std::min(e2e.size() - 1, r == 0 ? 0 : r - 1)];
+    };
+    win.p50_ns = rank(0.5);
+    win.p99_ns = rank(0.99);
+    win.max_ns = e2e.back();
+    out.push_back(win);
+  }
+  return out;
 }
 
 bool LoadGenerator::StepPasses(const StepResult& r, double p99_target_ms) {

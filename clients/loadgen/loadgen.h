@@ -57,6 +57,16 @@ struct LoadOptions {
   std::string stream_prefix = "lg-";
   std::string cloud_topic = "pn4d/loadgen/points";  // PointCloud2 only (ROS name)
   double drain_timeout_s = 5;
+  // > 0: also report the end-to-end latency per window of this many seconds
+  // of send time (StepResult::windows), to see how fast a step recovers.
+  double window_s = 0;
+};
+
+// End-to-end latency of the frames sent in one window of a step.
+struct LatencyWindow {
+  int64_t start_wall_ns = 0;  // the window's first send time it covers
+  int64_t labelled = 0;
+  int64_t p50_ns = 0, p99_ns = 0, max_ns = 0;
 };
 
 struct StreamCounts {
@@ -68,7 +78,8 @@ struct StepResult {
   double rate_hz = 0;     // asked, per stream
   double offered_hz = 0;  // asked, all streams
   double achieved_send_hz = 0;
-  double duration_s = 0;     // first send to last send
+  double duration_s = 0;  // first send to last send
+  int64_t first_send_wall_ns = 0, last_send_wall_ns = 0;
   double throughput_hz = 0;  // labelled / (first send -> last label)
   int64_t sent = 0, labelled = 0;
   std::map<std::string, int64_t> refused;  // by label status name
@@ -88,12 +99,19 @@ struct StepResult {
   std::vector<StreamCounts> per_stream;
   int streams_with_labels = 0;
   std::array<LatencyHistogram, kNumStages> stages;
+  std::vector<LatencyWindow> windows;  // LoadOptions::window_s > 0 only
 
   int64_t refused_total() const;
   int64_t dropped_total() const {
     return dropped_queue_full + dropped_duplicate + dropped_shutdown + refused_total();
   }
 };
+
+// The windows of `window_s` seconds from `start_wall_ns` that hold any of
+// these (send stamp, end-to-end ns) samples, in order; empty ones are left
+// out.
+std::vector<LatencyWindow> Windows(std::vector<std::pair<int64_t, int64_t>> e2e_by_send,
+                                   int64_t start_wall_ns, double window_s);
 
 struct RampOptions {
   double start_hz = 5;  // per stream
@@ -172,6 +190,8 @@ class LoadGenerator {
   int64_t step_start_ns_ = 0;
   int64_t flush_start_ns_ = 0;
   int64_t last_label_ns_ = 0;
+  // (send stamp, end-to-end) of each labelled frame, for the windows.
+  std::vector<std::pair<int64_t, int64_t>> e2e_by_send_;
   std::atomic<int64_t> accounted_{0};
 };
 

@@ -122,7 +122,21 @@ std::string ReportJson(const LoadRunInfo& info, const RampResult& run) {
       o << (k ? ", " : "") << "[" << c.sent << ", " << c.labelled << ", " << c.refused << ", "
         << c.dropped << "]";
     }
-    o << "]}";
+    o << "]";
+    if (!r.windows.empty()) {
+      o << ",\n     \"first_send_wall_ns\": " << r.first_send_wall_ns
+        << ", \"last_send_wall_ns\": " << r.last_send_wall_ns << ",\n     \"windows\": [";
+      for (size_t k = 0; k < r.windows.size(); ++k) {
+        const LatencyWindow& w = r.windows[k];
+        o << (k ? ",\n       " : "\n       ") << "{\"start_wall_ns\": " << w.start_wall_ns
+          << ", \"labelled\": " << w.labelled
+          << ", \"p50_ms\": " << FormatNumber("%.3f", Ms(w.p50_ns))
+          << ", \"p99_ms\": " << FormatNumber("%.3f", Ms(w.p99_ns))
+          << ", \"max_ms\": " << FormatNumber("%.3f", Ms(w.max_ns)) << "}";
+      }
+      o << "]";
+    }
+    o << "}";
   }
   o << "\n  ],\n  \"per_stream_columns\": [\"sent\", \"labelled\", \"refused\", \"dropped\"]\n}\n";
   return o.str();

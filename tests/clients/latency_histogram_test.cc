@@ -1,10 +1,12 @@
 // LatencyHistogram against exact nearest-rank percentiles of known data
 // (sorted copies of the same samples), and its memory bound.
 #include "clients/loadgen/latency_histogram.h"
+#include "clients/loadgen/loadgen.h"
 
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <random>
 #include <vector>
@@ -125,6 +127,56 @@ TEST(LatencyHistogram, CdfIsMonotoneAndEndsAtOne) {
 TEST(LatencyHistogram, RejectsBadLayout) {
   EXPECT_THROW(LatencyHistogram(2), std::invalid_argument);
   EXPECT_THROW(LatencyHistogram(11, 100), std::invalid_argument);
+}
+
+// Windows of send time (loadgen --window-s): every labelled frame in the
+// window its send stamp falls in, each window's quantiles by nearest rank
+// over its own frames, checked against a brute-force pass over the samples.
+TEST(LatencyWindows, EachFrameInTheWindowOfItsSendAndQuantilesByRank) {
+  const int64_t start = 1'000'000'000;
+  std::mt19937_64 rng(7);
+  std::vector<std::pair<int64_t, int64_t>> samples;
+  for (int i = 0; i < 5000; ++i) {
+    // 4 s of sends, with a gap in [1.5 s, 2 s) that leaves windows empty.
+    int64_t send = start + static_cast<int64_t>(rng() % 4'000'000'000);
+    if (send >= start + 1'500'000'000 && send < start + 2'000'000'000) continue;
+    samples.emplace_back(send, static_cast<int64_t>(rng() % 50'000'000));
+  }
+  const std::vector<LatencyWindow> w = Windows(samples, start, 0.25);
+  ASSERT_EQ(w.size(), 14u) << "16 windows of 0.25 s less the two empty ones";
+  int64_t total = 0;
+  for (size_t k = 0; k < w.size(); ++k) {
+    if (k > 0) {
+      EXPECT_GT(w[k].start_wall_ns, w[k - 1].start_wall_ns);
+    }
+    EXPECT_EQ((w[k].start_wall_ns - start) % 250'000'000, 0);
+    std::vector<int64_t> in;
+    for (const auto& [send, e2e] : samples) {
+      if (send >= w[k].start_wall_ns && send < w[k].start_wall_ns + 250'000'000) in.push_back(e2e);
+    }
+    std::sort(in.begin(), in.end());
+    ASSERT_EQ(w[k].labelled, static_cast<int64_t>(in.size()));
+    const auto rank = [&](double q) {
+      return in[static_cast<size_t>(std::ceil(q * static_cast<double>(in.size()))) - 1];
+    };
+    EXPECT_EQ(w[k].p50_ns, rank(0.5));
+    EXPECT_EQ(w[k].p99_ns, rank(0.99));
+    EXPECT_EQ(w[k].max_ns, in.back());
+    total += w[k].labelled;
+  }
+  EXPECT_EQ(total, static_cast<int64_t>(samples.size()));
+}
+
+TEST(LatencyWindows, HundredFramesOfOneToHundredMs) {
+  std::vector<std::pair<int64_t, int64_t>> samples;
+  for (int64_t ms = 100; ms >= 1; --ms) samples.emplace_back(ms, ms * 1'000'000);
+  const std::vector<LatencyWindow> w = Windows(samples, 0, 1.0);
+  ASSERT_EQ(w.size(), 1u);
+  EXPECT_EQ(w[0].labelled, 100);
+  EXPECT_EQ(w[0].p50_ns, 50'000'000);
+  EXPECT_EQ(w[0].p99_ns, 99'000'000);
+  EXPECT_EQ(w[0].max_ns, 100'000'000);
+  EXPECT_TRUE(Windows(samples, 0, 0).empty());
 }
 
 }  // namespace

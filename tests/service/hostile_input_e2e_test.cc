@@ -50,15 +50,19 @@ std::vector<uint8_t> Serialise(Sample sample) {
 
 using Labels = testing::LabelCollector;
 
-// The daemon's peak resident memory (VmHWM), in MiB, for the log.
-long PeakRssMib(int pid) {
+// One memory figure of the daemon from /proc/PID/status, in MiB: "VmHWM"
+// (peak resident), "VmRSS" (resident now), "RssAnon", "RssShmem".
+long StatusMib(int pid, const std::string& field) {
   std::ifstream status("/proc/" + std::to_string(pid) + "/status");
   std::string line;
+  const std::string key = field + ":";
   while (std::getline(status, line)) {
-    if (line.rfind("VmHWM:", 0) == 0) return std::stol(line.substr(6)) / 1024;
+    if (line.rfind(key, 0) == 0) return std::stol(line.substr(key.size())) / 1024;
   }
   return -1;
 }
+
+long PeakRssMib(int pid) { return StatusMib(pid, "VmHWM"); }
 
 class HostileInput : public ::testing::Test {
  protected:
@@ -267,22 +271,23 @@ TEST_F(HostileInput, EveryOversizedOrMalformedSampleIsRefusedAndTheDaemonStaysUp
   EXPECT_NE(reply.status_detail().find("batch.max_total_points"), std::string::npos)
       << reply.status_detail();
 
-  // 6. A large frame (4M points, 48 MiB) far over its bound: refused like
-  //    the small one. The peak RSS is logged for docs/design/hostile-input.md.
-  const long rss_before = PeakRssMib(process_->pid());
+  // 6. A large frame (4M points, 48 MiB), over twice its bound: dropped by
+  //    DDS as it arrives, never allocated (wire::InputReaderQos), so it has
+  //    no label; the service counts it oversized and logs it.
+  //    (Its anonymous memory: the shared memory it reads through is the
+  //    writer's segment, HugeFramesDoNotStayResident.)
+  const long anon_before = StatusMib(process_->pid(), "RssAnon");
   ASSERT_TRUE(client_->PublishFrame(Frame("robot", 5, 4 << 20)).ok());
-  const bool large_labelled = labels_.Wait("robot", 4, 20000);
-  const long rss_after = PeakRssMib(process_->pid());
-  std::printf("pn4d-serve peak RSS: %ld MiB before the 48 MiB frame, %ld MiB after\n", rss_before,
-              rss_after);
-  if (large_labelled) {
-    EXPECT_EQ(labels_.Of("robot")[3].status(), msg::STATUS_INVALID_INPUT);
-  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  const long anon_after = StatusMib(process_->pid(), "RssAnon");
+  std::printf("pn4d-serve anonymous memory: %ld MiB before the 48 MiB frame, %ld MiB after\n",
+              anon_before, anon_after);
+  EXPECT_LT(anon_after - anon_before, 8) << "the 48 MiB frame was allocated";
 
   // The daemon is up, counted every refusal, and labels valid frames.
   ASSERT_TRUE(process_->running()) << process_->Log();
   ASSERT_TRUE(client_->PublishFrame(Frame("robot", 6, 500)).ok());
-  ASSERT_TRUE(labels_.Wait("robot", large_labelled ? 5 : 4)) << process_->Log();
+  ASSERT_TRUE(labels_.Wait("robot", 4)) << process_->Log();
   EXPECT_EQ(labels_.Of("robot").back().status(), msg::STATUS_OK);
   EXPECT_EQ(labels_.Of("robot").back().seq(), 6u);
   // None of the malformed frames (seq 4) was taken for a frame: Fast DDS
@@ -301,11 +306,74 @@ TEST_F(HostileInput, EveryOversizedOrMalformedSampleIsRefusedAndTheDaemonStaysUp
   std::this_thread::sleep_for(std::chrono::milliseconds(600));  // three reports
   ASSERT_TRUE(WaitTelemetry(3, 4, &t));
   EXPECT_EQ(t.samples_malformed(), 4u) << "3 malformed frames and 1 malformed cloud were sent";
-  EXPECT_EQ(t.samples_oversized(), large_labelled ? 4u : 3u)
-      << "a frame, a cloud and a batch request over their bounds were sent"
-      << (large_labelled ? ", and the 48 MiB frame" : "");
+  EXPECT_EQ(t.samples_oversized(), 4u) << "a frame, a cloud and a batch request over their "
+                                          "bounds were sent, and the 48 MiB frame";
+  EXPECT_NE(process_->Log().find("PointFrame sample of 50331"), std::string::npos)
+      << "the 48 MiB frame's drop is not logged";
   EXPECT_GE(t.total().rejected_invalid(), 3u);
   EXPECT_NE(process_->Log().find("refused before decoding"), std::string::npos);
+}
+
+// A sample over the frames reader's reception limit (twice its bound) is
+// dropped by DDS as it arrives, before any allocation. Before that limit,
+// Fast DDS's default reader history grew a payload to whatever size a peer
+// announced and kept it, even for a sample it never completed (lost over
+// the transport): each huge frame left up to 48 MiB resident for good (the
+// overload soak's +50 MiB step, docs/performance.md).
+TEST_F(HostileInput, HugeFramesDoNotStayResident) {
+  uint64_t seq = 1;
+  auto valid_frames = [&](int n) {
+    for (int i = 0; i < n; ++i) {
+      ASSERT_TRUE(client_->PublishFrame(Frame("robot", seq++, 1000)).ok());
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+  };
+  valid_frames(20);
+  ASSERT_TRUE(labels_.Wait("robot", 20)) << process_->Log();
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  const int pid = process_->pid();
+  const long rss_before = StatusMib(pid, "VmRSS");
+  const long anon_before = StatusMib(pid, "RssAnon");
+  // Two huge frames back to back, then valid ones that take the reader's
+  // payloads next, three times.
+  size_t expected = 20;
+  for (int round = 0; round < 3; ++round) {
+    ASSERT_TRUE(client_->PublishFrame(Frame("robot", seq++, 4 << 20)).ok());
+    ASSERT_TRUE(client_->PublishFrame(Frame("robot", seq++, 4 << 20)).ok());
+    valid_frames(10);
+    expected += 10;
+    ASSERT_TRUE(process_->running()) << process_->Log();
+  }
+  // Every valid frame is labelled (the huge ones may be lost by DDS: the
+  // input is best effort).
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+  size_t ok = 0;
+  while (std::chrono::steady_clock::now() < deadline) {
+    ok = 0;
+    for (const msg::FrameLabels& l : labels_.Of("robot")) ok += l.status() == msg::STATUS_OK;
+    if (ok >= expected) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  EXPECT_EQ(ok, expected) << process_->Log();
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  const long rss_after = StatusMib(pid, "VmRSS");
+  const long anon_after = StatusMib(pid, "RssAnon");
+  std::printf(
+      "pn4d-serve: VmRSS %ld -> %ld MiB (anonymous %ld -> %ld, shared %ld), peak %ld MiB, "
+      "after six 48 MiB frames\n",
+      rss_before, rss_after, anon_before, anon_after, StatusMib(pid, "RssShmem"), PeakRssMib(pid));
+  // The huge frames reached the daemon and were counted: each is dropped
+  // on its first fragment, so DDS loses none of them before that.
+  msg::Telemetry t;
+  EXPECT_TRUE(WaitTelemetry(6, 0, &t))
+      << "oversized " << t.samples_oversized() << " for six 48 MiB frames sent\n"
+      << process_->Log();
+  // One kept payload would be the whole 48 MiB. The shared memory that
+  // grows is the writer's transport segment (32 MiB in pn4d_shm), mapped
+  // from the peer and read through: bounded by the peer's segment, not by
+  // what it sends.
+  EXPECT_LT(anon_after - anon_before, 8)
+      << "huge samples left their payloads resident (anonymous memory)";
 }
 
 }  // namespace
