@@ -65,6 +65,11 @@ Status ReadStringListAttribute(hid_t object, const char* name, std::vector<std::
     return Status::InvalidArgument(std::string("attribute '") + name + "' has rank " +
                                    std::to_string(rank) + ", expected 1");
   }
+  if (count > kMaxStringListEntries) {
+    return Status::InvalidArgument(std::string("attribute '") + name + "' lists " +
+                                   std::to_string(count) + " strings, expected at most " +
+                                   std::to_string(kMaxStringListEntries));
+  }
   if (H5Tis_variable_str(file_type.get()) > 0) {
     std::vector<char*> pointers(count, nullptr);
     H5Handle type = VariableStringType();

@@ -7,8 +7,10 @@
 # BASE_RATE, its own streams) starts LEAD_S before the overload ends and
 # runs RECOVERY_S after it, so the load drops from overload to half capacity
 # at once, as a fleet's would. Checks:
-#   - RSS bounded: VmRSS sampled every second; the last sample within 5% of
-#     the first one after WARMUP_S (and the least-squares slope reported);
+#   - RSS bounded: VmRSS sampled every second; the last sample of the
+#     overload alone (before the half-capacity load brings its own streams)
+#     within 5% of the first one after WARMUP_S (and the least-squares slope
+#     reported);
 #   - every legitimate stream labelled in both steps, and every frame
 #     accounted for: labelled, reported dropped or refused on a label, or
 #     lost in DDS before the take and counted in the service's telemetry
@@ -143,13 +145,16 @@ serve=""
 set +e; wait "$sampler"; wait "$peer"; peer_rc=$?; set -e
 sampler="" peer=""
 
-python3 - "$out" "$warmup" "$overload_rc" "$recovery_rc" "$serve_rc" "$stop_s" "$peer_rc" "$p99_target" "$within" <<'PY'
+# RSS samples count from pn4d-serve's start, 2 s before the overload's.
+rss_until=$((2 + soak_s - lead))
+python3 - "$out" "$warmup" "$overload_rc" "$recovery_rc" "$serve_rc" "$stop_s" "$peer_rc" "$p99_target" "$within" "$rss_until" <<'PY'
 import json, sys
 out, warmup = sys.argv[1], float(sys.argv[2])
+rss_until = float(sys.argv[10])
 overload_rc, recovery_rc, serve_rc, stop_s, peer_rc = sys.argv[3], sys.argv[4], int(sys.argv[5]), sys.argv[6], int(sys.argv[7])
 p99_target, within = float(sys.argv[8]), float(sys.argv[9])
 rss = [tuple(map(float, l.split())) for l in open(f"{out}/rss.tsv") if len(l.split()) == 2]
-after = [(t, kib) for t, kib in rss if t >= warmup]
+after = [(t, kib) for t, kib in rss if warmup <= t < rss_until]
 failures = []
 def mib(kib): return kib / 1024
 if len(after) < 2:
@@ -161,7 +166,7 @@ else:
     n = len(after); mt = sum(t for t, _ in after) / n; mk = sum(k for _, k in after) / n
     slope = sum((t - mt) * (k - mk) for t, k in after) / max(1e-9, sum((t - mt) ** 2 for t, _ in after)) * 60
     if end > 1.05 * start:
-        failures.append(f"RSS grew {100 * (end / start - 1):.1f}% after the warm-up (bound 5%)")
+        failures.append(f"RSS grew {100 * (end / start - 1):.1f}% from the warm-up to the overload's end (bound 5%)")
 first = rss[0][1] if rss else 0
 def step(name):
     try:
@@ -209,7 +214,8 @@ for name, rc in (("overload", overload_rc), ("recovery", recovery_rc)):
 # window of send time; recovered at the start of the first window after
 # which every window is within the target.
 recovery_line = "recovery: not measured"
-if "overload" in steps and "recovery" in steps and steps["recovery"].get("windows"):
+if "overload" in steps and "recovery" in steps and steps["recovery"].get("windows") and \
+        "last_send_wall_ns" in steps["overload"]:
     end_ns = steps["overload"]["last_send_wall_ns"]
     wins = steps["recovery"]["windows"]
     after_end = [w for w in wins if w["start_wall_ns"] >= end_ns]
@@ -239,8 +245,9 @@ if peer_rc != 0:
     failures.append(f"hostile peer exited {peer_rc} (see {out}/peer.log)")
 print()
 print(f"RSS (MiB): first {mib(first):.1f}, at the end of the {warmup:.0f} s warm-up {mib(start):.1f}, "
-      f"max after it {mib(peak):.1f}, end {mib(end):.1f} ({100 * (end / start - 1) if start else 0:+.1f}%), "
-      f"slope {slope / 1024:+.2f} MiB/min over {len(after)} samples")
+      f"max after it {mib(peak):.1f}, at {rss_until:.0f} s (the overload alone) {mib(end):.1f} "
+      f"({100 * (end / start - 1) if start else 0:+.1f}%), slope {slope / 1024:+.2f} MiB/min over "
+      f"{len(after)} samples; at the end of the run {mib(rss[-1][1]) if rss else 0:.1f}")
 by_minute = {}
 for t, kib in rss:
     by_minute.setdefault(int(t // 60), []).append(kib)

@@ -122,10 +122,10 @@ std::string ReportJson(const LoadRunInfo& info, const RampResult& run) {
       o << (k ? ", " : "") << "[" << c.sent << ", " << c.labelled << ", " << c.refused << ", "
         << c.dropped << "]";
     }
-    o << "]";
+    o << "],\n     \"first_send_wall_ns\": " << r.first_send_wall_ns
+      << ", \"last_send_wall_ns\": " << r.last_send_wall_ns;
     if (!r.windows.empty()) {
-      o << ",\n     \"first_send_wall_ns\": " << r.first_send_wall_ns
-        << ", \"last_send_wall_ns\": " << r.last_send_wall_ns << ",\n     \"windows\": [";
+      o << ",\n     \"windows\": [";
       for (size_t k = 0; k < r.windows.size(); ++k) {
         const LatencyWindow& w = r.windows[k];
         o << (k ? ",\n       " : "\n       ") << "{\"start_wall_ns\": " << w.start_wall_ns

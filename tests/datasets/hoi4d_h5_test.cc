@@ -11,6 +11,7 @@
 #include <fstream>
 #include <thread>
 
+#include "datasets/hdf5_handle.h"
 #include "datasets/synth4d.h"
 
 namespace pn4d::datasets {
@@ -343,6 +344,26 @@ TEST_F(Hoi4dH5Test, TruncatedAndCorruptFiles) {
   std::ofstream(text) << "hello";
   ExpectError(Hoi4dReader::Open(text, &r), {text.c_str(), "not a readable HDF5 file"});
   ExpectError(Hoi4dReader::Open(Path("absent.h5"), &r), {"absent.h5", "no such file"});
+}
+
+// A class-name list longer than any dataset has is refused before libhdf5
+// reads it: the count comes from the file.
+TEST_F(Hoi4dH5Test, AClassListOverTheBoundIsRefusedUnread) {
+  const std::string path = Path("many_classes.h5");
+  Write(path, 0, 1);
+  const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+  ASSERT_GE(f, 0);
+  std::vector<std::string> names;
+  for (uint64_t i = 0; i <= kMaxStringListEntries; ++i)
+    names.push_back("class" + std::to_string(i));
+  const hid_t root = H5Gopen2(f, "/", H5P_DEFAULT);
+  if (H5Aexists(root, "action_classes") > 0) H5Adelete(root, "action_classes");
+  ASSERT_TRUE(WriteStringListAttribute(root, "action_classes", names).ok());
+  H5Gclose(root);
+  H5Fclose(f);
+  std::unique_ptr<Hoi4dReader> r;
+  ExpectError(Hoi4dReader::Open(path, &r),
+              {path.c_str(), "action_classes", "1025 strings", "at most 1024"});
 }
 
 TEST_F(Hoi4dH5Test, SplitFilesMustAgree) {
