@@ -56,9 +56,10 @@ class H5Handle {
 Status WriteStringListAttribute(hid_t object, const char* name,
                                 const std::vector<std::string>& values);
 // Reads such an attribute; *present = false (and Ok) when it does not exist.
-// A list over kMaxStringListEntries is refused before it is read: a corrupt
-// file's count drives libhdf5's per-string global-heap reads (a fuzzed file
-// once kept it busy for over a minute).
+// A list over kMaxStringListEntries is refused before it is read: the count
+// comes from the file, and sizes both the buffer and libhdf5's reads. (It
+// does not stop libhdf5's own hang on a corrupt global heap,
+// docs/design/hostile-input.md.)
 inline constexpr uint64_t kMaxStringListEntries = 1024;
 Status ReadStringListAttribute(hid_t object, const char* name, std::vector<std::string>* values,
                                bool* present);

@@ -31,7 +31,8 @@ eprosima::fastdds::dds::DataReaderQos ReaderQos(const proto::DdsQos& qos, int ma
 // A reader of robots' input (frames, PointCloud2): ReaderQos with payloads
 // of a fixed size, the type's m_typeSize (service/sample_bounds.h,
 // ReceptionLimit). Fast DDS then drops a larger sample as it arrives,
-// before allocating for it, and reports it lost. By default a reader grows
+// before allocating for it; it reports that only in its log
+// (wire::SetReceptionDropHandler), not as a lost sample. By default a reader grows
 // a payload to any size a peer announces and keeps it: one huge sample, even
 // one never completed, stays resident for good.
 eprosima::fastdds::dds::DataReaderQos InputReaderQos(const proto::DdsQos& qos, int max_instances);

@@ -314,7 +314,8 @@ Status LoadGenerator::RunStepOver(int m, double rate_hz, double duration_s,
   result->throughput_hz = span_s > 0 ? static_cast<double>(result->labelled) / span_s : 0;
   result->lost = result->sent - result->labelled - result->dropped_total();
   for (const StreamCounts& s : result->per_stream) result->streams_with_labels += s.labelled > 0;
-  if (opt_.window_s > 0) result->windows = Windows(e2e_by_send_, start_wall, opt_.window_s);
+  if (opt_.window_s > 0)
+    result->windows = Windows(std::move(e2e_by_send_), start_wall, opt_.window_s);
   return error;
 }
 

@@ -314,8 +314,9 @@ TEST_F(HostileInput, EveryOversizedOrMalformedSampleIsRefusedAndTheDaemonStaysUp
   EXPECT_NE(process_->Log().find("refused before decoding"), std::string::npos);
 }
 
-// A sample over the frames reader's reception limit (twice its bound) is
-// dropped by DDS as it arrives, before any allocation. Before that limit,
+// A sample over the frames or PointCloud2 reader's reception limit (twice
+// its bound, at least 33 MiB) is dropped by DDS as it arrives, before any
+// allocation. Before that limit,
 // Fast DDS's default reader history grew a payload to whatever size a peer
 // announced and kept it, even for a sample it never completed (lost over
 // the transport): each huge frame left up to 48 MiB resident for good (the
@@ -344,8 +345,27 @@ TEST_F(HostileInput, HugeFramesDoNotStayResident) {
     expected += 10;
     ASSERT_TRUE(process_->running()) << process_->Log();
   }
-  // Every valid frame is labelled (the huge ones may be lost by DDS: the
-  // input is best effort).
+  // And two 48 MiB PointCloud2 samples (4 Mi points of 12 bytes) on the
+  // cloud topic: that reader has its own limit.
+  sensor_msgs::msg::dds_::PointCloud2_ cloud;
+  cloud.header().frame_id("lidar");
+  cloud.width(4 << 20);
+  cloud.height(1);
+  cloud.point_step(12);
+  cloud.row_step(12 * (4 << 20));
+  for (const char* name : {"x", "y", "z"}) {
+    sensor_msgs::msg::dds_::PointField_ f;
+    f.name(name);
+    f.offset(static_cast<uint32_t>(4 * (name[0] - 'x')));
+    f.datatype(7);
+    f.count(1);
+    cloud.fields().push_back(f);
+  }
+  cloud.data().assign(size_t{12} << 22, 1);
+  for (int k = 0; k < 2; ++k) ASSERT_TRUE(client_->PublishCloud("/lidar", cloud).ok());
+  valid_frames(10);
+  expected += 10;
+  // Every valid frame is labelled; the huge samples get no label.
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
   size_t ok = 0;
   while (std::chrono::steady_clock::now() < deadline) {
@@ -360,14 +380,16 @@ TEST_F(HostileInput, HugeFramesDoNotStayResident) {
   const long anon_after = StatusMib(pid, "RssAnon");
   std::printf(
       "pn4d-serve: VmRSS %ld -> %ld MiB (anonymous %ld -> %ld, shared %ld), peak %ld MiB, "
-      "after six 48 MiB frames\n",
+      "after six 48 MiB frames and two 48 MiB clouds\n",
       rss_before, rss_after, anon_before, anon_after, StatusMib(pid, "RssShmem"), PeakRssMib(pid));
   // The huge frames reached the daemon and were counted: each is dropped
   // on its first fragment, so DDS loses none of them before that.
   msg::Telemetry t;
-  EXPECT_TRUE(WaitTelemetry(6, 0, &t))
-      << "oversized " << t.samples_oversized() << " for six 48 MiB frames sent\n"
+  EXPECT_TRUE(WaitTelemetry(8, 0, &t))
+      << "oversized " << t.samples_oversized() << " for six 48 MiB frames and two clouds sent\n"
       << process_->Log();
+  // (Eight: the frames alone are six. Their log lines share one rate limit.)
+  EXPECT_TRUE(labels_.Of("lidar").empty()) << "a huge cloud was decoded and labelled";
   // One kept payload would be the whole 48 MiB. The shared memory that
   // grows is the writer's transport segment (32 MiB in pn4d_shm), mapped
   // from the peer and read through: bounded by the peer's segment, not by
