@@ -64,16 +64,24 @@ double SgemmGflops(int threads) {
   return cache[threads] = best;
 }
 
-const Model& GetModel(const std::string& preset, proto::Direction dir) {
+// `name` is a preset, or a preset and "_bf16" for the same model loaded in
+// bf16 (docs/design/precision.md): "small" and "small_bf16" are the same
+// weights, so their rows compare the precisions within one run.
+const Model& GetModel(const std::string& name, proto::Direction dir) {
   static std::map<std::string, std::unique_ptr<Model>> models;
-  const std::string key = preset + std::to_string(dir);
+  const std::string key = name + std::to_string(dir);
   auto& m = models[key];
   if (!m) {
+    const std::string suffix = "_bf16";
+    const bool bf16 = name.size() > suffix.size() &&
+                      name.compare(name.size() - suffix.size(), suffix.size(), suffix) == 0;
+    const std::string preset = bf16 ? name.substr(0, name.size() - suffix.size()) : name;
     ModelConfig c;
     Status s = LoadPreset(preset, &c);
     if (!s.ok()) throw std::runtime_error(s.ToString());
     c.set_direction(dir);
-    s = Model::FromModelFile(RandomModelFile(c, 1), &m);
+    s = Model::FromModelFile(RandomModelFile(c, 1), &m,
+                             LoadOptions{bf16 ? Precision::kBf16 : Precision::kFp32});
     if (!s.ok()) throw std::runtime_error(s.ToString());
   }
   return *m;
@@ -312,6 +320,12 @@ BENCHMARK_CAPTURE(BM_OnlineStep, small, std::string("small"))
     ->ArgName("threads")
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
+BENCHMARK_CAPTURE(BM_OnlineStep, small_bf16, std::string("small_bf16"))
+    ->Arg(1)
+    ->Arg(2)
+    ->ArgName("threads")
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 BENCHMARK_CAPTURE(BM_OnlineStep, paper, std::string("paper"))
     ->Arg(1)
     ->Arg(2)
@@ -324,13 +338,35 @@ BENCHMARK_CAPTURE(BM_Extractor, small, std::string("small"))
     ->ArgName("threads")
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
+BENCHMARK_CAPTURE(BM_Extractor, small_bf16, std::string("small_bf16"))
+    ->Arg(1)
+    ->Arg(2)
+    ->ArgName("threads")
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 BENCHMARK_CAPTURE(BM_TemporalStep, small, std::string("small"))
     ->Arg(1)
     ->Arg(150)
     ->Arg(10000)
     ->ArgName("t")
     ->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_TemporalStep, small_bf16, std::string("small_bf16"))
+    ->Arg(1)
+    ->Arg(150)
+    ->Arg(10000)
+    ->ArgName("t")
+    ->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_StepBatch, small, std::string("small"))
+    ->Arg(1)
+    ->Arg(2)
+    ->Arg(4)
+    ->Arg(8)
+    ->Arg(16)
+    ->Arg(32)
+    ->Arg(64)
+    ->ArgName("B")
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_StepBatch, small_bf16, std::string("small_bf16"))
     ->Arg(1)
     ->Arg(2)
     ->Arg(4)
@@ -350,7 +386,23 @@ BENCHMARK_CAPTURE(BM_TemporalStepBatch, small, std::string("small"))
     ->Arg(64)
     ->ArgName("B")
     ->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_TemporalStepBatch, small_bf16, std::string("small_bf16"))
+    ->Arg(1)
+    ->Arg(2)
+    ->Arg(4)
+    ->Arg(8)
+    ->Arg(16)
+    ->Arg(32)
+    ->Arg(64)
+    ->ArgName("B")
+    ->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_OfflineClip, small, std::string("small"))
+    ->Arg(1)
+    ->Arg(2)
+    ->ArgName("threads")
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK_CAPTURE(BM_OfflineClip, small_bf16, std::string("small_bf16"))
     ->Arg(1)
     ->Arg(2)
     ->ArgName("threads")

@@ -98,14 +98,20 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(200, 10000000))
       ->capture_default_str();
   app.add_option("--json", json_path, "Also write the results as JSON here");
+  std::string precision_name = "fp32";
+  app.add_option("--precision", precision_name, "fp32 or bf16 (docs/design/precision.md)")
+      ->check(CLI::IsMember({"fp32", "bf16"}))
+      ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
+  pn4d::LoadOptions load;
+  pn4d::ParsePrecision(precision_name, &load.precision);
   if (streams == 0) streams = 8 * threads;
 
   pn4d::ModelConfig cfg;
   if (Status s = pn4d::LoadPreset(preset, &cfg); !s.ok()) return Fail(s.ToString());
   cfg.set_direction(pn4d::proto::DIRECTION_CAUSAL);
   std::unique_ptr<pn4d::Model> model;
-  if (Status s = pn4d::Model::FromModelFile(pn4d::RandomModelFile(cfg, 1), &model); !s.ok()) {
+  if (Status s = pn4d::Model::FromModelFile(pn4d::RandomModelFile(cfg, 1), &model, load); !s.ok()) {
     return Fail(s.ToString());
   }
   const int n = cfg.num_points();

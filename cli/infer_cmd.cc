@@ -29,6 +29,7 @@ struct InferArgs {
   bool quiet = false;
   double source_rate_hz = 0;  // frames stamped at this rate (0 = unstamped)
   bool every_frame = false;   // --step-rate every-frame
+  Precision precision = Precision::kFp32;
 };
 
 std::string DefaultModel(const std::string& mode) {
@@ -59,7 +60,7 @@ int Run(const InferArgs& a) {
     return 2;
   }
   std::unique_ptr<Model> model;
-  Status s = Model::Load(model_path, &model);
+  Status s = Model::Load(model_path, &model, LoadOptions{a.precision});
   if (!s.ok()) {
     std::cerr << "pn4d infer: " << s.ToString() << "\n";
     return 1;
@@ -91,6 +92,7 @@ int Run(const InferArgs& a) {
   opt.threads = a.threads;
   if (a.json) {
     std::cout << "{\"model\": " << JsonString(model_path) << ", \"mode\": \"" << a.mode
+              << "\", \"precision\": \"" << PrecisionName(model->precision())
               << "\", \"classes\": [";
     for (size_t c = 0; c < model->action_classes().size(); ++c)
       std::cout << (c ? ", " : "") << JsonString(model->action_classes()[c]);
@@ -252,6 +254,10 @@ Registration reg([](CLI::App& app) {
          "--step-rate", [args](const std::string& v) { args->every_frame = v == "every-frame"; },
          "model: step at the model's training rate (default); every-frame: step every frame")
       ->check(CLI::IsMember({"model", "every-frame"}));
+  cmd->add_option_function<std::string>(
+         "--precision", [args](const std::string& v) { ParsePrecision(v, &args->precision); },
+         "fp32 (default, the reference) or bf16 (needs AVX-512 BF16; docs/design/precision.md)")
+      ->check(CLI::IsMember({"fp32", "bf16"}));
   cmd->callback([args]() { SetExitCode(Run(*args)); });
 });
 

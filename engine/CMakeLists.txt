@@ -13,6 +13,7 @@ add_library(pn4d_engine STATIC
   attention.cc
   temporal.cc
   dense_batch.cc
+  bf16.cc
   session_state.cc
   step_rate.cc
   model.cc

@@ -9,7 +9,7 @@
 namespace pn4d {
 
 TransformerBlock::TransformerBlock(const ModelConfig& c, const Weights& w,
-                                   const std::string& prefix)
+                                   const std::string& prefix, Precision precision)
     : heads_(c.attention().num_heads()),
       head_dim_(c.attention().head_dim()),
       inner_(AttnInner(c)),
@@ -21,14 +21,14 @@ TransformerBlock::TransformerBlock(const ModelConfig& c, const Weights& w,
   }
   norm1_ = LoadNorm(w, prefix + ".norm1", c.norm_eps());
   norm2_ = LoadNorm(w, prefix + ".norm2", c.norm_eps());
-  qkv_ = LoadDense(w, prefix + ".attn.qkv", false);
-  out_ = LoadDense(w, prefix + ".attn.out", true);
-  fc1_ = LoadDense(w, prefix + ".ffn.fc1", true);
-  fc2_ = LoadDense(w, prefix + ".ffn.fc2", true);
-  qkv_packed_ = PackedDense(qkv_);
-  out_packed_ = PackedDense(out_);
-  fc1_packed_ = PackedDense(fc1_);
-  fc2_packed_ = PackedDense(fc2_);
+  qkv_ = LoadDense(w, prefix + ".attn.qkv", false, precision);
+  out_ = LoadDense(w, prefix + ".attn.out", true, precision);
+  fc1_ = LoadDense(w, prefix + ".ffn.fc1", true, precision);
+  fc2_ = LoadDense(w, prefix + ".ffn.fc2", true, precision);
+  qkv_packed_ = PackedDense(qkv_, precision);
+  out_packed_ = PackedDense(out_, precision);
+  fc1_packed_ = PackedDense(fc1_, precision);
+  fc2_packed_ = PackedDense(fc2_, precision);
 }
 
 void TransformerBlock::AttendHeads(const float* q, const std::vector<const float*>& k,

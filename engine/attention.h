@@ -21,7 +21,9 @@ class Weights;
 
 class TransformerBlock {
  public:
-  TransformerBlock(const ModelConfig& config, const Weights& weights, const std::string& prefix);
+  // kBf16: as MambaBlock's.
+  TransformerBlock(const ModelConfig& config, const Weights& weights, const std::string& prefix,
+                   Precision precision = Precision::kFp32);
 
   // x: T x d_model frames in order; causal = windowed causal attention.
   void Forward(const Mat& x, bool causal, int threads, Mat* y) const;

@@ -52,7 +52,12 @@ constexpr PanelFn kPanelRows[kMaxRows + 1] = {
 
 }  // namespace
 
-PackedDense::PackedDense(const Dense& d) : in_(d.in()), out_(d.out()) {
+PackedDense::PackedDense(const Dense& d, Precision precision) : in_(d.in()), out_(d.out()) {
+  if (precision == Precision::kBf16) {
+    bf16_ = true;
+    bf16_panels_ = PackBf16Panels(d);
+    return;
+  }
   panels_ = (out_ + kPanel - 1) / kPanel;
   panels_w_ = Mat::Zero(static_cast<Eigen::Index>(panels_) * in_, kPanel);
   for (int p = 0; p < panels_; ++p) {
@@ -67,6 +72,10 @@ PackedDense::PackedDense(const Dense& d) : in_(d.in()), out_(d.out()) {
 }
 
 void DenseBatch(const PackedDense& d, const Mat& x, Mat* y) {
+  if (d.bf16_) {
+    Bf16PanelRows(d.bf16_panels_, x, y);
+    return;
+  }
   const int rows = static_cast<int>(x.rows());
   y->resize(rows, d.out_);
   const int x_stride = static_cast<int>(x.cols());

@@ -12,6 +12,7 @@
 #pragma once
 
 #include "common/tensor.h"
+#include "engine/bf16.h"
 #include "engine/nn.h"
 
 namespace pn4d {
@@ -19,7 +20,10 @@ namespace pn4d {
 class PackedDense {
  public:
   PackedDense() = default;
-  explicit PackedDense(const Dense& d);
+  // kBf16 stores the weights as bf16 (they must already be bf16 values:
+  // RoundWeightsToBf16), widened to float32 in registers: the same
+  // arithmetic on half the weight traffic.
+  explicit PackedDense(const Dense& d, Precision precision = Precision::kFp32);
 
   int in() const { return in_; }
   int out() const { return out_; }
@@ -29,6 +33,8 @@ class PackedDense {
   int in_ = 0, out_ = 0, panels_ = 0;
   Mat panels_w_;  // panels_ * in_ rows of kPanel floats: panel p, row k = w[k][p*kPanel ...]
   Mat bias_;      // 1 x panels_ * kPanel, zero-padded; empty: no bias
+  bool bf16_ = false;
+  Bf16Panels bf16_panels_;  // the weights when bf16_ (panels_w_ then empty)
 };
 
 // y (rows x d.out()) = x (rows x d.in()) W^T + b.

@@ -13,7 +13,8 @@ namespace {
 constexpr int kCentroidBlock = 32;
 }  // namespace
 
-Extractor::Extractor(const ModelConfig& c, const Weights& w) {
+Extractor::Extractor(const ModelConfig& c, const Weights& w, Precision precision)
+    : bf16_(precision == Precision::kBf16) {
   for (int i = 0; i < c.sa_size(); ++i) {
     SaLevel level;
     level.npoint = c.sa(i).npoint();
@@ -23,6 +24,7 @@ Extractor::Extractor(const ModelConfig& c, const Weights& w) {
     for (int j = 0; j < c.sa(i).mlp_size(); ++j) {
       level.mlp.push_back(LoadDenseFoldedBn(
           w, "extractor.sa" + std::to_string(i) + ".mlp" + std::to_string(j), c.bn_eps()));
+      if (bf16_) level.mlp_bf16.emplace_back(level.mlp.back());
     }
     sa_.push_back(std::move(level));
   }
@@ -69,14 +71,20 @@ thread_local ForwardScratch t_forward;
 thread_local std::vector<BlockScratch> t_blocks;
 
 // The MLP's layers `first..` on `x`, each into its own buffer of `out`;
-// returns the last output (`x` itself when there is no layer to run).
-const Mat& RunMlpInto(const std::vector<Dense>& mlp, const Mat& x, size_t first,
-                      std::vector<Mat>* out) {
+// returns the last output (`x` itself when there is no layer to run). With
+// `bf16` (the same layers packed for Bf16Gemm) the layers run in bf16.
+const Mat& RunMlpInto(const std::vector<Dense>& mlp, const std::vector<Bf16Weights>& bf16,
+                      const Mat& x, size_t first, std::vector<Mat>* out) {
   if (out->size() < mlp.size()) out->resize(mlp.size());
   const Mat* in = &x;
   for (size_t j = first; j < mlp.size(); ++j) {
-    const Dense& d = mlp[j];
     Mat& y = (*out)[j];
+    if (!bf16.empty()) {
+      Bf16Gemm(bf16[j], *in, /*relu=*/true, &y);
+      in = &y;
+      continue;
+    }
+    const Dense& d = mlp[j];
     y.resize(in->rows(), d.out());
     y.noalias() = *in * d.wt;
     y.rowwise() += d.b;
@@ -105,7 +113,7 @@ void Extractor::Forward(const PointCloud& points, int threads, Vec* feature, Lev
       x.resize(xyz->rows(), c_in);
       x.leftCols(3) = *xyz;
       if (feat->cols()) x.rightCols(feat->cols()) = *feat;
-      sc.global = RunMlpInto(level.mlp, x, 0, &sc.global_out).colwise().maxCoeff();
+      sc.global = RunMlpInto(level.mlp, level.mlp_bf16, x, 0, &sc.global_out).colwise().maxCoeff();
       break;
     }
     ls.columns.Assign(*xyz);
@@ -146,7 +154,7 @@ void Extractor::Forward(const PointCloud& points, int threads, Vec* feature, Lev
           x.row(c * ns + s) = (point_term.row(j) - centroid_term.row(c0 + c)).cwiseMax(0.0f);
         }
       }
-      const Mat& y = RunMlpInto(level.mlp, x, /*first=*/1, &bs.out);
+      const Mat& y = RunMlpInto(level.mlp, level.mlp_bf16, x, /*first=*/1, &bs.out);
       for (int c = 0; c < nc; ++c) {
         pooled.row(c0 + c) = y.middleRows(c * ns, ns).colwise().maxCoeff();
       }

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "common/tensor.h"
+#include "engine/bf16.h"
 #include "engine/model_config.h"
 #include "engine/nn.h"
 
@@ -24,7 +25,12 @@ class Extractor {
     RowVec global;                // output of the global level (before the projection)
   };
 
-  Extractor(const ModelConfig& config, const Weights& weights);
+  // kBf16: the set-abstraction MLPs' layers after the first (and every layer
+  // of the global level) run as bf16 GEMMs with float32 accumulation
+  // (engine/bf16.h). The first layer, split into a per-point and a
+  // per-centroid term, the projection and feature propagation stay float32.
+  Extractor(const ModelConfig& config, const Weights& weights,
+            Precision precision = Precision::kFp32);
 
   // `points` has exactly num_points rows. Writes the frame feature (d_model);
   // fills `levels` when it is not null.
@@ -38,8 +44,10 @@ class Extractor {
     int npoint = 0, nsample = 0;
     float radius = 0.f;
     bool global = false;
-    std::vector<Dense> mlp;  // BN folded
+    std::vector<Dense> mlp;             // BN folded
+    std::vector<Bf16Weights> mlp_bf16;  // the same layers, when bf16_
   };
+  bool bf16_ = false;
   std::vector<SaLevel> sa_;
   std::vector<std::vector<Dense>> fp_;
   bool has_proj_ = false;

@@ -6,31 +6,32 @@
 
 namespace pn4d {
 
-MambaBlock::MambaBlock(const ModelConfig& c, const Weights& w, const std::string& prefix)
+MambaBlock::MambaBlock(const ModelConfig& c, const Weights& w, const std::string& prefix,
+                       Precision precision)
     : d_inner_(DInner(c)),
       d_state_(c.mamba().d_state()),
       d_conv_(c.mamba().d_conv()),
       dt_rank_(DtRank(c)) {
   norm_ = LoadNorm(w, prefix + ".norm", c.norm_eps());
   const std::string m = prefix + ".mixer";
-  in_proj_ = LoadDense(w, m + ".in_proj", false);
-  out_proj_ = LoadDense(w, m + ".out_proj", false);
-  in_proj_packed_ = PackedDense(in_proj_);
-  out_proj_packed_ = PackedDense(out_proj_);
-  fwd_ = LoadDirection(w, m, "");
+  in_proj_ = LoadDense(w, m + ".in_proj", false, precision);
+  out_proj_ = LoadDense(w, m + ".out_proj", false, precision);
+  in_proj_packed_ = PackedDense(in_proj_, precision);
+  out_proj_packed_ = PackedDense(out_proj_, precision);
+  fwd_ = LoadDirection(w, m, "", precision);
   has_backward_ = w.Has(m + ".A_b_log");
-  if (has_backward_) bwd_ = LoadDirection(w, m, "_b");
+  if (has_backward_) bwd_ = LoadDirection(w, m, "_b", precision);
 }
 
 MambaBlock::Direction MambaBlock::LoadDirection(const Weights& w, const std::string& m,
-                                                const std::string& sfx) const {
+                                                const std::string& sfx, Precision precision) const {
   Direction d;
   d.conv_w = w.Matrix(m + ".conv1d" + sfx + ".weight");
   d.conv_b = w.Row(m + ".conv1d" + sfx + ".bias");
-  d.x_proj = LoadDense(w, m + ".x_proj" + sfx, false);
-  d.dt_proj = LoadDense(w, m + ".dt_proj" + sfx, true);
-  d.x_proj_packed = PackedDense(d.x_proj);
-  d.dt_proj_packed = PackedDense(d.dt_proj);
+  d.x_proj = LoadDense(w, m + ".x_proj" + sfx, false, precision);
+  d.dt_proj = LoadDense(w, m + ".dt_proj" + sfx, true, precision);
+  d.x_proj_packed = PackedDense(d.x_proj, precision);
+  d.dt_proj_packed = PackedDense(d.dt_proj, precision);
   d.a = -w.Matrix(m + ".A" + sfx + "_log").array().exp().matrix();
   d.d = w.Row(m + ".D" + sfx);
   return d;

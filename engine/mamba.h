@@ -20,7 +20,10 @@ class Weights;
 
 class MambaBlock {
  public:
-  MambaBlock(const ModelConfig& config, const Weights& weights, const std::string& prefix);
+  // kBf16: the projections' weights rounded to bf16, and stored as bf16 for
+  // StepBatch (engine/bf16.h); Forward runs the same rounded weights.
+  MambaBlock(const ModelConfig& config, const Weights& weights, const std::string& prefix,
+             Precision precision = Precision::kFp32);
 
   // x: T x d_model frames in order. bidirectional requires a model with the
   // backward-branch weights.
@@ -49,7 +52,8 @@ class MambaBlock {
     Mat a;     // -exp(A_log), d_inner x d_state
     RowVec d;  // d_inner
   };
-  Direction LoadDirection(const Weights& w, const std::string& m, const std::string& sfx) const;
+  Direction LoadDirection(const Weights& w, const std::string& m, const std::string& sfx,
+                          Precision precision) const;
 
   int d_inner_, d_state_, d_conv_, dt_rank_;
   Norm norm_;

@@ -13,20 +13,28 @@ namespace pn4d {
 
 Model::~Model() = default;
 
-Status Model::Load(const std::string& path, std::unique_ptr<Model>* model) {
+Status Model::Load(const std::string& path, std::unique_ptr<Model>* model,
+                   const LoadOptions& options) {
   proto::ModelFile file;
   PN4D_RETURN_IF_ERROR(ReadModelFile(path, &file));
-  return FromModelFile(file, model).WithContext("model file '" + path + "'");
+  return FromModelFile(file, model, options).WithContext("model file '" + path + "'");
 }
 
-Status Model::FromModelFile(const proto::ModelFile& file, std::unique_ptr<Model>* model) {
+Status Model::FromModelFile(const proto::ModelFile& file, std::unique_ptr<Model>* model,
+                            const LoadOptions& options) {
+  if (options.precision == Precision::kBf16 && !CpuSupportsBf16()) {
+    return Status::Unsupported(
+        "precision bf16 needs a CPU with AVX-512 F, BW, VL and BF16 (flags avx512f, avx512bw, "
+        "avx512vl and avx512_bf16 in /proc/cpuinfo), which this one lacks: use precision fp32");
+  }
   auto weights = std::make_unique<Weights>();
   PN4D_RETURN_IF_ERROR(ValidateModelFile(file, weights.get()));
   std::unique_ptr<Model> m(new Model());
   m->config_ = file.config();
   m->weights_ = std::move(weights);
-  m->extractor_ = std::make_unique<Extractor>(m->config_, *m->weights_);
-  m->temporal_ = std::make_unique<TemporalStack>(m->config_, *m->weights_);
+  m->precision_ = options.precision;
+  m->extractor_ = std::make_unique<Extractor>(m->config_, *m->weights_, options.precision);
+  m->temporal_ = std::make_unique<TemporalStack>(m->config_, *m->weights_, options.precision);
   auto names = [](const auto& field, int count, const char* stem) {
     std::vector<std::string> out(field.begin(), field.end());
     if (out.empty()) {

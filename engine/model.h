@@ -16,6 +16,7 @@
 
 #include "common/status.h"
 #include "common/tensor.h"
+#include "engine/bf16.h"
 #include "engine/model_config.h"
 #include "engine/session_state.h"
 #include "pn4d/proto/model_file.pb.h"
@@ -25,6 +26,13 @@ namespace pn4d {
 class Weights;
 class Extractor;
 class TemporalStack;
+
+// How a model file becomes a Model.
+struct LoadOptions {
+  // kBf16 (docs/design/precision.md): bf16 weights in the temporal stack
+  // and bf16 GEMMs in the extractor's MLPs. Needs CpuSupportsBf16().
+  Precision precision = Precision::kFp32;
+};
 
 struct RunOptions {
   int threads = 1;  // OpenMP threads inside this call
@@ -72,10 +80,12 @@ struct BatchedFrame {
 class Model {
  public:
   // Loads and validates a model file (see engine/model_file.h for the checks).
-  static Status Load(const std::string& path, std::unique_ptr<Model>* model);
+  static Status Load(const std::string& path, std::unique_ptr<Model>* model,
+                     const LoadOptions& options = {});
   // Builds a model from an in-memory model file (tests, the trainer), with
   // the same checks as Load.
-  static Status FromModelFile(const proto::ModelFile& file, std::unique_ptr<Model>* model);
+  static Status FromModelFile(const proto::ModelFile& file, std::unique_ptr<Model>* model,
+                              const LoadOptions& options = {});
   ~Model();
 
   const ModelConfig& config() const { return config_; }
@@ -83,6 +93,7 @@ class Model {
   const std::vector<std::string>& clip_classes() const { return clip_classes_; }
   const std::vector<std::string>& point_classes() const { return point_classes_; }
   const proto::Metadata& metadata() const { return metadata_; }
+  Precision precision() const { return precision_; }
   bool causal() const { return config_.direction() == proto::DIRECTION_CAUSAL; }
   // Whether the file holds a trained head of each kind. An untrained one
   // (metadata.untrained_heads) is not run: its outputs stay empty
@@ -147,6 +158,7 @@ class Model {
   std::vector<std::string> action_classes_, clip_classes_, point_classes_;
   proto::Metadata metadata_;
   bool action_head_runs_ = false, clip_head_runs_ = false, point_head_runs_ = false;
+  Precision precision_ = Precision::kFp32;
 };
 
 }  // namespace pn4d

@@ -10,10 +10,11 @@ namespace {
 constexpr int kRowBlock = 256;
 }  // namespace
 
-Dense LoadDense(const Weights& w, const std::string& prefix, bool bias) {
+Dense LoadDense(const Weights& w, const std::string& prefix, bool bias, Precision precision) {
   Dense d;
   d.wt = w.Matrix(prefix + ".weight").transpose();
   if (bias) d.b = w.Row(prefix + ".bias");
+  if (precision == Precision::kBf16) RoundWeightsToBf16(&d);
   return d;
 }
 

@@ -7,6 +7,7 @@
 #include <string>
 
 #include "common/tensor.h"
+#include "engine/bf16.h"
 
 namespace pn4d {
 
@@ -21,7 +22,9 @@ struct Dense {
 };
 
 // A linear layer from `<prefix>.weight` [out, in] and, if `bias`, `<prefix>.bias`.
-Dense LoadDense(const Weights& w, const std::string& prefix, bool bias);
+// kBf16 rounds the weights to bf16 values (engine/bf16.h), not the bias.
+Dense LoadDense(const Weights& w, const std::string& prefix, bool bias,
+                Precision precision = Precision::kFp32);
 // Linear + BatchNorm folded: s = gamma / sqrt(var + eps); W' = s W; b' = (b - mean) s + beta.
 Dense LoadDenseFoldedBn(const Weights& w, const std::string& prefix, float bn_eps);
 

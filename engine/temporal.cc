@@ -4,13 +4,14 @@
 
 namespace pn4d {
 
-TemporalStack::TemporalStack(const ModelConfig& c, const Weights& w) : order_(c.layers()) {
+TemporalStack::TemporalStack(const ModelConfig& c, const Weights& w, Precision precision)
+    : order_(c.layers()) {
   for (size_t i = 0; i < order_.size(); ++i) {
     const std::string prefix = "temporal.layers." + std::to_string(i);
     if (order_[i] == 'M') {
-      mamba_.emplace_back(c, w, prefix);
+      mamba_.emplace_back(c, w, prefix, precision);
     } else {
-      attention_.emplace_back(c, w, prefix);
+      attention_.emplace_back(c, w, prefix, precision);
     }
   }
   final_norm_ = LoadNorm(w, "temporal.norm", c.norm_eps());

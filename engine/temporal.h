@@ -21,7 +21,9 @@ class Weights;
 
 class TemporalStack {
  public:
-  TemporalStack(const ModelConfig& config, const Weights& weights);
+  // kBf16: every block's linear layers in bf16 weights (engine/bf16.h).
+  TemporalStack(const ModelConfig& config, const Weights& weights,
+                Precision precision = Precision::kFp32);
 
   // x: T x d_model frame features; y: T x d_model temporal features.
   void Forward(const Mat& x, bool bidirectional, int threads, Mat* y) const;

@@ -2,7 +2,7 @@
 """Summary of scripts/perf-batching.sh: medians and ranges over the runs.
 
 Usage: perf-batching-summary.py OUT_DIR [P99_TARGET_MS]
-Reads OUT_DIR/run*/batch<B>_arena<A>/{engine,engine_arena1,streams*,capacity}.json
+Reads OUT_DIR/run*/batch<B>[bf16]_arena<A>/{engine,engine_arena1,streams*,capacity}.json
 and prints markdown: per configuration (pipeline.max_batch B, malloc arena
 setting A), the stream-count ramp (p99, drops, lost per step, the knee),
 the capacity, the engine alone and their ratio; then each configuration's
@@ -38,8 +38,9 @@ def main():
     target = float(sys.argv[2]) if len(sys.argv) > 2 else 25.0
     runs = sorted(glob.glob(os.path.join(out, "run*")), key=lambda p: int(re.sub(r"\D", "", os.path.basename(p))))
     def config_key(name):
-        m = re.match(r"batch(\d+)_arena(\w+)", name)
-        return (int(m.group(1)), m.group(2) != "1", m.group(2)) if m else (0, True, name)
+        m = re.match(r"batch(\d+)(bf16)?_arena(\w+)", name)
+        return ((int(m.group(1)), bool(m.group(2)), m.group(3) != "1", m.group(3)) if m
+                else (0, True, True, name))
 
     modes = sorted({os.path.basename(p) for r in runs for p in glob.glob(os.path.join(r, "batch*"))},
                    key=config_key)

@@ -19,6 +19,8 @@
 #      carries), against the engine alone's CPU per frame: on a shared
 #      machine, what each costs whatever share of the cores it got.
 # PHASES ("engine streams capacity cpu") picks the phases to run.
+# A mode may end in "bf16" ("8bf16": max_batch 8 with both the service and
+# the engine alone in bf16, docs/design/precision.md).
 # Ends with scripts/perf-batching-summary.py: medians and ranges over the
 # runs, and the same-run ratios batched / unbatched.
 # Runs inside a private network namespace (re-executes itself under
@@ -71,28 +73,33 @@ for run in $(seq 1 "$runs"); do
   for config in "${order[@]}"; do
     batch=${config%%:*}
     arena=${config##*:}
+    precision=fp32
+    if [[ "$batch" == *bf16 ]]; then precision=bf16; fi
+    n_batch=${batch%bf16}
     dir="$out/run$run/batch${batch}_arena$arena"
     mkdir -p "$dir"
     # pn4d-serve keeps one arena unless MALLOC_ARENA_MAX is set (common/process_memory.cc).
     if [ "$arena" = default ]; then arena_env=(env MALLOC_ARENA_MAX=8); else arena_env=(env); fi
     if has engine; then
       log "run $run, max_batch $batch, arena $arena: engine alone"
-      "$bin/pn4d-bench-capacity" --preset small --streams 64 --batch "$batch" --seconds "$step_s" \
-        --json "$dir/engine.json" > "$dir/engine.md"
+      "$bin/pn4d-bench-capacity" --preset small --streams 64 --batch "$n_batch" --seconds "$step_s" \
+        --precision "$precision" --json "$dir/engine.json" > "$dir/engine.md"
       # The same with one malloc arena, as pn4d-serve runs (common/process_memory.cc).
-      MALLOC_ARENA_MAX=1 "$bin/pn4d-bench-capacity" --preset small --streams 64 --batch "$batch" \
-        --seconds "$step_s" --json "$dir/engine_arena1.json" > "$dir/engine_arena1.md"
+      MALLOC_ARENA_MAX=1 "$bin/pn4d-bench-capacity" --preset small --streams 64 --batch "$n_batch" \
+        --precision "$precision" --seconds "$step_s" --json "$dir/engine_arena1.json" \
+        > "$dir/engine_arena1.md"
     fi
     log "run $run, max_batch $batch, arena $arena: pn4d-serve"
     "${arena_env[@]}" "$bin/pn4d-serve" -c config/serve.textproto -m "$out/small.pn4d" --domain "$domain" \
-      --workers 2 --max-sessions 320 --idle-timeout-ms 2000 --max-batch "$batch" \
-      --log-level warn > "$dir/serve.log" 2>&1 &
+      --workers 2 --max-sessions 320 --idle-timeout-ms 2000 --max-batch "$n_batch" \
+      --precision "$precision" --log-level warn > "$dir/serve.log" 2>&1 &
     serve=$!
     lg() { "$bin/pn4d" loadgen --domain "$domain" "$@"; }
     if has cpu; then
       # Engine alone's CPU per frame, then the service's at a load it carries.
-      "${arena_env[@]}" "$bin/pn4d-bench-capacity" --preset small --streams 64 --batch "$batch" \
-        --seconds "$step_s" --json "$dir/engine_cpu.json" > "$dir/engine_cpu.md"
+      "${arena_env[@]}" "$bin/pn4d-bench-capacity" --preset small --streams 64 --batch "$n_batch" \
+        --precision "$precision" --seconds "$step_s" --json "$dir/engine_cpu.json" \
+        > "$dir/engine_cpu.md"
       cpu0=$(cpu_s $serve)
       lg --streams "$cpu_streams" --rate 10 --duration 10 --stream-prefix "u$run-b$batch-" \
         --json "$dir/cpu.json" > "$dir/cpu.md" 2>/dev/null || true

@@ -8,6 +8,8 @@
 #
 #   scripts/rate-table.sh BUILD_DIR MODEL.pn4d [MODEL.pn4d ...]
 #
+# PRECISION=bf16 loads the models in bf16 (docs/design/precision.md;
+# default fp32).
 # Online (causal) models run --mode online, offline ones --mode offline.
 # Prints one markdown table: frame accuracy, Edit and clip accuracy per
 # column. Data is cached in $PN4D_RATE_DATA (default /tmp/pn4d-rate-data).
@@ -46,7 +48,7 @@ for model in "$@"; do
     [ "$mode" = online ] && [ "$fps" != 15 ] && rate_args=(--source-rate-hz "$fps")
     echo "rate-table: $model $mode $name" >&2
     "$pn4d" infer --model "$model" --mode "$mode" --data "$data/$name.h5" --json \
-      "${rate_args[@]}" | python3 -c '
+      --precision "${PRECISION:-fp32}" "${rate_args[@]}" | python3 -c '
 import json, sys
 r = json.load(sys.stdin)["metrics"]
 print(sys.argv[1], sys.argv[2], sys.argv[3], r["acc"], r["edit"], r.get("clip_acc", -1))

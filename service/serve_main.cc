@@ -56,7 +56,7 @@ std::string ModelLoadError(const std::string& field, const std::string& flag,
 
 struct Overrides {
   std::string model, offline_model, profiles, profile, log_level, backpressure, replica,
-      discovery_servers, initial_peers, metrics_address, security_dir, identity, record;
+      discovery_servers, initial_peers, metrics_address, security_dir, identity, record, precision;
   std::vector<std::string> pointcloud2;
   int domain = -1, metrics_port = -1, workers = 0, max_sessions = 0, idle_timeout_ms = 0,
       telemetry_period_ms = 0, replication = 0, max_batch = 0, batch_wait_us = 0;
@@ -78,6 +78,15 @@ Status ApplyOverrides(const Overrides& o, pn4d::proto::ServeConfig* c) {
   if (!o.record.empty()) {
     c->mutable_recording()->set_enabled(true);
     c->mutable_recording()->set_dir(o.record);
+  }
+  if (!o.precision.empty()) {
+    pn4d::Precision p;
+    if (!pn4d::ParsePrecision(o.precision, &p)) {
+      return Status::InvalidArgument("--precision: '" + o.precision +
+                                     "' is not a precision; expected fp32 or bf16");
+    }
+    c->set_precision(p == pn4d::Precision::kBf16 ? pn4d::proto::PRECISION_BF16
+                                                 : pn4d::proto::PRECISION_FP32);
   }
   if (o.domain >= 0) c->set_domain_id(o.domain);
   if (o.workers > 0) c->mutable_pipeline()->set_workers(o.workers);
@@ -189,6 +198,8 @@ int main(int argc, char** argv) {
   app.add_option("--batch-wait-us", o.batch_wait_us,
                  "Longest wait of a batch for company, microseconds (pipeline.batch_wait_us)");
   app.add_option("--idle-timeout-ms", o.idle_timeout_ms, "Evict a stream after this idle time");
+  app.add_option("--precision", o.precision,
+                 "fp32 or bf16: the models' arithmetic (`precision`, docs/design/precision.md)");
   app.add_option("--telemetry-period-ms", o.telemetry_period_ms, "Telemetry report period");
   app.add_option("--backpressure", o.backpressure, "drop-oldest or reject-newest");
   app.add_option("--pointcloud2", o.pointcloud2, "ROS 2 PointCloud2 topic to subscribe (repeat)");
@@ -262,7 +273,10 @@ int main(int argc, char** argv) {
   }
 
   std::unique_ptr<pn4d::Model> model, offline;
-  if (Status st = pn4d::Model::Load(config.model(), &model); !st.ok()) {
+  pn4d::LoadOptions load;
+  load.precision = config.precision() == pn4d::proto::PRECISION_BF16 ? pn4d::Precision::kBf16
+                                                                     : pn4d::Precision::kFp32;
+  if (Status st = pn4d::Model::Load(config.model(), &model, load); !st.ok()) {
     return Fail(ModelLoadError("model", "--model", config.model(), st));
   }
   if (!model->causal()) {
@@ -271,7 +285,7 @@ int main(int argc, char** argv) {
                 "the bidirectional one)");
   }
   if (!config.offline_model().empty()) {
-    if (Status st = pn4d::Model::Load(config.offline_model(), &offline); !st.ok()) {
+    if (Status st = pn4d::Model::Load(config.offline_model(), &offline, load); !st.ok()) {
       return Fail(ModelLoadError("offline_model", "--offline-model", config.offline_model(), st));
     }
   }
@@ -305,7 +319,10 @@ int main(int argc, char** argv) {
     self.host(host);
     self.started_ns(WallNs());
     self.replication(static_cast<uint32_t>(fleet_config.replication()));
-    self.model_fingerprint(pn4d::ConfigFingerprint(model->config()));
+    // Replicas of another precision compute other bits: they count as
+    // serving another model, so that no state moves between them.
+    self.model_fingerprint(pn4d::ConfigFingerprint(model->config()) ^
+                           (load.precision == pn4d::Precision::kBf16 ? 0xbf16bf16bf16bf16ull : 0));
     self.serving(false);
     dds.EnableFleet(&ownership, self);
   }
@@ -376,9 +393,10 @@ int main(int argc, char** argv) {
   if (Status st = dds.OpenReaders(&pipeline, &batch); !st.ok()) return Fail(st.message());
   if (http) http->SetDdsUp();
   spdlog::info(
-      "pn4d-serve '{}' ready: domain {}, model {} ({} workers, {} max sessions, <= {} KiB per "
-      "stream), frames on {}, labels on {}",
-      config.service_id(), config.domain_id(), config.model(), config.pipeline().workers(),
+      "pn4d-serve '{}' ready: domain {}, model {} ({}, {} workers, {} max sessions, <= {} KiB "
+      "per stream), frames on {}, labels on {}",
+      config.service_id(), config.domain_id(), config.model(),
+      pn4d::PrecisionName(model->precision()), config.pipeline().workers(),
       config.pipeline().max_sessions(), pipeline.MaxBytesPerStream() / 1024,
       dds.names().frames.topic, dds.names().labels.topic);
   if (model->frame_rate_hz() > 0) {

@@ -92,5 +92,21 @@ TEST(StepAllocations, ModelStepStaysUnderItsBound) {
   }
 }
 
+// In bf16 (docs/design/precision.md) the extractor's MLPs are bf16 GEMMs
+// with per-thread buffers instead of Eigen's: the temporal stack still
+// allocates nothing and the whole step at most what fp32's does.
+TEST(StepAllocations, Bf16StepAllocatesNoMoreThanFloat32) {
+  if (!CpuSupportsBf16()) GTEST_SKIP() << "this CPU has no AVX-512 BF16";
+  auto model = testing::RandomModel(SmallPreset(6), 7, LoadOptions{Precision::kBf16});
+  for (int B : {1, 4}) {
+    const double temporal = TemporalAllocationsPerFrame(*model, B);
+    const double step = StepAllocationsPerFrame(*model, B, 1);
+    std::printf("bf16, B = %d: temporal stack %.2f, Model::StepBatch %.2f allocations per frame\n",
+                B, temporal, step);
+    EXPECT_EQ(temporal, 0.0) << "B = " << B;
+    EXPECT_LE(step, kMaxStepAllocationsPerFrame) << "B = " << B;
+  }
+}
+
 }  // namespace
 }  // namespace pn4d

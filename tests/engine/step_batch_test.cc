@@ -106,6 +106,45 @@ TEST(StepBatch, SmallPresetBitIdentical) {
   CheckBatch(*model, 7, 1);
 }
 
+// The same property for a bf16 model (docs/design/precision.md): the bf16
+// kernels compute every row by the same instructions wherever it sits.
+class StepBatchBf16Test : public ::testing::TestWithParam<int> {
+ protected:
+  static void SetUpTestSuite() {
+    if (!CpuSupportsBf16()) return;
+    model_ =
+        testing::RandomModel(testing::SmallConfig("MTMTT", 6), 21, LoadOptions{Precision::kBf16})
+            .release();
+  }
+  static void TearDownTestSuite() {
+    delete model_;
+    model_ = nullptr;
+  }
+  static const Model* model_;
+};
+const Model* StepBatchBf16Test::model_ = nullptr;
+
+TEST_P(StepBatchBf16Test, BitIdenticalToSteppingOneAtATime) {
+  if (!model_) GTEST_SKIP() << "this CPU has no AVX-512 BF16";
+  CheckBatch(*model_, GetParam(), 1);
+}
+
+TEST_P(StepBatchBf16Test, BitIdenticalWithParallelExtraction) {
+  if (!model_) GTEST_SKIP() << "this CPU has no AVX-512 BF16";
+  CheckBatch(*model_, GetParam(), 2);
+}
+
+INSTANTIATE_TEST_SUITE_P(BatchSizes, StepBatchBf16Test, ::testing::Values(1, 2, 7, 64));
+
+TEST(StepBatch, SmallPresetBitIdenticalInBf16) {
+  if (!CpuSupportsBf16()) GTEST_SKIP() << "this CPU has no AVX-512 BF16";
+  ModelConfig c;
+  ASSERT_TRUE(LoadPreset("small", &c).ok());
+  c.mutable_attention()->set_window(6);
+  auto model = testing::RandomModel(c, 3, LoadOptions{Precision::kBf16});
+  CheckBatch(*model, 7, 1);
+}
+
 TEST(StepBatch, AFrameWithoutFinitePointsFailsAloneAndLeavesItsSession) {
   auto model = testing::RandomModel(testing::SmallConfig("MT", 4), 5);
   const int n = model->config().num_points();

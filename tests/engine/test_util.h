@@ -40,9 +40,10 @@ inline ModelConfig SmallConfig(const std::string& layers, int window = 4,
   return c;
 }
 
-inline std::unique_ptr<Model> RandomModel(const ModelConfig& c, uint64_t seed = 7) {
+inline std::unique_ptr<Model> RandomModel(const ModelConfig& c, uint64_t seed = 7,
+                                          const LoadOptions& options = {}) {
   std::unique_ptr<Model> m;
-  Status s = Model::FromModelFile(RandomModelFile(c, seed), &m);
+  Status s = Model::FromModelFile(RandomModelFile(c, seed), &m, options);
   EXPECT_TRUE(s.ok()) << s.ToString();
   return m;
 }
