@@ -19,6 +19,7 @@ add_library(pn4d_engine STATIC
   model.cc
   windowed_forward.cc)
 target_include_directories(pn4d_engine PUBLIC ${CMAKE_SOURCE_DIR})
+# EIGEN_STACK_ALLOCATION_LIMIT is set on pn4d_common (common/CMakeLists.txt).
 target_compile_definitions(pn4d_engine PUBLIC EIGEN_DONT_PARALLELIZE)
 target_link_libraries(pn4d_engine PUBLIC pn4d_common pn4d_proto Eigen3::Eigen OpenMP::OpenMP_CXX)
 set_target_properties(pn4d_engine PROPERTIES POSITION_INDEPENDENT_CODE ON)

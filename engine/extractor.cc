@@ -2,6 +2,7 @@
 
 #include <algorithm>
 
+#include "engine/parallel_for.h"
 #include "engine/pointnet2.h"
 #include "engine/weights.h"
 
@@ -139,8 +140,7 @@ void Extractor::Forward(const PointCloud& points, int threads, Vec* feature, Lev
     pooled.resize(m, c_out);
     const PointColumns& columns = ls.columns;
     const int blocks = (m + kCentroidBlock - 1) / kCentroidBlock;
-#pragma omp parallel for num_threads(threads) if (threads > 1) schedule(dynamic)
-    for (int b = 0; b < blocks; ++b) {
+    ParallelFor(blocks, threads, [&](int b) {
       if (t_blocks.size() < sa_.size()) t_blocks.resize(sa_.size());
       BlockScratch& bs = t_blocks[li];
       const int c0 = b * kCentroidBlock;
@@ -158,7 +158,7 @@ void Extractor::Forward(const PointCloud& points, int threads, Vec* feature, Lev
       for (int c = 0; c < nc; ++c) {
         pooled.row(c0 + c) = y.middleRows(c * ns, ns).colwise().maxCoeff();
       }
-    }
+    });
     xyz = &ls.centroids;
     feat = &ls.pooled;
     if (levels) {

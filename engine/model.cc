@@ -6,6 +6,7 @@
 #include "engine/extractor.h"
 #include "engine/frame_sampler.h"
 #include "engine/model_file.h"
+#include "engine/parallel_for.h"
 #include "engine/temporal.h"
 #include "engine/weights.h"
 
@@ -182,14 +183,13 @@ Status Model::StepBatch(std::span<BatchedFrame> frames, const RunOptions& opt) c
   // A lone frame gets the threads inside its extractor; a batch runs its
   // frames in parallel, each single-threaded (the result is the same).
   const int inner_threads = B == 1 ? opt.threads : 1;
-#pragma omp parallel for num_threads(opt.threads) if (opt.threads > 1 && B > 1) schedule(dynamic)
-  for (int b = 0; b < B; ++b) {
+  ParallelFor(B, opt.threads, [&](int b) {
     BatchedFrame& f = frames[b];
     const auto t0 = Clock::now();
     f.status = ResampleFrame(f.xyz, f.num_points, config_.num_points(),
                              FrameSeed(f.session->sample_seed(), f.session->frames_seen()),
                              &sc.sampled[b], &sc.info[b]);
-    if (!f.status.ok()) continue;
+    if (!f.status.ok()) return;
     const bool want_points = f.request.point_labels && point_head_runs_;
     // The calling thread's buffer at B = 1; other threads keep their own.
     thread_local Vec feature;
@@ -197,7 +197,7 @@ Status Model::StepBatch(std::span<BatchedFrame> frames, const RunOptions& opt) c
                         want_points ? &sc.levels[b] : nullptr);
     x.row(b) = feature.transpose();
     sc.extract_ns[b] = ns(Clock::now() - t0);
-  }
+  });
   // The temporal stack over the frames that extracted, as one batch.
   std::vector<int>& rows = sc.rows;
   std::vector<OnlineSession*>& sessions = sc.sessions;

@@ -75,15 +75,15 @@ TEST(StepAllocations, TemporalStackStepAllocatesNothing) {
   }
 }
 
-// The whole step is not at zero: 4 per frame are left at the small
-// preset (from 406 before issue 21's scratch buffers). 3 of them are in
-// the extractor, where Eigen's GEMMs put their packing buffers on the
-// heap when those exceed Eigen's stack limit (docs/performance.md,
-// "Allocations and admission"). The bound fails on any new allocation
-// per frame.
-constexpr double kMaxStepAllocationsPerFrame = 4;
+// The whole step allocates nothing either, in both precisions. The last
+// ones were libgomp's team for a one-thread `omp parallel` region (three
+// per frame: engine/parallel_for.h) and Eigen's heap-allocated packing
+// buffer for the extractor's global-level products (one per frame in fp32:
+// EIGEN_STACK_ALLOCATION_LIMIT in common/CMakeLists.txt). The bound fails
+// on any allocation per frame.
+constexpr double kMaxStepAllocationsPerFrame = 0;
 
-TEST(StepAllocations, ModelStepStaysUnderItsBound) {
+TEST(StepAllocations, ModelStepAllocatesNothing) {
   auto model = testing::RandomModel(SmallPreset(6));
   for (int B : {1, 4}) {
     const double per_frame = StepAllocationsPerFrame(*model, B, 1);
@@ -93,9 +93,8 @@ TEST(StepAllocations, ModelStepStaysUnderItsBound) {
 }
 
 // In bf16 (docs/design/precision.md) the extractor's MLPs are bf16 GEMMs
-// with per-thread buffers instead of Eigen's: the temporal stack still
-// allocates nothing and the whole step at most what fp32's does.
-TEST(StepAllocations, Bf16StepAllocatesNoMoreThanFloat32) {
+// with per-thread buffers instead of Eigen's: nothing is allocated either.
+TEST(StepAllocations, Bf16StepAllocatesNothing) {
   if (!CpuSupportsBf16()) GTEST_SKIP() << "this CPU has no AVX-512 BF16";
   auto model = testing::RandomModel(SmallPreset(6), 7, LoadOptions{Precision::kBf16});
   for (int B : {1, 4}) {
