@@ -16,7 +16,7 @@
 # Environment: RUNS (3), STEP_S (10), LOADGEN_NICE (0: the load generator's
 # niceness; negative runs it above pn4d-serve's workers, as a subscriber on
 # another machine would be: it then does not wait for a core to read the
-# label); WORKER_NICE (0: pn4d-serve's pipeline.worker_nice).
+# label).
 set -euo pipefail
 build=${1:-build}
 out=${2:-$build/perf-results/overhead-$(date -u +%Y%m%dT%H%M%SZ)}
@@ -26,8 +26,7 @@ for b in pn4d pn4d-serve pn4d-bench-dds; do
 done
 if [ -z "${PN4D_IN_NETNS:-}" ]; then
   PN4D_IN_NETNS=1 exec scripts/netns-exec.sh env PN4D_IN_NETNS=1 RUNS="${RUNS:-}" \
-    STEP_S="${STEP_S:-}" LOADGEN_NICE="${LOADGEN_NICE:-}" WORKER_NICE="${WORKER_NICE:-}" \
-    HALF_FPS_FP32="${HALF_FPS_FP32:-}" HALF_FPS_BF16="${HALF_FPS_BF16:-}" \
+    STEP_S="${STEP_S:-}" LOADGEN_NICE="${LOADGEN_NICE:-}" HALF_FPS_FP32="${HALF_FPS_FP32:-}" HALF_FPS_BF16="${HALF_FPS_BF16:-}" \
     "$0" "$build" "$out"
 fi
 runs=${RUNS:-3}
@@ -37,7 +36,7 @@ domain=$(( 120 + $$ % 30 ))
 mkdir -p "$out"
 {
   echo "load average at start: $(cut -d' ' -f1-3 /proc/loadavg)"
-  echo "loadgen niceness: ${LOADGEN_NICE:-0}, worker niceness: ${WORKER_NICE:-0}"
+  echo "loadgen niceness: ${LOADGEN_NICE:-0}"
 } > "$out/machine.txt"
 "$bin/pn4d" init-model --preset small --seed 1 --out "$out/small.pn4d" >/dev/null
 serve=
@@ -50,8 +49,7 @@ for run in $(seq 1 "$runs"); do
   for p in "${order[@]}"; do
     echo "== run $run, $p: 8 streams at ${half[$p]} frames/s" >&2
     "$bin/pn4d-serve" -c config/serve.textproto -m "$out/small.pn4d" --domain "$domain" \
-      --workers 2 --max-batch 1 --precision "$p" --worker-nice "${WORKER_NICE:-0}" \
-      --log-level warn > "$dir/serve_$p.log" 2>&1 &
+      --workers 2 --max-batch 1 --precision "$p" --log-level warn > "$dir/serve_$p.log" 2>&1 &
     serve=$!
     rate=$(python3 -c "print(${half[$p]} / 8)")
     nice -n "${LOADGEN_NICE:-0}" "$bin/pn4d" loadgen --domain "$domain" --streams 8 --rate "$rate" --duration "$step_s" \

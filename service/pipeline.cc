@@ -1,9 +1,6 @@
 #include "service/pipeline.h"
 
 #include <spdlog/spdlog.h>
-#include <sys/resource.h>
-#include <sys/syscall.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
@@ -46,7 +43,6 @@ PipelineOptions PipelineOptionsFromConfig(const proto::ServeConfig& c) {
   o.processor.rate_aware = p.step_rate() == proto::STEP_RATE_MODEL;
   o.max_batch = p.max_batch();
   o.batch_wait_ns = static_cast<int64_t>(p.batch_wait_us()) * 1000;
-  o.worker_nice = p.worker_nice();
   o.replica_id = c.fleet().enabled() ? c.fleet().replica_id() : c.service_id();
   return o;
 }
@@ -65,15 +61,7 @@ Pipeline::~Pipeline() {
 }
 
 void Pipeline::Start() {
-  for (int i = 0; i < options_.workers; ++i) {
-    workers_.emplace_back([this] {
-      if (options_.worker_nice != 0) {
-        // Linux nices threads one by one: only this worker drops in priority.
-        setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), options_.worker_nice);
-      }
-      WorkerLoop();
-    });
-  }
+  for (int i = 0; i < options_.workers; ++i) workers_.emplace_back([this] { WorkerLoop(); });
 }
 
 size_t Pipeline::MaxBytesPerStream() const {

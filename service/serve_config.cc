@@ -102,7 +102,6 @@ Status ValidateServeConfig(const proto::ServeConfig& c) {
       Range("pipeline.history_max_bytes", p.history_max_bytes(), 0, int64_t{1} << 40));
   PN4D_RETURN_IF_ERROR(Range("pipeline.max_batch", p.max_batch(), 1, 256));
   PN4D_RETURN_IF_ERROR(Range("pipeline.batch_wait_us", p.batch_wait_us(), 1, 1'000'000));
-  PN4D_RETURN_IF_ERROR(Range("pipeline.worker_nice", p.worker_nice(), 0, 19));
   const proto::BatchConfig& b = c.batch();
   PN4D_RETURN_IF_ERROR(Range("batch.workers", b.workers(), 1, 64));
   PN4D_RETURN_IF_ERROR(Range("batch.queue_capacity", b.queue_capacity(), 1, 100000));
@@ -110,11 +109,6 @@ Status ValidateServeConfig(const proto::ServeConfig& c) {
   // 12 bytes a point: a request's sample bound stays under 4 GiB.
   PN4D_RETURN_IF_ERROR(Range("batch.max_total_points", b.max_total_points(), 1, int64_t{1} << 28));
   PN4D_RETURN_IF_ERROR(Range("batch.nice", b.nice(), 0, 19));
-  if (p.worker_nice() > 0 && p.worker_nice() >= b.nice()) {
-    return Status::InvalidArgument("pipeline.worker_nice: " + std::to_string(p.worker_nice()) +
-                                   ", expected below batch.nice (" + std::to_string(b.nice()) +
-                                   "): offline batch work would take cores ahead of live frames");
-  }
   PN4D_RETURN_IF_ERROR(Range("batch.chunk_frames", b.chunk_frames(), 1, 65536));
   PN4D_RETURN_IF_ERROR(Range("batch.window", b.window(), 2, 1 << 16));
   PN4D_RETURN_IF_ERROR(Range("batch.overlap", b.overlap(), 0, b.window() - 1));
@@ -181,11 +175,6 @@ Status ValidateServeConfig(const proto::ServeConfig& c) {
       Range("recording.max_total_bytes", r.max_total_bytes(), 0, int64_t{1} << 50));
   PN4D_RETURN_IF_ERROR(Range("recording.prune_interval_ms", r.prune_interval_ms(), 1, 86'400'000));
   PN4D_RETURN_IF_ERROR(Range("recording.nice", r.nice(), 0, 19));
-  if (p.worker_nice() > 0 && p.worker_nice() >= r.nice()) {
-    return Status::InvalidArgument("pipeline.worker_nice: " + std::to_string(p.worker_nice()) +
-                                   ", expected below recording.nice (" + std::to_string(r.nice()) +
-                                   "): the recording writer would take cores ahead of live frames");
-  }
   if (c.security().dir().empty() && !c.security().identity().empty()) {
     return Status::InvalidArgument("security.identity: '" + c.security().identity() +
                                    "' without security.dir, expected a scripts/pki.sh directory");

@@ -59,7 +59,7 @@ struct Overrides {
       discovery_servers, initial_peers, metrics_address, security_dir, identity, record, precision;
   std::vector<std::string> pointcloud2;
   int domain = -1, metrics_port = -1, workers = 0, max_sessions = 0, idle_timeout_ms = 0,
-      telemetry_period_ms = 0, replication = 0, max_batch = 0, batch_wait_us = 0, worker_nice = -1;
+      telemetry_period_ms = 0, replication = 0, max_batch = 0, batch_wait_us = 0;
   bool ros_naming = false, frame_id_streams = false;
 };
 
@@ -93,7 +93,6 @@ Status ApplyOverrides(const Overrides& o, pn4d::proto::ServeConfig* c) {
   if (o.max_sessions > 0) c->mutable_pipeline()->set_max_sessions(o.max_sessions);
   if (o.max_batch > 0) c->mutable_pipeline()->set_max_batch(o.max_batch);
   if (o.batch_wait_us > 0) c->mutable_pipeline()->set_batch_wait_us(o.batch_wait_us);
-  if (o.worker_nice >= 0) c->mutable_pipeline()->set_worker_nice(o.worker_nice);
   if (o.idle_timeout_ms > 0) c->mutable_pipeline()->set_idle_timeout_ms(o.idle_timeout_ms);
   if (o.telemetry_period_ms > 0) c->set_telemetry_period_ms(o.telemetry_period_ms);
   if (o.ros_naming) c->mutable_topics()->set_ros_naming(true);
@@ -196,8 +195,6 @@ int main(int argc, char** argv) {
   app.add_option("--max-sessions", o.max_sessions, "Concurrent streams");
   app.add_option("--max-batch", o.max_batch,
                  "Streams a worker steps in one engine call; 1: no batching (pipeline.max_batch)");
-  app.add_option("--worker-nice", o.worker_nice,
-                 "Niceness of the online worker threads, 0..19 (pipeline.worker_nice)");
   app.add_option("--batch-wait-us", o.batch_wait_us,
                  "Longest wait of a batch for company, microseconds (pipeline.batch_wait_us)");
   app.add_option("--idle-timeout-ms", o.idle_timeout_ms, "Evict a stream after this idle time");

@@ -6,21 +6,14 @@
 #include <gtest/gtest.h>
 #include <malloc.h>
 #include <spdlog/spdlog.h>
-#include <sys/resource.h>
-#include <sys/syscall.h>
-#include <unistd.h>
 
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <filesystem>
-#include <fstream>
 #include <future>
-#include <iterator>
 #include <map>
 #include <mutex>
 #include <random>
-#include <sstream>
 #include <thread>
 
 #include "tests/service/test_model.h"
@@ -192,43 +185,6 @@ TEST_P(PipelineTest, EveryFrameGetsExactlyOneLabelInOrderEqualToTheEngine) {
         ExpectProbsEqual(Reference(id, seqs), labels[s].action_probs());
     }
   }
-}
-
-// This process's threads at each niceness, from /proc/self/task/*/stat
-// (field 19, after the parenthesised command name).
-std::map<int, int> ThreadsByNice() {
-  std::map<int, int> count;
-  for (const auto& task : std::filesystem::directory_iterator("/proc/self/task")) {
-    std::ifstream in(task.path() / "stat");
-    std::string stat((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    const size_t close = stat.rfind(')');
-    if (close == std::string::npos) continue;
-    std::istringstream fields(stat.substr(close + 2));
-    std::string field;
-    // Fields 3..19: state, ppid, ..., priority, nice.
-    for (int i = 3; i <= 19 && fields >> field; ++i) {
-      if (i == 19) ++count[std::stoi(field)];
-    }
-  }
-  return count;
-}
-
-TEST_P(PipelineTest, WorkersRunAtTheirNicenessAndNothingElseDoes) {
-  PipelineOptions o = Options();
-  o.worker_nice = 7;
-  const int before = ThreadsByNice()[7];
-  Pipeline p(*model_, o, &sink_, &log_);
-  p.Start();
-  // The workers renice themselves as they start: wait for all three.
-  for (int i = 0; i < 200 && ThreadsByNice()[7] < before + o.workers; ++i) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(5));
-  }
-  EXPECT_EQ(ThreadsByNice()[7], before + o.workers);
-  EXPECT_EQ(getpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid))), 0)
-      << "the calling thread keeps its niceness";
-  // And they still label.
-  ASSERT_EQ(p.Submit(MakeFrame("niced", 0)), SubmitOutcome::kQueued);
-  ASSERT_TRUE(sink_.WaitFor(1));
 }
 
 TEST_P(PipelineTest, DropOldestKeepsTheNewestAndCountsEveryDrop) {

@@ -88,27 +88,6 @@ TEST(ServeConfig, SampleBoundLimitsHaveDefaultsAndRanges) {
       << st.message();
 }
 
-TEST(ServeConfig, WorkerNiceStaysAboveTheBackgroundWork) {
-  proto::ServeConfig c;
-  ASSERT_TRUE(ParseFillValidate("model: \"m\"", &c).ok());
-  EXPECT_EQ(c.pipeline().worker_nice(), 0);
-  EXPECT_TRUE(ParseFillValidate("model: \"m\" pipeline { worker_nice: 5 }", &c).ok());
-  Status st = ParseFillValidate("model: \"m\" pipeline { worker_nice: 10 }", &c);
-  ASSERT_FALSE(st.ok());
-  EXPECT_NE(st.message().find("pipeline.worker_nice: 10, expected below batch.nice (10)"),
-            std::string::npos)
-      << st.message();
-  st = ParseFillValidate(
-      "model: \"m\" pipeline { worker_nice: 6 } batch { nice: 12 } recording { nice: 6 }", &c);
-  ASSERT_FALSE(st.ok());
-  EXPECT_NE(st.message().find("expected below recording.nice (6)"), std::string::npos)
-      << st.message();
-  st = ParseFillValidate("model: \"m\" pipeline { worker_nice: 20 }", &c);
-  ASSERT_FALSE(st.ok());
-  EXPECT_NE(st.message().find("pipeline.worker_nice: 20, expected 0..19"), std::string::npos)
-      << st.message();
-}
-
 TEST(ServeConfig, InvalidValueNamesTheField) {
   proto::ServeConfig c;
   const Status st = ParseFillValidate("model: \"m\" pipeline { workers: -3 }", &c);
