@@ -45,9 +45,10 @@ namespace {
 // Forward's buffers, one set per thread (each worker, and each OpenMP thread
 // of a multi-threaded extraction, has its own): sized by the first frame,
 // then reused. A buffer per layer output (rather than two that swap) keeps
-// each at one size, so a steady-state frame allocates nothing here; what is
-// left is inside Eigen's GEMM (its packing buffers, when they exceed its
-// stack limit). Same arithmetic as before, same bits.
+// each at one size, so a steady-state frame allocates nothing here. Eigen's
+// GEMM packing buffers come from the stack below EIGEN_STACK_ALLOCATION_LIMIT
+// (raised in common/CMakeLists.txt so that this preset's stay under it).
+// Same arithmetic as before, same bits.
 struct LevelScratch {
   PointColumns columns;
   Eigen::ArrayXf fps_dist;

@@ -128,7 +128,7 @@ class Model {
   // Safe from many threads at once (on distinct sessions): the step's
   // buffers are per thread, kept between calls and resized only when the
   // batch size or the model changes, so that a steady-state step at a
-  // fixed batch size allocates only inside Eigen's GEMMs
+  // fixed batch size allocates nothing, at one thread
   // (tests/engine/step_alloc_test.cc).
   Status StepBatch(std::span<BatchedFrame> frames, const RunOptions& opt) const;
 
