@@ -314,95 +314,46 @@ BENCHMARK_CAPTURE(BM_SessionSnapshot, paper, std::string("paper"))
     ->Arg(1)
     ->ArgName("restore")
     ->Unit(benchmark::kMicrosecond);
-BENCHMARK_CAPTURE(BM_OnlineStep, small, std::string("small"))
-    ->Arg(1)
-    ->Arg(2)
-    ->ArgName("threads")
-    ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
-BENCHMARK_CAPTURE(BM_OnlineStep, small_bf16, std::string("small_bf16"))
-    ->Arg(1)
-    ->Arg(2)
-    ->ArgName("threads")
-    ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
+// The `small` cases, each twice: "small" and "small_bf16" (the same weights
+// loaded in bf16, docs/design/precision.md), with the same arguments, so
+// that every precision comparison is within one run.
+using PresetBenchmark = void (*)(benchmark::State&, const std::string&);
+template <typename Configure>
+bool RegisterSmallInBothPrecisions(const char* name, PresetBenchmark fn, Configure configure) {
+  for (const char* variant : {"small", "small_bf16"}) {
+    configure(benchmark::RegisterBenchmark((std::string(name) + "/" + variant).c_str(), fn,
+                                           std::string(variant)));
+  }
+  return true;
+}
+void Threads1And2(benchmark::internal::Benchmark* b) {
+  b->Arg(1)->Arg(2)->ArgName("threads")->Unit(benchmark::kMillisecond)->UseRealTime();
+}
+void BatchSizes(benchmark::internal::Benchmark* b) {
+  for (int B : {1, 2, 4, 8, 16, 32, 64}) b->Arg(B);
+  b->ArgName("B");
+}
+const bool kRegistered[] = {
+    RegisterSmallInBothPrecisions("BM_OnlineStep", BM_OnlineStep, Threads1And2),
+    RegisterSmallInBothPrecisions("BM_Extractor", BM_Extractor, Threads1And2),
+    RegisterSmallInBothPrecisions("BM_TemporalStep", BM_TemporalStep,
+                                  [](benchmark::internal::Benchmark* b) {
+                                    b->Arg(1)->Arg(150)->Arg(10000)->ArgName("t")->Unit(
+                                        benchmark::kMicrosecond);
+                                  }),
+    RegisterSmallInBothPrecisions("BM_StepBatch", BM_StepBatch,
+                                  [](benchmark::internal::Benchmark* b) {
+                                    BatchSizes(b);
+                                    b->Unit(benchmark::kMillisecond);
+                                  }),
+    RegisterSmallInBothPrecisions("BM_TemporalStepBatch", BM_TemporalStepBatch,
+                                  [](benchmark::internal::Benchmark* b) {
+                                    BatchSizes(b);
+                                    b->Unit(benchmark::kMicrosecond);
+                                  }),
+    RegisterSmallInBothPrecisions("BM_OfflineClip", BM_OfflineClip, Threads1And2),
+};
 BENCHMARK_CAPTURE(BM_OnlineStep, paper, std::string("paper"))
-    ->Arg(1)
-    ->Arg(2)
-    ->ArgName("threads")
-    ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
-BENCHMARK_CAPTURE(BM_Extractor, small, std::string("small"))
-    ->Arg(1)
-    ->Arg(2)
-    ->ArgName("threads")
-    ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
-BENCHMARK_CAPTURE(BM_Extractor, small_bf16, std::string("small_bf16"))
-    ->Arg(1)
-    ->Arg(2)
-    ->ArgName("threads")
-    ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
-BENCHMARK_CAPTURE(BM_TemporalStep, small, std::string("small"))
-    ->Arg(1)
-    ->Arg(150)
-    ->Arg(10000)
-    ->ArgName("t")
-    ->Unit(benchmark::kMicrosecond);
-BENCHMARK_CAPTURE(BM_TemporalStep, small_bf16, std::string("small_bf16"))
-    ->Arg(1)
-    ->Arg(150)
-    ->Arg(10000)
-    ->ArgName("t")
-    ->Unit(benchmark::kMicrosecond);
-BENCHMARK_CAPTURE(BM_StepBatch, small, std::string("small"))
-    ->Arg(1)
-    ->Arg(2)
-    ->Arg(4)
-    ->Arg(8)
-    ->Arg(16)
-    ->Arg(32)
-    ->Arg(64)
-    ->ArgName("B")
-    ->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_StepBatch, small_bf16, std::string("small_bf16"))
-    ->Arg(1)
-    ->Arg(2)
-    ->Arg(4)
-    ->Arg(8)
-    ->Arg(16)
-    ->Arg(32)
-    ->Arg(64)
-    ->ArgName("B")
-    ->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_TemporalStepBatch, small, std::string("small"))
-    ->Arg(1)
-    ->Arg(2)
-    ->Arg(4)
-    ->Arg(8)
-    ->Arg(16)
-    ->Arg(32)
-    ->Arg(64)
-    ->ArgName("B")
-    ->Unit(benchmark::kMicrosecond);
-BENCHMARK_CAPTURE(BM_TemporalStepBatch, small_bf16, std::string("small_bf16"))
-    ->Arg(1)
-    ->Arg(2)
-    ->Arg(4)
-    ->Arg(8)
-    ->Arg(16)
-    ->Arg(32)
-    ->Arg(64)
-    ->ArgName("B")
-    ->Unit(benchmark::kMicrosecond);
-BENCHMARK_CAPTURE(BM_OfflineClip, small, std::string("small"))
-    ->Arg(1)
-    ->Arg(2)
-    ->ArgName("threads")
-    ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
-BENCHMARK_CAPTURE(BM_OfflineClip, small_bf16, std::string("small_bf16"))
     ->Arg(1)
     ->Arg(2)
     ->ArgName("threads")
