@@ -14,8 +14,8 @@ namespace {
 constexpr int kCentroidBlock = 32;
 }  // namespace
 
-Extractor::Extractor(const ModelConfig& c, const Weights& w, Precision precision)
-    : bf16_(precision == Precision::kBf16) {
+Extractor::Extractor(const ModelConfig& c, const Weights& w, Precision precision) {
+  const bool bf16 = precision == Precision::kBf16;
   for (int i = 0; i < c.sa_size(); ++i) {
     SaLevel level;
     level.npoint = c.sa(i).npoint();
@@ -25,7 +25,7 @@ Extractor::Extractor(const ModelConfig& c, const Weights& w, Precision precision
     for (int j = 0; j < c.sa(i).mlp_size(); ++j) {
       level.mlp.push_back(LoadDenseFoldedBn(
           w, "extractor.sa" + std::to_string(i) + ".mlp" + std::to_string(j), c.bn_eps()));
-      if (bf16_) level.mlp_bf16.emplace_back(level.mlp.back());
+      if (bf16) level.mlp_bf16.emplace_back(level.mlp.back());
     }
     sa_.push_back(std::move(level));
   }

@@ -45,9 +45,8 @@ class Extractor {
     float radius = 0.f;
     bool global = false;
     std::vector<Dense> mlp;             // BN folded
-    std::vector<Bf16Weights> mlp_bf16;  // the same layers, when bf16_
+    std::vector<Bf16Weights> mlp_bf16;  // the same layers in bf16; empty in fp32
   };
-  bool bf16_ = false;
   std::vector<SaLevel> sa_;
   std::vector<std::vector<Dense>> fp_;
   bool has_proj_ = false;

@@ -14,6 +14,11 @@ namespace pn4d {
 
 Model::~Model() = default;
 
+uint64_t Model::fingerprint() const {
+  constexpr uint64_t kBf16Salt = 0xbf16bf16bf16bf16ull;
+  return ConfigFingerprint(config_) ^ (precision_ == Precision::kBf16 ? kBf16Salt : 0);
+}
+
 Status Model::Load(const std::string& path, std::unique_ptr<Model>* model,
                    const LoadOptions& options) {
   proto::ModelFile file;

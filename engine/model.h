@@ -94,6 +94,10 @@ class Model {
   const std::vector<std::string>& point_classes() const { return point_classes_; }
   const proto::Metadata& metadata() const { return metadata_; }
   Precision precision() const { return precision_; }
+  // What a fleet replica announces (docs/design/fleet.md): the config's
+  // fingerprint, with the precision folded in, since an fp32 and a bf16
+  // model compute different bits and must not exchange session state.
+  uint64_t fingerprint() const;
   bool causal() const { return config_.direction() == proto::DIRECTION_CAUSAL; }
   // Whether the file holds a trained head of each kind. An untrained one
   // (metadata.untrained_heads) is not run: its outputs stay empty

@@ -319,10 +319,8 @@ int main(int argc, char** argv) {
     self.host(host);
     self.started_ns(WallNs());
     self.replication(static_cast<uint32_t>(fleet_config.replication()));
-    // Replicas of another precision compute other bits: they count as
-    // serving another model, so that no state moves between them.
-    self.model_fingerprint(pn4d::ConfigFingerprint(model->config()) ^
-                           (load.precision == pn4d::Precision::kBf16 ? 0xbf16bf16bf16bf16ull : 0));
+    // Replicas of another precision count as serving another model.
+    self.model_fingerprint(model->fingerprint());
     self.serving(false);
     dds.EnableFleet(&ownership, self);
   }

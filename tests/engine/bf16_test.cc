@@ -246,6 +246,17 @@ TEST(Bf16Model, ACpuWithoutBf16IsRefusedWithTheReason) {
   EXPECT_TRUE(Model::FromModelFile(RandomModelFile(testing::SmallConfig("MT"), 1), &m).ok());
 }
 
+TEST(Bf16Model, TheFingerprintTellsThePrecisionsApart) {
+  if (!CpuSupportsBf16()) GTEST_SKIP() << "this CPU has no AVX-512 BF16";
+  const ModelConfig c = testing::SmallConfig("MT");
+  auto fp32 = testing::RandomModel(c, 2);
+  auto fp32_again = testing::RandomModel(c, 3);
+  auto bf16 = testing::RandomModel(c, 2, LoadOptions{Precision::kBf16});
+  EXPECT_EQ(fp32->fingerprint(), ConfigFingerprint(c));  // fp32 replicas: as before
+  EXPECT_EQ(fp32->fingerprint(), fp32_again->fingerprint());
+  EXPECT_NE(fp32->fingerprint(), bf16->fingerprint());
+}
+
 TEST(Precision, NamesParseBack) {
   for (Precision p : {Precision::kFp32, Precision::kBf16}) {
     Precision back;
