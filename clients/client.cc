@@ -124,6 +124,7 @@ Status Client::Init(const ClientOptions& opt) {
   po.profile = opt.profile;
   po.discovery_servers = opt.discovery_servers;
   po.initial_peers = opt.initial_peers;
+  po.lease_ms = opt.lease_ms;
   po.name = options_.name;
   po.security = opt.security;
   PN4D_RETURN_IF_ERROR(wire::CreateParticipant(po, &participant_));

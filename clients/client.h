@@ -54,6 +54,9 @@ struct ClientOptions {
   int max_frame_points = 0;
   std::string discovery_servers;   // "IP:PORT;...": discovery servers, not multicast
   std::string initial_peers;       // "IP[:PORT];...": unicast peers (wire/participant.h)
+  // The participant's discovery lease (0: Fast DDS's default, 20 s, as a
+  // ROS 2 node's): how long peers keep it after they stop hearing it.
+  int lease_ms = 0;
   wire::SecurityOptions security;  // set: DDS Security as this identity
   // False for tools that never publish frames (monitor, batch): an
   // operator's permissions do not allow a frames writer.

@@ -104,6 +104,12 @@ class DdsService::FrameListener : public CountingListener {
     warn_lost_ = svc->ownership_ == nullptr;
   }
 
+  void on_subscription_matched(dds::DataReader*,
+                               const dds::SubscriptionMatchedStatus& s) override {
+    // When a robot's writer matched: a replica that starts discovers a
+    // robot at the robot's next announcement (docs/design/fleet.md).
+    spdlog::debug("frames: {} writer(s) matched ({:+d})", s.current_count, s.current_count_change);
+  }
   void on_data_available(dds::DataReader* reader) override {
     TakeEachSample<msg::PointFrame>(reader, [this](msg::PointFrame& sample,
                                                    const SampleArrival& arrival,
@@ -478,7 +484,8 @@ Status DdsService::OpenReaders(Pipeline* pipeline, BatchService* batch) {
       topic = to_me;
     }
     dds::StatusMask mask = dds::StatusMask::data_available()
-                           << dds::StatusMask::sample_lost() << dds::StatusMask::sample_rejected();
+                           << dds::StatusMask::sample_lost() << dds::StatusMask::sample_rejected()
+                           << dds::StatusMask::subscription_matched();
     dds::DataReader* r = subscriber_->create_datareader(
         topic, input ? wire::InputReaderQos(q, instances) : wire::ReaderQos(q, instances),
         listener.get(), mask);
@@ -600,7 +607,11 @@ void DdsService::EnableFleet(StreamOwnership* ownership, msg::ReplicaAnnounce an
 }
 
 bool DdsService::Serves(const std::string& stream_id, int64_t now_ns) {
-  if (ownership_ == nullptr || ownership_->Serves(stream_id, now_ns)) return true;
+  frames_heard_.fetch_add(1, std::memory_order_relaxed);
+  if (ownership_ == nullptr ||
+      (!intake_paused_.load(std::memory_order_relaxed) && ownership_->Serves(stream_id, now_ns))) {
+    return true;
+  }
   frames_not_served_.fetch_add(1, std::memory_order_relaxed);
   return false;
 }

@@ -81,6 +81,12 @@ class DdsService : public LabelSink, public BatchReplySink {
   // out of the cache; null when none came. Any thread.
   std::unique_ptr<msg::StreamState> TakeSnapshot(const std::string& stream_id);
   uint64_t frames_not_served() const { return frames_not_served_.load(); }
+  // Every frame sample the readers took (PointFrame or PointCloud2), served
+  // here or not: whether this replica hears robots at all. Any thread.
+  uint64_t frames_heard() const { return frames_heard_.load(std::memory_order_relaxed); }
+  // Paused, the readers drop every frame (counted as not served): a replica
+  // that may be cut off from its fleet (FleetController). Any thread.
+  void SetIntakePaused(bool paused) { intake_paused_.store(paused, std::memory_order_relaxed); }
   // The labels writer's instance releaser; null for unkeyed or
   // transient-local labels.
   const InstanceReleaser* label_releaser() const { return releaser_.get(); }
@@ -140,6 +146,8 @@ class DdsService : public LabelSink, public BatchReplySink {
   std::unique_ptr<FleetMembership> membership_;
   std::unique_ptr<LabelGate> gate_;
   std::atomic<uint64_t> frames_not_served_{0};
+  std::atomic<uint64_t> frames_heard_{0};
+  std::atomic<bool> intake_paused_{false};
   // One snapshot per stream this replica stands by for, at most
   // max_instances_ of them, each StateBytes of the model.
   std::mutex snapshots_mu_;

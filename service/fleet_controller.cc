@@ -48,6 +48,13 @@ FleetController::FleetController(const proto::FleetConfig& config, uint64_t mode
 
 void FleetController::Tick(int64_t now) {
   membership_->RefreshIfMatched();
+  if (outputs_.frames_heard) {
+    const uint64_t heard = outputs_.frames_heard();
+    if (heard != heard_count_) {
+      heard_count_ = heard;
+      last_heard_ns_ = now;
+    }
+  }
   std::vector<std::string> mismatched, leaving;
   std::vector<std::string> live = membership_->Live(&mismatched, &leaving);
   for (const auto& id : mismatched) {
@@ -100,8 +107,9 @@ void FleetController::Tick(int64_t now) {
     spdlog::info("fleet: members {} (joined: {}; left: {})", Join(after),
                  Join(Minus(after, before)), Join(Minus(before, after)));
     PlanMoves(before, after);
-    ReclaimFromHealedPeers(before, after, now);
+    ReclaimFromHealedPeers(before, after, leaving, now);
   }
+  TickQuarantine(now);
   // Leaving, the filter stays as it was: this replica drops the frames it
   // no longer serves itself, and a filter update while peers are also
   // going away can deadlock inside Fast DDS 2.9 (docs/design/fleet.md).
@@ -158,29 +166,92 @@ void FleetController::PlanMoves(const std::vector<std::string>& before,
   }
 }
 
+void FleetController::TickQuarantine(int64_t now) {
+  if (!quarantined_) return;
+  if (quarantine_hearing_ns_ == 0) {
+    if (heard_count_ != quarantine_heard_) quarantine_hearing_ns_ = now;
+    return;
+  }
+  if (now < quarantine_hearing_ns_ + config_.lease_ms() * kMs) return;
+  quarantined_ = false;
+  if (outputs_.pause_intake) outputs_.pause_intake(false);
+  spdlog::info(
+      "fleet: replica '{}' has heard frames for {} ms and its lost peers are still away: "
+      "they are gone, and it serves as members {}",
+      membership_->replica_id(), config_.lease_ms(), Join(ownership_->members()));
+}
+
 void FleetController::ReclaimFromHealedPeers(const std::vector<std::string>& before,
-                                             const std::vector<std::string>& after, int64_t now) {
+                                             const std::vector<std::string>& after,
+                                             const std::vector<std::string>& leaving,
+                                             int64_t now) {
   const std::string& self = membership_->replica_id();
+  const int64_t stale_ns = config_.lease_ms() * kMs;
+  // Cut off, a replica hears nothing for the lease before its peers lapse.
+  const bool deaf = now - last_heard_ns_ >= stale_ns / 2;
+  std::vector<std::string> lapsed;
   for (const std::string& id : Minus(before, after)) {
-    if (id != self) departed_started_[id] = membership_->StartedNs(id);
+    if (id == self) continue;
+    departed_started_[id] = membership_->StartedNs(id);
+    const bool clean = std::find(leaving.begin(), leaving.end(), id) != leaving.end();
+    departed_deaf_[id] = deaf && !clean;
+    if (!clean) lapsed.push_back(id);
+  }
+  const bool alone = after.size() == 1 && after[0] == self;
+  if (deaf && alone && !lapsed.empty() && !quarantined_ && !leaving_) {
+    // Every peer's lease ran out while no frame came here either: it may be
+    // the one cut off. If so, robots that find it again before its peers
+    // do would have it label their frames a second time (it believes the
+    // others gone); so it admits none until they come back or it has heard
+    // frames for a lease without them. (A replica that keeps a peer does
+    // not wait: the two of them cannot both be cut off alone.)
+    quarantined_ = true;
+    quarantine_heard_ = heard_count_;
+    quarantine_hearing_ns_ = 0;
+    if (outputs_.pause_intake) outputs_.pause_intake(true);
+    spdlog::warn(
+        "fleet: replica '{}' lost {} while hearing no frame: it may be cut off; it serves no "
+        "stream until they come back, or until it has heard frames for {} ms without them",
+        self, Join(lapsed), config_.lease_ms());
   }
   std::vector<std::string> healed;
+  bool healed_deaf = false;
   for (const std::string& id : Minus(after, before)) {
     auto it = departed_started_.find(id);
     if (it != departed_started_.end() && it->second != 0 &&
         it->second == membership_->StartedNs(id)) {
       healed.push_back(id);
+      healed_deaf = healed_deaf || departed_deaf_[id];
     }
     departed_started_.erase(id);
+    departed_deaf_.erase(id);
   }
   if (healed.empty()) return;
   spdlog::info("fleet: {} back from a partition (the same process as before)", Join(healed));
+  if (healed_deaf && !leaving_) {
+    // It heard no robot either: its participant still holds the robots
+    // whose lease outlasted the partition (ROS 2's default is 20 s), while
+    // they dropped it after its own, and Fast DDS 2.9 does not rematch
+    // such a pair: their frames would never reach it again. A new process
+    // is a new participant, which every peer discovers afresh; meanwhile
+    // the others serve its streams, and then hand them over as to any
+    // joining replica. Its own sessions heard nothing and are stale.
+    spdlog::warn(
+        "fleet: replica '{}' heard no frame when it lost {}: it was cut off, and its DDS "
+        "participant may keep stale discovery state of the robots; it restarts to rejoin as a "
+        "new replica",
+        self, Join(healed));
+    for (const std::string& stream : pipeline_->StreamIds()) {
+      pipeline_->DiscardIfStale(stream, stale_ns, now);
+    }
+    rejoin_ = true;
+    return;
+  }
   // Across the partition, the others served this replica's streams as if it
   // were gone: by rank over the set without it. A stream that heard no frame
   // here for a lease went to them; its session here is stale.
   std::vector<std::string> others = after;
   others.erase(std::remove(others.begin(), others.end(), self), others.end());
-  const int64_t stale_ns = config_.lease_ms() * kMs;
   for (const std::string& stream : pipeline_->StreamIds()) {
     if (ownership_->RankNow(stream) != 0 || others.empty()) continue;
     const std::string interim = RendezvousOrder(stream, others)[0];

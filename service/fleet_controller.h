@@ -44,6 +44,11 @@ class FleetController {
     // at); and the gate's periodic promotions.
     std::function<void(const std::string& stream_id)> demote_labels;
     std::function<void(int64_t now_ns)> tick_labels;
+    // How many frame samples this replica's readers have taken so far
+    // (DdsService::frames_heard): whether it hears robots.
+    std::function<uint64_t()> frames_heard;
+    // Stops (true) or restarts admitting frames (DdsService::SetIntakePaused).
+    std::function<void(bool paused)> pause_intake;
   };
 
   FleetController(const proto::FleetConfig& config, uint64_t model_fingerprint,
@@ -69,6 +74,11 @@ class FleetController {
   uint64_t states_copied() const { return copied_->load(); }
   // Settled into the membership (after settle_ms): serving. Main loop.
   bool serving() const { return serving_; }
+  // Back from a partition in which it heard no robot: its DDS participant
+  // may hold stale discovery state of them, so the process restarts as a
+  // new replica (docs/design/fleet.md, "Partitions"). The main loop then
+  // leaves the fleet, stops and re-executes. Main loop.
+  bool rejoin_requested() const { return rejoin_; }
 
  private:
   // What this replica owes each of its streams after a change of the set.
@@ -80,7 +90,11 @@ class FleetController {
   // Peers back from a partition (the same process as before they left):
   // the streams they served meanwhile are stale here.
   void ReclaimFromHealedPeers(const std::vector<std::string>& before,
-                              const std::vector<std::string>& after, int64_t now_ns);
+                              const std::vector<std::string>& after,
+                              const std::vector<std::string>& leaving, int64_t now_ns);
+  // Ends the quarantine of a replica that lost peers while hearing nothing,
+  // once it has heard frames for a lease without them coming back.
+  void TickQuarantine(int64_t now_ns);
   void HandOverMovedStreams(int64_t now_ns);
   void SendPlannedCopies(int64_t now_ns);
 
@@ -94,14 +108,27 @@ class FleetController {
   bool serving_ = false;
   bool unseen_logged_ = false;  // "waits until ... discover it", once
   bool leaving_ = false;
+  bool rejoin_ = false;
+  // When a readers' frame count last grew (steady ns; 0: never), and that
+  // count.
+  int64_t last_heard_ns_ = 0;
+  uint64_t heard_count_ = 0;
+  // Lost every peer while it heard nothing: it serves no stream (its intake
+  // is paused) until they come back or it has heard frames for a lease.
+  bool quarantined_ = false;
+  uint64_t quarantine_heard_ = 0;        // heard_count_ when it began
+  int64_t quarantine_hearing_ns_ = 0;  // when frames came again; 0: not yet
   uint64_t handed_over_ = 0;
   std::shared_ptr<std::atomic<uint64_t>> copied_ = std::make_shared<std::atomic<uint64_t>>(0);
   std::vector<std::string> mismatched_logged_;
   std::map<std::string, Plan> plans_;
   // Streams whose new primary stood by for them: it has their state.
   std::set<std::string> moving_to_warm_;
-  // started_ns of the replicas that left the set, by id.
+  // started_ns of the replicas that left the set, by id, and whether this
+  // replica had heard no frame for half a lease when they left (it was cut
+  // off, or no robot was sending).
   std::map<std::string, int64_t> departed_started_;
+  std::map<std::string, bool> departed_deaf_;
   // Streams whose stale session was discarded: their next session waits
   // for the state of the replica that served them across the partition.
   struct Reclaim {

@@ -2,11 +2,17 @@
 
 #include <arpa/inet.h>
 
+#include <algorithm>
+
 #include "common/text_proto.h"
 #include "wire/qos.h"
 
 namespace pn4d::service {
 namespace {
+
+// Fast DDS's default participant announcement period (a third of its 20 s
+// lease: 3 s), which ROS 2 nodes keep unless configured.
+constexpr int32_t kRobotAnnouncementMs = 3000;
 
 Status Range(const std::string& field, int64_t value, int64_t lo, int64_t hi) {
   if (value < lo || value > hi) {
@@ -66,7 +72,11 @@ void FillServeDefaults(proto::ServeConfig* c) {
   proto::FleetConfig* f = c->mutable_fleet();
   if (f->replica_id().empty()) f->set_replica_id(c->service_id());
   if (f->lease_ms() == 0) f->set_lease_ms(1000);
-  if (f->settle_ms() == 0) f->set_settle_ms(f->lease_ms());
+  // A starting replica must have discovered the robots before it takes
+  // streams over, and a Fast DDS participant (a ROS 2 node's) announces
+  // itself every 3 s at its default lease: a replica that starts while it
+  // runs finds it at its next announcement (docs/design/fleet.md).
+  if (f->settle_ms() == 0) f->set_settle_ms(std::max(f->lease_ms(), kRobotAnnouncementMs + 500));
   if (f->replication() == 0) f->set_replication(1);
   if (f->handover_grace_ms() == 0) f->set_handover_grace_ms(200);
   if (f->handover_timeout_ms() == 0) f->set_handover_timeout_ms(500);

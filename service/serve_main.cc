@@ -1,15 +1,21 @@
 // pn4d-serve: the real-time PointNet4D service. Reads its config (protobuf
 // text format; flags override fields), loads the model(s), and serves DDS
 // until SIGINT/SIGTERM, then stops intake, drains within a bound, publishes
-// a final telemetry report and exits 0.
+// a final telemetry report and exits 0. A fleet replica back from a
+// partition in which it was cut off stops the same way and re-executes
+// itself (FleetController::rejoin_requested).
+#include <fcntl.h>
 #include <pthread.h>
 #include <signal.h>
+#include <unistd.h>
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
+#include <cerrno>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <memory>
 #include <string>
@@ -169,9 +175,40 @@ void Report(const pn4d::proto::ServeConfig& c, svc::Pipeline& pipeline, svc::Bat
   }
 }
 
+// Replaces this process with a fresh pn4d-serve of the same arguments (a
+// fleet replica rejoining after a partition): the same pid, for whatever
+// supervises it, and a new DDS participant. Every descriptor but the
+// standard three closes on the way.
+[[noreturn]] void Reexec(char** argv) {
+  spdlog::info("pn4d-serve: restarting to rejoin the fleet");
+  spdlog::default_logger()->flush();
+  std::fflush(nullptr);
+  for (const auto& entry : std::filesystem::directory_iterator("/proc/self/fd")) {
+    const int fd = std::atoi(entry.path().filename().c_str());
+    if (fd > 2) fcntl(fd, F_SETFD, FD_CLOEXEC);
+  }
+  execv("/proc/self/exe", argv);
+  std::fprintf(stderr, "pn4d-serve: cannot restart itself (execv /proc/self/exe): %s\n",
+               std::strerror(errno));
+  std::_Exit(3);
+}
+
+// Everything but the restart: returns the exit status, with `rejoin` set
+// when the process should re-execute itself.
+int Serve(int argc, char** argv, bool* rejoin);
+
 }  // namespace
 
 int main(int argc, char** argv) {
+  bool rejoin = false;
+  const int status = Serve(argc, argv, &rejoin);
+  if (rejoin) Reexec(argv);
+  return status;
+}
+
+namespace {
+
+int Serve(int argc, char** argv, bool* rejoin) {
   pn4d::KeepFreedMemory();
   CLI::App app{"pn4d-serve: real-time PointNet4D labels for robot point cloud streams over DDS"};
   std::string config_path;
@@ -348,6 +385,8 @@ int main(int argc, char** argv) {
     };
     outputs.publish_state = [&dds](const pn4d::msg::StreamState& s) { return dds.PublishState(s); };
     outputs.take_snapshot = [&dds](const std::string& id) { return dds.TakeSnapshot(id); };
+    outputs.frames_heard = [&dds] { return dds.frames_heard(); };
+    outputs.pause_intake = [&dds](bool paused) { dds.SetIntakePaused(paused); };
     if (svc::LabelGate* gate = dds.label_gate()) {
       outputs.demote_labels = [gate](const std::string& id) { gate->Demote(id); };
       outputs.tick_labels = [gate](int64_t now) { gate->Tick(now); };
@@ -428,6 +467,10 @@ int main(int argc, char** argv) {
     }
     pipeline.EvictIdle(SteadyNs());
     if (fleet) fleet->Tick(SteadyNs());
+    if (fleet && fleet->rejoin_requested()) {
+      *rejoin = true;
+      break;
+    }
     if (http) {
       http->MainLoopTick(SteadyNs());
       if (fleet) http->SetMembershipSettled(fleet->serving());
@@ -442,8 +485,8 @@ int main(int argc, char** argv) {
   // A replica that stops hands its streams over before it drains: their
   // next owners continue them from their state (docs/design/fleet.md).
   if (fleet) fleet->Leave(static_cast<int64_t>(config.drain_timeout_ms()) * 1'000'000);
-  spdlog::info("{}: stopping intake, draining (at most {} ms)", strsignal(signal_number),
-               config.drain_timeout_ms());
+  spdlog::info("{}: stopping intake, draining (at most {} ms)",
+               *rejoin ? "Rejoin" : strsignal(signal_number), config.drain_timeout_ms());
   // Intake closes in the pipeline (frames that still arrive are counted as
   // rejected at shutdown); the readers go last, with the rest of DDS.
   batch.Stop();
@@ -473,12 +516,16 @@ int main(int argc, char** argv) {
   // deleting endpoints while peers go away at the same moment (three fleet
   // replicas stopped together, docs/design/fleet.md): a stalled teardown
   // must not hold up a rolling upgrade.
-  std::thread([] {
+  std::thread([restart = *rejoin, argv] {
     std::this_thread::sleep_for(std::chrono::seconds(5));
-    std::fprintf(stderr, "pn4d-serve: DDS teardown stalled for 5 s; exiting without it\n");
+    std::fprintf(stderr, "pn4d-serve: DDS teardown stalled for 5 s; %s without it\n",
+                 restart ? "restarting" : "exiting");
+    if (restart) Reexec(argv);
     std::_Exit(0);
   }).detach();
   dds.CloseReaders();
   spdlog::info("pn4d-serve stopped");
   return 0;
 }
+
+}  // namespace

@@ -101,6 +101,7 @@ class FleetE2E : public ::testing::Test {
     co.domain_id = domain_;
     co.labels_depth = 1024;
     co.topics.set_ros_naming(ros_naming_);
+    co.lease_ms = robot_lease_ms_;
     // A UDP-only profile: for hosts, shared memory would cross their cut
     // links; for repeated kills, a replica killed inside shared memory's
     // port lock leaves a named semaphore locked that stalls the next
@@ -162,7 +163,9 @@ class FleetE2E : public ::testing::Test {
                          kHostPeers + "\"" +
                          (reliable_frames_ ? "\ninput_qos { reliable: true depth: 32 }" : "")
                    : std::string())
-        << "\nfleet { enabled: true lease_ms: 1000 settle_ms: 1000 " << fleet_extra << " }\n"
+        << "\nfleet { enabled: true lease_ms: 1000 "
+        << (settle_ms_ > 0 ? "settle_ms: " + std::to_string(settle_ms_) + " " : "") << fleet_extra
+        << " }\n"
         << config_extra << "\n";
     const std::string log = dir + "/fleet_" + std::to_string(domain_) + "_" + id + ".log";
     if (hosts_) {
@@ -276,6 +279,8 @@ class FleetE2E : public ::testing::Test {
   bool ros_naming_ = false;      // FleetE2ERos
   bool hosts_ = false;           // FleetHostsE2E
   bool reliable_frames_ = true;  // on hosts; FleetPartitionE2E: best effort, as robots send
+  int robot_lease_ms_ = 0;       // the robot's DDS lease; 0: Fast DDS's (and ROS 2's) 20 s
+  int settle_ms_ = 1000;         // the replicas' fleet.settle_ms; 0: its default
   std::string profiles_;
   int domain_ = 0;
   std::unique_ptr<Client> robot_;
@@ -296,7 +301,13 @@ Model* FleetE2E::model_ = nullptr;
 // makes them and runs these tests there.
 class FleetHostsE2E : public FleetE2E {
  protected:
-  FleetHostsE2E() { hosts_ = std::getenv("PN4D_FLEET_HOSTS") != nullptr; }
+  FleetHostsE2E() {
+    hosts_ = std::getenv("PN4D_FLEET_HOSTS") != nullptr;
+    // Across hosts a starting replica discovers the robot at the robot's
+    // next announcement, every 3 s at its default 20 s lease: the default
+    // settle (docs/design/fleet.md, "Joining").
+    settle_ms_ = 0;
+  }
   void SetUp() override {
     if (!hosts_) GTEST_SKIP() << "needs the hosts of tests/service/fleet_partition_test.sh";
     FleetE2E::SetUp();
@@ -312,6 +323,13 @@ class FleetHostsE2E : public FleetE2E {
 class FleetPartitionE2E : public FleetHostsE2E {
  protected:
   FleetPartitionE2E() { reliable_frames_ = false; }
+  void PartitionedReplicaIsServedAroundThenRejoins();
+};
+// The same with a robot whose DDS lease is the fleet's (1 s) instead of
+// ROS 2's 20 s: it finds the healed replica again before the replicas do.
+class FleetPartitionShortLeaseE2E : public FleetPartitionE2E {
+ protected:
+  FleetPartitionShortLeaseE2E() { robot_lease_ms_ = 1000; }
 };
 
 // The same fleet under ROS 2 naming, where labels carry no key.
@@ -710,7 +728,7 @@ TEST_F(FleetE2ERos, ReplicationTwoUnderRosNamingAKilledPrimarysStreamsGoOnEveryF
   EXPECT_EQ(replicas_["r1"]->Stop(SIGINT, 15000), 0) << Logs();
 }
 
-TEST_F(FleetPartitionE2E, APartitionedReplicasStreamsAreServedByTheOthersOnceItsLeaseRunsOut) {
+void FleetPartitionE2E::PartitionedReplicaIsServedAroundThenRejoins() {
   const std::vector<std::string> fleet = {"r0", "r1", "r2"};
   for (const auto& id : fleet) StartReplica(id, "snapshot_every_frames: -1");
   ASSERT_TRUE(WaitForMembers(fleet)) << Logs();
@@ -760,28 +778,45 @@ TEST_F(FleetPartitionE2E, APartitionedReplicasStreamsAreServedByTheOthersOnceIts
   EXPECT_GT(orphaned, 0);
 
   // The partition heals. r1 was alive all along (a cut link, not a
-  // restart): the fleet finds it again (FleetMembership::RefreshIfMatched)
-  // and its streams move back to it. What a subscriber sees then is
-  // reported, not asserted (docs/design/fleet.md, "Partitions"): frames
-  // labelled twice while r1 still believes it is alone, and at times a
-  // stream left unlabelled for seconds.
+  // restart), and it heard no frame while cut off: its participant may
+  // still hold the robot's, whose lease outlasted the cut, while the robot
+  // dropped r1's, and such a pair never exchanges frames again in Fast DDS
+  // 2.9. So r1 restarts and rejoins as a new replica, admitting no frame
+  // meanwhile (docs/design/fleet.md, "Partitions"); r0 and r2 serve its
+  // streams until they hand them over to it, with their state.
   Link("r1", "up");
   const int healed = seq;
-  for (; seq < healed + 60; ++seq) SendRound(seq);
+  for (; seq < healed + 100; ++seq) SendRound(seq);
   ASSERT_TRUE(WaitForMembers(fleet, 20000)) << Logs();
-  labels_.WaitForSeq(ids_, seq - 1, 5000);
-  int twice = 0, unlabelled = 0;
+  ASSERT_TRUE(labels_.WaitForSeq(ids_, seq - 1, 20000)) << Logs();
+  EXPECT_NE(replicas_["r1"]->Log().find("restarts to rejoin as a new replica"), std::string::npos)
+      << Logs();
   for (const auto& id : ids_) {
     std::map<uint64_t, int> count;
     for (const auto& l : labels_.Of(id)) {
       if (!IsNotice(l.status())) ++count[l.seq()];
     }
-    for (int q = healed; q < seq; ++q) unlabelled += count[q] == 0;
-    for (const auto& [q, n] : count) twice += n > 1;
+    for (int q = healed; q < seq; ++q) {
+      EXPECT_EQ(count[q], 1) << id << " seq " << q << " after the heal\n" << Logs();
+    }
+    const auto by_seq = FrameLabelsOf(id);
+    const std::string owner = RendezvousOrder(id, fleet)[0];
+    ASSERT_EQ(by_seq.rbegin()->second.served_by(), owner) << id;
+    if (owner != "r1") continue;
+    // Moved back to r1 with its state: no reset.
+    auto back = std::find_if(by_seq.lower_bound(healed), by_seq.end(),
+                             [](const auto& kv) { return kv.second.served_by() == "r1"; });
+    ASSERT_NE(back, by_seq.end()) << id;
+    EXPECT_EQ(back->second.status(), msg::STATUS_OK) << id << " seq " << back->first << ": "
+                                                     << back->second.status_detail();
   }
-  std::printf("after the partition healed: %d frames labelled twice, %d of %d unlabelled\n", twice,
-              unlabelled, (seq - healed) * kStreams);
-  for (const auto& id : fleet) replicas_[id]->Stop(SIGINT, 15000);
+  for (const auto& id : fleet) EXPECT_EQ(replicas_[id]->Stop(SIGINT, 15000), 0) << Logs();
+}
+TEST_F(FleetPartitionE2E, APartitionedReplicasStreamsAreServedByTheOthersThenItRejoins) {
+  PartitionedReplicaIsServedAroundThenRejoins();
+}
+TEST_F(FleetPartitionShortLeaseE2E, APartitionedReplicasStreamsAreServedByTheOthersThenItRejoins) {
+  PartitionedReplicaIsServedAroundThenRejoins();
 }
 
 // Not a test but the measurement behind docs/performance.md's fleet rows

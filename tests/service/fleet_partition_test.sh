@@ -20,5 +20,5 @@ exec unshare --net --mount --fork -- bash -c '
     PN4D_FLEET_HOSTS=1 ip netns exec robot "$2/tests/fleet_e2e_test" \
       --gtest_also_run_disabled_tests --gtest_filter="FleetHostsE2E.*" || true
   fi
-  PN4D_FLEET_HOSTS=1 ip netns exec robot "$2/tests/fleet_e2e_test" --gtest_filter="FleetPartitionE2E.*"
+  PN4D_FLEET_HOSTS=1 ip netns exec robot "$2/tests/fleet_e2e_test" --gtest_filter="FleetPartition*"
  ' fleet-partition "$root" "$build" "${2:-}"

@@ -54,7 +54,9 @@ TEST(ServeConfig, FleetDefaultsAndLimits) {
       ParseFillValidate("model: \"m\" service_id: \"box-3\" fleet { enabled: true }", &c).ok());
   EXPECT_EQ(c.fleet().replica_id(), "box-3");  // the service id names the replica
   EXPECT_EQ(c.fleet().lease_ms(), 1000);
-  EXPECT_EQ(c.fleet().settle_ms(), 1000);  // the lease
+  // The lease, or long enough to hear a robot's next DDS announcement
+  // (every 3 s at Fast DDS's default lease), whichever is longer.
+  EXPECT_EQ(c.fleet().settle_ms(), 3500);
   EXPECT_EQ(c.fleet().replication(), 1);
   EXPECT_EQ(c.fleet().snapshot_every_frames(), 64);
   EXPECT_EQ(c.fleet().standby_retain_frames(), 128);
