@@ -52,8 +52,8 @@ struct ClientOptions {
   // that, Init turns fleet_filter off and says so, and the replicas filter.
   // Not known (0): PublishFrame says so once, at the first such frame.
   int max_frame_points = 0;
-  std::string discovery_servers;   // "IP:PORT;...": discovery servers, not multicast
-  std::string initial_peers;       // "IP[:PORT];...": unicast peers (wire/participant.h)
+  std::string discovery_servers;  // "IP:PORT;...": discovery servers, not multicast
+  std::string initial_peers;      // "IP[:PORT];...": unicast peers (wire/participant.h)
   // The participant's discovery lease (0: Fast DDS's default, 20 s, as a
   // ROS 2 node's): how long peers keep it after they stop hearing it.
   int lease_ms = 0;

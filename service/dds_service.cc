@@ -104,8 +104,7 @@ class DdsService::FrameListener : public CountingListener {
     warn_lost_ = svc->ownership_ == nullptr;
   }
 
-  void on_subscription_matched(dds::DataReader*,
-                               const dds::SubscriptionMatchedStatus& s) override {
+  void on_subscription_matched(dds::DataReader*, const dds::SubscriptionMatchedStatus& s) override {
     // When a robot's writer matched: a replica that starts discovers a
     // robot at the robot's next announcement (docs/design/fleet.md).
     spdlog::debug("frames: {} writer(s) matched ({:+d})", s.current_count, s.current_count_change);

@@ -90,6 +90,25 @@ void FleetController::Tick(int64_t now) {
           "streams it takes may be labelled twice until they do",
           Join(unseen), self, config_.settle_ms() + kUnseenWaitLeases * config_.lease_ms());
     }
+    // Joining a running fleet, it takes streams from the others: their
+    // frames must reach it by then, so it waits until it has heard every
+    // robot's next DDS announcement (docs/design/fleet.md, "Settling"). A
+    // fleet that starts together discovers the robots alike, and nothing
+    // moves: its replicas serve at once.
+    const int64_t join_ns = config_.join_discovery_ms() * kMs;
+    const bool running = std::any_of(live.begin(), live.end(), [&](const std::string& id) {
+      return membership_->StartedNs(id) < membership_->started_ns() - join_ns;
+    });
+    if (running && now < start_ns_ + join_ns) {
+      if (!discovery_logged_) {
+        spdlog::info(
+            "fleet: replica '{}' joins {} once it has heard the robots' DDS announcements ({} ms "
+            "after its start, fleet.join_discovery_ms)",
+            self, Join(live), config_.join_discovery_ms());
+        discovery_logged_ = true;
+      }
+      return;
+    }
     // The fleet as it was before this replica: the streams it takes from
     // the others are then held for their state (NewStreamPolicy).
     if (!live.empty()) ownership_->SetMembers(live, now);
@@ -183,8 +202,7 @@ void FleetController::TickQuarantine(int64_t now) {
 
 void FleetController::ReclaimFromHealedPeers(const std::vector<std::string>& before,
                                              const std::vector<std::string>& after,
-                                             const std::vector<std::string>& leaving,
-                                             int64_t now) {
+                                             const std::vector<std::string>& leaving, int64_t now) {
   const std::string& self = membership_->replica_id();
   const int64_t stale_ns = config_.lease_ms() * kMs;
   // Cut off, a replica hears nothing for the lease before its peers lapse.

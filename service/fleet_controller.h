@@ -106,7 +106,8 @@ class FleetController {
   Outputs outputs_;
   const int64_t start_ns_;
   bool serving_ = false;
-  bool unseen_logged_ = false;  // "waits until ... discover it", once
+  bool unseen_logged_ = false;     // "waits until ... discover it", once
+  bool discovery_logged_ = false;  // "joins ... once it has heard the robots", once
   bool leaving_ = false;
   bool rejoin_ = false;
   // When a readers' frame count last grew (steady ns; 0: never), and that
@@ -116,7 +117,7 @@ class FleetController {
   // Lost every peer while it heard nothing: it serves no stream (its intake
   // is paused) until they come back or it has heard frames for a lease.
   bool quarantined_ = false;
-  uint64_t quarantine_heard_ = 0;        // heard_count_ when it began
+  uint64_t quarantine_heard_ = 0;      // heard_count_ when it began
   int64_t quarantine_hearing_ns_ = 0;  // when frames came again; 0: not yet
   uint64_t handed_over_ = 0;
   std::shared_ptr<std::atomic<uint64_t>> copied_ = std::make_shared<std::atomic<uint64_t>>(0);

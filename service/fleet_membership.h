@@ -72,6 +72,8 @@ class FleetMembership {
   void Leave();
 
   const std::string& replica_id() const { return self_.replica_id(); }
+  // This replica's own started_ns (wall clock).
+  int64_t started_ns() const { return self_.started_ns(); }
 
   // Writes the announcement again when a reader matched since the last
   // call. A peer that lost this replica (its lease lapsed: a partition) and

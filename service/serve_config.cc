@@ -72,11 +72,12 @@ void FillServeDefaults(proto::ServeConfig* c) {
   proto::FleetConfig* f = c->mutable_fleet();
   if (f->replica_id().empty()) f->set_replica_id(c->service_id());
   if (f->lease_ms() == 0) f->set_lease_ms(1000);
-  // A starting replica must have discovered the robots before it takes
+  if (f->settle_ms() == 0) f->set_settle_ms(f->lease_ms());
+  // A joining replica must have discovered the robots before it takes
   // streams over, and a Fast DDS participant (a ROS 2 node's) announces
   // itself every 3 s at its default lease: a replica that starts while it
   // runs finds it at its next announcement (docs/design/fleet.md).
-  if (f->settle_ms() == 0) f->set_settle_ms(std::max(f->lease_ms(), kRobotAnnouncementMs + 500));
+  if (f->join_discovery_ms() == 0) f->set_join_discovery_ms(kRobotAnnouncementMs + 500);
   if (f->replication() == 0) f->set_replication(1);
   if (f->handover_grace_ms() == 0) f->set_handover_grace_ms(200);
   if (f->handover_timeout_ms() == 0) f->set_handover_timeout_ms(500);
@@ -137,6 +138,7 @@ Status ValidateServeConfig(const proto::ServeConfig& c) {
   PN4D_RETURN_IF_ERROR(wire::ValidateQos(c.batch_qos(), "batch_qos"));
   PN4D_RETURN_IF_ERROR(Range("fleet.lease_ms", c.fleet().lease_ms(), 100, 600'000));
   PN4D_RETURN_IF_ERROR(Range("fleet.settle_ms", c.fleet().settle_ms(), 0, 600'000));
+  PN4D_RETURN_IF_ERROR(Range("fleet.join_discovery_ms", c.fleet().join_discovery_ms(), 0, 600'000));
   if (c.fleet().replication() != 1 && c.fleet().replication() != 2) {
     return Status::InvalidArgument("fleet.replication: " + std::to_string(c.fleet().replication()) +
                                    ", expected 1 (one replica per stream) or 2 (and a warm "

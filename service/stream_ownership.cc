@@ -42,8 +42,21 @@ bool StreamOwnership::PreviousOwnerOf(std::string_view stream_id, PreviousOwner*
   if (!in_fleet_) return false;
   const std::shared_ptr<const View> v = view_.load(std::memory_order_acquire);
   if (!v->has_previous || v->previous.empty()) return false;
+  if (PreviousOwnerIn(stream_id, *v, v->previous, out)) return true;
+  // It served the stream under the set before, but that set lasted less
+  // than a grace, and the stream has no session here: its state never came
+  // (its first frame here came after this change), so it is still with the
+  // stream's replica under the set before that one.
+  if (v->earlier.empty()) return false;
+  return PreviousOwnerIn(stream_id, *v, v->earlier, out) && out->live;
+}
+
+bool StreamOwnership::PreviousOwnerIn(std::string_view stream_id, const View& view,
+                                      const std::vector<std::string>& previous,
+                                      PreviousOwner* out) const {
+  const View* v = &view;
   const size_t r = static_cast<size_t>(replication_);
-  std::vector<std::string> before = RendezvousOrder(stream_id, v->previous);
+  std::vector<std::string> before = RendezvousOrder(stream_id, previous);
   before.resize(std::min(before.size(), r));
   if (std::find(before.begin(), before.end(), self_) != before.end()) return false;
   std::vector<std::string> now = RendezvousOrder(stream_id, v->current);
@@ -78,6 +91,9 @@ bool StreamOwnership::SetMembers(std::vector<std::string> members, int64_t now_n
   next->current = std::move(members);
   next->leaving = std::move(leaving);
   next->previous = old->current;
+  // A change within the grace of the one before: the streams that moved
+  // then may not have moved yet (PreviousOwnerOf).
+  if (old->has_previous && now_ns < old->changed_ns + grace_ns_) next->earlier = old->previous;
   // The first set has nothing before it: no stream moves, no grace.
   next->has_previous = !old->current.empty();
   next->changed_ns = now_ns;

@@ -46,7 +46,9 @@ class StreamOwnership {
   // that also served it before (with replication 2, the warm one), or else
   // the one that was rank 0 before. Its id, whether it is still live, and
   // when the set changed (steady ns). False when this replica served the
-  // stream before too, or before the first set.
+  // stream before too, or before the first set. When the set before lasted
+  // less than the grace (a join, then a restart) and this replica served
+  // the stream under it only, the live replica that served it before that.
   struct PreviousOwner {
     std::string replica;
     bool live = false;  // or leaving cleanly: either way it hands its streams over
@@ -79,11 +81,16 @@ class StreamOwnership {
   struct View {
     std::vector<std::string> current;
     std::vector<std::string> previous;
+    // The set before `previous`, when `previous` lasted less than a grace.
+    std::vector<std::string> earlier;
     std::vector<std::string> leaving;
     bool has_previous = false;
     int64_t changed_ns = 0;
   };
   int RankIn(std::string_view stream_id, const std::vector<std::string>& set) const;
+  // PreviousOwnerOf against `previous` as the set before the change.
+  bool PreviousOwnerIn(std::string_view stream_id, const View& view,
+                       const std::vector<std::string>& previous, PreviousOwner* out) const;
 
   bool in_fleet_ = false;
   std::string self_;

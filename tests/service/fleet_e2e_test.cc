@@ -163,9 +163,7 @@ class FleetE2E : public ::testing::Test {
                          kHostPeers + "\"" +
                          (reliable_frames_ ? "\ninput_qos { reliable: true depth: 32 }" : "")
                    : std::string())
-        << "\nfleet { enabled: true lease_ms: 1000 "
-        << (settle_ms_ > 0 ? "settle_ms: " + std::to_string(settle_ms_) + " " : "") << fleet_extra
-        << " }\n"
+        << "\nfleet { enabled: true lease_ms: 1000 settle_ms: 1000 " << fleet_extra << " }\n"
         << config_extra << "\n";
     const std::string log = dir + "/fleet_" + std::to_string(domain_) + "_" + id + ".log";
     if (hosts_) {
@@ -280,7 +278,6 @@ class FleetE2E : public ::testing::Test {
   bool hosts_ = false;           // FleetHostsE2E
   bool reliable_frames_ = true;  // on hosts; FleetPartitionE2E: best effort, as robots send
   int robot_lease_ms_ = 0;       // the robot's DDS lease; 0: Fast DDS's (and ROS 2's) 20 s
-  int settle_ms_ = 1000;         // the replicas' fleet.settle_ms; 0: its default
   std::string profiles_;
   int domain_ = 0;
   std::unique_ptr<Client> robot_;
@@ -301,13 +298,7 @@ Model* FleetE2E::model_ = nullptr;
 // makes them and runs these tests there.
 class FleetHostsE2E : public FleetE2E {
  protected:
-  FleetHostsE2E() {
-    hosts_ = std::getenv("PN4D_FLEET_HOSTS") != nullptr;
-    // Across hosts a starting replica discovers the robot at the robot's
-    // next announcement, every 3 s at its default 20 s lease: the default
-    // settle (docs/design/fleet.md, "Joining").
-    settle_ms_ = 0;
-  }
+  FleetHostsE2E() { hosts_ = std::getenv("PN4D_FLEET_HOSTS") != nullptr; }
   void SetUp() override {
     if (!hosts_) GTEST_SKIP() << "needs the hosts of tests/service/fleet_partition_test.sh";
     FleetE2E::SetUp();
@@ -807,8 +798,8 @@ void FleetPartitionE2E::PartitionedReplicaIsServedAroundThenRejoins() {
     auto back = std::find_if(by_seq.lower_bound(healed), by_seq.end(),
                              [](const auto& kv) { return kv.second.served_by() == "r1"; });
     ASSERT_NE(back, by_seq.end()) << id;
-    EXPECT_EQ(back->second.status(), msg::STATUS_OK) << id << " seq " << back->first << ": "
-                                                     << back->second.status_detail();
+    EXPECT_EQ(back->second.status(), msg::STATUS_OK)
+        << id << " seq " << back->first << ": " << back->second.status_detail();
   }
   for (const auto& id : fleet) EXPECT_EQ(replicas_[id]->Stop(SIGINT, 15000), 0) << Logs();
 }

@@ -234,6 +234,49 @@ TEST(StreamOwnership, PreviousOwnerOfNamesTheReplicaThatServedTheStreamBefore) {
   EXPECT_GT(own, 0);
 }
 
+// A join, then a restart within the join's grace (a rolling upgrade that
+// starts as a replica joins): a stream that moved to the joiner under the
+// short-lived set, and whose first frame reached it only after the second
+// change, still has its state at its owner before the join.
+TEST(StreamOwnership, AChangeWithinTheGraceOfTheOneBeforeLooksForTheStateBeforeBoth) {
+  const std::vector<std::string> two = {"r0", "r1"}, three = {"r0", "r1", "r2"},
+                                 without_r0 = {"r1", "r2"};
+  const int64_t grace = 200 * kMs, t0 = 1'000 * kMs, join = 5'000 * kMs;
+  auto check = [&](int64_t restart, bool within) {
+    StreamOwnership r2("r2", 1, grace);
+    ASSERT_TRUE(r2.SetMembers(two, t0));
+    ASSERT_TRUE(r2.SetMembers(three, join));
+    ASSERT_TRUE(r2.SetMembers(without_r0, restart, {"r0"}));
+    int waited = 0;
+    for (const std::string& id : StreamIds(600)) {
+      if (FirstIn(id, without_r0) != "r2") continue;
+      StreamOwnership::PreviousOwner previous;
+      const bool found = r2.PreviousOwnerOf(id, &previous);
+      const std::string at_join = FirstIn(id, three), before_join = FirstIn(id, two);
+      if (at_join != "r2") {
+        // It came from r0 (leaving) or r1 at the restart: as for one change.
+        ASSERT_TRUE(found) << id;
+        EXPECT_EQ(previous.replica, at_join) << id;
+        continue;
+      }
+      if (!within) {
+        EXPECT_FALSE(found) << id;  // the join's hand-over was done by then
+        continue;
+      }
+      ASSERT_TRUE(found) << id;
+      EXPECT_EQ(previous.replica, before_join) << id;
+      EXPECT_TRUE(previous.live) << id;  // r1 live, r0 leaving cleanly
+      EXPECT_EQ(previous.changed_ns, restart) << id;
+      ++waited;
+    }
+    if (within) {
+      EXPECT_GT(waited, 0);
+    }
+  };
+  check(join + 100 * kMs, true);
+  check(join + 300 * kMs, false);
+}
+
 TEST(StreamOwnership, WithReplicationTwoTheStateComesFromAReplicaThatServedTheStreamBefore) {
   // replica-d joins and replica-a leaves; replica-d takes streams it now
   // ranks first or second for.

@@ -54,9 +54,10 @@ TEST(ServeConfig, FleetDefaultsAndLimits) {
       ParseFillValidate("model: \"m\" service_id: \"box-3\" fleet { enabled: true }", &c).ok());
   EXPECT_EQ(c.fleet().replica_id(), "box-3");  // the service id names the replica
   EXPECT_EQ(c.fleet().lease_ms(), 1000);
-  // The lease, or long enough to hear a robot's next DDS announcement
-  // (every 3 s at Fast DDS's default lease), whichever is longer.
-  EXPECT_EQ(c.fleet().settle_ms(), 3500);
+  EXPECT_EQ(c.fleet().settle_ms(), 1000);  // the lease
+  // Long enough to hear a robot's next DDS announcement (every 3 s at Fast
+  // DDS's default lease) before taking streams from serving replicas.
+  EXPECT_EQ(c.fleet().join_discovery_ms(), 3500);
   EXPECT_EQ(c.fleet().replication(), 1);
   EXPECT_EQ(c.fleet().snapshot_every_frames(), 64);
   EXPECT_EQ(c.fleet().standby_retain_frames(), 128);
