@@ -86,11 +86,12 @@ add_test(NAME fleet_udp_hosts_test
          WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
 set_tests_properties(fleet_udp_hosts_test PROPERTIES TIMEOUT 180)
 
-# A partition: one replica's link cut on its network-namespace host.
+# Joins, rolling restarts, kills and a partition, each replica on a
+# network-namespace host of its own.
 add_test(NAME fleet_partition_test
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/fleet_partition_test.sh ${CMAKE_BINARY_DIR}
          WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
-set_tests_properties(fleet_partition_test PROPERTIES TIMEOUT 180)
+set_tests_properties(fleet_partition_test PROPERTIES TIMEOUT 300)
 
 # /healthz, /readyz and /metrics, scraped by a real Prometheus server.
 add_test(NAME metrics_prometheus_test

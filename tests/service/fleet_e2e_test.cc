@@ -455,9 +455,9 @@ void FleetE2E::JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical() {
 TEST_F(FleetE2E, JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical) {
   JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical();
 }
-// The same with every replica on a host of its own: not in CI, they fail
-// intermittently (docs/design/fleet.md, "Across hosts").
-TEST_F(FleetHostsE2E, DISABLED_JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical) {
+// The same with every replica on a host of its own
+// (tests/service/fleet_partition_test.sh; docs/design/fleet.md, "Across hosts").
+TEST_F(FleetHostsE2E, JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical) {
   JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical();
 }
 
@@ -558,8 +558,8 @@ void FleetE2E::AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheGap
 TEST_F(FleetE2E, AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheGapReported) {
   AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheGapReported();
 }
-// The same with every replica on a host of its own: not in CI, they fail
-// intermittently (docs/design/fleet.md, "Across hosts").
+// The same with every replica on a host of its own
+// (tests/service/fleet_partition_test.sh; docs/design/fleet.md, "Across hosts").
 TEST_F(FleetHostsE2E,
        DISABLED_AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheGapReported) {
   AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheGapReported();
@@ -652,8 +652,8 @@ void FleetE2E::ReplicationTwoKilledPrimariesStreamsGoOnAtTheirWarmStandbysEveryF
 TEST_F(FleetE2E, ReplicationTwoKilledPrimariesStreamsGoOnAtTheirWarmStandbysEveryFrameOnce) {
   ReplicationTwoKilledPrimariesStreamsGoOnAtTheirWarmStandbysEveryFrameOnce();
 }
-// The same with every replica on a host of its own: not in CI, they fail
-// intermittently (docs/design/fleet.md, "Across hosts").
+// The same with every replica on a host of its own
+// (tests/service/fleet_partition_test.sh; docs/design/fleet.md, "Across hosts").
 TEST_F(FleetHostsE2E,
        DISABLED_ReplicationTwoKilledPrimariesStreamsGoOnAtTheirWarmStandbysEveryFrameOnce) {
   ReplicationTwoKilledPrimariesStreamsGoOnAtTheirWarmStandbysEveryFrameOnce();
@@ -691,9 +691,9 @@ void FleetE2E::ReplicationTwoJoinAndRollingRestartOneLabelPerFrameBitIdentical()
 TEST_F(FleetE2E, ReplicationTwoJoinAndRollingRestartOneLabelPerFrameBitIdentical) {
   ReplicationTwoJoinAndRollingRestartOneLabelPerFrameBitIdentical();
 }
-// The same with every replica on a host of its own: not in CI, they fail
-// intermittently (docs/design/fleet.md, "Across hosts").
-TEST_F(FleetHostsE2E, DISABLED_ReplicationTwoJoinAndRollingRestartOneLabelPerFrameBitIdentical) {
+// The same with every replica on a host of its own
+// (tests/service/fleet_partition_test.sh; docs/design/fleet.md, "Across hosts").
+TEST_F(FleetHostsE2E, ReplicationTwoJoinAndRollingRestartOneLabelPerFrameBitIdentical) {
   ReplicationTwoJoinAndRollingRestartOneLabelPerFrameBitIdentical();
 }
 
