@@ -560,8 +560,7 @@ TEST_F(FleetE2E, AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheG
 }
 // The same with every replica on a host of its own
 // (tests/service/fleet_partition_test.sh; docs/design/fleet.md, "Across hosts").
-TEST_F(FleetHostsE2E,
-       DISABLED_AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheGapReported) {
+TEST_F(FleetHostsE2E, AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheGapReported) {
   AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheGapReported();
 }
 
@@ -654,8 +653,7 @@ TEST_F(FleetE2E, ReplicationTwoKilledPrimariesStreamsGoOnAtTheirWarmStandbysEver
 }
 // The same with every replica on a host of its own
 // (tests/service/fleet_partition_test.sh; docs/design/fleet.md, "Across hosts").
-TEST_F(FleetHostsE2E,
-       DISABLED_ReplicationTwoKilledPrimariesStreamsGoOnAtTheirWarmStandbysEveryFrameOnce) {
+TEST_F(FleetHostsE2E, ReplicationTwoKilledPrimariesStreamsGoOnAtTheirWarmStandbysEveryFrameOnce) {
   ReplicationTwoKilledPrimariesStreamsGoOnAtTheirWarmStandbysEveryFrameOnce();
 }
 
