@@ -244,9 +244,14 @@ void FleetController::ReclaimFromHealedPeers(const std::vector<std::string>& bef
     departed_started_.erase(id);
     departed_deaf_.erase(id);
   }
-  if (healed.empty()) return;
-  spdlog::info("fleet: {} back from a partition (the same process as before)", Join(healed));
-  if (healed_deaf && !leaving_) {
+  // Peers that restarted meanwhile come back as new replicas, so a
+  // quarantined replica counts any peer's return: it was cut off either way.
+  const bool back_while_quarantined = quarantined_ && after.size() > 1;
+  if (healed.empty() && !back_while_quarantined) return;
+  if (!healed.empty()) {
+    spdlog::info("fleet: {} back from a partition (the same process as before)", Join(healed));
+  }
+  if ((healed_deaf || back_while_quarantined) && !leaving_) {
     // It heard no robot either: its participant still holds the robots
     // whose lease outlasted the partition (ROS 2's default is 20 s), while
     // they dropped it after its own, and Fast DDS 2.9 does not rematch
@@ -258,7 +263,7 @@ void FleetController::ReclaimFromHealedPeers(const std::vector<std::string>& bef
         "fleet: replica '{}' heard no frame when it lost {}: it was cut off, and its DDS "
         "participant may keep stale discovery state of the robots; it restarts to rejoin as a "
         "new replica",
-        self, Join(healed));
+        self, Join(healed.empty() ? Minus(after, before) : healed));
     for (const std::string& stream : pipeline_->StreamIds()) {
       pipeline_->DiscardIfStale(stream, stale_ns, now);
     }
