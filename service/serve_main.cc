@@ -19,6 +19,7 @@
 #include <filesystem>
 #include <memory>
 #include <string>
+#include <system_error>
 #include <thread>
 
 #include "common/clock.h"
@@ -183,7 +184,8 @@ void Report(const pn4d::proto::ServeConfig& c, svc::Pipeline& pipeline, svc::Bat
   spdlog::info("pn4d-serve: restarting to rejoin the fleet");
   spdlog::default_logger()->flush();
   std::fflush(nullptr);
-  for (const auto& entry : std::filesystem::directory_iterator("/proc/self/fd")) {
+  std::error_code no_proc;  // without /proc, descriptors stay as they are
+  for (const auto& entry : std::filesystem::directory_iterator("/proc/self/fd", no_proc)) {
     const int fd = std::atoi(entry.path().filename().c_str());
     if (fd > 2) fcntl(fd, F_SETFD, FD_CLOEXEC);
   }
