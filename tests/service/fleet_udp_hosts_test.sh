@@ -51,8 +51,16 @@ cat "$tmp/replay.md"
 fail=0
 # A frame the network lost gets no answer; one a busy replica dropped
 # (its queue full, on a loaded machine) is answered with that status.
-[ "$sent" = 400 ] && [ $((labelled + dropped)) = 400 ] && [ $((dropped * 50)) -le "$sent" ] ||
+# The frames are best effort, 96 KB each in fragments: under CI's load a
+# frame went unanswered in 2 of 3 clean-clone runs on 2026-12-23 (1 and 2
+# of 400), cause not found (docs/design/fleet.md, "Across hosts"). So up
+# to 1 in 100 unanswered passes, and is reported; the bug this test guards
+# against lost every filtered frame.
+unanswered=$((sent - labelled - dropped))
+[ "$sent" = 400 ] && [ "$unanswered" -ge 0 ] && [ $((unanswered * 100)) -le "$sent" ] &&
+  [ $((dropped * 50)) -le "$sent" ] ||
   { echo "FAIL: of $sent frames (400 sent), $labelled labelled and $dropped dropped by a replica"; fail=1; }
+[ "$unanswered" -gt 0 ] && echo "fleet_udp_hosts_test: $unanswered of $sent frames got no answer (best effort)"
 grep -q "filter these frames themselves" "$tmp/replay.log" ||
   { echo "FAIL: the robot did not leave filtering of 96 KB frames to the replicas"; fail=1; }
 continued=$(cat "$tmp/r0.log" "$tmp/r2.log" | grep -c "continues from replica 'r1'" || true)
