@@ -11,6 +11,7 @@
 
 #include <dlfcn.h>
 
+#include <atomic>
 #include <cstddef>
 #include <cstdint>
 #include <cstring>
@@ -18,6 +19,9 @@
 namespace pn4d::bench {
 
 inline thread_local uint64_t thread_allocations = 0;
+// Every thread's, for code whose allocations happen on threads it does not
+// own (the service's workers and DDS threads).
+inline std::atomic<uint64_t> process_allocations{0};
 
 namespace malloc_counter {
 using MallocFn = void* (*)(size_t);
@@ -59,6 +63,7 @@ void* malloc(size_t n) {
   namespace mc = pn4d::bench::malloc_counter;
   mc::Resolve();
   ++pn4d::bench::thread_allocations;
+  pn4d::bench::process_allocations.fetch_add(1, std::memory_order_relaxed);
   return mc::next_malloc(n);
 }
 void free(void* p) {
@@ -83,30 +88,35 @@ void* calloc(size_t count, size_t size) {
     }
   }
   ++pn4d::bench::thread_allocations;
+  pn4d::bench::process_allocations.fetch_add(1, std::memory_order_relaxed);
   return mc::next_calloc(count, size);
 }
 void* realloc(void* p, size_t n) {
   namespace mc = pn4d::bench::malloc_counter;
   mc::Resolve();
   ++pn4d::bench::thread_allocations;
+  pn4d::bench::process_allocations.fetch_add(1, std::memory_order_relaxed);
   return mc::next_realloc(p, n);
 }
 void* memalign(size_t alignment, size_t n) {
   namespace mc = pn4d::bench::malloc_counter;
   mc::Resolve();
   ++pn4d::bench::thread_allocations;
+  pn4d::bench::process_allocations.fetch_add(1, std::memory_order_relaxed);
   return mc::next_memalign(alignment, n);
 }
 void* aligned_alloc(size_t alignment, size_t n) {
   namespace mc = pn4d::bench::malloc_counter;
   mc::Resolve();
   ++pn4d::bench::thread_allocations;
+  pn4d::bench::process_allocations.fetch_add(1, std::memory_order_relaxed);
   return mc::next_aligned_alloc(alignment, n);
 }
 int posix_memalign(void** out, size_t alignment, size_t n) {
   namespace mc = pn4d::bench::malloc_counter;
   mc::Resolve();
   ++pn4d::bench::thread_allocations;
+  pn4d::bench::process_allocations.fetch_add(1, std::memory_order_relaxed);
   return mc::next_posix_memalign(out, alignment, n);
 }
 }

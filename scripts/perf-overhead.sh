@@ -14,9 +14,14 @@
 # scripts/netns-exec.sh). From the repository root:
 #   scripts/perf-overhead.sh [BUILD_DIR] [OUT_DIR]
 # Environment: RUNS (3), STEP_S (10), LOADGEN_NICE (0: the load generator's
-# niceness; negative runs it above pn4d-serve's workers, as a subscriber on
-# another machine would be: it then does not wait for a core to read the
-# label).
+# niceness), CLIENTS ("shared fifo"): how the load generator is scheduled,
+# each in every run:
+#   shared  at its niceness, on the cores the service's workers keep busy:
+#           a label's delivery waits until the scheduler gives the client a
+#           core, up to a worker's time slice;
+#   fifo    SCHED_FIFO (chrt -f 10): the client gets a core the moment a
+#           label arrives, as a subscriber on its own machine would, and as
+#           the DDS round-trip baseline's two idle processes do.
 set -euo pipefail
 build=${1:-build}
 out=${2:-$build/perf-results/overhead-$(date -u +%Y%m%dT%H%M%SZ)}
@@ -26,17 +31,19 @@ for b in pn4d pn4d-serve pn4d-bench-dds; do
 done
 if [ -z "${PN4D_IN_NETNS:-}" ]; then
   PN4D_IN_NETNS=1 exec scripts/netns-exec.sh env PN4D_IN_NETNS=1 RUNS="${RUNS:-}" \
-    STEP_S="${STEP_S:-}" LOADGEN_NICE="${LOADGEN_NICE:-}" HALF_FPS_FP32="${HALF_FPS_FP32:-}" HALF_FPS_BF16="${HALF_FPS_BF16:-}" \
+    STEP_S="${STEP_S:-}" LOADGEN_NICE="${LOADGEN_NICE:-}" CLIENTS="${CLIENTS:-}" HALF_FPS_FP32="${HALF_FPS_FP32:-}" HALF_FPS_BF16="${HALF_FPS_BF16:-}" \
     "$0" "$build" "$out"
 fi
 runs=${RUNS:-3}
 step_s=${STEP_S:-10}
+read -r -a clients <<< "${CLIENTS:-shared fifo}"
 declare -A half=([fp32]=${HALF_FPS_FP32:-504} [bf16]=${HALF_FPS_BF16:-833})
 domain=$(( 120 + $$ % 30 ))
 mkdir -p "$out"
 {
   echo "load average at start: $(cut -d' ' -f1-3 /proc/loadavg)"
   echo "loadgen niceness: ${LOADGEN_NICE:-0}"
+  echo "clients: ${clients[*]}"
 } > "$out/machine.txt"
 "$bin/pn4d" init-model --preset small --seed 1 --out "$out/small.pn4d" >/dev/null
 serve=
@@ -47,31 +54,40 @@ for run in $(seq 1 "$runs"); do
   dir="$out/run$run"
   mkdir -p "$dir"
   for p in "${order[@]}"; do
-    echo "== run $run, $p: 8 streams at ${half[$p]} frames/s" >&2
-    "$bin/pn4d-serve" -c config/serve.textproto -m "$out/small.pn4d" --domain "$domain" \
-      --workers 2 --max-batch 1 --precision "$p" --log-level warn > "$dir/serve_$p.log" 2>&1 &
-    serve=$!
-    rate=$(python3 -c "print(${half[$p]} / 8)")
-    nice -n "${LOADGEN_NICE:-0}" "$bin/pn4d" loadgen --domain "$domain" --streams 8 --rate "$rate" --duration "$step_s" \
-      --stream-prefix "o$run-$p-" --json "$dir/half_$p.json" > "$dir/half_$p.md" 2>/dev/null || true
-    kill -INT $serve; wait $serve || true; serve=
+    for c in "${clients[@]}"; do
+      case $c in
+        shared) sched=() ;;
+        fifo) sched=(chrt -f 10) ;;
+        *) echo "perf-overhead.sh: CLIENTS: '$c' is neither shared nor fifo" >&2; exit 2 ;;
+      esac
+      key=$p; [ "$c" = shared ] || key=$p-$c
+      echo "== run $run, $p, $c client: 8 streams at ${half[$p]} frames/s" >&2
+      "$bin/pn4d-serve" -c config/serve.textproto -m "$out/small.pn4d" --domain "$domain" \
+        --workers 2 --max-batch 1 --precision "$p" --log-level warn > "$dir/serve_$key.log" 2>&1 &
+      serve=$!
+      rate=$(python3 -c "print(${half[$p]} / 8)")
+      "${sched[@]}" nice -n "${LOADGEN_NICE:-0}" "$bin/pn4d" loadgen --domain "$domain" --streams 8 --rate "$rate" \
+        --duration "$step_s" --stream-prefix "o$run-$key-" --json "$dir/half_$key.json" > "$dir/half_$key.md" 2>/dev/null || true
+      kill -INT $serve; wait $serve || true; serve=
+    done
   done
   "$bin/pn4d-bench-dds" --points 1024 --reps 2000 --domain "$domain" \
     --json "$dir/dds.json" > "$dir/dds.md" 2>/dev/null || true
 done
 echo "load average at end: $(cut -d' ' -f1-3 /proc/loadavg)" >> "$out/machine.txt"
-python3 - "$out" "$runs" <<'EOF' | tee "$out/summary.md"
+python3 - "$out" "$runs" "${clients[*]}" <<'EOF' | tee "$out/summary.md"
 import json, os, statistics, sys
 out, runs = sys.argv[1], int(sys.argv[2])
+keys = [p + ("" if c == "shared" else "-" + c) for p in ("fp32", "bf16") for c in sys.argv[3].split()]
 def load(p):
     try:
         return json.load(open(p))
     except (OSError, ValueError):
         return None
-print("| precision | run | offered fps | labelled fps | non_compute p99 ms | DDS round trip p50 ms | overhead p99 ms | dropped | lost |")
-print("|---|---|---:|---:|---:|---:|---:|---:|---:|")
-over = {"fp32": [], "bf16": []}
-for p in ("fp32", "bf16"):
+print("| precision, client | run | offered fps | labelled fps | non_compute p99 ms | return_path p99 ms | DDS round trip p50 ms | overhead p99 ms | dropped | lost |")
+print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+over = {k: [] for k in keys}
+for p in keys:
     for r in range(1, runs + 1):
         h = load(os.path.join(out, "run%d" % r, "half_%s.json" % p))
         d = load(os.path.join(out, "run%d" % r, "dds.json"))
@@ -83,8 +99,9 @@ for p in ("fp32", "bf16"):
         rt = d["rtt_p50_ms"]
         over[p].append(nc - rt)
         dropped = s["dropped_queue_full"] + s["dropped_duplicate"] + s["dropped_shutdown"]
-        print("| %s | %d | %.0f | %.0f | %.3f | %.3f | %.3f | %d | %d |" % (
-            p, r, s["offered_fps"], s["labelled_fps"], nc, rt, nc - rt, dropped, s["lost"]))
+        print("| %s | %d | %.0f | %.0f | %.3f | %.3f | %.3f | %.3f | %d | %d |" % (
+            p, r, s["offered_fps"], s["labelled_fps"], nc, s["latency"]["return_path"]["p99_ms"],
+            rt, nc - rt, dropped, s["lost"]))
 for p, v in over.items():
     if v:
         print("\n%s: overhead p99 median %.3f ms (%.3f–%.3f)" % (p, statistics.median(v), min(v), max(v)))

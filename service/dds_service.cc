@@ -249,15 +249,8 @@ class DdsService::StateListener : public CountingListener {
         cache[state->stream_id()] = std::move(state);
         continue;
       }
-      if (state->model_fingerprint() != svc_->model_fingerprint_) {
-        spdlog::warn(
-            "fleet: state of stream '{}' from replica '{}' refused: it was made by "
-            "another model (fingerprint {:x}, this replica's {:x}); the stream starts "
-            "fresh",
-            state->stream_id(), state->from_replica(), state->model_fingerprint(),
-            svc_->model_fingerprint_);
-        continue;
-      }
+      // A state of another model is refused there, keeping its sequence
+      // bookkeeping (Pipeline::ApplyAdoption).
       svc_->pipeline_->Adopt(std::move(state));
     }
   }

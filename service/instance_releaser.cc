@@ -29,9 +29,22 @@ InstanceReleaser::~InstanceReleaser() {
 }
 
 bool InstanceReleaser::Write(const std::string& stream_id, const std::function<bool()>& write) {
-  std::lock_guard lock(mu_);
+  std::unique_lock lock(mu_, std::try_to_lock);
+  if (!lock.owns_lock()) {
+    const int64_t asked = SteadyNs();
+    lock.lock();
+    const int64_t waited = SteadyNs() - asked;
+    contended_.fetch_add(1, std::memory_order_relaxed);
+    wait_ns_.fetch_add(waited, std::memory_order_relaxed);
+    if (waited > max_wait_ns_.load(std::memory_order_relaxed))
+      max_wait_ns_.store(waited, std::memory_order_relaxed);  // written under mu_
+  }
+  writes_.fetch_add(1, std::memory_order_relaxed);
+  const int64_t start = SteadyNs();
+  const bool ok = write();
+  write_ns_.fetch_add(SteadyNs() - start, std::memory_order_relaxed);
   // A write that failed added nothing: a pending release stays safe.
-  if (!write()) return false;
+  if (!ok) return false;
   if (!pending_.empty()) pending_.erase(stream_id);  // it came back before its release
   written_.insert(stream_id);                        // a look-up when present: no allocation
   return true;
@@ -44,6 +57,16 @@ void InstanceReleaser::Release(const std::string& stream_id) {
     pending_[stream_id] = Pending{round_, SteadyNs()};
   }
   wake_.notify_one();
+}
+
+InstanceReleaser::Contention InstanceReleaser::contention() const {
+  Contention c;
+  c.writes = writes_.load(std::memory_order_relaxed);
+  c.contended = contended_.load(std::memory_order_relaxed);
+  c.wait_ns = wait_ns_.load(std::memory_order_relaxed);
+  c.max_wait_ns = max_wait_ns_.load(std::memory_order_relaxed);
+  c.write_ns = write_ns_.load(std::memory_order_relaxed);
+  return c;
 }
 
 size_t InstanceReleaser::pending() const {

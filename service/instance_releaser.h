@@ -75,6 +75,19 @@ class InstanceReleaser {
   void Release(const std::string& stream_id);
 
   size_t pending() const;
+  // How the writers shared the write mutex: every `Write`, those that found
+  // it held (by another worker, or by the releaser's own thread) and how
+  // long they waited for it, and how long the writes themselves took. This
+  // is the measurement of whether one writer serialises the workers
+  // (docs/performance.md, "Publishing").
+  struct Contention {
+    uint64_t writes = 0;
+    uint64_t contended = 0;
+    int64_t wait_ns = 0;      // summed over the contended writes
+    int64_t max_wait_ns = 0;  // the longest one
+    int64_t write_ns = 0;     // inside the mutex, summed over every write
+  };
+  Contention contention() const;
   uint64_t released() const { return released_.load(std::memory_order_relaxed); }
   uint64_t failed() const { return failed_.load(std::memory_order_relaxed); }
   // Rounds in which a reader still had unacknowledged changes.
@@ -108,6 +121,11 @@ class InstanceReleaser {
   std::atomic<uint64_t> failed_{0};
   std::atomic<uint64_t> rounds_waited_{0};
   std::atomic<uint64_t> pauses_{0};
+  std::atomic<uint64_t> writes_{0};
+  std::atomic<uint64_t> contended_{0};
+  std::atomic<int64_t> wait_ns_{0};
+  std::atomic<int64_t> max_wait_ns_{0};
+  std::atomic<int64_t> write_ns_{0};
   std::atomic<uint64_t> pauses_timed_out_{0};
   std::thread thread_;
 };

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdio>
 #include <limits>
 
 #include "common/clock.h"
@@ -414,6 +415,16 @@ void Pipeline::ServeControl(Session* s) {
   }
 }
 
+namespace {
+
+std::string Hex(uint64_t v) {
+  char buf[17];
+  std::snprintf(buf, sizeof(buf), "%016llx", static_cast<unsigned long long>(v));
+  return buf;
+}
+
+}  // namespace
+
 void Pipeline::ApplyAdoption(Session* s, const msg::StreamState& state) {
   Session::WorkerState& w = s->worker;
   if (w.engine.frames_seen() > 0 || w.adopted) {
@@ -423,18 +434,37 @@ void Pipeline::ApplyAdoption(Session* s, const msg::StreamState& state) {
         s->stream_id(), state.from_replica());
     return;
   }
-  const std::string bytes(reinterpret_cast<const char*>(state.engine_state().data()),
-                          state.engine_state().size());
-  if (Status st = w.engine.Deserialize(bytes); !st.ok()) {
-    spdlog::warn("stream '{}': state from replica '{}' refused: {}; the stream starts fresh",
-                 s->stream_id(), state.from_replica(), st.message());
-    w.pending_failover =
-        "state from replica '" + state.from_replica() + "' refused: " + st.message();
+  // A state of another model (another architecture, or the same one in
+  // another precision: docs/design/precision.md) is refused. Only its
+  // engine state: the sequence bookkeeping still says which frames the
+  // sender labelled, so that none is labelled twice or reported missing.
+  std::string refusal;
+  if (state.model_fingerprint() != model_.fingerprint()) {
+    refusal = "it was made by another model (fingerprint " + Hex(state.model_fingerprint()) +
+              ", this replica's " + Hex(model_.fingerprint()) + ")";
   } else {
-    w.has_last = state.has_last();
-    w.last_seq = state.last_seq();
-    w.last_episode = state.last_episode();
-    w.last_source_stamp_ns = state.last_source_stamp_ns();
+    const std::string bytes(reinterpret_cast<const char*>(state.engine_state().data()),
+                            state.engine_state().size());
+    if (Status st = w.engine.Deserialize(bytes); !st.ok()) refusal = st.message();
+  }
+  w.has_last = state.has_last();
+  w.last_seq = state.last_seq();
+  w.last_episode = state.last_episode();
+  w.last_source_stamp_ns = state.last_source_stamp_ns();
+  // A hand-over overlaps: the sender labelled frames this replica holds.
+  // A snapshot does not (its sender died); the frames it missed show as
+  // the next label's seq_gap.
+  w.adopted = state.has_last() && !state.snapshot();
+  w.adopted_through_seq = state.last_seq();
+  w.adopted_episode = state.last_episode();
+  w.adopted_through_stamp_ns = state.last_source_stamp_ns();
+  if (!refusal.empty()) {
+    spdlog::warn(
+        "stream '{}': state from replica '{}' refused: {}; the stream starts fresh after "
+        "seq {}",
+        s->stream_id(), state.from_replica(), refusal, state.last_seq());
+    w.pending_failover = "state from replica '" + state.from_replica() + "' refused: " + refusal;
+  } else {
     w.step_gate.Restore({state.rate_primed(), state.rate_next_ns(), state.rate_last_stamp_ns()});
     w.has_last_output = state.has_last_output();
     if (w.has_last_output) {
@@ -449,18 +479,11 @@ void Pipeline::ApplyAdoption(Session* s, const msg::StreamState& state) {
       w.last_output.clip_probs = vec(state.last_output_clip_probs());
       w.last_output.feature = vec(state.last_output_feature());
     }
-    // A hand-over overlaps: the sender labelled frames this replica holds.
-    // A snapshot does not (its sender died); the frames it missed show as
-    // the next label's seq_gap.
-    w.adopted = state.has_last() && !state.snapshot();
     if (state.snapshot()) {
       w.pending_note = "restored from the snapshot replica '" + state.from_replica() +
                        "' sent after seq " + std::to_string(state.last_seq()) +
                        "; it left the fleet without handing the stream over";
     }
-    w.adopted_through_seq = state.last_seq();
-    w.adopted_episode = state.last_episode();
-    w.adopted_through_stamp_ns = state.last_source_stamp_ns();
     w.pending_failover.clear();
     totals_.streams_adopted.fetch_add(1, std::memory_order_relaxed);
     spdlog::info("stream '{}': continues from replica '{}' after seq {} ({} frames of state)",
@@ -585,9 +608,10 @@ bool Pipeline::DiscardIfStale(const std::string& stream_id, int64_t stale_ns, in
   return true;
 }
 
-void Pipeline::FillState(const Session& s, msg::StreamState* state) {
+void Pipeline::FillState(const Session& s, msg::StreamState* state) const {
   const Session::WorkerState& w = s.worker;
   state->stream_id(s.stream_id());
+  state->model_fingerprint(model_.fingerprint());
   state->has_last(w.has_last);
   state->last_seq(w.last_seq);
   state->last_episode(w.last_episode);

@@ -201,11 +201,14 @@ class Pipeline {
   // Lets go of `scheduled`, putting the session back on the run queue if
   // work arrived while it was held.
   void ReleaseScheduled(std::shared_ptr<Session> s);
-  // Worker: restores a handed-over state; false (logged) when refused.
+  // Worker: restores a handed-over state. A state of another model, or
+  // one that does not deserialise, is refused (logged): the stream starts
+  // fresh after the sender's last seq, its first label a failover.
   void ApplyAdoption(Session* s, const msg::StreamState& state);
   // The stream's engine state and sequence bookkeeping, for a hand-over or
-  // a snapshot. Worker (or the claimer of the session).
-  static void FillState(const Session& s, msg::StreamState* state);
+  // a snapshot, stamped with the model's fingerprint (its precision
+  // included). Worker (or the claimer of the session).
+  void FillState(const Session& s, msg::StreamState* state) const;
   SubmitOutcome Enqueue(Session* s, FramePtr frame);
   void Schedule(Session* s);
   void WorkerLoop();

@@ -393,9 +393,9 @@ int Serve(int argc, char** argv, bool* rejoin) {
       outputs.demote_labels = [gate](const std::string& id) { gate->Demote(id); };
       outputs.tick_labels = [gate](int64_t now) { gate->Tick(now); };
     }
-    fleet = std::make_unique<svc::FleetController>(
-        fleet_config, pn4d::ConfigFingerprint(model->config()), dds.membership(), &ownership,
-        &pipeline, std::move(outputs), start_ns);
+    fleet =
+        std::make_unique<svc::FleetController>(fleet_config, model->fingerprint(), dds.membership(),
+                                               &ownership, &pipeline, std::move(outputs), start_ns);
     svc::FleetController* controller = fleet.get();
     pipeline.SetNewStreamPolicy(
         [controller](const std::string& id) { return controller->NewStreamPolicy(id); });
@@ -511,6 +511,12 @@ int Serve(int argc, char** argv, bool* rejoin) {
         "waited for an acknowledgement, {} held the writes ({} timed out)",
         r->released(), r->failed(), r->pending(), r->rounds_waited(), r->pauses(),
         r->pauses_timed_out());
+    const svc::InstanceReleaser::Contention c = r->contention();
+    spdlog::info(
+        "labels writer: {} writes, {} ({:.2f}%) waited for the write lock, {:.3f} ms in all "
+        "(longest {:.3f} ms); the writes took {:.3f} ms in all ({:.1f} us each)",
+        c.writes, c.contended, c.writes > 0 ? 100.0 * c.contended / c.writes : 0.0, c.wait_ns / 1e6,
+        c.max_wait_ns / 1e6, c.write_ns / 1e6, c.writes > 0 ? c.write_ns / 1e3 / c.writes : 0.0);
   }
   // Give reliable readers a moment to acknowledge the last labels and report.
   std::this_thread::sleep_for(std::chrono::milliseconds(200));

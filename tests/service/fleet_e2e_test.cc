@@ -89,8 +89,16 @@ class FleetE2E : public ::testing::Test {
   static void SetUpTestSuite() {
     model_path_ = new std::string(testing::WriteRandomModel("tiny", false, 21));
     model_ = testing::LoadModel(*model_path_).release();
+    if (CpuSupportsBf16()) {
+      std::unique_ptr<Model> m;
+      const Status st = Model::Load(*model_path_, &m, LoadOptions{Precision::kBf16});
+      EXPECT_TRUE(st.ok()) << st.ToString();
+      bf16_model_ = m.release();
+    }
   }
   static void TearDownTestSuite() {
+    delete bf16_model_;
+    bf16_model_ = nullptr;
     delete model_;
     delete model_path_;
   }
@@ -164,6 +172,7 @@ class FleetE2E : public ::testing::Test {
                          (reliable_frames_ ? "\ninput_qos { reliable: true depth: 32 }" : "")
                    : std::string())
         << "\nfleet { enabled: true lease_ms: 1000 settle_ms: 1000 " << fleet_extra << " }\n"
+        << replica_extra_ << "\n"
         << config_extra << "\n";
     const std::string log = dir + "/fleet_" + std::to_string(domain_) + "_" + id + ".log";
     if (hosts_) {
@@ -206,15 +215,18 @@ class FleetE2E : public ::testing::Test {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
 
-  // The engine alone over every frame of the stream, from its first.
-  std::vector<std::vector<float>> Reference(const std::string& id, size_t from_frame = 0) {
-    OnlineSession s = model_->NewSession(StreamSeed(id));
+  // The engine alone over every frame of the stream, from its first (or
+  // from `from_frame`, fresh), in the replicas' precision unless `model`.
+  std::vector<std::vector<float>> Reference(const std::string& id, size_t from_frame = 0,
+                                            const Model* model = nullptr) {
+    const Model* m = model != nullptr ? model : reference_model_;
+    OnlineSession s = m->NewSession(StreamSeed(id));
     std::vector<std::vector<float>> probs;
     const auto& frames = sent_[id];
     for (size_t k = from_frame; k < frames.size(); ++k) {
       FrameOutput out;
       EXPECT_TRUE(
-          model_->Step(&s, frames[k].data(), static_cast<int>(frames[k].size() / 3), {}, {1}, &out)
+          m->Step(&s, frames[k].data(), static_cast<int>(frames[k].size() / 3), {}, {1}, &out)
               .ok());
       probs.emplace_back(out.action_probs.data(),
                          out.action_probs.data() + out.action_probs.size());
@@ -273,11 +285,14 @@ class FleetE2E : public ::testing::Test {
   static constexpr char kHostPeers[] = "10.44.0.1;10.44.0.2;10.44.0.3;10.44.0.4";
   static std::string* model_path_;
   static Model* model_;
+  static Model* bf16_model_;  // the same file in bf16, where the CPU has it
 
   bool ros_naming_ = false;      // FleetE2ERos
   bool hosts_ = false;           // FleetHostsE2E
   bool reliable_frames_ = true;  // on hosts; FleetPartitionE2E: best effort, as robots send
   int robot_lease_ms_ = 0;       // the robot's DDS lease; 0: Fast DDS's (and ROS 2's) 20 s
+  std::string replica_extra_;    // top-level config fields of every replica (FleetE2EBf16)
+  const Model* reference_model_ = model_;  // what the replicas compute
   std::string profiles_;
   int domain_ = 0;
   std::unique_ptr<Client> robot_;
@@ -292,6 +307,19 @@ class FleetE2E : public ::testing::Test {
 };
 std::string* FleetE2E::model_path_ = nullptr;
 Model* FleetE2E::model_ = nullptr;
+Model* FleetE2E::bf16_model_ = nullptr;
+
+// Every replica in bf16 (docs/design/precision.md): states move between
+// replicas of the same precision as in fp32, bit-identically.
+class FleetE2EBf16 : public FleetE2E {
+ protected:
+  void SetUp() override {
+    if (!CpuSupportsBf16()) GTEST_SKIP() << "this CPU has no AVX-512 BF16";
+    replica_extra_ = "precision: PRECISION_BF16";
+    reference_model_ = bf16_model_;
+    FleetE2E::SetUp();
+  }
+};
 
 // Each replica on a host of its own (a network namespace named after it,
 // on one bridge with this test's host): tests/service/fleet_partition_test.sh
@@ -459,6 +487,64 @@ TEST_F(FleetE2E, JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical) {
 // (tests/service/fleet_partition_test.sh; docs/design/fleet.md, "Across hosts").
 TEST_F(FleetHostsE2E, JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical) {
   JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical();
+}
+
+// The states that move within a bf16 fleet are bf16 states: they are
+// adopted, and the labels stay bit-identical to the engine in bf16.
+TEST_F(FleetE2EBf16, JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical) {
+  JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical();
+}
+
+// An fp32 and a bf16 replica compute different last bits, so a state never
+// moves between them (docs/design/precision.md, invariant 6): the bf16
+// replica refuses the fp32 replica's states, with a log line, and starts
+// those streams fresh, as a failover; from there its labels are the bf16
+// engine's from a fresh session. No frame is lost or labelled twice.
+TEST_F(FleetE2E, ReplicasOfAnotherPrecisionRefuseEachOthersStatesAndStartTheStreamsFresh) {
+  if (!CpuSupportsBf16()) GTEST_SKIP() << "this CPU has no AVX-512 BF16";
+  StartReplica("r0");
+  ASSERT_TRUE(WaitForMembers({"r0"})) << Logs();
+  ASSERT_TRUE(robot_->WaitForService(15000));
+  int seq = 0;
+  for (; seq < 15; ++seq) SendRound(seq);
+  // A bf16 replica joins, takes its share, then serves everything once r0
+  // stops (SIGTERM, a rolling upgrade that also changed the precision).
+  StartReplica("r1", "", "precision: PRECISION_BF16");
+  for (; seq < 45; ++seq) SendRound(seq);
+  ASSERT_TRUE(WaitForMembers({"r0", "r1"}, 5000)) << Logs();
+  std::thread stop([&] { EXPECT_EQ(replicas_["r0"]->Stop(SIGTERM, 15000), 0); });
+  for (; seq < 75; ++seq) SendRound(seq);
+  stop.join();
+  ASSERT_TRUE(labels_.WaitForSeq(ids_, seq - 1, 20000)) << Logs();
+
+  for (const auto& id : ids_) {
+    const auto by_seq = FrameLabelsOf(id);
+    EXPECT_EQ(by_seq.size(), static_cast<size_t>(seq)) << id << " has unlabelled frames\n"
+                                                       << Logs();
+    auto first = std::find_if(by_seq.begin(), by_seq.end(),
+                              [](const auto& kv) { return kv.second.served_by() == "r1"; });
+    ASSERT_NE(first, by_seq.end()) << id << " never moved to r1\n" << Logs();
+    EXPECT_EQ(first->second.status(), msg::STATUS_SESSION_RESET_FAILOVER)
+        << id << " seq " << first->first << ": " << first->second.status_detail();
+    // Before the move: the fp32 engine over every frame; from it on: the
+    // bf16 engine from a fresh session at the move's first frame.
+    const auto fp32 = Reference(id, 0, model_);
+    const auto bf16 = Reference(id, first->first, bf16_model_);
+    for (const auto& [q, l] : by_seq) {
+      const std::vector<float> probs(l.action_probs().begin(), l.action_probs().end());
+      if (q < first->first) {
+        EXPECT_EQ(l.served_by(), "r0") << id << " seq " << q;
+        EXPECT_EQ(probs, fp32[q]) << id << " seq " << q << " (fp32, before the move)";
+      } else {
+        EXPECT_EQ(l.served_by(), "r1") << id << " seq " << q << " went back";
+        EXPECT_EQ(probs, bf16[q - first->first]) << id << " seq " << q << " (bf16, fresh)";
+      }
+    }
+  }
+  const std::string log = replicas_["r1"]->Log();
+  EXPECT_NE(log.find("refused: it was made by another model"), std::string::npos) << Logs();
+  EXPECT_NE(log.find("serves another model"), std::string::npos) << Logs();
+  EXPECT_EQ(replicas_["r1"]->Stop(SIGINT, 15000), 0) << Logs();
 }
 
 TEST_F(FleetE2E, WithoutSnapshotsAKilledReplicasStreamsResumeFreshReportedAsFailover) {

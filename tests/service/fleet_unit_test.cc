@@ -826,6 +826,50 @@ TEST_F(FleetPipeline, TheAdopterContinuesBitIdenticalToOneUninterruptedSession) 
   ExpectAllServedBy(&sink_b_, "replica-b");
 }
 
+// A state made by another model (here: the same file in another
+// precision, whose fingerprint differs) is refused, but its sequence
+// bookkeeping is kept: the frames the sender labelled get no second label,
+// the next one is a failover that says why, and from there the labels are
+// a fresh session's, stepped from that frame.
+TEST_F(FleetPipeline, AStateOfAnotherModelIsRefusedAndTheStreamStartsFreshAfterItsLastSeq) {
+  const std::string id = "robot-1";
+  constexpr uint64_t kHandedAfter = 5, kFrames = 10;
+  std::unique_ptr<msg::StreamState> state =
+      std::make_unique<msg::StreamState>(ServedByAThenHandedOver(id, kHandedAfter, &sink_a_));
+  EXPECT_EQ(state->model_fingerprint(), model_->fingerprint());
+  state->from_replica("replica-a");
+  state->model_fingerprint(model_->fingerprint() ^ 0xbf16bf16bf16bf16ull);
+
+  Pipeline b(*model_, Options("replica-b"), &sink_b_, &log_);
+  b.Start();
+  b.Adopt(std::move(state));
+  b.Submit(MakeFrame(id, 3));  // the overlap, labelled by the sender
+  b.Submit(MakeFrame(id, 4));
+  for (uint64_t seq = kHandedAfter; seq < kFrames; ++seq) b.Submit(MakeFrame(id, seq));
+  ASSERT_TRUE(sink_b_.WaitFor(id, kFrames - kHandedAfter));
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));
+
+  const std::vector<msg::FrameLabels> labels = sink_b_.Of(id);
+  ASSERT_EQ(labels.size(), kFrames - kHandedAfter) << "seq 3 and 4 must get no label";
+  OnlineSession fresh = model_->NewSession(StreamSeed(id));
+  for (size_t i = 0; i < labels.size(); ++i) {
+    const uint64_t seq = kHandedAfter + i;
+    EXPECT_EQ(labels[i].seq(), seq);
+    EXPECT_EQ(labels[i].seq_gap(), 0u);
+    FramePtr f = MakeFrame(id, seq);
+    FrameOutput want;
+    ASSERT_TRUE(model_->Step(&fresh, f->xyz.data(), f->points(), {}, {1}, &want).ok());
+    ExpectBitIdentical(want, labels[i]);
+  }
+  EXPECT_EQ(labels[0].status(), msg::STATUS_SESSION_RESET_FAILOVER);
+  EXPECT_NE(labels[0].status_detail().find("state from replica 'replica-a' refused: it was made "
+                                           "by another model"),
+            std::string::npos)
+      << labels[0].status_detail();
+  for (size_t i = 1; i < labels.size(); ++i) EXPECT_EQ(labels[i].status(), msg::STATUS_OK);
+  EXPECT_EQ(b.streams_adopted(), 0u);
+}
+
 // Rate-aware stepping across a hand-over: a 30 Hz stream and a model
 // trained at 15 Hz step every other frame. Handed over after an odd number
 // of frames, the adopter steps exactly the frames one uninterrupted

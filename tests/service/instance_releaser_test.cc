@@ -21,6 +21,7 @@
 #include <fastdds/dds/subscriber/Subscriber.hpp>
 #include <fastdds/dds/topic/Topic.hpp>
 #include <functional>
+#include <future>
 #include <memory>
 #include <string>
 #include <thread>
@@ -310,6 +311,47 @@ TEST_P(InstanceReleaserDds, AReaderThatDoesNotAnswerHoldsTheWritesAtMostAFewPerc
 
 INSTANTIATE_TEST_SUITE_P(Transports, InstanceReleaserDds,
                          ::testing::Values("pn4d_udp", "pn4d_default"));
+
+// The contention counters measure whether the workers queue on the one
+// writer: a write that finds another in progress waits for it, and is
+// counted with its wait; a write that finds the mutex free is not.
+TEST(InstanceReleaserContention, AWriteThatFindsAnotherInProgressIsCountedWithItsWait) {
+  InstanceReleaser releaser(
+      nullptr, [](const std::string&) { return true; }, Options(100));
+  EXPECT_TRUE(releaser.Write("alone", [] { return true; }));
+  EXPECT_EQ(releaser.contention().contended, 0u);
+
+  std::promise<void> entered, finish;
+  std::shared_future<void> finish_now = finish.get_future().share();
+  std::thread first([&] {
+    releaser.Write("first", [&] {
+      entered.set_value();
+      finish_now.wait();
+      return true;
+    });
+  });
+  entered.get_future().wait();
+  std::promise<void> asking;
+  std::thread second([&] {
+    asking.set_value();
+    releaser.Write("second", [] { return true; });
+  });
+  asking.get_future().wait();
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  finish.set_value();
+  first.join();
+  second.join();
+
+  const InstanceReleaser::Contention c = releaser.contention();
+  EXPECT_EQ(c.writes, 3u);
+  EXPECT_EQ(c.contended, 1u);
+  EXPECT_GT(c.wait_ns, 0);
+  EXPECT_EQ(c.max_wait_ns, c.wait_ns);
+  // The first write held the mutex for at least the 50 ms; the second
+  // waited for part of that, and for the first's bookkeeping after it.
+  EXPECT_GE(c.write_ns, 50'000'000);
+  EXPECT_LE(c.wait_ns, c.write_ns + 5'000'000);
+}
 
 }  // namespace
 }  // namespace pn4d::service
