@@ -14,6 +14,7 @@ add_library(pn4d_service STATIC
   batch_validator.cc
   pointcloud2_decoder.cc
   frame_from_wire.cc
+  frame_pool.cc
   latency_recorder.cc
   read_epoch.cc
   session.cc

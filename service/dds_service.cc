@@ -78,10 +78,13 @@ class CountingListener : public dds::DataReaderListener {
 // The take loop of the input readers: takes `reader`'s samples one at a
 // time into one reused sample and hands each that carries data to
 // `on_sample`, with the clocks read just before its take and, for a sample
-// refused for its size, that size (service/sample_bounds.h).
+// refused for its size, that size (service/sample_bounds.h). The sample is
+// this thread's, kept across calls, so that its buffers (which
+// FrameFromPointFrame swaps with a recycled frame's) are deserialised into
+// without allocating.
 template <typename Sample, typename OnSample>
 void TakeEachSample(dds::DataReader* reader, OnSample on_sample) {
-  Sample sample;
+  thread_local Sample sample;
   dds::SampleInfo info;
   for (;;) {
     const SampleArrival arrival = SampleArrival::Now();
@@ -126,7 +129,6 @@ class DdsService::FrameListener : public CountingListener {
         return;
       }
       svc_->pipeline_->Submit(std::move(frame));
-      sample = msg::PointFrame();  // its stream id and points were moved out
     });
   }
 

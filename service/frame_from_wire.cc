@@ -32,12 +32,14 @@ Status FrameFromPointFrame(msg::PointFrame* sample, const FrameLimits& limits,
                            const SampleArrival& arrival, FramePtr* frame) {
   PN4D_RETURN_IF_ERROR(ValidateStreamId(sample->stream_id(), limits));
   PN4D_RETURN_IF_ERROR(ValidatePoints(sample->xyz().data(), sample->xyz().size(), limits));
-  auto native = std::make_unique<Frame>();
-  native->stream_id = std::move(sample->stream_id());
+  FramePtr native = NewFrame();
+  // Swapped, not moved: the sample keeps the recycled frame's (cleared)
+  // buffers, which the next take deserialises into without allocating.
+  native->stream_id.swap(sample->stream_id());
   native->seq = sample->seq();
   native->source_stamp_ns = sample->source_stamp_ns();
   native->episode_id = sample->episode_id();
-  native->xyz = std::move(sample->xyz());
+  native->xyz.swap(sample->xyz());
   native->want_point_labels = sample->want_point_labels();
   native->want_feature = sample->want_feature();
   StampArrival(FrameSource::kNative, arrival, native.get());
@@ -60,7 +62,7 @@ Status FrameFromPointCloud2(const sensor_msgs::msg::dds_::PointCloud2_& cloud,
                                    std::to_string(limits.max_point_step) +
                                    " (pipeline.max_point_step)");
   }
-  auto decoded = std::make_unique<Frame>();
+  FramePtr decoded = NewFrame();
   PN4D_RETURN_IF_ERROR(DecodePointCloud2(cloud, limits.max_points, &decoded->xyz));
   PN4D_RETURN_IF_ERROR(ValidatePoints(decoded->xyz.data(), decoded->xyz.size(), limits));
   const int64_t stamp_ns = PointCloud2StampNs(cloud);

@@ -73,9 +73,36 @@ void AdvanceSequence(Session* session, const Frame& frame, const SequenceCheck& 
 // Starts the label afresh with what is known before the step: the frame's
 // identity, the drops it reports (taken, so the next label starts from
 // zero), and its latency up to the step.
+// Every field of `label` back to its default, its strings and sequences
+// emptied but keeping their capacity: the workers reuse one label per
+// frame without allocating (docs/design/admission.md).
+void ResetKeepingCapacity(msg::FrameLabels* label) {
+  std::string stream_id = std::move(label->stream_id());
+  std::string status_detail = std::move(label->status_detail());
+  std::string action_name = std::move(label->action_name());
+  std::string served_by = std::move(label->served_by());
+  std::vector<float> action_probs = std::move(label->action_probs());
+  std::vector<int32_t> point_labels = std::move(label->point_labels());
+  std::vector<float> labelled_xyz = std::move(label->labelled_xyz());
+  std::vector<float> feature = std::move(label->feature());
+  *label = msg::FrameLabels();
+  auto keep = [](auto* buffer, auto* field) {
+    buffer->clear();
+    *field = std::move(*buffer);
+  };
+  keep(&stream_id, &label->stream_id());
+  keep(&status_detail, &label->status_detail());
+  keep(&action_name, &label->action_name());
+  keep(&served_by, &label->served_by());
+  keep(&action_probs, &label->action_probs());
+  keep(&point_labels, &label->point_labels());
+  keep(&labelled_xyz, &label->labelled_xyz());
+  keep(&feature, &label->feature());
+}
+
 void FillLabelHeader(Session* session, const Frame& frame, uint64_t seq_gap, int64_t now_steady_ns,
                      msg::FrameLabels* label) {
-  *label = msg::FrameLabels();
+  ResetKeepingCapacity(label);
   label->stream_id(frame.stream_id);
   label->seq(frame.seq);
   label->source_stamp_ns(frame.source_stamp_ns);
@@ -211,7 +238,8 @@ bool FrameProcessor::Process(Session* session, const Frame& frame, int64_t now_s
     label->latency().publish_ns(0);
     return true;
   }
-  FrameOutput output;
+  // This worker's, reused: the engine refills it field by field.
+  thread_local FrameOutput output;
   const TimedStep step =
       StepEngine(model_, &session->worker.engine, frame, want_point_labels, &output);
   FillStepLatency(step, output, &label->latency());
@@ -235,18 +263,25 @@ void FrameProcessor::KeepLastStep(Session* session, FrameOutput* output) const {
   // What the frames until the next step are labelled with.
   output->point_labels.clear();
   output->sampled_points.resize(0, 3);
-  session->worker.last_output = std::move(*output);
+  // Swapped: the caller's (reused) output keeps the previous step's
+  // buffers, of the same sizes, for the next step.
+  std::swap(session->worker.last_output, *output);
   session->worker.has_last_output = true;
 }
 
 void FrameProcessor::ProcessBatch(std::span<BatchSlot> slots) const {
   const size_t n = slots.size();
-  std::vector<SequenceCheck> checks(n);
-  std::vector<FrameOutput> outputs(n);
-  std::vector<BatchedFrame> frames;
-  std::vector<size_t> stepped;
-  frames.reserve(n);
-  stepped.reserve(n);
+  // This worker's, reused from batch to batch (no allocation once they
+  // have grown to the largest batch).
+  thread_local std::vector<SequenceCheck> checks;
+  thread_local std::vector<FrameOutput> outputs;
+  thread_local std::vector<BatchedFrame> frames;
+  thread_local std::vector<size_t> stepped;
+  checks.clear();
+  checks.resize(n);
+  if (outputs.size() < n) outputs.resize(n);
+  frames.clear();
+  stepped.clear();
   for (size_t i = 0; i < n; ++i) {
     BatchSlot& slot = slots[i];
     checks[i] = CheckSequence(slot.session->worker, *slot.frame);

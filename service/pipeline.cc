@@ -301,7 +301,7 @@ void Pipeline::FinishFrame(Session* s, FramePtr frame, bool labelled, msg::Frame
   histograms_.step.Record(label->latency().extract_ns() + label->latency().temporal_ns());
   histograms_.queue_wait.Record(label->latency().queue_wait_ns());
   if (label->status() != msg::STATUS_MODEL_ERROR) {
-    SharedFrame shared(std::move(frame));
+    SharedFrame shared = ShareFrame(std::move(frame));
     // The store takes a reference, not a copy; a full queue counts it.
     if (recorder_ != nullptr) recorder_->Record(shared, w.engine.sample_seed(), *label);
     s->Retain(std::move(shared));
@@ -328,7 +328,8 @@ void Pipeline::RunTurn(std::shared_ptr<Session> s) {
   for (int i = 0; i < options_.max_frames_per_turn; ++i) {
     FramePtr frame;
     if (!NextFrame(s.get(), &frame)) break;
-    msg::FrameLabels label;
+    // This worker's, reused: Process resets it, keeping its buffers.
+    thread_local msg::FrameLabels label;
     const bool labelled = processor_.Process(s.get(), *frame, SteadyNs(), &label);
     FinishFrame(s.get(), std::move(frame), labelled, &label);
   }
@@ -340,8 +341,14 @@ void Pipeline::RunBatchTurn(std::shared_ptr<Session> first) {
   // and some other stream could still bring a frame, wait for company up to
   // batch_wait_ns after the first stream was taken. A lone stream never
   // waits.
-  std::vector<std::shared_ptr<Session>> batch;
-  batch.reserve(options_.max_batch);
+  // This worker's, reused from turn to turn, emptied at its end (no
+  // allocation once they have grown to max_batch).
+  thread_local std::vector<std::shared_ptr<Session>> batch, active;
+  thread_local std::vector<BatchSlot> slots;
+  thread_local std::vector<FramePtr> frames;
+  thread_local std::vector<msg::FrameLabels> labels;
+  batch.clear();
+  active.clear();
   batch.push_back(std::move(first));
   const int64_t deadline = SteadyNs() + options_.batch_wait_ns;
   auto take_ready = [&] {
@@ -363,18 +370,13 @@ void Pipeline::RunBatchTurn(std::shared_ptr<Session> first) {
     take_ready();
   }
   // Sessions held for a hand-over leave the batch (BeginTurn requeues them).
-  std::vector<std::shared_ptr<Session>> active;
-  active.reserve(batch.size());
   for (auto& s : batch) {
     if (BeginTurn(&s)) active.push_back(std::move(s));
   }
+  batch.clear();
   // Up to max_frames_per_turn rounds, one frame of each stream per round,
   // one engine call per round.
-  std::vector<BatchSlot> slots;
-  std::vector<FramePtr> frames;
-  std::vector<msg::FrameLabels> labels(active.size());
-  slots.reserve(active.size());
-  frames.reserve(active.size());
+  if (labels.size() < active.size()) labels.resize(active.size());
   for (int round = 0; round < options_.max_frames_per_turn; ++round) {
     slots.clear();
     frames.clear();
@@ -390,7 +392,10 @@ void Pipeline::RunBatchTurn(std::shared_ptr<Session> first) {
       FinishFrame(slots[k].session, std::move(frames[k]), slots[k].labelled, slots[k].label);
     }
   }
+  slots.clear();
+  frames.clear();
   for (auto& s : active) EndTurn(std::move(s));
+  active.clear();
 }
 
 void Pipeline::ServeControl(Session* s) {

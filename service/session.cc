@@ -28,7 +28,8 @@ HistorySlice Session::History(uint64_t first_seq, uint64_t last_seq) const {
                                            " > last_seq " + std::to_string(last_seq));
     return slice;
   }
-  for (const SharedFrame& f : worker.history) {
+  for (size_t i = 0; i < worker.history.size(); ++i) {
+    const SharedFrame& f = worker.history[i];
     if (f->seq >= first_seq && f->seq <= last_seq) slice.frames.push_back(f);
   }
   if (slice.frames.empty()) {

@@ -13,6 +13,7 @@
 //    these fields need no lock.
 #pragma once
 
+#include <algorithm>
 #include <atomic>
 #include <cstdint>
 #include <deque>
@@ -79,6 +80,42 @@ struct SessionOptions {
   size_t history_max_bytes = 16u << 20;
 };
 
+// A stream's retained frames, oldest first: a ring that grows to the
+// history's frame bound once and then reuses its slots, so that retaining a
+// frame and evicting the oldest allocates nothing (std::deque allocates and
+// frees a block every few dozen frames).
+class FrameHistory {
+ public:
+  size_t size() const { return size_; }
+  bool empty() const { return size_ == 0; }
+  const SharedFrame& operator[](size_t i) const { return slots_[(head_ + i) % slots_.size()]; }
+  const SharedFrame& front() const { return (*this)[0]; }
+  const SharedFrame& back() const { return (*this)[size_ - 1]; }
+  void push_back(SharedFrame frame) {
+    if (size_ == slots_.size()) Grow();
+    slots_[(head_ + size_) % slots_.size()] = std::move(frame);
+    ++size_;
+  }
+  void pop_front() {
+    slots_[head_].reset();
+    head_ = (head_ + 1) % slots_.size();
+    --size_;
+  }
+  void clear() {
+    while (size_ > 0) pop_front();
+  }
+
+ private:
+  void Grow() {
+    std::vector<SharedFrame> bigger(std::max<size_t>(8, 2 * slots_.size()));
+    for (size_t i = 0; i < size_; ++i) bigger[i] = std::move(slots_[(head_ + i) % slots_.size()]);
+    slots_ = std::move(bigger);
+    head_ = 0;
+  }
+  std::vector<SharedFrame> slots_;
+  size_t head_ = 0, size_ = 0;
+};
+
 class Session : public std::enable_shared_from_this<Session> {
  public:
   Session(std::string stream_id, OnlineSession engine_state, const SessionOptions& opt);
@@ -139,7 +176,7 @@ class Session : public std::enable_shared_from_this<Session> {
     std::string pending_failover;
     // Non-empty: the next label's status_detail (a restore from a snapshot).
     std::string pending_note;
-    std::deque<SharedFrame> history;
+    FrameHistory history;
     size_t history_bytes = 0;
     // Rate-aware stepping (docs/design/service.md): which frames step the
     // model, and the last step's output, which labels the frames between.

@@ -122,3 +122,11 @@ set_target_properties(pn4d-hostile-peer PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CM
 pn4d_add_netns_test(NAME instance_releaser_test TIMEOUT 120
   SOURCES instance_releaser_test.cc
   LIBS pn4d_service pn4d_service_testing)
+
+# Heap allocations per frame of the frame path, every thread counted
+# (docs/design/admission.md). Its own binary: it interposes malloc for the
+# whole process.
+pn4d_add_test(NAME pipeline_alloc_test
+  SOURCES pipeline_alloc_test.cc
+  LIBS pn4d_service pn4d_service_testing ${CMAKE_DL_LIBS})
+target_include_directories(pipeline_alloc_test PRIVATE ${CMAKE_SOURCE_DIR})

@@ -1,0 +1,206 @@
+// Heap allocations per frame of the service's frame path in steady state
+// (issue 21; docs/design/admission.md, "No allocation per frame"), counted
+// on every thread by wrapping malloc (bench/malloc_counter.h, interposed
+// for this binary only). The path is the one a DDS frames reader drives: a
+// reused sample (the reader's, which DDS deserialises into), the frame made
+// from it (FrameFromPointFrame), Submit, a worker's step and label, the
+// label handed to the sink, the frame retained in the stream's history and
+// the oldest retained frame let go. The sink stands in for the DDS writer,
+// whose own allocations are Fast DDS's.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <chrono>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "common/clock.h"
+#include "service/frame_from_wire.h"
+#include "service/pipeline.h"
+#include "service/rate_limited_log.h"
+#include "tests/service/test_model.h"
+
+// Last: it defines malloc and friends, which the headers above declare.
+#include "bench/malloc_counter.h"
+
+namespace pn4d::service {
+namespace {
+
+class CountingSink : public LabelSink {
+ public:
+  bool PublishLabel(const msg::FrameLabels& label) override {
+    if (label.status() == msg::STATUS_OK) ok_.fetch_add(1, std::memory_order_relaxed);
+    labels_.fetch_add(1, std::memory_order_relaxed);
+    return true;
+  }
+  uint64_t labels() const { return labels_.load(); }
+  uint64_t ok() const { return ok_.load(); }
+
+ private:
+  std::atomic<uint64_t> labels_{0}, ok_{0};
+};
+
+struct Counted {
+  double per_frame = -1;
+  uint64_t labels = 0, ok = 0;
+  int warm_rounds = 0;
+};
+
+// Frames of `streams` streams, round by round (each round waits for its
+// labels), through a pipeline with `workers` and `max_batch`. The warm-up
+// lasts at least `warm` rounds and until `quiet` rounds in a row allocated
+// nothing (at most 40 times `warm`): the pool grows by a frame whenever a
+// round takes one before a worker has given the last evicted one back, and
+// each thread's first use of a lock-free queue makes its producer, until
+// the population covers what is in flight. Then the allocations of
+// `counted` rounds on every thread, per frame.
+Counted AllocationsPerFrame(const Model& model, int workers, int max_batch, int streams, int warm,
+                            int quiet, int counted) {
+  CountingSink sink;
+  RateLimitedLog log(1'000'000'000);
+  PipelineOptions o;
+  o.workers = workers;
+  o.max_batch = max_batch;
+  // Batched: one worker waits long enough for every stream of the round,
+  // so that every batch has max_batch frames (see the test).
+  o.batch_wait_ns = 200'000'000;
+  Pipeline p(model, o, &sink, &log);
+  p.Start();
+  std::vector<std::string> ids;
+  std::vector<std::vector<float>> clouds;
+  for (int k = 0; k < streams; ++k) {
+    ids.push_back("robot-with-a-long-name-" + std::to_string(k));  // past the short-string buffer
+    clouds.push_back(testing::RandomPoints(static_cast<uint32_t>(k + 1), 1024));
+  }
+  FrameLimits limits;
+  msg::PointFrame sample;  // the reader's: DDS deserialises into it, reusing its buffers
+  uint64_t round = 0;
+  auto run_round = [&] {
+    for (int k = 0; k < streams; ++k) {
+      sample.stream_id() = ids[k];
+      sample.seq(round);
+      sample.source_stamp_ns(static_cast<int64_t>(round) * 100'000'000);
+      sample.xyz().assign(clouds[k].begin(), clouds[k].end());
+      FramePtr frame;
+      if (!FrameFromPointFrame(&sample, limits, SampleArrival::Now(), &frame).ok()) return false;
+      p.Submit(std::move(frame));
+    }
+    ++round;
+    const uint64_t want = round * static_cast<uint64_t>(streams);
+    while (sink.labels() < want) std::this_thread::sleep_for(std::chrono::microseconds(100));
+    return true;
+  };
+  Counted c;
+  int quiet_rounds = 0;
+  while (static_cast<int>(round) < warm ||
+         (quiet_rounds < quiet && static_cast<int>(round) < 40 * warm)) {
+    const uint64_t before = bench::process_allocations.load();
+    if (!run_round()) return c;
+    quiet_rounds = bench::process_allocations.load() == before ? quiet_rounds + 1 : 0;
+  }
+  c.warm_rounds = static_cast<int>(round);
+  const uint64_t before = bench::process_allocations.load();
+  for (int i = 0; i < counted; ++i) {
+    if (!run_round()) return c;
+  }
+  c.per_frame = static_cast<double>(bench::process_allocations.load() - before) /
+                (static_cast<double>(counted) * streams);
+  c.labels = sink.labels();
+  c.ok = sink.ok();
+  return c;
+}
+
+struct PathCase {
+  int workers, max_batch;
+};
+
+class FramePathAllocations : public ::testing::TestWithParam<PathCase> {
+ protected:
+  static void SetUpTestSuite() {
+    model_ = testing::LoadModel(testing::WriteRandomModel("small", false, 3)).release();
+  }
+  static void TearDownTestSuite() { delete model_; }
+  static Model* model_;
+};
+Model* FramePathAllocations::model_ = nullptr;
+
+// Past the warm-up (every stream's history full, so that each frame now
+// evicts one; every buffer at its size), a frame allocates nothing on any
+// thread: not at intake, not in the step, not for its label, not in the
+// history. A pipeline that made a frame, a label or a shared_ptr control
+// block per frame fails here (it made 7 per frame before the pool).
+// Batched, the batch size is held fixed (one worker, as many streams as
+// max_batch, a long wait for company): the engine resizes its batch-sized
+// buffers when the batch size changes (docs/design/admission.md).
+TEST_P(FramePathAllocations, SteadyStateFramesAllocateNothingOnAnyThread) {
+  const PathCase c = GetParam();
+  const int streams = c.max_batch > 1 ? c.max_batch : 6;
+  // The history keeps 64 frames a stream: past that, each frame evicts one.
+  constexpr int kWarm = 80, kQuiet = 30, kCounted = 60;
+  const Counted n =
+      AllocationsPerFrame(*model_, c.workers, c.max_batch, streams, kWarm, kQuiet, kCounted);
+  ASSERT_GT(n.warm_rounds, 0);
+  EXPECT_LT(n.warm_rounds, 40 * kWarm) << "the warm-up never settled";
+  EXPECT_EQ(n.labels, static_cast<uint64_t>(streams) * (n.warm_rounds + kCounted));
+  EXPECT_EQ(n.ok, n.labels);
+  // Steady state is 0. Rarely (about 1 run in 45 here), a round still
+  // takes a frame before a worker has given the last evicted one back, and
+  // the pool grows by that frame for good: a few allocations in the 360
+  // frames counted. Anything allocated per frame, or in one frame of 100,
+  // fails.
+  EXPECT_LT(n.per_frame, 0.01) << c.workers << " workers, max_batch " << c.max_batch << ", after "
+                               << n.warm_rounds << " rounds of warm-up";
+}
+
+INSTANTIATE_TEST_SUITE_P(Paths, FramePathAllocations,
+                         ::testing::Values(PathCase{2, 1}, PathCase{1, 4}),
+                         [](const ::testing::TestParamInfo<PathCase>& info) {
+                           return std::to_string(info.param.workers) + "_workers_max_batch_" +
+                                  std::to_string(info.param.max_batch);
+                         });
+
+// A frame let go comes back cleared, with its buffers; a shared one when
+// its last share goes; a huge cloud's buffer is not kept.
+TEST(FramePool, FramesComeBackWithTheirBuffers) {
+  // Empty the process-wide pool first, so that the next frame taken is the
+  // one given back below.
+  std::vector<FramePtr> held;
+  while (GetFramePoolStats().free_frames > 0) held.push_back(NewFrame());
+  FramePtr a = NewFrame();
+  a->xyz.assign(3000, 1.0f);
+  a->stream_id = "a-stream-id-longer-than-the-short-string-buffer";
+  a->seq = 7;
+  a->want_feature = true;
+  const float* buffer = a->xyz.data();
+  a.reset();
+  FramePtr b = NewFrame();
+  // The same frame (the pool held only it): cleared, its buffer kept.
+  EXPECT_EQ(b->xyz.data(), buffer);
+  EXPECT_TRUE(b->xyz.empty());
+  EXPECT_GE(b->xyz.capacity(), 3000u);
+  EXPECT_TRUE(b->stream_id.empty());
+  EXPECT_EQ(b->seq, 0u);
+  EXPECT_FALSE(b->want_feature);
+  const FramePoolStats s = GetFramePoolStats();
+  EXPECT_GE(s.reused, 1u);
+  // A shared frame goes back when its last share goes.
+  b->seq = 9;
+  SharedFrame shared = ShareFrame(std::move(b));
+  SharedFrame copy = shared;
+  shared.reset();
+  EXPECT_EQ(copy->seq, 9u);
+  const size_t free_before = GetFramePoolStats().free_frames;
+  copy.reset();
+  EXPECT_EQ(GetFramePoolStats().free_frames, free_before + 1);
+  // A huge cloud's buffer is not kept.
+  FramePtr huge = NewFrame();
+  huge->xyz.assign(size_t{3} << 20, 0.0f);  // 12 MiB
+  huge.reset();
+  while (GetFramePoolStats().free_frames > 0) held.push_back(NewFrame());
+  for (const FramePtr& f : held) EXPECT_LT(f->xyz.capacity() * sizeof(float), size_t{4} << 20);
+}
+
+}  // namespace
+}  // namespace pn4d::service
