@@ -13,6 +13,9 @@ endif()
 # The accuracy cost of a replication-1 failover (docs/design/fleet.md).
 add_executable(pn4d-bench-failover failover_accuracy.cc)
 target_link_libraries(pn4d-bench-failover PRIVATE pn4d_datasets pn4d_engine CLI11::CLI11)
+# Hold against carry: what separates them at 1,024 points (docs/results.md).
+add_executable(pn4d-hold-carry hold_carry.cc)
+target_link_libraries(pn4d-hold-carry PRIVATE pn4d_datasets CLI11::CLI11)
 add_executable(pn4d-bench-synth bench_synth.cc)
 target_link_libraries(pn4d-bench-synth PRIVATE pn4d_datasets pn4d_engine benchmark::benchmark)
 if(PN4D_BUILD_TRAIN)
