@@ -724,6 +724,22 @@ class FleetPipeline : public ::testing::Test {
   }
 
   // Replica A serves frames [0, n) of `id` and hands the stream over.
+  // `b` adopts `state` (the stream handed over after `handed_after`
+  // frames), then gets the overlap (seq 3 and 4, which the sender labelled)
+  // and frames handed_after..frames-1; its labels of the stream.
+  std::vector<msg::FrameLabels> AdoptThenServe(Pipeline* b, std::unique_ptr<msg::StreamState> state,
+                                               const std::string& id, uint64_t handed_after,
+                                               uint64_t frames) {
+    b->Start();
+    b->Adopt(std::move(state));
+    b->Submit(MakeFrame(id, 3));
+    b->Submit(MakeFrame(id, 4));
+    for (uint64_t seq = handed_after; seq < frames; ++seq) b->Submit(MakeFrame(id, seq));
+    EXPECT_TRUE(sink_b_.WaitFor(id, frames - handed_after));
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    return sink_b_.Of(id);
+  }
+
   static msg::StreamState ServedByAThenHandedOver(const std::string& id, uint64_t n,
                                                   CollectingSink* sink) {
     RateLimitedLog log(1'000 * kMs);
@@ -801,16 +817,8 @@ TEST_F(FleetPipeline, TheAdopterContinuesBitIdenticalToOneUninterruptedSession) 
   state->to_replica("replica-b");
 
   Pipeline b(*model_, Options("replica-b"), &sink_b_, &log_);
-  b.Start();
-  b.Adopt(std::move(state));
-  // The overlap: frames the old owner labelled reach the new one too.
-  b.Submit(MakeFrame(id, 3));
-  b.Submit(MakeFrame(id, 4));
-  for (uint64_t seq = kHandedAfter; seq < kFrames; ++seq) b.Submit(MakeFrame(id, seq));
-  ASSERT_TRUE(sink_b_.WaitFor(id, kFrames - kHandedAfter));
-  std::this_thread::sleep_for(std::chrono::milliseconds(50));
-
-  const std::vector<msg::FrameLabels> labels = sink_b_.Of(id);
+  const std::vector<msg::FrameLabels> labels =
+      AdoptThenServe(&b, std::move(state), id, kHandedAfter, kFrames);
   ASSERT_EQ(labels.size(), kFrames - kHandedAfter) << "seq 3 and 4 must get no label";
   const std::vector<FrameOutput> want = Uninterrupted(id, kFrames);
   for (size_t i = 0; i < labels.size(); ++i) {
@@ -841,15 +849,8 @@ TEST_F(FleetPipeline, AStateOfAnotherModelIsRefusedAndTheStreamStartsFreshAfterI
   state->model_fingerprint(model_->fingerprint() ^ 0xbf16bf16bf16bf16ull);
 
   Pipeline b(*model_, Options("replica-b"), &sink_b_, &log_);
-  b.Start();
-  b.Adopt(std::move(state));
-  b.Submit(MakeFrame(id, 3));  // the overlap, labelled by the sender
-  b.Submit(MakeFrame(id, 4));
-  for (uint64_t seq = kHandedAfter; seq < kFrames; ++seq) b.Submit(MakeFrame(id, seq));
-  ASSERT_TRUE(sink_b_.WaitFor(id, kFrames - kHandedAfter));
-  std::this_thread::sleep_for(std::chrono::milliseconds(50));
-
-  const std::vector<msg::FrameLabels> labels = sink_b_.Of(id);
+  const std::vector<msg::FrameLabels> labels =
+      AdoptThenServe(&b, std::move(state), id, kHandedAfter, kFrames);
   ASSERT_EQ(labels.size(), kFrames - kHandedAfter) << "seq 3 and 4 must get no label";
   OnlineSession fresh = model_->NewSession(StreamSeed(id));
   for (size_t i = 0; i < labels.size(); ++i) {
