@@ -18,7 +18,8 @@ add_custom_target(pn4d_fuzzers)
 # The service's input checks and config, without the daemon around them.
 add_library(pn4d_fuzz_service STATIC
   ${CMAKE_SOURCE_DIR}/service/frame_validator.cc ${CMAKE_SOURCE_DIR}/service/pointcloud2_decoder.cc
-  ${CMAKE_SOURCE_DIR}/service/frame_from_wire.cc ${CMAKE_SOURCE_DIR}/service/sample_bounds.cc
+  ${CMAKE_SOURCE_DIR}/service/frame_from_wire.cc ${CMAKE_SOURCE_DIR}/service/frame_pool.cc
+  ${CMAKE_SOURCE_DIR}/service/sample_bounds.cc
   ${CMAKE_SOURCE_DIR}/service/batch_validator.cc ${CMAKE_SOURCE_DIR}/service/serve_config.cc)
 target_include_directories(pn4d_fuzz_service PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(pn4d_fuzz_service PUBLIC pn4d_wire)
