@@ -290,22 +290,29 @@ void Pipeline::FinishFrame(Session* s, FramePtr frame, bool labelled, msg::Frame
     snapshot.snapshot(true);
     snapshot_sink_(&snapshot);
   }
+  const int64_t received_steady_ns = frame->received_steady_ns;
+  // Retained before its label goes out, so that the frame it evicts from
+  // the history is back in the frame pool by the time anyone sees the
+  // label (and sends the next frame): the pool then holds what is in
+  // flight without growing (docs/design/admission.md).
+  SharedFrame shared;
+  if (label->status() != msg::STATUS_MODEL_ERROR) {
+    shared = ShareFrame(std::move(frame));
+    s->Retain(shared);
+  }
   Publish(s, label);
+  // The store takes a reference, not a copy; a full queue counts it.
+  if (shared && recorder_ != nullptr)
+    recorder_->Record(std::move(shared), w.engine.sample_seed(), *label);
   s->latency.queue_wait.Record(label->latency().queue_wait_ns());
   s->latency.decode.Record(label->latency().decode_ns());
   s->latency.extract.Record(label->latency().extract_ns());
   s->latency.temporal.Record(label->latency().temporal_ns());
-  const auto end_to_end = static_cast<uint64_t>(SteadyNs() - frame->received_steady_ns);
+  const auto end_to_end = static_cast<uint64_t>(SteadyNs() - received_steady_ns);
   s->latency.end_to_end.Record(end_to_end);
   histograms_.end_to_end.Record(end_to_end);
   histograms_.step.Record(label->latency().extract_ns() + label->latency().temporal_ns());
   histograms_.queue_wait.Record(label->latency().queue_wait_ns());
-  if (label->status() != msg::STATUS_MODEL_ERROR) {
-    SharedFrame shared = ShareFrame(std::move(frame));
-    // The store takes a reference, not a copy; a full queue counts it.
-    if (recorder_ != nullptr) recorder_->Record(shared, w.engine.sample_seed(), *label);
-    s->Retain(std::move(shared));
-  }
 }
 
 void Pipeline::EndTurn(std::shared_ptr<Session> s) {
