@@ -590,7 +590,6 @@ void DdsService::StreamEnded(const std::string& stream_id) {
 void DdsService::EnableFleet(StreamOwnership* ownership, msg::ReplicaAnnounce announce) {
   ownership_ = ownership;
   announce_ = std::move(announce);
-  model_fingerprint_ = announce_.model_fingerprint();
   const proto::FleetConfig& f = config_.fleet();
   if (ownership_->replication() >= 2) {
     gate_ = std::make_unique<LabelGate>(

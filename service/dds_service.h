@@ -142,7 +142,6 @@ class DdsService : public LabelSink, public BatchReplySink {
   std::vector<std::string> filter_params_;
   StreamOwnership* ownership_ = nullptr;
   msg::ReplicaAnnounce announce_;
-  uint64_t model_fingerprint_ = 0;
   std::unique_ptr<FleetMembership> membership_;
   std::unique_ptr<LabelGate> gate_;
   std::atomic<uint64_t> frames_not_served_{0};

@@ -35,11 +35,10 @@ constexpr int64_t kTickMarginMs = 100;
 
 }  // namespace
 
-FleetController::FleetController(const proto::FleetConfig& config, uint64_t model_fingerprint,
-                                 FleetMembership* membership, StreamOwnership* ownership,
-                                 Pipeline* pipeline, Outputs outputs, int64_t start_ns)
+FleetController::FleetController(const proto::FleetConfig& config, FleetMembership* membership,
+                                 StreamOwnership* ownership, Pipeline* pipeline, Outputs outputs,
+                                 int64_t start_ns)
     : config_(config),
-      model_fingerprint_(model_fingerprint),
       membership_(membership),
       ownership_(ownership),
       pipeline_(pipeline),
@@ -293,11 +292,10 @@ void FleetController::SendPlannedCopies(int64_t now) {
   // stream's frames, so none falls between the copy and their first.
   if (plans_.empty() || now < ownership_->changed_ns() + ownership_->grace_ns()) return;
   for (auto& [stream, plan] : plans_) {
-    auto done = [self = membership_->replica_id(), fingerprint = model_fingerprint_,
-                 publish = outputs_.publish_state, demote = outputs_.demote_labels,
-                 copied = copied_, stream, plan](msg::StreamState* state) {
+    auto done = [self = membership_->replica_id(), publish = outputs_.publish_state,
+                 demote = outputs_.demote_labels, copied = copied_, stream,
+                 plan](msg::StreamState* state) {
       state->from_replica(self);
-      state->model_fingerprint(fingerprint);
       for (const std::string& to : plan.copy_to) {
         state->to_replica(to);
         if (publish && publish(*state)) {
@@ -340,7 +338,6 @@ void FleetController::HandOverMovedStreams(int64_t now) {
     }
     state.from_replica(membership_->replica_id());
     state.to_replica(to);
-    state.model_fingerprint(model_fingerprint_);
     if (to.empty()) {
       spdlog::info("fleet: stream '{}' ended here: no live replica is left to take it", stream);
       continue;
@@ -418,7 +415,6 @@ void FleetController::PublishSnapshot(msg::StreamState* state) const {
   if (order.size() < 2 || order[0] != membership_->replica_id()) return;  // no standby
   state->from_replica(membership_->replica_id());
   state->to_replica(order[1]);
-  state->model_fingerprint(model_fingerprint_);
   if (outputs_.publish_state) outputs_.publish_state(*state);
 }
 

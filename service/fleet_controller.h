@@ -51,9 +51,11 @@ class FleetController {
     std::function<void(bool paused)> pause_intake;
   };
 
-  FleetController(const proto::FleetConfig& config, uint64_t model_fingerprint,
-                  FleetMembership* membership, StreamOwnership* ownership, Pipeline* pipeline,
-                  Outputs outputs, int64_t start_ns);
+  // The states it sends carry the model's fingerprint, which the pipeline
+  // stamps when it fills them (Pipeline::FillState).
+  FleetController(const proto::FleetConfig& config, FleetMembership* membership,
+                  StreamOwnership* ownership, Pipeline* pipeline, Outputs outputs,
+                  int64_t start_ns);
 
   void Tick(int64_t now_ns);
 
@@ -99,7 +101,6 @@ class FleetController {
   void SendPlannedCopies(int64_t now_ns);
 
   const proto::FleetConfig config_;
-  const uint64_t model_fingerprint_;
   FleetMembership* membership_;
   StreamOwnership* ownership_;
   Pipeline* pipeline_;

@@ -393,9 +393,8 @@ int Serve(int argc, char** argv, bool* rejoin) {
       outputs.demote_labels = [gate](const std::string& id) { gate->Demote(id); };
       outputs.tick_labels = [gate](int64_t now) { gate->Tick(now); };
     }
-    fleet =
-        std::make_unique<svc::FleetController>(fleet_config, model->fingerprint(), dds.membership(),
-                                               &ownership, &pipeline, std::move(outputs), start_ns);
+    fleet = std::make_unique<svc::FleetController>(fleet_config, dds.membership(), &ownership,
+                                                   &pipeline, std::move(outputs), start_ns);
     svc::FleetController* controller = fleet.get();
     pipeline.SetNewStreamPolicy(
         [controller](const std::string& id) { return controller->NewStreamPolicy(id); });
