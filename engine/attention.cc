@@ -98,12 +98,13 @@ void TransformerBlock::Forward(const Mat& x, bool causal, int threads, Mat* y) c
 
 namespace {
 // StepBatch's buffers, one set per thread (each worker steps on its own
-// thread): sized by the first step, then reused, so that a steady-state
-// step at a fixed batch size allocates nothing. Eigen allocates every one
+// thread), reused: the batch-sized ones are RowBuffers, which keep their
+// memory when the batch size changes, so that a steady-state step
+// allocates nothing at any mix of batch sizes. Eigen allocates every one
 // with the alignment of the temporary it replaces, so the bits of the
 // results are unchanged.
 struct AttentionStepScratch {
-  Mat normed, qkv, heads, attn_out, h, n2, f1, f2;
+  RowBuffer normed, qkv, heads, attn_out, h, n2, f1, f2;
   RowVec row, row_normed, q, o;
   std::vector<const float*> k, v;
   std::vector<int64_t> dist;
@@ -112,28 +113,30 @@ struct AttentionStepScratch {
 thread_local AttentionStepScratch t_step;
 }  // namespace
 
-void TransformerBlock::StepBatch(const Mat& x, const int64_t* t,
-                                 OnlineSession::AttentionState* const* states, Mat* y) const {
+void TransformerBlock::StepBatch(const ConstMatRef& x, const int64_t* t,
+                                 OnlineSession::AttentionState* const* states, MatMap y) const {
   AttentionStepScratch& s = t_step;
   const int B = static_cast<int>(x.rows());
+  const int d = static_cast<int>(x.cols());
   // Row-wise work goes through RowVec copies, so that Eigen's reductions see
   // the same alignment at any batch size.
-  auto norm_rows = [B, &s](const Norm& n, const Mat& in, Mat* out) {
-    out->resize(B, in.cols());
+  auto norm_rows = [B, &s](const Norm& n, const ConstMatRef& in, MatMap out) {
     for (int b = 0; b < B; ++b) {
       s.row = in.row(b);
       LayerNormRow(n, s.row, &s.row_normed);
-      out->row(b) = s.row_normed;
+      out.row(b) = s.row_normed;
     }
   };
-  norm_rows(norm1_, x, &s.normed);
-  DenseBatch(qkv_packed_, s.normed, &s.qkv);
-  s.heads.resize(B, inner_);
+  MatMap normed = s.normed.Rows(B, d);
+  norm_rows(norm1_, x, normed);
+  MatMap qkv = s.qkv.Rows(B, qkv_packed_.out());
+  DenseBatch(qkv_packed_, normed, qkv);
+  MatMap heads = s.heads.Rows(B, inner_);
   for (int b = 0; b < B; ++b) {
     OnlineSession::AttentionState* st = states[b];
     const int slot = static_cast<int>(t[b] % window_);
-    st->keys.row(slot) = s.qkv.row(b).segment(inner_, inner_);
-    st->values.row(slot) = s.qkv.row(b).segment(2 * inner_, inner_);
+    st->keys.row(slot) = qkv.row(b).segment(inner_, inner_);
+    st->values.row(slot) = qkv.row(b).segment(2 * inner_, inner_);
     const int64_t j0 = std::max<int64_t>(0, t[b] - window_ + 1);
     s.k.clear();
     s.v.clear();
@@ -144,19 +147,24 @@ void TransformerBlock::StepBatch(const Mat& x, const int64_t* t,
       s.v.push_back(st->values.row(slot_j).data());
       s.dist.push_back(t[b] - j);
     }
-    s.q = s.qkv.row(b).head(inner_);
+    s.q = qkv.row(b).head(inner_);
     AttendHeads(s.q.data(), s.k, s.v, s.dist, &s.scores, &s.o);
-    s.heads.row(b) = s.o;
+    heads.row(b) = s.o;
   }
-  DenseBatch(out_packed_, s.heads, &s.attn_out);
+  MatMap attn_out = s.attn_out.Rows(B, out_packed_.out());
+  DenseBatch(out_packed_, heads, attn_out);
   // Gelu is scalar (std::erf): element-wise on the whole batch is the same.
-  if (out_gelu_) GeluInPlace(s.attn_out);
-  s.h = x + s.attn_out;
-  norm_rows(norm2_, s.h, &s.n2);
-  DenseBatch(fc1_packed_, s.n2, &s.f1);
-  GeluInPlace(s.f1);
-  DenseBatch(fc2_packed_, s.f1, &s.f2);
-  *y = s.h + s.f2;
+  if (out_gelu_) GeluInPlace(attn_out);
+  MatMap h = s.h.Rows(B, d);
+  h = x + attn_out;
+  MatMap n2 = s.n2.Rows(B, d);
+  norm_rows(norm2_, h, n2);
+  MatMap f1 = s.f1.Rows(B, fc1_packed_.out());
+  DenseBatch(fc1_packed_, n2, f1);
+  GeluInPlace(f1);
+  MatMap f2 = s.f2.Rows(B, fc2_packed_.out());
+  DenseBatch(fc2_packed_, f1, f2);
+  y = h + f2;
 }
 
 }  // namespace pn4d

@@ -29,9 +29,9 @@ class TransformerBlock {
   void Forward(const Mat& x, bool causal, int threads, Mat* y) const;
   // Row b of x (B x d_model) is frame t[b] (0-based) of the stream whose
   // ring, states[b], holds its previous frames' keys and values; the B
-  // states are distinct.
-  void StepBatch(const Mat& x, const int64_t* t, OnlineSession::AttentionState* const* states,
-                 Mat* y) const;
+  // states are distinct. y: B x d_model.
+  void StepBatch(const ConstMatRef& x, const int64_t* t,
+                 OnlineSession::AttentionState* const* states, MatMap y) const;
 
   int window() const { return window_; }
 

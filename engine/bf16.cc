@@ -262,10 +262,9 @@ constexpr WidenFn kWidenRows[kPanelRowsMax + 1] = {
 
 }  // namespace
 
-void Bf16PanelRows(const Bf16Panels& p, const Mat& x, Mat* y) {
+void Bf16PanelRows(const Bf16Panels& p, const ConstMatRef& x, MatMap y) {
   const int rows = static_cast<int>(x.rows());
-  y->resize(rows, p.out);
-  const int x_stride = static_cast<int>(x.cols());
+  const int x_stride = static_cast<int>(x.outerStride());
   // Panel-major, as the float32 kernel: a panel's weights come from memory
   // once per batch.
   for (int q = 0; q < p.panels; ++q) {
@@ -275,7 +274,7 @@ void Bf16PanelRows(const Bf16Panels& p, const Mat& x, Mat* y) {
     for (int r0 = 0; r0 < rows; r0 += kPanelRowsMax) {
       const int r = std::min(kPanelRowsMax, rows - r0);
       kWidenRows[r](w, bias, p.in, x.data() + static_cast<size_t>(r0) * x_stride, x_stride,
-                    y->data() + static_cast<size_t>(r0) * p.out + q * Bf16Panels::kPanel, p.out,
+                    y.data() + static_cast<size_t>(r0) * p.out + q * Bf16Panels::kPanel, p.out,
                     cols);
     }
   }

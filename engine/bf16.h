@@ -85,6 +85,7 @@ Bf16Panels PackBf16Panels(const Dense& d);  // d's weights must already be bf16 
 // y (rows x p.out) = x W^T + b with W widened from bf16: acc = 0;
 // acc = fma(x[k], w[k][j], acc) for k in order; y = acc + b, for every row
 // alike (so B rows give each row's B = 1 result). Requires CpuSupportsBf16().
-void Bf16PanelRows(const Bf16Panels& p, const Mat& x, Mat* y);
+// `y` must have x's rows and p.out columns.
+void Bf16PanelRows(const Bf16Panels& p, const ConstMatRef& x, MatMap y);
 
 }  // namespace pn4d

@@ -1,6 +1,7 @@
 #include "engine/dense_batch.h"
 
 #include <algorithm>
+#include <cassert>
 
 namespace pn4d {
 namespace {
@@ -72,13 +73,18 @@ PackedDense::PackedDense(const Dense& d, Precision precision) : in_(d.in()), out
 }
 
 void DenseBatch(const PackedDense& d, const Mat& x, Mat* y) {
+  y->resize(x.rows(), d.out());
+  DenseBatch(d, x, MatMap(y->data(), y->rows(), y->cols()));
+}
+
+void DenseBatch(const PackedDense& d, const ConstMatRef& x, MatMap y) {
+  assert(y.rows() == x.rows() && y.cols() == d.out_ && x.cols() == d.in_);
   if (d.bf16_) {
     Bf16PanelRows(d.bf16_panels_, x, y);
     return;
   }
   const int rows = static_cast<int>(x.rows());
-  y->resize(rows, d.out_);
-  const int x_stride = static_cast<int>(x.cols());
+  const int x_stride = static_cast<int>(x.outerStride());
   const int y_stride = d.out_;
   // Panel-major: a panel's weights (in x kPanel floats) come from memory
   // once and stay in cache while every row group of the batch uses them.
@@ -89,7 +95,7 @@ void DenseBatch(const PackedDense& d, const Mat& x, Mat* y) {
     for (int r0 = 0; r0 < rows; r0 += kMaxRows) {
       const int r = std::min(kMaxRows, rows - r0);
       kPanelRows[r](w, bias, d.in_, x.data() + static_cast<size_t>(r0) * x_stride, x_stride,
-                    y->data() + static_cast<size_t>(r0) * y_stride + p * kPanel, y_stride, cols);
+                    y.data() + static_cast<size_t>(r0) * y_stride + p * kPanel, y_stride, cols);
     }
   }
 }

@@ -29,7 +29,7 @@ class PackedDense {
   int out() const { return out_; }
 
  private:
-  friend void DenseBatch(const PackedDense& d, const Mat& x, Mat* y);
+  friend void DenseBatch(const PackedDense& d, const ConstMatRef& x, MatMap y);
   int in_ = 0, out_ = 0, panels_ = 0;
   Mat panels_w_;  // panels_ * in_ rows of kPanel floats: panel p, row k = w[k][p*kPanel ...]
   Mat bias_;      // 1 x panels_ * kPanel, zero-padded; empty: no bias
@@ -37,7 +37,10 @@ class PackedDense {
   Bf16Panels bf16_panels_;  // the weights when bf16_ (panels_w_ then empty)
 };
 
-// y (rows x d.out()) = x (rows x d.in()) W^T + b.
+// y (rows x d.out()) = x (rows x d.in()) W^T + b. `y` must have x's rows
+// and d.out() columns.
+void DenseBatch(const PackedDense& d, const ConstMatRef& x, MatMap y);
+// The same into a Mat, resized to x.rows() x d.out().
 void DenseBatch(const PackedDense& d, const Mat& x, Mat* y);
 
 }  // namespace pn4d

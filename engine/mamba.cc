@@ -99,12 +99,14 @@ void MambaBlock::Forward(const Mat& x, bool bidirectional, int threads, Mat* y) 
 
 namespace {
 // StepBatch's buffers, one set per thread (each worker steps on its own
-// thread): sized by the first step, then reused, so that a steady-state
-// step at a fixed batch size allocates nothing. Every buffer is heap-
+// thread), reused: the batch-sized ones are RowBuffers, which keep their
+// memory when the batch size changes, so that a steady-state step
+// allocates nothing at any mix of batch sizes. Every buffer is heap-
 // allocated by Eigen with the same alignment as the temporaries it
 // replaces, so the arithmetic, and its bits, are unchanged.
 struct MambaStepScratch {
-  Mat normed, xz, u, dbc, dt_rank_cols, dt, gated, decay, outer;
+  RowBuffer normed, xz, u, dbc, dt_rank_cols, dt, gated;
+  Mat decay, outer;
   RowVec row, row_normed, xs, acc, ub, dbc_b, dt_b, z_b, out;
   Eigen::ArrayXf dt_in, dtc, ut, z, gate;
   Eigen::VectorXf cc, hc;
@@ -112,23 +114,25 @@ struct MambaStepScratch {
 thread_local MambaStepScratch t_step;
 }  // namespace
 
-void MambaBlock::StepBatch(const Mat& x, OnlineSession::MambaState* const* states, Mat* y) const {
+void MambaBlock::StepBatch(const ConstMatRef& x, OnlineSession::MambaState* const* states,
+                           MatMap y) const {
   MambaStepScratch& s = t_step;
   const int B = static_cast<int>(x.rows());
   const int K = d_conv_;
   // Row-wise work goes through RowVec copies, so that Eigen's reductions and
   // vectorised transcendentals see the same alignment at any batch size.
-  s.normed.resize(B, x.cols());
+  MatMap normed = s.normed.Rows(B, static_cast<int>(x.cols()));
   for (int b = 0; b < B; ++b) {
     s.row = x.row(b);
     LayerNormRow(norm_, s.row, &s.row_normed);
-    s.normed.row(b) = s.row_normed;
+    normed.row(b) = s.row_normed;
   }
-  DenseBatch(in_proj_packed_, s.normed, &s.xz);
-  s.u.resize(B, d_inner_);
+  MatMap xz = s.xz.Rows(B, in_proj_packed_.out());
+  DenseBatch(in_proj_packed_, normed, xz);
+  MatMap u = s.u.Rows(B, d_inner_);
   for (int b = 0; b < B; ++b) {
     OnlineSession::MambaState* st = states[b];
-    s.xs = s.xz.row(b).head(d_inner_);
+    s.xs = xz.row(b).head(d_inner_);
     // conv over [state (K-1, oldest first), xs].
     s.acc = fwd_.conv_b;
     for (int k = 0; k < K - 1; ++k) {
@@ -140,22 +144,25 @@ void MambaBlock::StepBatch(const Mat& x, OnlineSession::MambaState* const* state
       st->conv.col(K - 2) = s.xs.transpose();
     }
     s.ub = Silu(s.acc.array()).matrix();
-    s.u.row(b) = s.ub;
+    u.row(b) = s.ub;
   }
-  DenseBatch(fwd_.x_proj_packed, s.u, &s.dbc);
-  s.dt_rank_cols = s.dbc.leftCols(dt_rank_);
-  DenseBatch(fwd_.dt_proj_packed, s.dt_rank_cols, &s.dt);
-  s.gated.resize(B, d_inner_);
+  MatMap dbc = s.dbc.Rows(B, fwd_.x_proj_packed.out());
+  DenseBatch(fwd_.x_proj_packed, u, dbc);
+  MatMap dt_rank_cols = s.dt_rank_cols.Rows(B, dt_rank_);
+  dt_rank_cols = dbc.leftCols(dt_rank_);
+  MatMap dt = s.dt.Rows(B, fwd_.dt_proj_packed.out());
+  DenseBatch(fwd_.dt_proj_packed, dt_rank_cols, dt);
+  MatMap gated = s.gated.Rows(B, d_inner_);
   s.decay.resize(d_inner_, d_state_);
   for (int b = 0; b < B; ++b) {
-    s.dbc_b = s.dbc.row(b);
-    s.dt_b = s.dt.row(b);
-    s.z_b = s.xz.row(b).tail(d_inner_);
+    s.dbc_b = dbc.row(b);
+    s.dt_b = dt.row(b);
+    s.z_b = xz.row(b).tail(d_inner_);
     // Softplus, vectorised (Eigen's SIMD exp and log1p); where exp(v)
     // overflows, v > 20 and the select takes v.
     s.dt_in = s.dt_b.transpose().array();
     s.dtc = (s.dt_in > 20.f).select(s.dt_in, s.dt_in.exp().log1p());
-    s.ut = s.u.row(b).transpose().array();
+    s.ut = u.row(b).transpose().array();
     Eigen::Map<Eigen::Array<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> h(
         states[b]->ssm.data(), d_inner_, d_state_);
     // exp(A dt), a row at a time and then over the whole contiguous array:
@@ -173,10 +180,10 @@ void MambaBlock::StepBatch(const Mat& x, OnlineSession::MambaState* const* state
     s.gate = Silu(s.z);
     s.hc.noalias() = h.matrix() * s.cc;
     s.out = ((s.hc.array() + fwd_.d.transpose().array() * s.ut) * s.gate).matrix().transpose();
-    s.gated.row(b) = s.out;
+    gated.row(b) = s.out;
   }
-  DenseBatch(out_proj_packed_, s.gated, y);
-  *y += x;
+  DenseBatch(out_proj_packed_, gated, y);
+  y += x;
 }
 
 }  // namespace pn4d

@@ -29,8 +29,8 @@ class MambaBlock {
   // backward-branch weights.
   void Forward(const Mat& x, bool bidirectional, int threads, Mat* y) const;
   // Row b of x (B x d_model) is the next frame of the stream whose state is
-  // states[b]; the B states are distinct.
-  void StepBatch(const Mat& x, OnlineSession::MambaState* const* states, Mat* y) const;
+  // states[b]; the B states are distinct. y: B x d_model.
+  void StepBatch(const ConstMatRef& x, OnlineSession::MambaState* const* states, MatMap y) const;
 
   // One direction's SSM branch over xs (T x d_inner, after in_proj), without
   // gating: exposed so tests can compose a bidirectional pass by hand.

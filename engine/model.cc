@@ -137,7 +137,7 @@ struct StepScratch {
   std::vector<Extractor::Levels> levels;
   std::vector<int64_t> extract_ns;
   std::vector<int> rows;
-  Mat x, valid, h;
+  RowBuffer x, valid, h;  // keep their memory when the batch size changes
   Vec feature, pooled, clip_logits;
 };
 thread_local StepScratch t_step;
@@ -176,8 +176,7 @@ Status Model::StepBatch(std::span<BatchedFrame> frames, const RunOptions& opt) c
     return std::chrono::duration_cast<std::chrono::nanoseconds>(d).count();
   };
   const int d = config_.d_model();
-  Mat& x = sc.x;
-  x.resize(B, d);
+  MatMap x = sc.x.Rows(B, d);
   // Grown, never shrunk, so that their buffers survive a smaller batch.
   if (static_cast<int>(sc.sampled.size()) < B) {
     sc.sampled.resize(B);
@@ -215,13 +214,14 @@ Status Model::StepBatch(std::span<BatchedFrame> frames, const RunOptions& opt) c
   }
   if (rows.empty()) return Status::Ok();
   const auto t_stack = Clock::now();
-  Mat& h = sc.h;
-  if (static_cast<int>(rows.size()) == B) {
-    temporal_->StepBatch(x, sessions.data(), &h);
+  const int valid_rows = static_cast<int>(rows.size());
+  MatMap h = sc.h.Rows(valid_rows, d);
+  if (valid_rows == B) {
+    temporal_->StepBatch(x, sessions.data(), h);
   } else {
-    sc.valid.resize(static_cast<int>(rows.size()), d);
-    for (size_t i = 0; i < rows.size(); ++i) sc.valid.row(i) = x.row(rows[i]);
-    temporal_->StepBatch(sc.valid, sessions.data(), &h);
+    MatMap valid = sc.valid.Rows(valid_rows, d);
+    for (int i = 0; i < valid_rows; ++i) valid.row(i) = x.row(rows[i]);
+    temporal_->StepBatch(valid, sessions.data(), h);
   }
   const int64_t stack_ns = ns(Clock::now() - t_stack);
   for (size_t i = 0; i < rows.size(); ++i) {

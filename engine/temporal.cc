@@ -39,43 +39,55 @@ void TemporalStack::Step(const RowVec& x, OnlineSession* s, RowVec* y) const {
 
 namespace {
 // StepBatch's buffers, one set per thread (each worker steps on its own
-// thread): reused, so that a steady-state step allocates nothing.
+// thread): reused, and never shrunk, so that a steady-state step allocates
+// nothing at any mix of batch sizes.
 struct StackStepScratch {
   std::vector<OnlineSession::MambaState*> mamba_states;
   std::vector<OnlineSession::AttentionState*> attention_states;
   std::vector<int64_t> positions;
-  Mat cur, next;
+  RowBuffer cur, next;
   RowVec row, normed;
 };
 thread_local StackStepScratch t_step;
 }  // namespace
 
 void TemporalStack::StepBatch(const Mat& x, OnlineSession* const* sessions, Mat* y) const {
+  y->resize(x.rows(), x.cols());
+  StepBatch(x, sessions, MatMap(y->data(), y->rows(), y->cols()));
+}
+
+void TemporalStack::StepBatch(const ConstMatRef& x, OnlineSession* const* sessions,
+                              MatMap y) const {
   StackStepScratch& s = t_step;
   const int B = static_cast<int>(x.rows());
-  s.mamba_states.resize(B);
-  s.attention_states.resize(B);
-  s.positions.resize(B);
+  const int d = static_cast<int>(x.cols());
+  if (static_cast<int>(s.positions.size()) < B) {
+    s.mamba_states.resize(B);
+    s.attention_states.resize(B);
+    s.positions.resize(B);
+  }
   for (int b = 0; b < B; ++b) s.positions[b] = sessions[b]->frames_seen();
-  s.cur = x;
+  s.cur.Rows(B, d) = x;
   size_t m = 0, t = 0;
   for (char l : order_) {
+    // Every layer maps d_model to d_model.
     if (l == 'M') {
       for (int b = 0; b < B; ++b) s.mamba_states[b] = &sessions[b]->mamba()[m];
-      mamba_[m].StepBatch(s.cur, s.mamba_states.data(), &s.next);
+      mamba_[m].StepBatch(s.cur.Rows(B, d), s.mamba_states.data(), s.next.Rows(B, d));
       ++m;
     } else {
       for (int b = 0; b < B; ++b) s.attention_states[b] = &sessions[b]->attention()[t];
-      attention_[t].StepBatch(s.cur, s.positions.data(), s.attention_states.data(), &s.next);
+      attention_[t].StepBatch(s.cur.Rows(B, d), s.positions.data(), s.attention_states.data(),
+                              s.next.Rows(B, d));
       ++t;
     }
     s.cur.swap(s.next);
   }
-  y->resize(B, s.cur.cols());
+  const MatMap cur = s.cur.Rows(B, d);
   for (int b = 0; b < B; ++b) {
-    s.row = s.cur.row(b);
+    s.row = cur.row(b);
     LayerNormRow(final_norm_, s.row, &s.normed);
-    y->row(b) = s.normed;
+    y.row(b) = s.normed;
   }
 }
 

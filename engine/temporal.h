@@ -31,6 +31,9 @@ class TemporalStack {
   void Step(const RowVec& x, OnlineSession* session, RowVec* y) const;
   // Row b of x (B x d_model) is the next frame of sessions[b], whose layer
   // states it advances (not their frame counts). The B sessions are distinct.
+  // y: B x d_model.
+  void StepBatch(const ConstMatRef& x, OnlineSession* const* sessions, MatMap y) const;
+  // The same into a Mat, resized to B x d_model.
   void StepBatch(const Mat& x, OnlineSession* const* sessions, Mat* y) const;
 
   size_t num_layers() const { return order_.size(); }

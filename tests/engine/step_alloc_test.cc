@@ -5,6 +5,9 @@
 // of further steps on this thread and fails above the stated bound.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <vector>
+
 #include "engine/model.h"
 #include "engine/temporal.h"
 #include "tests/engine/test_util.h"
@@ -66,6 +69,40 @@ double StepAllocationsPerFrame(const Model& model, int B, int threads) {
   return static_cast<double>(counted) / (kCountedFrames * B);
 }
 
+// Allocations per frame of Model::StepBatch when the batch size changes
+// from step to step, as a worker's does with the streams that are ready:
+// every size in `sizes` (of up to `sizes`' largest sessions) is seen in the
+// warm-up, then the same cycle is counted.
+double VaryingBatchAllocationsPerFrame(const Model& model, const std::vector<int>& sizes) {
+  const int n = model.config().num_points();
+  const int max_b = *std::max_element(sizes.begin(), sizes.end());
+  std::vector<OnlineSession> sessions;
+  for (int b = 0; b < max_b; ++b) sessions.push_back(model.NewSession(b));
+  const PointCloud cloud = testing::RandomCloud(n, 100);
+  std::vector<FrameOutput> outs(max_b);
+  std::vector<BatchedFrame> batch;
+  uint64_t counted = 0, frames = 0;
+  const int rounds = kWarmFrames + kCountedFrames;
+  for (int r = 0; r < rounds; ++r) {
+    for (size_t i = 0; i < sizes.size(); ++i) {
+      const int B = sizes[i];
+      batch.clear();
+      for (int b = 0; b < B; ++b) {
+        const int s = static_cast<int>((b + i + r) % max_b);  // different sessions each time
+        batch.push_back(
+            BatchedFrame{&sessions[s], cloud.data(), n, StepRequest{}, &outs[s], Status::Ok()});
+      }
+      const uint64_t before = bench::thread_allocations;
+      EXPECT_TRUE(model.StepBatch(batch, RunOptions{1}).ok());
+      if (r >= kWarmFrames) {
+        counted += bench::thread_allocations - before;
+        frames += B;
+      }
+    }
+  }
+  return static_cast<double>(counted) / static_cast<double>(frames);
+}
+
 TEST(StepAllocations, TemporalStackStepAllocatesNothing) {
   auto model = testing::RandomModel(SmallPreset(6));
   for (int B : {1, 4}) {
@@ -89,6 +126,20 @@ TEST(StepAllocations, ModelStepAllocatesNothing) {
     const double per_frame = StepAllocationsPerFrame(*model, B, 1);
     std::printf("Model::StepBatch, B = %d, 1 thread: %.2f allocations per frame\n", B, per_frame);
     EXPECT_LE(per_frame, kMaxStepAllocationsPerFrame) << "B = " << B;
+  }
+}
+
+// A worker's batch size changes with the streams that are ready: buffers
+// sized per batch must not be given back and taken again at each change.
+TEST(StepAllocations, AChangingBatchSizeAllocatesNothing) {
+  const std::vector<int> sizes = {1, 4, 2, 8, 3, 8, 1, 5};
+  for (Precision p : {Precision::kFp32, Precision::kBf16}) {
+    if (p == Precision::kBf16 && !CpuSupportsBf16()) continue;
+    auto model = testing::RandomModel(SmallPreset(6), 7, LoadOptions{p});
+    const double per_frame = VaryingBatchAllocationsPerFrame(*model, sizes);
+    std::printf("%s, batch sizes 1..8 changing every step: %.2f allocations per frame\n",
+                p == Precision::kBf16 ? "bf16" : "fp32", per_frame);
+    EXPECT_LE(per_frame, kMaxStepAllocationsPerFrame);
   }
 }
 

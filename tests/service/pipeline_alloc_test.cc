@@ -12,6 +12,7 @@
 #include <atomic>
 #include <chrono>
 #include <memory>
+#include <ostream>
 #include <string>
 #include <thread>
 #include <vector>
@@ -44,7 +45,7 @@ class CountingSink : public LabelSink {
 
 struct Counted {
   double per_frame = -1;
-  uint64_t labels = 0, ok = 0;
+  uint64_t labels = 0, ok = 0, sent_warm = 0, sent = 0;
   int warm_rounds = 0;
 };
 
@@ -55,17 +56,20 @@ struct Counted {
 // round takes one before a worker has given the last evicted one back, and
 // each thread's first use of a lock-free queue makes its producer, until
 // the population covers what is in flight. Then the allocations of
-// `counted` rounds on every thread, per frame.
+// `counted` rounds on every thread, per frame. With `sizes`, round r sends
+// frames of sizes[r % sizes.size()] streams only (taking turns), so that
+// the batches change size from round to round.
 Counted AllocationsPerFrame(const Model& model, int workers, int max_batch, int streams, int warm,
-                            int quiet, int counted) {
+                            int quiet, int counted, const std::vector<int>& sizes = {}) {
   CountingSink sink;
   RateLimitedLog log(1'000'000'000);
   PipelineOptions o;
   o.workers = workers;
   o.max_batch = max_batch;
   // Batched: one worker waits long enough for every stream of the round,
-  // so that every batch has max_batch frames (see the test).
-  o.batch_wait_ns = 200'000'000;
+  // so that every batch has the round's frames (see the test); a round of
+  // fewer streams than max_batch waits the bound out, so keep it short.
+  o.batch_wait_ns = sizes.empty() ? 200'000'000 : 5'000'000;
   Pipeline p(model, o, &sink, &log);
   p.Start();
   std::vector<std::string> ids;
@@ -76,19 +80,24 @@ Counted AllocationsPerFrame(const Model& model, int workers, int max_batch, int 
   }
   FrameLimits limits;
   msg::PointFrame sample;  // the reader's: DDS deserialises into it, reusing its buffers
-  uint64_t round = 0;
+  uint64_t round = 0, sent = 0;
+  std::vector<uint64_t> seq(streams, 0);
   auto run_round = [&] {
-    for (int k = 0; k < streams; ++k) {
+    const int n = sizes.empty() ? streams : sizes[round % sizes.size()];
+    for (int i = 0; i < n; ++i) {
+      const int k = static_cast<int>((round + i) % streams);
       sample.stream_id() = ids[k];
-      sample.seq(round);
-      sample.source_stamp_ns(static_cast<int64_t>(round) * 100'000'000);
+      sample.seq(seq[k]);
+      sample.source_stamp_ns(static_cast<int64_t>(seq[k]) * 100'000'000);
+      ++seq[k];
       sample.xyz().assign(clouds[k].begin(), clouds[k].end());
       FramePtr frame;
       if (!FrameFromPointFrame(&sample, limits, SampleArrival::Now(), &frame).ok()) return false;
       p.Submit(std::move(frame));
     }
     ++round;
-    const uint64_t want = round * static_cast<uint64_t>(streams);
+    sent += n;
+    const uint64_t want = sent;
     while (sink.labels() < want) std::this_thread::sleep_for(std::chrono::microseconds(100));
     return true;
   };
@@ -101,20 +110,27 @@ Counted AllocationsPerFrame(const Model& model, int workers, int max_batch, int 
     quiet_rounds = bench::process_allocations.load() == before ? quiet_rounds + 1 : 0;
   }
   c.warm_rounds = static_cast<int>(round);
+  c.sent_warm = sent;
   const uint64_t before = bench::process_allocations.load();
   for (int i = 0; i < counted; ++i) {
     if (!run_round()) return c;
   }
   c.per_frame = static_cast<double>(bench::process_allocations.load() - before) /
-                (static_cast<double>(counted) * streams);
+                static_cast<double>(sent - c.sent_warm);
   c.labels = sink.labels();
   c.ok = sink.ok();
+  c.sent = sent;
   return c;
 }
 
 struct PathCase {
   int workers, max_batch;
+  std::vector<int> sizes;  // streams per round, in turn (empty: every stream, every round)
 };
+void PrintTo(const PathCase& c, std::ostream* os) {
+  *os << c.workers << " workers, max_batch " << c.max_batch << ", " << c.sizes.size()
+      << " round sizes";
+}
 
 class FramePathAllocations : public ::testing::TestWithParam<PathCase> {
  protected:
@@ -131,19 +147,23 @@ Model* FramePathAllocations::model_ = nullptr;
 // thread: not at intake, not in the step, not for its label, not in the
 // history. A pipeline that made a frame, a label or a shared_ptr control
 // block per frame fails here (it made 7 per frame before the pool).
-// Batched, the batch size is held fixed (one worker, as many streams as
-// max_batch, a long wait for company): the engine resizes its batch-sized
-// buffers when the batch size changes (docs/design/admission.md).
+// Batched, with one worker and as many streams as max_batch: every round
+// (a long wait for company) or rounds of 4, 1, 3 and 2 streams in turn, so
+// that the batch size changes at every step, as a worker's does with the
+// streams that are ready (the engine's batch buffers keep their memory:
+// common/tensor.h RowBuffer).
 TEST_P(FramePathAllocations, SteadyStateFramesAllocateNothingOnAnyThread) {
   const PathCase c = GetParam();
   const int streams = c.max_batch > 1 ? c.max_batch : 6;
   // The history keeps 64 frames a stream: past that, each frame evicts one.
-  constexpr int kWarm = 80, kQuiet = 30, kCounted = 60;
-  const Counted n =
-      AllocationsPerFrame(*model_, c.workers, c.max_batch, streams, kWarm, kQuiet, kCounted);
+  // Rounds of fewer streams take longer to fill it.
+  const int warm = c.sizes.empty() ? 80 : 160;
+  constexpr int kQuiet = 30, kCounted = 60;
+  const Counted n = AllocationsPerFrame(*model_, c.workers, c.max_batch, streams, warm, kQuiet,
+                                        kCounted, c.sizes);
   ASSERT_GT(n.warm_rounds, 0);
-  EXPECT_LT(n.warm_rounds, 40 * kWarm) << "the warm-up never settled";
-  EXPECT_EQ(n.labels, static_cast<uint64_t>(streams) * (n.warm_rounds + kCounted));
+  EXPECT_LT(n.warm_rounds, 40 * warm) << "the warm-up never settled";
+  EXPECT_EQ(n.labels, n.sent);
   EXPECT_EQ(n.ok, n.labels);
   // Steady state is 0: 87 of 90 repeated runs here (half of them beside
   // two CPU hogs) counted exactly 0. The others counted 1 or 2 in 240-360
@@ -156,10 +176,12 @@ TEST_P(FramePathAllocations, SteadyStateFramesAllocateNothingOnAnyThread) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Paths, FramePathAllocations,
-                         ::testing::Values(PathCase{2, 1}, PathCase{1, 4}),
+                         ::testing::Values(PathCase{2, 1, {}}, PathCase{1, 4, {}},
+                                           PathCase{1, 4, {4, 1, 3, 2}}),
                          [](const ::testing::TestParamInfo<PathCase>& info) {
                            return std::to_string(info.param.workers) + "_workers_max_batch_" +
-                                  std::to_string(info.param.max_batch);
+                                  std::to_string(info.param.max_batch) +
+                                  (info.param.sizes.empty() ? "" : "_changing_sizes");
                          });
 
 // A frame let go comes back cleared, with its buffers; a shared one when
