@@ -461,7 +461,12 @@ TEST_P(PipelineTest, QueuedStreamsAreSteppedTogetherWhenBatching) {
   if (GetParam() > 1) {
     EXPECT_GT(largest, 1) << "no two streams were stepped in one call";
   } else {
-    EXPECT_EQ(largest, 1);
+    // One call per frame. Two separate calls of the same length, to the ns,
+    // happen by chance (18 calls of a few µs' spread: about 1 run in 100
+    // here), three almost never; a path that batched would share one
+    // step time among many frames.
+    EXPECT_LE(largest, 2);
+    EXPECT_GE(frames_per_step.size(), ids.size() * 3 - 2);
   }
   for (const auto& id : ids) {
     ExpectProbsEqual(Reference(id, {0, 1, 2}), sink_.Of(id).back().action_probs());
