@@ -17,6 +17,7 @@ add_library(pn4d_train STATIC
   dataset.cc
   batch.cc
   class_weights.cc
+  smoothing.cc
   clip_head.cc
   weight_average.cc
   evaluate.cc

@@ -44,6 +44,7 @@ void FillTrainDefaults(TrainConfig* c) {
   if (o->beta1() == 0) o->set_beta1(0.9);
   if (o->beta2() == 0) o->set_beta2(0.999);
   auto* p = c->mutable_pretrain();
+  if (o->smoothing_tau() == 0) o->set_smoothing_tau(4.0);
   if (p->mask_ratio() == 0) p->set_mask_ratio(0.5);
   if (p->tube_length() == 0) p->set_tube_length(4);
   if (p->decoder_layers() == 0) p->set_decoder_layers(4);
@@ -67,6 +68,16 @@ Status ValidateTrainConfig(const TrainConfig& c) {
   if (!(o.beta2() > 0 && o.beta2() < 1)) return Bad("optim.beta2", "in (0, 1)", Str(o.beta2()));
   if (o.class_weight_power() < 0) {
     return Bad("optim.class_weight_power", ">= 0 (0 = unweighted)", Str(o.class_weight_power()));
+  }
+  if (!(o.smoothing_weight() >= 0)) {
+    return Bad("optim.smoothing_weight", ">= 0 (0 = off)", Str(o.smoothing_weight()));
+  }
+  if (!(o.smoothing_tau() >= 0)) {
+    return Bad("optim.smoothing_tau", ">= 0 (0 = 4)", Str(o.smoothing_tau()));
+  }
+  if (o.smoothing_weight() > 0 && c.task() != TrainConfig::TASK_ACTION_SEGMENTATION) {
+    return Bad("optim.smoothing_weight", "0 unless task is TASK_ACTION_SEGMENTATION",
+               Str(o.smoothing_weight()));
   }
   if (!(o.ema_decay() >= 0 && o.ema_decay() < 1)) {
     return Bad("optim.ema_decay", "in [0, 1) (0 = off)", Str(o.ema_decay()));

@@ -30,6 +30,7 @@
 #include "train/run_log.h"
 #include "train/runtime.h"
 #include "train/schedule.h"
+#include "train/smoothing.h"
 #include "train/weight_average.h"
 
 namespace pn4d::train {
@@ -150,13 +151,15 @@ double ClipGradNorm(const std::vector<at::Tensor>& params, double max_norm) {
 }
 
 // The supervised loss of a batch and the fraction of correct predictions.
-// `class_weights` (undefined = unweighted) weights the cross-entropy per class.
+// `class_weights` (undefined = unweighted) weights the cross-entropy per class;
+// action segmentation adds optim.smoothing_weight times the smoothing loss.
 at::Tensor SupervisedLoss(const Network& net, const Batch& batch, Task task,
-                          const at::Tensor& class_weights, double* accuracy) {
+                          const at::Tensor& class_weights, const proto::OptimConfig& optim,
+                          double* accuracy) {
   const bool points = task == proto::TrainConfig::TASK_SEMANTIC_SEGMENTATION;
   Network::Frames f = net.Extract(batch.points, true, points);
   at::Tensor h = net.Temporal(f.features);
-  at::Tensor logits, labels;
+  at::Tensor logits, labels, smoothing;
   if (task == proto::TrainConfig::TASK_ACTION_RECOGNITION) {
     logits = net.ActionRecLogits(h, false);
     labels = batch.clip_labels;
@@ -166,11 +169,15 @@ at::Tensor SupervisedLoss(const Network& net, const Batch& batch, Task task,
     labels = batch.point_labels.reshape({-1});
   } else {
     logits = net.ActionSegLogits(h);
+    if (optim.smoothing_weight() > 0) {
+      smoothing = optim.smoothing_weight() * SmoothingLoss(logits, optim.smoothing_tau());
+    }
     logits = logits.reshape({-1, logits.size(-1)});
     labels = batch.frame_labels.reshape({-1});
   }
   *accuracy = logits.detach().argmax(1).eq(labels).to(at::kDouble).mean().item<double>();
-  return at::cross_entropy_loss(logits, labels, class_weights);
+  at::Tensor loss = at::cross_entropy_loss(logits, labels, class_weights);
+  return smoothing.defined() ? loss + smoothing : loss;
 }
 
 std::string ReadFile(const std::string& path) {
@@ -491,7 +498,8 @@ void SetLearningRate(double lr, torch::optim::Optimizer* optimizer) {
 at::Tensor TrainingLoss(const TrainingRun& run, const Batch& batch, uint64_t step_seed,
                         double* accuracy) {
   if (!run.pretrain) {
-    return SupervisedLoss(*run.net, batch, run.task, run.class_weights, accuracy);
+    return SupervisedLoss(*run.net, batch, run.task, run.class_weights, run.config.optim(),
+                          accuracy);
   }
   const MaskedPretraining& pretraining = *run.pretraining;
   return pretraining.Loss(

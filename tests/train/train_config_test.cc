@@ -86,6 +86,13 @@ TEST(TrainConfigTest, BadAugmentationAndClassWeightsNameTheField) {
        "optim.class_weight_power"},
       {"data { synth4d { train_episodes: 4 val_episodes: 2 } } optim { ema_decay: 1 }",
        "optim.ema_decay"},
+      {"data { synth4d { train_episodes: 4 val_episodes: 2 } } optim { smoothing_weight: -0.1 }",
+       "optim.smoothing_weight"},
+      {"data { synth4d { train_episodes: 4 val_episodes: 2 } } optim { smoothing_tau: -1 }",
+       "optim.smoothing_tau"},
+      {"task: TASK_ACTION_RECOGNITION data { synth4d { train_episodes: 4 val_episodes: 2 } } "
+       "optim { smoothing_weight: 0.15 }",
+       "0 unless task is TASK_ACTION_SEGMENTATION"},
       {"data { synth4d { train_episodes: 4 val_episodes: 2 extra_train_episodes: -1 } }",
        "data.synth4d.extra_train_episodes"},
   };
