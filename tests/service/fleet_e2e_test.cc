@@ -124,9 +124,13 @@ class FleetE2E : public ::testing::Test {
            "<transport_id>udp</transport_id></userTransports>"
            "<useBuiltinTransports>false</useBuiltinTransports></rtps></participant>"
            "</profiles></dds>\n";
-    if (hosts_ && reliable_frames_) {
-      // Reliable frames: a frame the bridge dropped would be a loss no
-      // replica could prevent; these tests are about the fleet's protocol.
+    if (reliable_frames_) {
+      // Reliable frames: a frame the bridge dropped, or one that a replica
+      // stalled for 200 ms under a loaded CI could not take before its
+      // best-effort history overwrote it, would be a loss no replica could
+      // prevent (seen once on one loopback: 5 frames of a stream moving at
+      // a join). These tests are about the fleet's protocol; the partition
+      // tests send best effort, as robots do.
       co.frames_qos.set_reliable(true);
       co.frames_qos.set_depth(32);
     }
@@ -161,19 +165,20 @@ class FleetE2E : public ::testing::Test {
                     const std::string& config_extra = "") {
     const std::string dir = ::testing::TempDir();
     const std::string cfg = dir + "/fleet_" + std::to_string(domain_) + "_" + id + ".textproto";
-    std::ofstream(cfg)
-        << "service_id: \"" << id << "\"\nmodel: \"" << *model_path_ << "\"\ndomain_id: " << domain_
-        << "\npipeline { workers: 1 ring_capacity: 32 idle_timeout_ms: 60000 }"
-           "\ntelemetry_period_ms: 100"
-        << (ros_naming_ ? "\ntopics { ros_naming: true }" : "")
-        << (hosts_ ? "\ndds_profiles_file: \"" + profiles_ +
-                         "\"\ndds_participant_profile: \"hosts_udp\"" + "\ninitial_peers: \"" +
-                         kHostPeers + "\"" +
-                         (reliable_frames_ ? "\ninput_qos { reliable: true depth: 32 }" : "")
-                   : std::string())
-        << "\nfleet { enabled: true lease_ms: 1000 settle_ms: 1000 " << fleet_extra << " }\n"
-        << replica_extra_ << "\n"
-        << config_extra << "\n";
+    std::ofstream(cfg) << "service_id: \"" << id << "\"\nmodel: \"" << *model_path_
+                       << "\"\ndomain_id: " << domain_
+                       << "\npipeline { workers: 1 ring_capacity: 32 idle_timeout_ms: 60000 }"
+                          "\ntelemetry_period_ms: 100"
+                       << (ros_naming_ ? "\ntopics { ros_naming: true }" : "")
+                       << (hosts_ ? "\ndds_profiles_file: \"" + profiles_ +
+                                        "\"\ndds_participant_profile: \"hosts_udp\"" +
+                                        "\ninitial_peers: \"" + kHostPeers + "\""
+                                  : std::string())
+                       << (reliable_frames_ ? "\ninput_qos { reliable: true depth: 32 }" : "")
+                       << "\nfleet { enabled: true lease_ms: 1000 settle_ms: 1000 " << fleet_extra
+                       << " }\n"
+                       << replica_extra_ << "\n"
+                       << config_extra << "\n";
     const std::string log = dir + "/fleet_" + std::to_string(domain_) + "_" + id + ".log";
     if (hosts_) {
       // On the host (network namespace) named after the replica.
@@ -289,7 +294,7 @@ class FleetE2E : public ::testing::Test {
 
   bool ros_naming_ = false;      // FleetE2ERos
   bool hosts_ = false;           // FleetHostsE2E
-  bool reliable_frames_ = true;  // on hosts; FleetPartitionE2E: best effort, as robots send
+  bool reliable_frames_ = true;  // FleetPartitionE2E: best effort, as robots send
   int robot_lease_ms_ = 0;       // the robot's DDS lease; 0: Fast DDS's (and ROS 2's) 20 s
   std::string replica_extra_;    // top-level config fields of every replica (FleetE2EBf16)
   const Model* reference_model_ = model_;  // what the replicas compute
