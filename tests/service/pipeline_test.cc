@@ -462,9 +462,9 @@ TEST_P(PipelineTest, QueuedStreamsAreSteppedTogetherWhenBatching) {
     EXPECT_GT(largest, 1) << "no two streams were stepped in one call";
   } else {
     // One call per frame. Two separate calls of the same length, to the ns,
-    // happen by chance (18 calls of a few µs' spread: about 1 run in 100
-    // here), three almost never; a path that batched would share one
-    // step time among many frames.
+    // happen by chance (18 calls of a few µs' spread: 7 runs in 200 here,
+    // --gtest_repeat=200), three almost never; a path that batched would
+    // share one step time among many frames.
     EXPECT_LE(largest, 2);
     EXPECT_GE(frames_per_step.size(), ids.size() * 3 - 2);
   }
