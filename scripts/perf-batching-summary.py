@@ -1,12 +1,12 @@
 #!/usr/bin/env python3
 """Summary of scripts/perf-batching.sh: medians and ranges over the runs.
 
-Usage: perf-batching-summary.py OUT_DIR [P99_TARGET_MS]
-Reads OUT_DIR/run*/batch<B>[bf16]_arena<A>/{engine,engine_arena1,streams*,capacity}.json
+Usage: perf-batching-summary.py OUT_DIR [P99_TARGET_MS] [BASELINE]
+Reads OUT_DIR/run*/batch<B>[bf16]_arena<A>[_qos<Q>]/{engine,engine_arena1,streams*,capacity}.json
 and prints markdown: per configuration (pipeline.max_batch B, malloc arena
 setting A), the stream-count ramp (p99, drops, lost per step, the knee),
 the capacity, the engine alone and their ratio; then each configuration's
-ratios to the baseline (batch1_arena1: today's service) of the same run,
+ratios to the baseline (BASELINE, batch1_arena1: today's service) of the same run,
 with their median.
 """
 import glob
@@ -38,13 +38,17 @@ def main():
     target = float(sys.argv[2]) if len(sys.argv) > 2 else 25.0
     runs = sorted(glob.glob(os.path.join(out, "run*")), key=lambda p: int(re.sub(r"\D", "", os.path.basename(p))))
     def config_key(name):
-        m = re.match(r"batch(\d+)(bf16)?_arena(\w+)", name)
-        return ((int(m.group(1)), bool(m.group(2)), m.group(3) != "1", m.group(3)) if m
-                else (0, True, True, name))
+        m = re.match(r"batch(\d+)(bf16)?_arena([^_]+)(_qos\w+)?$", name)
+        return ((int(m.group(1)), bool(m.group(2)), m.group(3) != "1", m.group(3), m.group(4) or "")
+                if m else (0, True, True, name, ""))
+
+    def one_arena(name):
+        m = re.match(r"batch\d+(?:bf16)?_arena([^_]+)", name)
+        return bool(m) and m.group(1) == "1"
 
     modes = sorted({os.path.basename(p) for r in runs for p in glob.glob(os.path.join(r, "batch*"))},
                    key=config_key)
-    baseline = "batch1_arena1"
+    baseline = sys.argv[3] if len(sys.argv) > 3 else "batch1_arena1"
     data = {}  # (run, config) -> dict
     for r in runs:
         for b in modes:
@@ -116,7 +120,7 @@ def main():
         caps = [data[(r, b)]["capacity"] for r in runs]
         engs = [data[(r, b)]["engine"] for r in runs]
         engs1 = [data[(r, b)]["engine_arena1"] for r in runs]
-        same = engs1 if b.endswith("arena1") else engs  # the engine with the service's arenas
+        same = engs1 if one_arena(b) else engs  # the engine with the service's arenas
         eff = [100.0 * c / e for c, e in zip(caps, same) if c and e]
         arena = [a / e for a, e in zip(engs1, engs) if a and e]
         print("\nknee (most streams at 10 Hz passing, per run): %s" % ", ".join(map(str, knees)))

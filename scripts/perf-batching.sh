@@ -21,6 +21,10 @@
 # PHASES ("engine streams capacity cpu") picks the phases to run.
 # A mode may end in "bf16" ("8bf16": max_batch 8 with both the service and
 # the engine alone in bf16, docs/design/precision.md).
+# QOS ("pn4d") is a third axis: "pn4d" runs config/serve.textproto as it is;
+# "nackN" sets labels_qos.nack_suppression_us to N (nack0: Fast DDS's own
+# timing, docs/topics.md "Reliability timing"). BASELINE names the
+# configuration the same-run ratios divide by (batch1_arena1).
 # Ends with scripts/perf-batching-summary.py: medians and ranges over the
 # runs, and the same-run ratios batched / unbatched.
 # Runs inside a private network namespace (re-executes itself under
@@ -40,13 +44,17 @@ if [ -z "${PN4D_IN_NETNS:-}" ]; then
   PN4D_IN_NETNS=1 exec scripts/netns-exec.sh env PN4D_IN_NETNS=1 RUNS="${RUNS:-}" \
     MODES="${MODES:-}" ARENAS="${ARENAS:-}" STEP_S="${STEP_S:-}" STREAMS="${STREAMS:-}" \
     P99_TARGET_MS="${P99_TARGET_MS:-}" CPU_STREAMS="${CPU_STREAMS:-}" PHASES="${PHASES:-}" \
+    QOS="${QOS:-}" BASELINE="${BASELINE:-}" \
     "$0" "$build" "$out"
 fi
 runs=${RUNS:-3}
 modes=(${MODES:-1 8})
 arenas=(${ARENAS:-1})
+qoses=(${QOS:-pn4d})
 configs=()
-for b in "${modes[@]}"; do for a in "${arenas[@]}"; do configs+=("$b:$a"); done; done
+for b in "${modes[@]}"; do for a in "${arenas[@]}"; do for q in "${qoses[@]}"; do
+  configs+=("$b:$a:$q")
+done; done; done
 step_s=${STEP_S:-5}
 streams=(${STREAMS:-8 16 32 64 128 256})
 target=${P99_TARGET_MS:-25}
@@ -71,12 +79,24 @@ for run in $(seq 1 "$runs"); do
   order=("${configs[@]}")
   if (( run % 2 == 0 )); then order=($(printf '%s\n' "${configs[@]}" | tac)); fi
   for config in "${order[@]}"; do
-    batch=${config%%:*}
-    arena=${config##*:}
+    IFS=: read -r batch arena qos <<< "$config"
     precision=fp32
     if [[ "$batch" == *bf16 ]]; then precision=bf16; fi
     n_batch=${batch%bf16}
     dir="$out/run$run/batch${batch}_arena$arena"
+    serve_config=config/serve.textproto
+    case $qos in
+      pn4d) ;;
+      nack[0-9]*)
+        dir="${dir}_qos$qos"
+        serve_config="$out/serve_$qos.textproto"
+        sed -E "s/^(labels_qos \{.*)\}/\1nack_suppression_us: ${qos#nack} }/" config/serve.textproto \
+          > "$serve_config"
+        grep -q "nack_suppression_us: ${qos#nack} }" "$serve_config" ||
+          { echo "perf-batching.sh: no labels_qos line in config/serve.textproto to set" >&2; exit 2; }
+        ;;
+      *) echo "perf-batching.sh: QOS: '$qos' is neither pn4d nor nackN" >&2; exit 2 ;;
+    esac
     mkdir -p "$dir"
     # pn4d-serve keeps one arena unless MALLOC_ARENA_MAX is set (common/process_memory.cc).
     if [ "$arena" = default ]; then arena_env=(env MALLOC_ARENA_MAX=8); else arena_env=(env); fi
@@ -90,7 +110,7 @@ for run in $(seq 1 "$runs"); do
         > "$dir/engine_arena1.md"
     fi
     log "run $run, max_batch $batch, arena $arena: pn4d-serve"
-    "${arena_env[@]}" "$bin/pn4d-serve" -c config/serve.textproto -m "$out/small.pn4d" --domain "$domain" \
+    "${arena_env[@]}" "$bin/pn4d-serve" -c "$serve_config" -m "$out/small.pn4d" --domain "$domain" \
       --workers 2 --max-sessions 320 --idle-timeout-ms 2000 --max-batch "$n_batch" \
       --precision "$precision" --log-level warn > "$dir/serve.log" 2>&1 &
     serve=$!
@@ -124,4 +144,4 @@ for run in $(seq 1 "$runs"); do
   done
 done
 echo "load average at end: $(cut -d' ' -f1-3 /proc/loadavg)" >> "$out/machine.txt"
-python3 scripts/perf-batching-summary.py "$out" "$target" | tee "$out/summary.md"
+python3 scripts/perf-batching-summary.py "$out" "$target" "${BASELINE:-batch1_arena1}" | tee "$out/summary.md"

@@ -67,6 +67,12 @@ Status ValidateQos(const proto::DdsQos& qos, const std::string& field) {
     return Status::InvalidArgument(field + ".depth: " + std::to_string(qos.depth()) +
                                    ", expected 1..10000");
   }
+  if (qos.has_nack_suppression_us() &&
+      (qos.nack_suppression_us() < 0 || qos.nack_suppression_us() > 1000000)) {
+    return Status::InvalidArgument(
+        field + ".nack_suppression_us: " + std::to_string(qos.nack_suppression_us()) +
+        ", expected 0..1000000 (microseconds)");
+  }
   return Status::Ok();
 }
 
@@ -77,6 +83,12 @@ dds::DataWriterQos WriterQos(const proto::DdsQos& q, int max_instances) {
   // Synchronous: the sample is on the transport when write returns, so a
   // keep-last history never overwrites a sample that was not yet sent.
   qos.publish_mode().kind = dds::SYNCHRONOUS_PUBLISH_MODE;
+  if (q.reliable()) {
+    const int us =
+        q.has_nack_suppression_us() ? q.nack_suppression_us() : kDefaultNackSuppressionUs;
+    qos.reliable_writer_qos().times.nackSupressionDuration =
+        eprosima::fastrtps::Duration_t(us / 1000000, static_cast<uint32_t>(us % 1000000) * 1000u);
+  }
   return qos;
 }
 

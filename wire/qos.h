@@ -21,7 +21,17 @@ proto::DdsQos DefaultTelemetryQos();
 // Batch request and reply: reliable, keep last 8.
 proto::DdsQos DefaultBatchQos();
 
-// depth >= 1; `field` names the config field in the message.
+// A reliable writer's nack suppression when its DdsQos leaves it unset
+// (docs/topics.md, "Reliability timing"). Fast DDS's own default of 0
+// fires a timer on every write: its event thread wakes and takes the
+// writer's mutex while the writing worker still holds or wants it. 5 ms
+// fires it at most once per 5 ms per matched reader. A resend request
+// that arrives inside the window is ignored, and the reader asks again at
+// the writer's next heartbeat.
+inline constexpr int kDefaultNackSuppressionUs = 5000;
+
+// depth 1..10000, nack_suppression_us 0..1000000; `field` names the config
+// field in the message.
 Status ValidateQos(const proto::DdsQos& qos, const std::string& field);
 
 // `max_instances` bounds the keyed instances (streams) an endpoint tracks;

@@ -9,9 +9,11 @@
 #include <gtest/gtest.h>
 
 #include <fastrtps/xmlparser/XMLProfileManager.h>
+#include <unistd.h>
 #include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <fastdds/dds/domain/DomainParticipant.hpp>
 #include <fastdds/dds/publisher/DataWriter.hpp>
 #include <fastdds/dds/publisher/Publisher.hpp>
@@ -22,9 +24,13 @@
 #include <fastdds/dds/topic/Topic.hpp>
 #include <functional>
 #include <future>
+#include <map>
 #include <memory>
+#include <mutex>
+#include <set>
 #include <string>
 #include <thread>
+#include <utility>
 
 #include "pn4d_labels.h"
 #include "tests/service/serve_process.h"
@@ -87,22 +93,60 @@ class Subscriber : public dds::DataReaderListener {
     msg::FrameLabels label;
     dds::SampleInfo info;
     while (reader->take_next_sample(&label, &info) == ReturnCode_t::RETCODE_OK) {
-      if (info.valid_data) labels_.fetch_add(1);
+      if (!info.valid_data) continue;
+      labels_.fetch_add(1);
+      Record(label);
     }
   }
   int labels() const { return labels_.load(); }
+  // True once this reader has matched `n` writers (each side of a match
+  // learns of it on its own).
+  bool WaitMatched(int n) const {
+    for (int i = 0; i < 1000; ++i) {
+      dds::SubscriptionMatchedStatus status;
+      reader_->get_subscription_matched_status(status);
+      if (status.current_count == n) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return false;
+  }
+  // Each distinct (stream, seq) taken, and how many arrived out of order
+  // within their stream.
+  std::set<std::pair<std::string, uint64_t>> distinct() const {
+    std::lock_guard lock(mu_);
+    return distinct_;
+  }
+  int out_of_order() const {
+    std::lock_guard lock(mu_);
+    return out_of_order_;
+  }
 
  private:
+  void Record(const msg::FrameLabels& label) {
+    std::lock_guard lock(mu_);
+    auto [it, fresh] = last_seq_.emplace(label.stream_id(), label.seq());
+    if (!fresh) {
+      if (label.seq() <= it->second) ++out_of_order_;
+      it->second = label.seq();
+    }
+    distinct_.emplace(label.stream_id(), label.seq());
+  }
+
   Peer peer_;
   dds::DataReader* reader_ = nullptr;
   std::atomic<int> labels_{0};
+  mutable std::mutex mu_;
+  std::map<std::string, uint64_t> last_seq_;
+  std::set<std::pair<std::string, uint64_t>> distinct_;
+  int out_of_order_ = 0;
 };
 
 // A labels writer as the service makes it: room for kInstances streams, a
 // 20 ms heartbeat (dds_service.cc).
-dds::DataWriter* LabelsWriter(const Peer& peer) {
+dds::DataWriter* LabelsWriter(const Peer& peer,
+                              const proto::DdsQos& labels_qos = wire::DefaultLabelsQos()) {
   dds::Publisher* pub = peer.participant->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
-  dds::DataWriterQos qos = wire::WriterQos(wire::DefaultLabelsQos(), kInstances);
+  dds::DataWriterQos qos = wire::WriterQos(labels_qos, kInstances);
   qos.reliable_writer_qos().times.heartbeatPeriod = eprosima::fastrtps::Duration_t(0, 20'000'000);
   return pub->create_datawriter(peer.topic, qos);
 }
@@ -311,6 +355,84 @@ TEST_P(InstanceReleaserDds, AReaderThatDoesNotAnswerHoldsTheWritesAtMostAFewPerc
 
 INSTANTIATE_TEST_SUITE_P(Transports, InstanceReleaserDds,
                          ::testing::Values("pn4d_udp", "pn4d_default"));
+
+// Drops `percent` of the UDP datagrams that arrive on loopback, for as
+// long as it lives: discovery, samples, heartbeats and acknowledgements
+// alike. The test's network namespace is its own (netns-exec.sh).
+class LoopbackLoss {
+ public:
+  explicit LoopbackLoss(int percent) {
+    rule_ = "INPUT -i lo -p udp -m statistic --mode random --probability 0." +
+            std::to_string(percent / 10) + std::to_string(percent % 10) + " -j DROP";
+    ok_ = std::system(("iptables -A " + rule_ + " 2>/dev/null").c_str()) == 0;
+  }
+  ~LoopbackLoss() {
+    if (ok_) (void)std::system(("iptables -D " + rule_ + " 2>/dev/null").c_str());
+  }
+  bool ok() const { return ok_; }
+  // Datagrams the rule has dropped so far.
+  long dropped() const {
+    FILE* f =
+        popen("iptables -L INPUT -v -n -x 2>/dev/null | awk '$3 == \"DROP\" {print $1}'", "r");
+    if (f == nullptr) return -1;
+    long n = -1;
+    if (std::fscanf(f, "%ld", &n) != 1) n = -1;
+    pclose(f);
+    return n;
+  }
+
+ private:
+  std::string rule_;
+  bool ok_ = false;
+};
+
+// The labels writer's nack suppression (wire::kDefaultNackSuppressionUs)
+// ignores a resend request that comes within 5 ms of the sample; the
+// reader asks again at the next heartbeat (20 ms). Through 20% loss each
+// way, over UDP, every label of 8 streams at 50 Hz each still arrives, in
+// order, before keep-last 32 overwrites it (640 ms per stream). A
+// suppression longer than that window (1 s) would lose labels here.
+TEST(ReliableLabels, EveryLabelArrivesThroughTwentyPercentLossWithTheDefaultNackSuppression) {
+  if (geteuid() != 0) GTEST_SKIP() << "needs root, for iptables in the test's network namespace";
+  const char* profile = "pn4d_loopback";  // UDP only: the loss applies to every message
+  Peer peer(profile);
+  dds::DataWriter* writer = LabelsWriter(peer);
+  ASSERT_NE(writer, nullptr);
+  dds::DataWriterQos qos;
+  writer->get_qos(qos);
+  ASSERT_EQ(qos.reliable_writer_qos().times.nackSupressionDuration,
+            eprosima::fastrtps::Duration_t(
+                wire::kDefaultNackSuppressionUs / 1000000,
+                static_cast<uint32_t>(wire::kDefaultNackSuppressionUs % 1000000) * 1000u));
+  Subscriber subscriber(profile);
+  // Matched on both sides before the loss starts: a label the reader gets
+  // before it knows the writer is dropped, and through the loss its
+  // discovery of the writer could take longer than keep-last 32 lasts.
+  ASSERT_TRUE(WaitMatched(writer, 1));
+  ASSERT_TRUE(subscriber.WaitMatched(1));
+  LoopbackLoss loss(20);
+  ASSERT_TRUE(loss.ok()) << "iptables could not add the loss rule";
+
+  constexpr int kStreams = 8, kLabels = 150;
+  for (int k = 0; k < kLabels; ++k) {
+    for (int i = 0; i < kStreams; ++i) {
+      msg::FrameLabels label;
+      label.stream_id("lossy-" + std::to_string(i));
+      label.seq(static_cast<uint64_t>(k));
+      ASSERT_EQ(writer->write(&label), true);
+      std::this_thread::sleep_for(std::chrono::microseconds(2500));  // 400 labels/s in all
+    }
+  }
+  for (int i = 0; i < 1000 && subscriber.distinct().size() < size_t{kStreams * kLabels}; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  const long dropped = loss.dropped();
+  std::printf("datagrams dropped: %ld\n", dropped);
+  EXPECT_GT(dropped, 100) << "the loss rule dropped too little to test anything";
+  EXPECT_EQ(subscriber.distinct().size(), size_t{kStreams * kLabels});
+  EXPECT_EQ(subscriber.labels(), kStreams * kLabels) << "a label arrived twice";
+  EXPECT_EQ(subscriber.out_of_order(), 0);
+}
 
 // The contention counters measure whether the workers queue on the one
 // writer: a write that finds another in progress waits for it, and is

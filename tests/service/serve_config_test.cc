@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include "wire/qos.h"
+
 namespace pn4d::service {
 namespace {
 
@@ -118,6 +120,43 @@ TEST(ServeConfig, QosDepthZeroIsRefused) {
   const Status st = ParseFillValidate("model: \"m\" labels_qos { reliable: true }", &c);
   ASSERT_FALSE(st.ok());
   EXPECT_NE(st.message().find("labels_qos.depth"), std::string::npos) << st.message();
+}
+
+TEST(ServeConfig, NackSuppressionOutOfRangeIsRefusedWithItsUnit) {
+  proto::ServeConfig c;
+  const Status st = ParseFillValidate(
+      "model: \"m\" labels_qos { reliable: true depth: 32 nack_suppression_us: -1 }", &c);
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("labels_qos.nack_suppression_us: -1"), std::string::npos)
+      << st.message();
+  EXPECT_NE(st.message().find("microseconds"), std::string::npos) << st.message();
+}
+
+// Unset, a reliable writer suppresses resend requests for
+// kDefaultNackSuppressionUs; 0, given, is Fast DDS's own timing and is kept.
+TEST(ServeConfig, ReliableWritersTakeTheNackSuppressionGivenOrTheDefault) {
+  const auto nack_ns = [](const proto::DdsQos& q) {
+    return static_cast<int64_t>(
+        wire::WriterQos(q, 16).reliable_writer_qos().times.nackSupressionDuration.to_ns());
+  };
+  proto::ServeConfig c;
+  ASSERT_TRUE(ParseFillValidate("model: \"m\"", &c).ok());
+  EXPECT_EQ(nack_ns(c.labels_qos()), int64_t{wire::kDefaultNackSuppressionUs} * 1000);
+  EXPECT_EQ(nack_ns(c.telemetry_qos()), int64_t{wire::kDefaultNackSuppressionUs} * 1000);
+  ASSERT_TRUE(ParseFillValidate("model: \"m\" labels_qos { reliable: true depth: 32 "
+                                "nack_suppression_us: 0 }",
+                                &c)
+                  .ok());
+  EXPECT_EQ(nack_ns(c.labels_qos()), 0);
+  EXPECT_FALSE(ParseFillValidate("model: \"m\" labels_qos { reliable: true depth: 32 "
+                                 "nack_suppression_us: 1500000 }",
+                                 &c)
+                   .ok());
+  ASSERT_TRUE(ParseFillValidate("model: \"m\" labels_qos { reliable: true depth: 32 "
+                                "nack_suppression_us: 250 }",
+                                &c)
+                  .ok());
+  EXPECT_EQ(nack_ns(c.labels_qos()), 250'000);
 }
 
 TEST(ServeConfig, ProfilesFileNeedsAProfileName) {
