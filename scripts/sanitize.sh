@@ -35,7 +35,8 @@ if command -v ccache >/dev/null; then launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=cc
 asan_unit=(common_unit_test engine_tests datasets_metrics_test datasets_raycast_test
   datasets_synth4d_test datasets_hoi4d_h5_test datasets_recording_test datasets_augment_test
   service_unit_test fleet_unit_test clients_unit_test)
-asan_netns=(serve_e2e_test hostile_input_e2e_test fleet_e2e_test cyclone_interop_test)
+asan_netns=(serve_e2e_test hostile_input_e2e_test fleet_e2e_test cyclone_interop_test
+  instance_releaser_test)
 # The pipeline's threads (service_unit_test holds the pipeline and batch
 # tests, fleet_unit_test the hand-over) and the daemon end to end.
 tsan_unit=(service_unit_test fleet_unit_test)

@@ -132,13 +132,16 @@ class Subscriber : public dds::DataReaderListener {
     distinct_.emplace(label.stream_id(), label.seq());
   }
 
-  Peer peer_;
-  dds::DataReader* reader_ = nullptr;
+  // Declared before peer_: the participant goes first, and a callback in
+  // flight while it is deleted still finds them (set_listener(nullptr)
+  // does not wait for one).
   std::atomic<int> labels_{0};
   mutable std::mutex mu_;
   std::map<std::string, uint64_t> last_seq_;
   std::set<std::pair<std::string, uint64_t>> distinct_;
   int out_of_order_ = 0;
+  Peer peer_;
+  dds::DataReader* reader_ = nullptr;
 };
 
 // A labels writer as the service makes it: room for kInstances streams, a
