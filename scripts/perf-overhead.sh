@@ -22,6 +22,9 @@
 #   fifo    SCHED_FIFO (chrt -f 10): the client gets a core the moment a
 #           label arrives, as a subscriber on its own machine would, and as
 #           the DDS round-trip baseline's two idle processes do.
+# QOS ("pn4d"): "pn4d" runs config/serve.textproto as it is; "nackN" sets
+# labels_qos.nack_suppression_us to N (docs/topics.md, "Reliability
+# timing"), each in every run, their order reversed every other run.
 set -euo pipefail
 build=${1:-build}
 out=${2:-$build/perf-results/overhead-$(date -u +%Y%m%dT%H%M%SZ)}
@@ -31,12 +34,13 @@ for b in pn4d pn4d-serve pn4d-bench-dds; do
 done
 if [ -z "${PN4D_IN_NETNS:-}" ]; then
   PN4D_IN_NETNS=1 exec scripts/netns-exec.sh env PN4D_IN_NETNS=1 RUNS="${RUNS:-}" \
-    STEP_S="${STEP_S:-}" LOADGEN_NICE="${LOADGEN_NICE:-}" CLIENTS="${CLIENTS:-}" HALF_FPS_FP32="${HALF_FPS_FP32:-}" HALF_FPS_BF16="${HALF_FPS_BF16:-}" \
+    STEP_S="${STEP_S:-}" LOADGEN_NICE="${LOADGEN_NICE:-}" CLIENTS="${CLIENTS:-}" QOS="${QOS:-}" HALF_FPS_FP32="${HALF_FPS_FP32:-}" HALF_FPS_BF16="${HALF_FPS_BF16:-}" \
     "$0" "$build" "$out"
 fi
 runs=${RUNS:-3}
 step_s=${STEP_S:-10}
 read -r -a clients <<< "${CLIENTS:-shared fifo}"
+read -r -a qoses <<< "${QOS:-pn4d}"
 declare -A half=([fp32]=${HALF_FPS_FP32:-504} [bf16]=${HALF_FPS_BF16:-833})
 domain=$(( 120 + $$ % 30 ))
 mkdir -p "$out"
@@ -46,6 +50,18 @@ mkdir -p "$out"
   echo "clients: ${clients[*]}"
 } > "$out/machine.txt"
 "$bin/pn4d" init-model --preset small --seed 1 --out "$out/small.pn4d" >/dev/null
+for q in "${qoses[@]}"; do
+  case $q in
+    pn4d) cp config/serve.textproto "$out/serve_$q.textproto" ;;
+    nack[0-9]*)
+      sed -E "s/^(labels_qos \{.*)\}/\1nack_suppression_us: ${q#nack} }/" config/serve.textproto \
+        > "$out/serve_$q.textproto"
+      grep -q "nack_suppression_us: ${q#nack} }" "$out/serve_$q.textproto" ||
+        { echo "perf-overhead.sh: no labels_qos line in config/serve.textproto to set" >&2; exit 2; }
+      ;;
+    *) echo "perf-overhead.sh: QOS: '$q' is neither pn4d nor nackN" >&2; exit 2 ;;
+  esac
+done
 serve=
 trap '[ -n "$serve" ] && kill -INT $serve 2>/dev/null; wait 2>/dev/null || true' EXIT
 for run in $(seq 1 "$runs"); do
@@ -54,15 +70,18 @@ for run in $(seq 1 "$runs"); do
   dir="$out/run$run"
   mkdir -p "$dir"
   for p in "${order[@]}"; do
+    qorder=("${qoses[@]}")
+    if (( run % 2 == 0 )); then qorder=($(printf '%s\n' "${qoses[@]}" | tac)); fi
+    for q in "${qorder[@]}"; do
     for c in "${clients[@]}"; do
       case $c in
         shared) sched=() ;;
         fifo) sched=(chrt -f 10) ;;
         *) echo "perf-overhead.sh: CLIENTS: '$c' is neither shared nor fifo" >&2; exit 2 ;;
       esac
-      key=$p; [ "$c" = shared ] || key=$p-$c
-      echo "== run $run, $p, $c client: 8 streams at ${half[$p]} frames/s" >&2
-      "$bin/pn4d-serve" -c config/serve.textproto -m "$out/small.pn4d" --domain "$domain" \
+      key=$p; [ "$c" = shared ] || key=$key-$c; [ "$q" = pn4d ] || key=$key-$q
+      echo "== run $run, $p, $c client, QoS $q: 8 streams at ${half[$p]} frames/s" >&2
+      "$bin/pn4d-serve" -c "$out/serve_$q.textproto" -m "$out/small.pn4d" --domain "$domain" \
         --workers 2 --max-batch 1 --precision "$p" --log-level warn > "$dir/serve_$key.log" 2>&1 &
       serve=$!
       rate=$(python3 -c "print(${half[$p]} / 8)")
@@ -70,15 +89,17 @@ for run in $(seq 1 "$runs"); do
         --duration "$step_s" --stream-prefix "o$run-$key-" --json "$dir/half_$key.json" > "$dir/half_$key.md" 2>/dev/null || true
       kill -INT $serve; wait $serve || true; serve=
     done
+    done
   done
   "$bin/pn4d-bench-dds" --points 1024 --reps 2000 --domain "$domain" \
     --json "$dir/dds.json" > "$dir/dds.md" 2>/dev/null || true
 done
 echo "load average at end: $(cut -d' ' -f1-3 /proc/loadavg)" >> "$out/machine.txt"
-python3 - "$out" "$runs" "${clients[*]}" <<'EOF' | tee "$out/summary.md"
+python3 - "$out" "$runs" "${clients[*]}" "${qoses[*]}" <<'EOF' | tee "$out/summary.md"
 import json, os, statistics, sys
 out, runs = sys.argv[1], int(sys.argv[2])
-keys = [p + ("" if c == "shared" else "-" + c) for p in ("fp32", "bf16") for c in sys.argv[3].split()]
+keys = [p + ("" if c == "shared" else "-" + c) + ("" if q == "pn4d" else "-" + q)
+        for p in ("fp32", "bf16") for q in sys.argv[4].split() for c in sys.argv[3].split()]
 def load(p):
     try:
         return json.load(open(p))
