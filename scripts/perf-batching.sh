@@ -47,6 +47,7 @@ if [ -z "${PN4D_IN_NETNS:-}" ]; then
     QOS="${QOS:-}" BASELINE="${BASELINE:-}" \
     "$0" "$build" "$out"
 fi
+source scripts/lib/serve-qos.bash
 runs=${RUNS:-3}
 modes=(${MODES:-1 8})
 arenas=(${ARENAS:-1})
@@ -84,19 +85,9 @@ for run in $(seq 1 "$runs"); do
     if [[ "$batch" == *bf16 ]]; then precision=bf16; fi
     n_batch=${batch%bf16}
     dir="$out/run$run/batch${batch}_arena$arena"
-    serve_config=config/serve.textproto
-    case $qos in
-      pn4d) ;;
-      nack[0-9]*)
-        dir="${dir}_qos$qos"
-        serve_config="$out/serve_$qos.textproto"
-        sed -E "s/^(labels_qos \{.*)\}/\1nack_suppression_us: ${qos#nack} }/" config/serve.textproto \
-          > "$serve_config"
-        grep -q "nack_suppression_us: ${qos#nack} }" "$serve_config" ||
-          { echo "perf-batching.sh: no labels_qos line in config/serve.textproto to set" >&2; exit 2; }
-        ;;
-      *) echo "perf-batching.sh: QOS: '$qos' is neither pn4d nor nackN" >&2; exit 2 ;;
-    esac
+    serve_config="$out/serve_$qos.textproto"
+    [ "$qos" = pn4d ] || dir="${dir}_qos$qos"
+    serve_config_for_qos "$qos" "$serve_config" || exit 2
     mkdir -p "$dir"
     # pn4d-serve keeps one arena unless MALLOC_ARENA_MAX is set (common/process_memory.cc).
     if [ "$arena" = default ]; then arena_env=(env MALLOC_ARENA_MAX=8); else arena_env=(env); fi

@@ -37,6 +37,7 @@ if [ -z "${PN4D_IN_NETNS:-}" ]; then
     STEP_S="${STEP_S:-}" LOADGEN_NICE="${LOADGEN_NICE:-}" CLIENTS="${CLIENTS:-}" QOS="${QOS:-}" HALF_FPS_FP32="${HALF_FPS_FP32:-}" HALF_FPS_BF16="${HALF_FPS_BF16:-}" \
     "$0" "$build" "$out"
 fi
+source scripts/lib/serve-qos.bash
 runs=${RUNS:-3}
 step_s=${STEP_S:-10}
 read -r -a clients <<< "${CLIENTS:-shared fifo}"
@@ -50,18 +51,7 @@ mkdir -p "$out"
   echo "clients: ${clients[*]}"
 } > "$out/machine.txt"
 "$bin/pn4d" init-model --preset small --seed 1 --out "$out/small.pn4d" >/dev/null
-for q in "${qoses[@]}"; do
-  case $q in
-    pn4d) cp config/serve.textproto "$out/serve_$q.textproto" ;;
-    nack[0-9]*)
-      sed -E "s/^(labels_qos \{.*)\}/\1nack_suppression_us: ${q#nack} }/" config/serve.textproto \
-        > "$out/serve_$q.textproto"
-      grep -q "nack_suppression_us: ${q#nack} }" "$out/serve_$q.textproto" ||
-        { echo "perf-overhead.sh: no labels_qos line in config/serve.textproto to set" >&2; exit 2; }
-      ;;
-    *) echo "perf-overhead.sh: QOS: '$q' is neither pn4d nor nackN" >&2; exit 2 ;;
-  esac
-done
+for q in "${qoses[@]}"; do serve_config_for_qos "$q" "$out/serve_$q.textproto" || exit 2; done
 serve=
 trap '[ -n "$serve" ] && kill -INT $serve 2>/dev/null; wait 2>/dev/null || true' EXIT
 for run in $(seq 1 "$runs"); do

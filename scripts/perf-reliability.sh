@@ -31,6 +31,7 @@ if [ -z "${PN4D_IN_NETNS:-}" ]; then
     PRECISIONS="${PRECISIONS:-}" LOADS="${LOADS:-}" QOS="${QOS:-}" STEP_S="${STEP_S:-}" \
     "$0" "$build" "$out"
 fi
+source scripts/lib/serve-qos.bash
 runs=${RUNS:-3}
 read -r -a precisions <<< "${PRECISIONS:-bf16 fp32}"
 read -r -a loads <<< "${LOADS:-64x10 64x20}"
@@ -46,18 +47,7 @@ mkdir -p "$out"
   echo "load average at start: $(cut -d' ' -f1-3 /proc/loadavg)"
 } > "$out/machine.txt"
 "$bin/pn4d" init-model --preset small --seed 1 --out "$out/small.pn4d" >/dev/null
-for q in "${qoses[@]}"; do
-  case $q in
-    pn4d) cp config/serve.textproto "$out/serve_$q.textproto" ;;
-    nack[0-9]*)
-      sed -E "s/^(labels_qos \{.*)\}/\1nack_suppression_us: ${q#nack} }/" config/serve.textproto \
-        > "$out/serve_$q.textproto"
-      grep -q "nack_suppression_us: ${q#nack} }" "$out/serve_$q.textproto" ||
-        { echo "perf-reliability.sh: no labels_qos line in config/serve.textproto to set" >&2; exit 2; }
-      ;;
-    *) echo "perf-reliability.sh: QOS: '$q' is neither pn4d nor nackN" >&2; exit 2 ;;
-  esac
-done
+for q in "${qoses[@]}"; do serve_config_for_qos "$q" "$out/serve_$q.textproto" || exit 2; done
 # Sums over the threads of process $1: "voluntary involuntary".
 switches() {
   cat /proc/"$1"/task/*/status 2>/dev/null |

@@ -1,0 +1,24 @@
+# serve_config_for_qos QOS FILE (sourced by scripts/perf-batching.sh,
+# perf-overhead.sh and perf-reliability.sh): writes to FILE the pn4d-serve
+# config to run for the QoS variant QOS: "pn4d" is config/serve.textproto as
+# it is; "nackN" is the same with labels_qos.nack_suppression_us N (nack0:
+# Fast DDS's own timing, docs/topics.md "Reliability timing"). Run from the
+# repository root. Returns 2, with a message, for another QOS or a config
+# without a labels_qos line to set.
+serve_config_for_qos() {
+  local qos="$1" file="$2"
+  case $qos in
+    pn4d) cp config/serve.textproto "$file" ;;
+    nack[0-9]*)
+      sed -E "s/^(labels_qos \{.*)\}/\1nack_suppression_us: ${qos#nack} }/" config/serve.textproto >"$file"
+      grep -q "nack_suppression_us: ${qos#nack} }" "$file" || {
+        echo "serve_config_for_qos: no labels_qos line in config/serve.textproto to set" >&2
+        return 2
+      }
+      ;;
+    *)
+      echo "serve_config_for_qos: QOS '$qos' is neither pn4d nor nackN" >&2
+      return 2
+      ;;
+  esac
+}
