@@ -21,14 +21,14 @@ proto::DdsQos DefaultTelemetryQos();
 // Batch request and reply: reliable, keep last 8.
 proto::DdsQos DefaultBatchQos();
 
-// A reliable writer's nack suppression when its DdsQos leaves it unset
-// (docs/topics.md, "Reliability timing"). Fast DDS's own default of 0
-// fires a timer on every write: its event thread wakes and takes the
-// writer's mutex while the writing worker still holds or wants it. 5 ms
-// fires it at most once per 5 ms per matched reader. A resend request
-// that arrives inside the window is ignored, and the reader asks again at
-// the writer's next heartbeat.
-inline constexpr int kDefaultNackSuppressionUs = 5000;
+// A reliable writer's nack suppression when its DdsQos leaves it unset:
+// 0, Fast DDS's own (docs/topics.md, "Reliability timing"). 0 fires a
+// timer on every write: the event thread wakes and takes the writer's
+// mutex. 5000 (opt-in) fires it at most once per 5 ms per matched reader,
+// for fewer wake-ups; it is not the default because security_e2e_test
+// crashed (free(): invalid pointer) and once missed a refusal in 2 of 3
+// CI runs with it, not root-caused.
+inline constexpr int kDefaultNackSuppressionUs = 0;
 
 // depth 1..10000, nack_suppression_us 0..1000000; `field` names the config
 // field in the message.

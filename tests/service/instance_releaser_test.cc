@@ -389,24 +389,25 @@ class LoopbackLoss {
   bool ok_ = false;
 };
 
-// The labels writer's nack suppression (wire::kDefaultNackSuppressionUs)
-// ignores a resend request that comes within 5 ms of the sample; the
-// reader asks again at the next heartbeat (20 ms). Through 20% loss each
-// way, over UDP, every label of 8 streams at 50 Hz each still arrives, in
-// order, before keep-last 32 overwrites it (640 ms per stream). A
-// suppression longer than that window (1 s) would lose labels here.
-TEST(ReliableLabels, EveryLabelArrivesThroughTwentyPercentLossWithTheDefaultNackSuppression) {
+// The labels writer with the opt-in nack suppression of 5 ms
+// (docs/topics.md, "Reliability timing") ignores a resend request that
+// comes within 5 ms of the sample; the reader asks again at the next
+// heartbeat (20 ms). Through 20% loss each way, over UDP, every label of 8
+// streams at 50 Hz each still arrives, in order, before keep-last 32
+// overwrites it (640 ms per stream). A suppression longer than that window
+// (1 s) would lose labels here.
+TEST(ReliableLabels, EveryLabelArrivesThroughTwentyPercentLossWithAFiveMsNackSuppression) {
   if (geteuid() != 0) GTEST_SKIP() << "needs root, for iptables in the test's network namespace";
   const char* profile = "pn4d_loopback";  // UDP only: the loss applies to every message
   Peer peer(profile);
-  dds::DataWriter* writer = LabelsWriter(peer);
+  proto::DdsQos labels_qos = wire::DefaultLabelsQos();
+  labels_qos.set_nack_suppression_us(5000);
+  dds::DataWriter* writer = LabelsWriter(peer, labels_qos);
   ASSERT_NE(writer, nullptr);
   dds::DataWriterQos qos;
   writer->get_qos(qos);
   ASSERT_EQ(qos.reliable_writer_qos().times.nackSupressionDuration,
-            eprosima::fastrtps::Duration_t(
-                wire::kDefaultNackSuppressionUs / 1000000,
-                static_cast<uint32_t>(wire::kDefaultNackSuppressionUs % 1000000) * 1000u));
+            eprosima::fastrtps::Duration_t(0, 5'000'000));
   Subscriber subscriber(profile);
   // Matched on both sides before the loss starts: a label the reader gets
   // before it knows the writer is dropped, and through the loss its
