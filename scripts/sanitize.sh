@@ -36,7 +36,7 @@ asan_unit=(common_unit_test engine_tests datasets_metrics_test datasets_raycast_
   datasets_synth4d_test datasets_hoi4d_h5_test datasets_recording_test datasets_augment_test
   service_unit_test fleet_unit_test clients_unit_test)
 asan_netns=(serve_e2e_test hostile_input_e2e_test fleet_e2e_test cyclone_interop_test
-  instance_releaser_test)
+  instance_releaser_test security_e2e_test)
 # The pipeline's threads (service_unit_test holds the pipeline and batch
 # tests, fleet_unit_test the hand-over) and the daemon end to end.
 tsan_unit=(service_unit_test fleet_unit_test)
@@ -54,7 +54,11 @@ tsan_options="halt_on_error=1:second_deadlock_stack=1:suppressions=$supp/tsan.su
 # check, so it is turned off, and only for the binaries that open a DDS
 # participant (the netns ones, and the pn4d-serve they start); the unit
 # tests keep it.
-asan_dds_options="new_delete_type_mismatch=0"
+# security_e2e_test runs one robot under faketime, which LD_PRELOADs
+# libfaketime ahead of the ASan runtime; ASan refuses to start such a
+# process unless told not to check the order (it works: faketime only
+# wraps the clock calls).
+asan_dds_options="new_delete_type_mismatch=0:verify_asan_link_order=0"
 timeout_s="${PN4D_SANITIZE_TIMEOUT:-1800}"
 selected() { [ -z "${PN4D_SANITIZE_TESTS:-}" ] || printf '%s\n' $PN4D_SANITIZE_TESTS | grep -qx "$1"; }
 # The engine's OpenMP (libgomp) is not instrumented: its barriers are
