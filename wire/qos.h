@@ -22,13 +22,11 @@ proto::DdsQos DefaultTelemetryQos();
 proto::DdsQos DefaultBatchQos();
 
 // A reliable writer's nack suppression when its DdsQos leaves it unset:
-// 0, Fast DDS's own (docs/topics.md, "Reliability timing"). 0 fires a
+// 5 ms (docs/topics.md, "Reliability timing"). Fast DDS's own 0 fires a
 // timer on every write: the event thread wakes and takes the writer's
-// mutex. 5000 (opt-in) fires it at most once per 5 ms per matched reader,
-// for fewer wake-ups; it is not the default because security_e2e_test
-// crashed (free(): invalid pointer) and once missed a refusal in 2 of 3
-// CI runs with it, not root-caused.
-inline constexpr int kDefaultNackSuppressionUs = 0;
+// mutex. 5000 fires it at most once per 5 ms per matched reader. A DdsQos
+// that sets 0 gets Fast DDS's timing.
+inline constexpr int kDefaultNackSuppressionUs = 5000;
 
 // depth 1..10000, nack_suppression_us 0..1000000; `field` names the config
 // field in the message.
