@@ -23,7 +23,9 @@
 # the engine alone in bf16, docs/design/precision.md).
 # QOS ("pn4d") is a third axis: "pn4d" runs config/serve.textproto as it is;
 # "nackN" sets labels_qos.nack_suppression_us to N (nack0: Fast DDS's own
-# timing, docs/topics.md "Reliability timing"). BASELINE names the
+# timing, docs/topics.md "Reliability timing"); "shm" puts pn4d-serve and
+# the load generator on the pn4d_shm profile (docs/performance.md,
+# "Transport"). BASELINE names the
 # configuration the same-run ratios divide by (batch1_arena1).
 # Ends with scripts/perf-batching-summary.py: medians and ranges over the
 # runs, and the same-run ratios batched / unbatched.
@@ -105,7 +107,8 @@ for run in $(seq 1 "$runs"); do
       --workers 2 --max-sessions 320 --idle-timeout-ms 2000 --max-batch "$n_batch" \
       --precision "$precision" --log-level warn > "$dir/serve.log" 2>&1 &
     serve=$!
-    lg() { "$bin/pn4d" loadgen --domain "$domain" "$@"; }
+    mapfile -t client_args < <(serve_qos_client_args "$qos")
+    lg() { "$bin/pn4d" loadgen --domain "$domain" "${client_args[@]}" "$@"; }
     if has cpu; then
       # Engine alone's CPU per frame, then the service's at a load it carries.
       "${arena_env[@]}" "$bin/pn4d-bench-capacity" --preset small --streams 64 --batch "$n_batch" \
