@@ -24,7 +24,9 @@
 #           the DDS round-trip baseline's two idle processes do.
 # QOS ("pn4d"): "pn4d" runs config/serve.textproto as it is; "nackN" sets
 # labels_qos.nack_suppression_us to N (docs/topics.md, "Reliability
-# timing"), each in every run, their order reversed every other run.
+# timing"); "shm" puts pn4d-serve and the load generator on the pn4d_shm
+# profile (docs/performance.md, "Transport"); each in every run, their
+# order reversed every other run.
 set -euo pipefail
 build=${1:-build}
 out=${2:-$build/perf-results/overhead-$(date -u +%Y%m%dT%H%M%SZ)}
@@ -75,7 +77,8 @@ for run in $(seq 1 "$runs"); do
         --workers 2 --max-batch 1 --precision "$p" --log-level warn > "$dir/serve_$key.log" 2>&1 &
       serve=$!
       rate=$(python3 -c "print(${half[$p]} / 8)")
-      "${sched[@]}" nice -n "${LOADGEN_NICE:-0}" "$bin/pn4d" loadgen --domain "$domain" --streams 8 --rate "$rate" \
+      mapfile -t client_args < <(serve_qos_client_args "$q")
+      "${sched[@]}" nice -n "${LOADGEN_NICE:-0}" "$bin/pn4d" loadgen --domain "$domain" "${client_args[@]}" --streams 8 --rate "$rate" \
         --duration "$step_s" --stream-prefix "o$run-$key-" --json "$dir/half_$key.json" > "$dir/half_$key.md" 2>/dev/null || true
       kill -INT $serve; wait $serve || true; serve=
     done
