@@ -73,6 +73,13 @@ add_test(NAME discovery_server_test
          WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
 set_tests_properties(discovery_server_test PROPERTIES TIMEOUT 120)
 
+# scripts/netns-exec.sh confines shared memory too: two commands on one
+# domain over pn4d_shm, in two namespaces, do not discover each other.
+add_test(NAME netns_isolation_test
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/netns_isolation_test.sh ${CMAKE_BINARY_DIR}/bin
+         WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+set_tests_properties(netns_isolation_test PROPERTIES TIMEOUT 60)
+
 # The fleet across network-namespace hosts, and writer-side filtering.
 add_test(NAME fleet_hosts_test
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/fleet_hosts_test.sh ${CMAKE_BINARY_DIR}
