@@ -4,13 +4,16 @@
 # RUNS runs, each precision in PRECISIONS and each load in LOADS
 # (STREAMSxHZ), a fresh pn4d-serve (2 workers, unbatched, a random `small`)
 # per QoS in QOS ("nack0": labels_qos.nack_suppression_us 0, Fast DDS's
-# default; "pn4d": config/serve.textproto as it is, 5000 us), the order of
-# the QoS reversed every other run, under `pn4d loadgen` for STEP_S seconds.
+# default; "pn4d": config/serve.textproto as it is, 5000 us; "shm": that on
+# the pn4d_shm profile, the load generator too), the order of the QoS
+# reversed every other run, under `pn4d loadgen` for STEP_S seconds.
 # Over a window from 4 s to STEP_S - 2 s it reads from /proc:
 #   - the context switches of every pn4d-serve thread, voluntary (a wait)
 #     and involuntary (preempted), per labelled frame;
 #   - the CPU time (utime + stime) of pn4d-serve and of the load generator
 #     per labelled frame;
+#   - the UDP datagrams the namespace received per labelled frame
+#     (/proc/net/snmp): which transport the frames took;
 # and from the runs: the label write's own time (pn4d-serve's log at stop),
 # the end-to-end p50 and p99 and the labelled frames/s (loadgen JSON).
 # Ends with the medians and ranges over the runs, and the same-run ratios
@@ -54,6 +57,7 @@ switches() {
     awk '/^voluntary_ctxt_switches/ {v += $2} /^nonvoluntary_ctxt_switches/ {n += $2} END {print v, n}'
 }
 cpu_ticks() { awk '{print $14 + $15}' /proc/"$1"/stat; }
+udp_in() { awk '/^Udp:/ {n++; if (n == 2) print $2}' /proc/net/snmp; }
 serve=
 lg=
 trap '[ -n "$lg" ] && kill $lg 2>/dev/null; [ -n "$serve" ] && kill -INT $serve 2>/dev/null; wait 2>/dev/null || true' EXIT
@@ -71,7 +75,8 @@ for run in $(seq 1 "$runs"); do
           --workers 2 --max-batch 1 --precision "$p" --log-level info > "$dir/serve_$key.log" 2>&1 &
         serve=$!
         sleep 2
-        "$bin/pn4d" loadgen --domain "$domain" --streams "${l%x*}" --rate "${l#*x}" \
+        mapfile -t client_args < <(serve_qos_client_args "$q")
+        "$bin/pn4d" loadgen --domain "$domain" "${client_args[@]}" --streams "${l%x*}" --rate "${l#*x}" \
           --duration "$step_s" --stream-prefix "q$run-$key-" --json "$dir/load_$key.json" \
           > "$dir/load_$key.md" 2>/dev/null &
         lg=$!
@@ -79,13 +84,15 @@ for run in $(seq 1 "$runs"); do
         read -r v0 n0 <<< "$(switches $serve)"
         s0=$(cpu_ticks $serve)
         l0=$(cpu_ticks $lg)
+        u0=$(udp_in)
         t0=$(date +%s.%N)
         sleep "$window_s"
         read -r v1 n1 <<< "$(switches $serve)"
         s1=$(cpu_ticks $serve)
         l1=$(cpu_ticks $lg)
+        u1=$(udp_in)
         t1=$(date +%s.%N)
-        echo "$t0 $t1 $v0 $v1 $n0 $n1 $s0 $s1 $l0 $l1 $(getconf CLK_TCK)" > "$dir/proc_$key.txt"
+        echo "$t0 $t1 $v0 $v1 $n0 $n1 $s0 $s1 $l0 $l1 $(getconf CLK_TCK) $u0 $u1" > "$dir/proc_$key.txt"
         wait $lg || true
         lg=
         kill -INT $serve
@@ -104,7 +111,7 @@ write_re = re.compile(r"labels writer: (\d+) writes, .* the writes took ([\d.]+)
 def load(r, key):
     d = os.path.join(out, "run%d" % r)
     try:
-        t0, t1, v0, v1, n0, n1, s0, s1, l0, l1, hz = map(float, open(os.path.join(d, "proc_%s.txt" % key)).read().split())
+        t0, t1, v0, v1, n0, n1, s0, s1, l0, l1, hz, u0, u1 = map(float, open(os.path.join(d, "proc_%s.txt" % key)).read().split())
         step = json.load(open(os.path.join(d, "load_%s.json" % key)))["steps"][0]
     except (OSError, ValueError, KeyError, IndexError):
         return None
@@ -116,6 +123,7 @@ def load(r, key):
         "fps": step["labelled_fps"],
         "vol": (v1 - v0) / frames, "invol": (n1 - n0) / frames,
         "serve_ms": 1000.0 * (s1 - s0) / hz / frames, "lg_ms": 1000.0 * (l1 - l0) / hz / frames,
+        "udp": (u1 - u0) / frames,
         "write_us": 1000.0 * float(m.group(2)) / int(m.group(1)) if m and int(m.group(1)) else None,
         "p50": step["latency"]["end_to_end"]["p50_ms"], "p99": step["latency"]["end_to_end"]["p99_ms"],
         "lost": step["lost"],
@@ -128,7 +136,8 @@ def mr(v, fmt="%.3g"):
     return (fmt + " (" + fmt + "–" + fmt + ")") % (statistics.median(v), min(v), max(v))
 fields = [("fps", "labelled fps", "%.0f"), ("vol", "waits / frame", "%.2f"),
           ("invol", "preemptions / frame", "%.2f"), ("serve_ms", "pn4d-serve CPU ms / frame", "%.3f"),
-          ("lg_ms", "loadgen CPU ms / frame", "%.3f"), ("write_us", "label write us", "%.1f"),
+          ("lg_ms", "loadgen CPU ms / frame", "%.3f"), ("udp", "UDP datagrams in / frame", "%.2f"),
+          ("write_us", "label write us", "%.1f"),
           ("p50", "e2e p50 ms", "%.2f"), ("p99", "e2e p99 ms", "%.2f")]
 print("Medians (min–max) over %d runs; context switches summed over pn4d-serve's threads.\n" % runs)
 print("| precision | load | QoS | " + " | ".join(f[1] for f in fields) + " | dropped, lost |")
