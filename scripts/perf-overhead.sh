@@ -24,8 +24,7 @@
 #           the DDS round-trip baseline's two idle processes do.
 # QOS ("pn4d"): "pn4d" runs config/serve.textproto as it is; "nackN" sets
 # labels_qos.nack_suppression_us to N (docs/topics.md, "Reliability
-# timing"); "niceN" sets pipeline.worker_nice to N (docs/design/service.md,
-# "Worker priority"); "shm" puts pn4d-serve and the load generator on the pn4d_shm
+# timing"); "shm" puts pn4d-serve and the load generator on the pn4d_shm
 # profile (docs/performance.md, "Transport"); each in every run, their
 # order reversed every other run.
 set -euo pipefail

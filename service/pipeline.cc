@@ -1,9 +1,6 @@
 #include "service/pipeline.h"
 
 #include <spdlog/spdlog.h>
-#include <sys/resource.h>
-#include <sys/syscall.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
@@ -47,7 +44,6 @@ PipelineOptions PipelineOptionsFromConfig(const proto::ServeConfig& c) {
   o.processor.rate_aware = p.step_rate() == proto::STEP_RATE_MODEL;
   o.max_batch = p.max_batch();
   o.batch_wait_ns = static_cast<int64_t>(p.batch_wait_us()) * 1000;
-  o.worker_nice = p.worker_nice();
   o.replica_id = c.fleet().enabled() ? c.fleet().replica_id() : c.service_id();
   return o;
 }
@@ -216,10 +212,6 @@ void Pipeline::Schedule(Session* s) {
 }
 
 void Pipeline::WorkerLoop() {
-  if (options_.worker_nice > 0) {
-    // Linux nices threads one by one: only this worker drops in priority.
-    setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), options_.worker_nice);
-  }
   std::shared_ptr<Session> s;
   while (!stop_workers_.load(std::memory_order_acquire)) {
     if (run_queue_.wait_dequeue_timed(s, std::chrono::milliseconds(50))) {

@@ -51,8 +51,6 @@ struct PipelineOptions {
   // company, and never when no other stream has a session.
   int max_batch = 1;
   int64_t batch_wait_ns = 1'000'000;
-  // Niceness each worker thread sets for itself at start (0: unchanged).
-  int worker_nice = 0;
   proto::Backpressure backpressure = proto::BACKPRESSURE_DROP_OLDEST;
   FrameLimits limits;
   int max_sessions = 64;

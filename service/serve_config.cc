@@ -113,7 +113,6 @@ Status ValidateServeConfig(const proto::ServeConfig& c) {
       Range("pipeline.history_max_bytes", p.history_max_bytes(), 0, int64_t{1} << 40));
   PN4D_RETURN_IF_ERROR(Range("pipeline.max_batch", p.max_batch(), 1, 256));
   PN4D_RETURN_IF_ERROR(Range("pipeline.batch_wait_us", p.batch_wait_us(), 1, 1'000'000));
-  PN4D_RETURN_IF_ERROR(Range("pipeline.worker_nice", p.worker_nice(), 0, 19));
   const proto::BatchConfig& b = c.batch();
   PN4D_RETURN_IF_ERROR(Range("batch.workers", b.workers(), 1, 64));
   PN4D_RETURN_IF_ERROR(Range("batch.queue_capacity", b.queue_capacity(), 1, 100000));

@@ -3,8 +3,7 @@
 # config to run for the QoS variant QOS: "pn4d" is config/serve.textproto as
 # it is; "nackN" is the same with labels_qos.nack_suppression_us N (nack0:
 # Fast DDS's own timing, docs/topics.md "Reliability timing"); "shm" is the
-# same on the pn4d_shm participant profile; "niceN" the same with
-# pipeline.worker_nice N (a client on the service's host
+# same on the pn4d_shm participant profile (a client on the service's host
 # over shared memory alone; its clients take serve_qos_client_args).
 # Run from the repository root. Returns 2, with a message, for another QOS or a config
 # without a labels_qos line to set.
@@ -12,13 +11,6 @@ serve_config_for_qos() {
   local qos="$1" file="$2"
   case $qos in
     pn4d) cp config/serve.textproto "$file" ;;
-    nice[0-9]*)
-      sed -E "s/^pipeline \{/pipeline {\n  worker_nice: ${qos#nice}/" config/serve.textproto >"$file"
-      grep -q "worker_nice: ${qos#nice}$" "$file" || {
-        echo "serve_config_for_qos: no pipeline block in config/serve.textproto to set" >&2
-        return 2
-      }
-      ;;
     shm)
       sed 's/^dds_participant_profile: .*/dds_participant_profile: "pn4d_shm"/' config/serve.textproto >"$file"
       ;;
@@ -30,7 +22,7 @@ serve_config_for_qos() {
       }
       ;;
     *)
-      echo "serve_config_for_qos: QOS '$qos' is none of pn4d, nackN, niceN, shm" >&2
+      echo "serve_config_for_qos: QOS '$qos' is none of pn4d, nackN, shm" >&2
       return 2
       ;;
   esac

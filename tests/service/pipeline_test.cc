@@ -7,18 +7,13 @@
 #include <malloc.h>
 #include <spdlog/spdlog.h>
 
-#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <filesystem>
-#include <fstream>
 #include <future>
-#include <iterator>
 #include <map>
 #include <mutex>
 #include <random>
-#include <sstream>
 #include <thread>
 
 #include "tests/service/test_model.h"
@@ -822,50 +817,6 @@ TEST_P(PipelineTest, ThousandsOfEvictedStreamsLeaveNoSessionAndNoMemoryBehind) {
   EXPECT_LT(growth, 0.005 * leaked_if_kept) << "the heap grew with the evicted streams";
   EXPECT_TRUE(p.Drain(10'000'000'000));
   spdlog::set_level(level);
-}
-
-// The niceness of every thread of this process, from /proc (field 19 of
-// each task's stat, after the command name in parentheses).
-std::vector<int> ThreadNiceness() {
-  std::vector<int> out;
-  for (const auto& task : std::filesystem::directory_iterator("/proc/self/task")) {
-    std::ifstream in(task.path() / "stat");
-    std::string stat((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    const size_t close = stat.rfind(')');
-    if (close == std::string::npos) continue;
-    std::istringstream rest(stat.substr(close + 2));
-    std::string field;
-    // Fields 3..19 follow the name; the 17th of them is the niceness.
-    for (int i = 3; i <= 19 && rest >> field; ++i) {
-      if (i == 19) out.push_back(std::stoi(field));
-    }
-  }
-  return out;
-}
-
-TEST_P(PipelineTest, WorkersRunAtTheirNicenessAndTheRestOfTheProcessDoesNot) {
-  const auto count = [](const std::vector<int>& v, int nice) {
-    return std::count(v.begin(), v.end(), nice);
-  };
-  const int base = count(ThreadNiceness(), 7);
-  PipelineOptions o = Options();
-  o.worker_nice = 7;
-  {
-    Pipeline p(*model_, o, &sink_, &log_);
-    p.Start();
-    p.Submit(MakeFrame("nice", 0));
-    ASSERT_TRUE(sink_.WaitFor(1));
-    // Each worker nices itself as it starts; the frame's label shows one
-    // has, the others follow at once.
-    std::vector<int> nices;
-    for (int i = 0; i < 100 && count(nices = ThreadNiceness(), 7) < base + o.workers; ++i) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    }
-    EXPECT_EQ(count(nices, 7), base + o.workers);
-    EXPECT_GE(count(nices, 0), 1) << "this thread was niced too";
-    EXPECT_TRUE(p.Drain(10'000'000'000));
-  }
-  EXPECT_EQ(count(ThreadNiceness(), 7), base) << "a worker outlived its pipeline";
 }
 
 INSTANTIATE_TEST_SUITE_P(Workers, PipelineTest, ::testing::Values(1, 8), [](const auto& info) {

@@ -2,7 +2,6 @@
 
 #include <gtest/gtest.h>
 
-#include "service/pipeline.h"
 #include "wire/qos.h"
 
 namespace pn4d::service {
@@ -91,18 +90,6 @@ TEST(ServeConfig, SampleBoundLimitsHaveDefaultsAndRanges) {
   st = ParseFillValidate("model: \"m\" pipeline { max_point_step: 8 }", &c);
   ASSERT_FALSE(st.ok());
   EXPECT_NE(st.message().find("pipeline.max_point_step: 8, expected 12..4096"), std::string::npos)
-      << st.message();
-}
-
-TEST(ServeConfig, WorkerNicenessDefaultsToZeroAndIsRangeChecked) {
-  proto::ServeConfig c;
-  ASSERT_TRUE(ParseFillValidate("model: \"m\"", &c).ok());
-  EXPECT_EQ(PipelineOptionsFromConfig(c).worker_nice, 0);
-  ASSERT_TRUE(ParseFillValidate("model: \"m\" pipeline { worker_nice: 5 }", &c).ok());
-  EXPECT_EQ(PipelineOptionsFromConfig(c).worker_nice, 5);
-  const Status st = ParseFillValidate("model: \"m\" pipeline { worker_nice: 20 }", &c);
-  ASSERT_FALSE(st.ok());
-  EXPECT_NE(st.message().find("pipeline.worker_nice: 20, expected 0..19"), std::string::npos)
       << st.message();
 }
 
