@@ -4,9 +4,9 @@
 # it is; "nackN" is the same with labels_qos.nack_suppression_us N (nack0:
 # Fast DDS's own timing, docs/topics.md "Reliability timing"); "shm" is the
 # same on the pn4d_shm participant profile (a client on the service's host
-# over shared memory alone; its clients take serve_qos_client_args).
-# Run from the repository root. Returns 2, with a message, for another QOS or a config
-# without a labels_qos line to set.
+# over shared memory alone; its clients take serve_qos_client_args). Run
+# from the repository root. Returns 2, with a message, for another QOS or a
+# config without a labels_qos line to set.
 serve_config_for_qos() {
   local qos="$1" file="$2"
   case $qos in
