@@ -58,7 +58,10 @@ tsan_options="halt_on_error=1:second_deadlock_stack=1:suppressions=$supp/tsan.su
 # libfaketime ahead of the ASan runtime; ASan refuses to start such a
 # process unless told not to check the order (it works: faketime only
 # wraps the clock calls).
-asan_dds_options="new_delete_type_mismatch=0:verify_asan_link_order=0"
+# And the slow unwinder on malloc: the fast one stops in libcrypto (no
+# frame pointers), so a leak's stack would end at CRYPTO_zalloc and the
+# PKIDH suppression in lsan.supp could not match it.
+asan_dds_options="new_delete_type_mismatch=0:verify_asan_link_order=0:fast_unwind_on_malloc=0"
 timeout_s="${PN4D_SANITIZE_TIMEOUT:-1800}"
 selected() { [ -z "${PN4D_SANITIZE_TESTS:-}" ] || printf '%s\n' $PN4D_SANITIZE_TESTS | grep -qx "$1"; }
 # The engine's OpenMP (libgomp) is not instrumented: its barriers are
