@@ -6,13 +6,17 @@
 # same on the pn4d_shm participant profile (a client on the service's host
 # over shared memory alone; its clients take serve_qos_client_args). Run
 # from the repository root. Returns 2, with a message, for another QOS or a
-# config without a labels_qos line to set.
+# config without the line the variant sets.
 serve_config_for_qos() {
   local qos="$1" file="$2"
   case $qos in
     pn4d) cp config/serve.textproto "$file" ;;
     shm)
       sed 's/^dds_participant_profile: .*/dds_participant_profile: "pn4d_shm"/' config/serve.textproto >"$file"
+      grep -q '^dds_participant_profile: "pn4d_shm"' "$file" || {
+        echo "serve_config_for_qos: no dds_participant_profile line in config/serve.textproto to set" >&2
+        return 2
+      }
       ;;
     nack[0-9]*)
       sed -E "s/^(labels_qos \{.*)\}/\1nack_suppression_us: ${qos#nack} }/" config/serve.textproto >"$file"
