@@ -13,6 +13,7 @@
 #include "pn4d_labelsPubSubTypes.h"
 #include "pn4d_telemetryPubSubTypes.h"
 #include "sensor_msgs_pointcloud2PubSubTypes.h"
+#include "service/fleet_controller.h"
 #include "service/frame_from_wire.h"
 #include "service/sample_bounds.h"
 #include "wire/fleet_filter.h"
@@ -237,6 +238,15 @@ class DdsService::StateListener : public CountingListener {
       dds::SampleInfo info;
       if (reader->take_next_sample(state.get(), &info) != ReturnCode_t::RETCODE_OK) return;
       if (!info.valid_data || state->to_replica() != svc_->ownership_->self()) continue;
+      if (FleetController::IsHandOverDoneNotice(*state)) {
+        std::function<void(const msg::StreamState&)> handler;
+        {
+          std::lock_guard lock(svc_->done_handler_mu_);
+          handler = svc_->done_handler_;
+        }
+        if (handler) handler(*state);
+        continue;
+      }
       if (state->snapshot()) {
         // Kept in case the stream's owner dies (FleetController).
         std::lock_guard lock(svc_->snapshots_mu_);
@@ -622,6 +632,11 @@ void DdsService::UpdateFleetFilter(const std::vector<std::string>& members,
     return;
   }
   filter_params_ = std::move(params);
+}
+
+void DdsService::SetHandOverDoneHandler(std::function<void(const msg::StreamState&)> handler) {
+  std::lock_guard lock(done_handler_mu_);
+  done_handler_ = std::move(handler);
 }
 
 std::unique_ptr<msg::StreamState> DdsService::TakeSnapshot(const std::string& stream_id) {

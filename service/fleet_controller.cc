@@ -33,7 +33,68 @@ constexpr int64_t kUnseenWaitLeases = 10;
 // main-loop tick (20 ms) and the sample's delivery, with room to spare.
 constexpr int64_t kTickMarginMs = 100;
 
+// The notice's stream id: a control character first, which no frame's
+// stream id has (ValidateStreamId), then its addressee, so that the notices
+// to different peers are instances of their own (the state topic keeps one
+// sample per instance).
+constexpr char kDoneNoticePrefix[] = "\x01hand-over done to ";
+
+// Counts a copy in flight while any copy of the callback that sends it
+// lives: the worker runs it and drops it, or a session that ends drops it
+// unrun; either way the count goes down after.
+struct CopyInFlight {
+  explicit CopyInFlight(std::shared_ptr<std::atomic<int>> n) : count(std::move(n)) {
+    count->fetch_add(1, std::memory_order_relaxed);
+  }
+  ~CopyInFlight() { count->fetch_sub(1, std::memory_order_release); }
+  CopyInFlight(const CopyInFlight&) = delete;
+  CopyInFlight& operator=(const CopyInFlight&) = delete;
+  std::shared_ptr<std::atomic<int>> count;
+};
+
 }  // namespace
+
+msg::StreamState FleetController::HandOverDoneNotice(const std::string& from, const std::string& to,
+                                                     const std::vector<std::string>& members) {
+  msg::StreamState notice;
+  notice.stream_id(kDoneNoticePrefix + to);
+  notice.from_replica(from);
+  notice.to_replica(to);
+  // The set it handed over for, one id per line, where a state's bytes go.
+  std::string set;
+  for (const auto& id : members) set += (set.empty() ? "" : "\n") + id;
+  notice.engine_state(std::vector<uint8_t>(set.begin(), set.end()));
+  return notice;
+}
+
+bool FleetController::IsHandOverDoneNotice(const msg::StreamState& state) {
+  return state.stream_id().rfind(kDoneNoticePrefix, 0) == 0;
+}
+
+void FleetController::OnHandOverDone(const msg::StreamState& notice) {
+  std::vector<std::string> members;
+  std::string id;
+  for (uint8_t c : notice.engine_state()) {
+    if (c == '\n') {
+      members.push_back(std::move(id));
+      id.clear();
+    } else {
+      id.push_back(static_cast<char>(c));
+    }
+  }
+  if (!id.empty()) members.push_back(std::move(id));
+  std::sort(members.begin(), members.end());
+  spdlog::debug("fleet: replica '{}' has handed over every stream it had, for members {}",
+                notice.from_replica(), Join(members));
+  std::lock_guard lock(done_mu_);
+  done_[notice.from_replica()] = std::move(members);
+}
+
+bool FleetController::HandOverDoneBy(const std::string& replica) const {
+  std::lock_guard lock(done_mu_);
+  auto it = done_.find(replica);
+  return it != done_.end() && it->second == ownership_->members();
+}
 
 FleetController::FleetController(const proto::FleetConfig& config, FleetMembership* membership,
                                  StreamOwnership* ownership, Pipeline* pipeline, Outputs outputs,
@@ -126,6 +187,13 @@ void FleetController::Tick(int64_t now) {
                  Join(Minus(after, before)), Join(Minus(before, after)));
     PlanMoves(before, after);
     ReclaimFromHealedPeers(before, after, leaving, now);
+    // A notice names the set it was sent for; those of another set say
+    // nothing about this one (one may already name it: its sender saw the
+    // change first).
+    std::lock_guard lock(done_mu_);
+    for (auto it = done_.begin(); it != done_.end();) {
+      it = it->second == after ? std::next(it) : done_.erase(it);
+    }
   }
   TickQuarantine(now);
   // Leaving, the filter stays as it was: this replica drops the frames it
@@ -136,6 +204,8 @@ void FleetController::Tick(int64_t now) {
   }
   HandOverMovedStreams(now);
   SendPlannedCopies(now);
+  SendHandOverDone(now);
+  ApplyHandOverDone(now);
   if (outputs_.tick_labels) outputs_.tick_labels(now);
   pipeline_->ReleaseExpiredHolds(now);
 }
@@ -293,8 +363,9 @@ void FleetController::SendPlannedCopies(int64_t now) {
   if (plans_.empty() || now < ownership_->changed_ns() + ownership_->grace_ns()) return;
   for (auto& [stream, plan] : plans_) {
     auto done = [self = membership_->replica_id(), publish = outputs_.publish_state,
-                 demote = outputs_.demote_labels, copied = copied_, stream,
-                 plan](msg::StreamState* state) {
+                 demote = outputs_.demote_labels, copied = copied_, stream, plan,
+                 in_flight =
+                     std::make_shared<CopyInFlight>(copies_in_flight_)](msg::StreamState* state) {
       state->from_replica(self);
       for (const std::string& to : plan.copy_to) {
         state->to_replica(to);
@@ -312,6 +383,54 @@ void FleetController::SendPlannedCopies(int64_t now) {
     pipeline_->RequestState(stream, std::move(done));
   }
   plans_.clear();
+}
+
+void FleetController::SendHandOverDone(int64_t now) {
+  const int64_t changed = ownership_->changed_ns();
+  if (!serving_ || !outputs_.publish_state || done_sent_for_ns_ == changed ||
+      now < changed + ownership_->grace_ns()) {
+    return;
+  }
+  // Not before the last stream that moved away is handed over and the last
+  // copy sent: a notice that overtook a state would have its addressee
+  // start that stream fresh. The states go on the same reliable writer,
+  // before it, so they arrive before it too.
+  if (!plans_.empty() || copies_in_flight_->load(std::memory_order_acquire) > 0) return;
+  for (const std::string& stream : pipeline_->StreamIds()) {
+    if (!ownership_->ServesNow(stream)) return;
+  }
+  const std::string& self = membership_->replica_id();
+  const std::vector<std::string> members = ownership_->members();
+  for (const std::string& peer : members) {
+    if (peer == self) continue;
+    if (!outputs_.publish_state(HandOverDoneNotice(self, peer, members))) {
+      spdlog::warn("fleet: the hand-over-done notice to '{}' could not be sent", peer);
+    }
+  }
+  done_sent_for_ns_ = changed;
+}
+
+void FleetController::ApplyHandOverDone(int64_t now) {
+  // Holds last at most grace + timeout after the change; a session made
+  // while a notice was being applied is caught by the next tick's pass.
+  const int64_t changed = ownership_->changed_ns();
+  if (now >= changed + (config_.handover_grace_ms() + config_.handover_timeout_ms()) * kMs) return;
+  std::vector<std::string> done_by;
+  {
+    const std::vector<std::string> members = ownership_->members();
+    std::lock_guard lock(done_mu_);
+    for (const auto& [id, set] : done_) {
+      if (set == members) done_by.push_back(id);
+    }
+  }
+  for (const std::string& id : done_by) {
+    if (const size_t n = pipeline_->ReleaseHoldsFrom(id); n > 0) {
+      spdlog::info(
+          "fleet: replica '{}' has handed over every stream it had: {} stream(s) held for it are "
+          "new to the fleet, and start now",
+          id, n);
+    }
+  }
 }
 
 void FleetController::HandOverMovedStreams(int64_t now) {
@@ -387,22 +506,29 @@ Pipeline::NewStream FleetController::NewStreamPolicy(const std::string& stream_i
   }
   StreamOwnership::PreviousOwner previous;
   if (!ownership_->PreviousOwnerOf(stream_id, &previous)) return policy;
-  // A stream that was live when the set changed sends its next frame within
-  // the grace (sensors run at 5 Hz or faster), while its old owner still
-  // serves it too. A stream whose first frame comes later than that is new
-  // to the fleet (a paused one is handed over anyway: Adopt opens it).
-  if (SteadyNs() >= previous.changed_ns + (config_.handover_grace_ms() + kTickMarginMs) * kMs) {
-    return policy;
-  }
+  const int64_t now = SteadyNs();
+  const int64_t wait_ms = config_.handover_grace_ms() + config_.handover_timeout_ms();
+  // Past the longest a hand-over may take, a stream is new to the fleet (a
+  // paused one is handed over anyway: Adopt opens it).
+  if (now >= previous.changed_ns + wait_ms * kMs) return policy;
   if (previous.live) {
-    policy.hold_until_ns =
-        previous.changed_ns + (config_.handover_grace_ms() + config_.handover_timeout_ms()) * kMs;
+    // A stream that moved here may send its first frame late: its robot's
+    // writer passes its frames here once it has this replica's new filter,
+    // which took over 300 ms under load (ctest beside other fleet tests).
+    // So until its previous owner says it has handed over every stream it
+    // had (its notice), a stream is held for that owner's state; a stream
+    // the owner never had starts then, as new.
+    if (HandOverDoneBy(previous.replica)) return policy;
+    policy.hold_until_ns = previous.changed_ns + wait_ms * kMs;
+    policy.hold_from = previous.replica;
     policy.failover = "replica '" + previous.replica + "' handed no state over within " +
-                      std::to_string(config_.handover_grace_ms() + config_.handover_timeout_ms()) +
+                      std::to_string(wait_ms) +
                       " ms; this replica started the stream without its history";
   } else if (outputs_.take_snapshot && (policy.restore = outputs_.take_snapshot(stream_id))) {
     // Its last snapshot came here: the stream goes on from it.
-  } else {
+  } else if (now < previous.changed_ns + (config_.handover_grace_ms() + kTickMarginMs) * kMs) {
+    // A dead owner sends no notice: a stream that first comes within the
+    // grace (sensors run at 5 Hz or faster) is taken for one it served.
     policy.failover = "replica '" + previous.replica +
                       "', which served this stream, left the fleet without handing it over: its "
                       "history is lost";

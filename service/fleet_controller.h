@@ -6,7 +6,7 @@
 // replica, whether to hold it for a hand-over (NewStreamPolicy).
 //
 // Thread-safety: Tick, Leave and counters from the main loop;
-// NewStreamPolicy from any thread (it reads StreamOwnership only).
+// NewStreamPolicy and OnHandOverDone from any thread.
 #pragma once
 
 #include <atomic>
@@ -66,6 +66,19 @@ class FleetController {
 
   Pipeline::NewStream NewStreamPolicy(const std::string& stream_id) const;
 
+  // The hand-over-done notice (docs/design/fleet.md, "Hand-over done"): a
+  // replica that has handed over, after a change, every stream it served
+  // that moved away tells each peer so, with the set it did it for. A peer
+  // under the same set then knows that a stream still held for that
+  // replica's state is new to the fleet. It travels as a StreamState, so
+  // that replicas before this notice read the topic unchanged; its stream
+  // id, which starts with a control character, is none a frame can have.
+  static msg::StreamState HandOverDoneNotice(const std::string& from, const std::string& to,
+                                             const std::vector<std::string>& members);
+  static bool IsHandOverDoneNotice(const msg::StreamState& state);
+  // A peer's notice, from the state topic's listener. Any thread.
+  void OnHandOverDone(const msg::StreamState& notice);
+
   // A worker's snapshot of a stream: addressed to its standby (the next
   // replica in rank) and published. Any thread.
   void PublishSnapshot(msg::StreamState* state) const;
@@ -99,6 +112,13 @@ class FleetController {
   void TickQuarantine(int64_t now_ns);
   void HandOverMovedStreams(int64_t now_ns);
   void SendPlannedCopies(int64_t now_ns);
+  // Once every stream that moved away is handed over and every planned
+  // copy sent, the notice to each peer, once per change.
+  void SendHandOverDone(int64_t now_ns);
+  // Ends the holds for the peers whose notice names the current set.
+  void ApplyHandOverDone(int64_t now_ns);
+  // Whether `replica`'s notice names the current set. Any thread.
+  bool HandOverDoneBy(const std::string& replica) const;
 
   const proto::FleetConfig config_;
   FleetMembership* membership_;
@@ -137,6 +157,14 @@ class FleetController {
     std::string from;
     int64_t since_ns = 0;
   };
+  // The change (its steady ns) this replica last sent its notices for, and
+  // the state copies still to be sent (replication 2: workers send them,
+  // and a notice must come after).
+  int64_t done_sent_for_ns_ = -1;
+  std::shared_ptr<std::atomic<int>> copies_in_flight_ = std::make_shared<std::atomic<int>>(0);
+  // The peers' notices: the set each named, by sender.
+  mutable std::mutex done_mu_;
+  std::map<std::string, std::vector<std::string>> done_;
   mutable std::mutex reclaim_mu_;
   mutable std::map<std::string, Reclaim> reclaim_;  // used once, by NewStreamPolicy
 };

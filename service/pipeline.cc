@@ -86,6 +86,7 @@ void Pipeline::InstallLocked(const std::shared_ptr<Session>& s) {
   if (new_stream_policy_) {
     NewStream policy = new_stream_policy_(s->stream_id());
     s->hold_until_ns.store(policy.hold_until_ns, std::memory_order_relaxed);
+    s->hold_from = std::move(policy.hold_from);
     s->worker.pending_failover = std::move(policy.failover);
     if (policy.restore) {
       ControlRequest req;
@@ -227,11 +228,17 @@ void Pipeline::WorkerLoop() {
 
 bool Pipeline::BeginTurn(std::shared_ptr<Session>* held) {
   Session* s = held->get();
+  // The hold is read before the control requests are served: whoever ends
+  // a hold queues its request first (Adopt, ReleaseHoldsFrom), so a hold
+  // seen ended here has its request served next, before any frame. Read
+  // after them, a hold ended just then would let the frames go first.
+  const bool released = s->hold_until_ns.load(std::memory_order_acquire) == 0;
   ServeControl(s);
-  if (s->hold_until_ns.load(std::memory_order_acquire) == 0) return true;
+  if (released) return true;
   // Held for a hand-over: its frames wait. Adopt and ReleaseExpiredHolds
   // clear the hold, then schedule; if they did so while we held the
-  // session, we see it here and put it back ourselves.
+  // session (or the adoption just served did), we see it here and put it
+  // back ourselves.
   s->scheduled.store(false, std::memory_order_seq_cst);
   std::atomic_thread_fence(std::memory_order_seq_cst);
   if ((s->control.size_approx() > 0 || s->hold_until_ns.load(std::memory_order_acquire) == 0) &&
@@ -411,6 +418,9 @@ void Pipeline::ServeControl(Session* s) {
     if (req.history)
       req.history->reply.set_value(s->History(req.history->first_seq, req.history->last_seq));
     if (req.adopt) ApplyAdoption(s, *req.adopt);
+    if (req.new_to_fleet && !s->worker.adopted && s->worker.engine.frames_seen() == 0) {
+      s->worker.pending_failover.clear();
+    }
     if (req.copy_state) {
       const Session::WorkerState& w = s->worker;
       if (s->hold_until_ns.load(std::memory_order_acquire) != 0 ||
@@ -554,6 +564,25 @@ void Pipeline::ReleaseExpiredHolds(int64_t now) {
     // Schedule leaves it alone.
     Schedule(s.get());
   }
+}
+
+size_t Pipeline::ReleaseHoldsFrom(const std::string& replica) {
+  EpochReadSection read;
+  size_t released = 0;
+  for (const auto& [id, s] : table_.Read()) {
+    if (s->hold_from != replica || s->hold_until_ns.load(std::memory_order_acquire) == 0) continue;
+    // The request goes first, so that the turn the release schedules sees
+    // it before the first frame. Should the hold end otherwise meanwhile (a
+    // state came after all, or it expired), the request changes nothing
+    // once a frame was stepped or a state adopted.
+    ControlRequest req;
+    req.new_to_fleet = true;
+    s->control.enqueue(std::move(req));
+    int64_t expected = s->hold_until_ns.load(std::memory_order_acquire);
+    if (expected != 0 && s->hold_until_ns.compare_exchange_strong(expected, 0)) ++released;
+    Schedule(s.get());
+  }
+  return released;
 }
 
 bool Pipeline::ClaimForRemoval(const std::shared_ptr<Session>& s,

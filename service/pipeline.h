@@ -112,6 +112,8 @@ class Pipeline {
   // a non-empty `failover` makes its first label RESET_FAILOVER, saying so.
   struct NewStream {
     int64_t hold_until_ns = 0;
+    // The replica whose state the session waits for while held.
+    std::string hold_from;
     std::string failover;
     // A snapshot to start from (its owner died); the first label says so
     // in its detail, and its seq_gap counts the frames the snapshot missed.
@@ -138,6 +140,11 @@ class Pipeline {
   // Releases every session whose hold expired by `now`: it starts without
   // the state, its first label says RESET_FAILOVER. Main loop.
   void ReleaseExpiredHolds(int64_t now_steady_ns);
+  // `replica` has handed over every stream it had (FleetController's
+  // hand-over-done notice): the sessions still held for its state are new
+  // to the fleet. Their holds end now, and their first label is STATUS_OK.
+  // Returns how many. Main loop.
+  size_t ReleaseHoldsFrom(const std::string& replica);
 
   enum class HandOverOutcome { kHandedOver, kBusy, kNotFound };
   // Moves a stream out: when its ring is empty and no worker holds it,

@@ -378,6 +378,11 @@ int Serve(int argc, char** argv, bool* rejoin) {
     store->Start();
   }
   std::unique_ptr<svc::FleetController> fleet;
+  // Destroyed before `fleet`: DDS's threads reach the controller no more.
+  struct DetachNotices {
+    svc::DdsService* dds;
+    ~DetachNotices() { dds->SetHandOverDoneHandler(nullptr); }
+  } detach_notices{&dds};
   if (fleet_config.enabled()) {
     svc::FleetController::Outputs outputs;
     outputs.members_changed = [&dds](const std::vector<std::string>& members,
@@ -396,6 +401,8 @@ int Serve(int argc, char** argv, bool* rejoin) {
     fleet = std::make_unique<svc::FleetController>(fleet_config, dds.membership(), &ownership,
                                                    &pipeline, std::move(outputs), start_ns);
     svc::FleetController* controller = fleet.get();
+    dds.SetHandOverDoneHandler(
+        [controller](const pn4d::msg::StreamState& s) { controller->OnHandOverDone(s); });
     pipeline.SetNewStreamPolicy(
         [controller](const std::string& id) { return controller->NewStreamPolicy(id); });
     // A warm standby (replication 2) needs no snapshots.

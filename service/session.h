@@ -56,6 +56,10 @@ struct ControlRequest {
   // Fleet, replication 2: a copy of the state for a replica that starts
   // serving the stream, taken between two frames.
   std::function<void(msg::StreamState* state)> copy_state;
+  // Fleet: the replica this session was held for has handed over every
+  // stream it had, and not this one: the stream is new to the fleet, so its
+  // first label is STATUS_OK, not a failover (Pipeline::ReleaseHoldsFrom).
+  bool new_to_fleet = false;
 };
 
 struct SessionCounters {
@@ -147,6 +151,9 @@ class Session : public std::enable_shared_from_this<Session> {
   // Fleet: while non-zero (a steady-clock deadline), the session's frames
   // wait unprocessed for the state of the replica it moves from.
   std::atomic<int64_t> hold_until_ns{0};
+  // The replica whose state a held session waits for (NewStream::hold_from);
+  // set before the session is published, then read-only.
+  std::string hold_from;
   // True while the session is on the run queue or held by a worker.
   std::atomic<bool> scheduled{false};
   std::atomic<int64_t> last_input_steady_ns{0};

@@ -205,17 +205,20 @@ class FleetE2E : public ::testing::Test {
     });
   }
 
-  // One frame per stream at `seq`, paced at about 20 Hz per stream.
-  void SendRound(int seq) {
-    for (int i = 0; i < kStreams; ++i) {
-      std::vector<float> xyz = RandomPoints(static_cast<uint32_t>(7919 * i + seq), 300);
+  // One frame per stream (of `ids`, else the robot's kStreams) at `seq`,
+  // paced at about 20 Hz per stream.
+  void SendRound(int seq, const std::vector<std::string>* ids = nullptr) {
+    const std::vector<std::string>& streams = ids != nullptr ? *ids : ids_;
+    for (size_t i = 0; i < streams.size(); ++i) {
+      std::vector<float> xyz =
+          RandomPoints(static_cast<uint32_t>(7919 * (i + (ids != nullptr ? 100 : 0)) + seq), 300);
       msg::PointFrame f;
-      f.stream_id(ids_[i]);
+      f.stream_id(streams[i]);
       f.seq(static_cast<uint64_t>(seq));
       f.source_stamp_ns(static_cast<int64_t>(seq) * 50'000'000);
       f.xyz(xyz);
       ASSERT_TRUE(robot_->PublishFrame(f).ok());
-      sent_[ids_[i]].push_back(std::move(xyz));
+      sent_[streams[i]].push_back(std::move(xyz));
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
@@ -245,9 +248,10 @@ class FleetE2E : public ::testing::Test {
     std::map<uint64_t, msg::FrameLabels> by_seq;
     for (const auto& l : labels_.Of(id)) {
       if (IsNotice(l.status())) continue;
-      EXPECT_TRUE(by_seq.emplace(l.seq(), l).second)
-          << id << " seq " << l.seq() << " labelled twice (by " << by_seq[l.seq()].served_by()
-          << " and " << l.served_by() << ")";
+      const bool once = by_seq.emplace(l.seq(), l).second;
+      EXPECT_TRUE(once) << id << " seq " << l.seq() << " labelled twice (by "
+                        << by_seq[l.seq()].served_by() << " and " << l.served_by() << ")"
+                        << (once ? "" : LogsOnce());
     }
     return by_seq;
   }
@@ -271,10 +275,19 @@ class FleetE2E : public ::testing::Test {
       if (servers != nullptr) servers->insert(l.served_by());
       EXPECT_EQ(l.status(), msg::STATUS_OK) << id << " seq " << q << ": " << l.status_detail();
       if (q >= want.size()) continue;
-      EXPECT_EQ(std::vector<float>(l.action_probs().begin(), l.action_probs().end()), want[q])
-          << id << " seq " << q << " served by " << l.served_by();
+      const std::vector<float> got(l.action_probs().begin(), l.action_probs().end());
+      EXPECT_EQ(got, want[q]) << id << " seq " << q << " served by " << l.served_by()
+                              << (got == want[q] ? "" : LogsOnce());
     }
     return by_seq;
+  }
+
+  // The replicas' logs, the first time a test asks (a failure's context,
+  // printed once however many frames fail).
+  std::string LogsOnce() {
+    if (logs_shown_) return "";
+    logs_shown_ = true;
+    return "\n" + Logs();
   }
 
   std::string Logs() {
@@ -292,6 +305,7 @@ class FleetE2E : public ::testing::Test {
   static Model* model_;
   static Model* bf16_model_;  // the same file in bf16, where the CPU has it
 
+  bool logs_shown_ = false;      // LogsOnce
   bool ros_naming_ = false;      // FleetE2ERos
   bool hosts_ = false;           // FleetHostsE2E
   bool reliable_frames_ = true;  // FleetPartitionE2E: best effort, as robots send
@@ -492,6 +506,44 @@ TEST_F(FleetE2E, JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical) {
 // (tests/service/fleet_partition_test.sh; docs/design/fleet.md, "Across hosts").
 TEST_F(FleetHostsE2E, JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical) {
   JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical();
+}
+
+// Streams that start just after a replica joined are new to the fleet: the
+// replica they go to holds them only until their previous owner (under the
+// set before) says it has handed over every stream it had (its hand-over-
+// done notice, docs/design/fleet.md), then labels them from their first
+// frame, STATUS_OK. Without the notice they waited out the hand-over
+// timeout and their first label said failover.
+TEST_F(FleetE2E, StreamsThatStartJustAfterAJoinAreNewNotFailovers) {
+  StartReplica("r0");
+  StartReplica("r1");
+  ASSERT_TRUE(WaitForMembers({"r0", "r1"})) << Logs();
+  ASSERT_TRUE(robot_->WaitForService(15000));
+  int seq = 0;
+  for (; seq < 10; ++seq) SendRound(seq);
+  StartReplica("r2");
+  ASSERT_TRUE(WaitForMembers({"r0", "r1", "r2"})) << Logs();
+  std::vector<std::string> fresh;
+  for (int i = 0; i < kStreams; ++i) fresh.push_back("late-robot-" + std::to_string(i));
+  constexpr int kFresh = 20;
+  for (int k = 0; k < kFresh; ++k) {
+    SendRound(seq + k);
+    SendRound(k, &fresh);
+  }
+  seq += kFresh;
+  ASSERT_TRUE(labels_.WaitForSeq(ids_, seq - 1, 20000)) << Logs();
+  ASSERT_TRUE(labels_.WaitForSeq(fresh, kFresh - 1, 20000)) << Logs();
+  int at_r2 = 0;
+  for (const auto& id : fresh) {
+    std::set<std::string> servers;
+    EveryFrameOnceBitIdentical(id, kFresh, &servers);
+    at_r2 += servers.count("r2") > 0;
+  }
+  EXPECT_GT(at_r2, 0) << "no new stream went to the joiner";
+  for (const auto& id : ids_) EveryFrameOnceBitIdentical(id, seq);
+  for (const auto& id : {"r0", "r1", "r2"}) {
+    EXPECT_EQ(replicas_[id]->Stop(SIGINT, 15000), 0) << Logs();
+  }
 }
 
 // The states that move within a bf16 fleet are bf16 states: they are

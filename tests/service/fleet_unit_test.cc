@@ -26,6 +26,8 @@
 #include "common/rendezvous.h"
 #include "engine/model.h"
 #include "pn4d_framesPubSubTypes.h"
+#include "service/fleet_controller.h"
+#include "service/frame_validator.h"
 #include "service/pipeline.h"
 #include "service/stream_ownership.h"
 #include "tests/service/test_model.h"
@@ -1108,6 +1110,154 @@ TEST_F(FleetPipeline, RefusalLabelsNameTheReplicaToo) {
   EXPECT_EQ(sink_b_.Of("robot-2")[0].status(), msg::STATUS_REJECTED_SESSION_LIMIT);
   b.Drain(5'000 * kMs);
   ExpectAllServedBy(&sink_b_, "replica-b");
+}
+
+// The hand-over-done notice (docs/design/fleet.md, "Hand-over done"): the
+// replica that held a stream for an old owner's state starts it as new once
+// that owner says it handed over all it had; a stream held for another
+// replica stays held.
+TEST_F(FleetPipeline, ReleaseHoldsFromStartsTheStreamsHeldForThatReplicaAsNew) {
+  Pipeline b(*model_, Options("replica-b"), &sink_b_, &log_);
+  const int64_t hold_until = SteadyNs() + 3'600'000 * kMs;
+  b.SetNewStreamPolicy([&](const std::string& stream) {
+    Pipeline::NewStream policy;
+    policy.hold_until_ns = hold_until;
+    policy.hold_from = stream == "robot-1" ? "replica-a" : "replica-c";
+    policy.failover = "replica '" + policy.hold_from + "' handed no state over";
+    return policy;
+  });
+  b.Start();
+  for (uint64_t seq = 0; seq < 4; ++seq) b.Submit(MakeFrame("robot-1", seq));
+  b.Submit(MakeFrame("robot-2", 0));
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  EXPECT_TRUE(sink_b_.all().empty()) << "held frames were processed";
+
+  EXPECT_EQ(b.ReleaseHoldsFrom("replica-x"), 0u);
+  EXPECT_EQ(b.ReleaseHoldsFrom("replica-a"), 1u);
+  ASSERT_TRUE(sink_b_.WaitFor("robot-1", 4));
+  const std::vector<msg::FrameLabels> labels = sink_b_.Of("robot-1");
+  const std::vector<FrameOutput> want = Uninterrupted("robot-1", 4);
+  ASSERT_EQ(labels.size(), 4u);
+  for (size_t i = 0; i < labels.size(); ++i) {
+    EXPECT_EQ(labels[i].seq(), i);
+    EXPECT_EQ(labels[i].status(), msg::STATUS_OK) << "a stream new to the fleet: no failover";
+    EXPECT_EQ(labels[i].status_detail(), "");
+    ExpectBitIdentical(want[i], labels[i]);
+  }
+  EXPECT_EQ(b.ReleaseHoldsFrom("replica-a"), 0u) << "released twice";
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  EXPECT_TRUE(sink_b_.Of("robot-2").empty()) << "held for another replica, released";
+  b.ReleaseExpiredHolds(hold_until + 1);
+  ASSERT_TRUE(sink_b_.WaitFor("robot-2", 1));
+  EXPECT_EQ(sink_b_.Of("robot-2")[0].status(), msg::STATUS_SESSION_RESET_FAILOVER);
+}
+
+// A state adopted first, then the notice: the adoption stands.
+TEST_F(FleetPipeline, ANoticeAfterTheStateChangesNothing) {
+  const std::string id = "robot-1";
+  auto state = std::make_unique<msg::StreamState>(ServedByAThenHandedOver(id, 5, &sink_a_));
+  Pipeline b(*model_, Options("replica-b"), &sink_b_, &log_);
+  b.SetNewStreamPolicy([&](const std::string&) {
+    Pipeline::NewStream policy;
+    policy.hold_until_ns = SteadyNs() + 3'600'000 * kMs;
+    policy.hold_from = "replica-a";
+    policy.failover = "replica 'replica-a' handed no state over";
+    return policy;
+  });
+  b.Start();
+  for (uint64_t seq = 3; seq < 8; ++seq) b.Submit(MakeFrame(id, seq));
+  b.Adopt(std::move(state));
+  EXPECT_EQ(b.ReleaseHoldsFrom("replica-a"), 0u);
+  ASSERT_TRUE(sink_b_.WaitFor(id, 3));
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  const std::vector<msg::FrameLabels> labels = sink_b_.Of(id);
+  ASSERT_EQ(labels.size(), 3u);
+  const std::vector<FrameOutput> want = Uninterrupted(id, 8);
+  for (size_t i = 0; i < labels.size(); ++i) {
+    EXPECT_EQ(labels[i].seq(), 5 + i);
+    EXPECT_EQ(labels[i].status(), msg::STATUS_OK);
+    ExpectBitIdentical(want[5 + i], labels[i]);
+  }
+}
+
+// ---------------------------------------------------------------------------
+// FleetController: which new stream waits for a state
+
+class FleetNewStreams : public ::testing::Test {
+ protected:
+  static proto::FleetConfig Config() {
+    proto::FleetConfig c;
+    c.set_handover_grace_ms(200);
+    c.set_handover_timeout_ms(500);
+    c.set_lease_ms(1000);
+    c.set_replication(1);
+    return c;
+  }
+  // r2 joined {r0, r1} `ago_ms` before now; a stream that moved from r1 to r2.
+  std::string JoinedAgo(int64_t ago_ms) {
+    const int64_t joined = SteadyNs() - ago_ms * kMs;
+    ownership_.SetMembers({"r0", "r1"}, joined - 60'000 * kMs);
+    ownership_.SetMembers({"r0", "r1", "r2"}, joined);
+    for (const std::string& id : StreamIds(64)) {
+      if (FirstIn(id, {"r0", "r1"}) == "r1" && FirstIn(id, {"r0", "r1", "r2"}) == "r2") return id;
+    }
+    ADD_FAILURE() << "no stream moves from r1 to r2";
+    return "";
+  }
+  StreamOwnership ownership_{"r2", 1, 200 * kMs};
+  FleetController controller_{Config(), nullptr, &ownership_, nullptr, {}, 0};
+};
+
+TEST_F(FleetNewStreams, AStreamWhoseFirstFrameComesLateIsStillHeldForTheOldOwnersState) {
+  // 400 ms after the change: past the grace and a tick's margin, which used
+  // to make it "new" (and then labelled twice, by r1 through its grace and
+  // by r2 from a fresh state), before the longest hand-over (700 ms).
+  const std::string id = JoinedAgo(400);
+  const Pipeline::NewStream policy = controller_.NewStreamPolicy(id);
+  EXPECT_GT(policy.hold_until_ns, SteadyNs());
+  EXPECT_EQ(policy.hold_from, "r1");
+  EXPECT_NE(policy.failover.find("replica 'r1' handed no state over within 700 ms"),
+            std::string::npos)
+      << policy.failover;
+}
+
+TEST_F(FleetNewStreams, AfterTheOldOwnersNoticeForThisSetAStreamIsNew) {
+  const std::string id = JoinedAgo(50);
+  // A notice for another set says nothing about this one.
+  controller_.OnHandOverDone(FleetController::HandOverDoneNotice("r1", "r2", {"r0", "r1"}));
+  EXPECT_NE(controller_.NewStreamPolicy(id).hold_until_ns, 0) << "a notice for another set";
+  // Another replica's notice neither.
+  controller_.OnHandOverDone(FleetController::HandOverDoneNotice("r0", "r2", {"r2", "r1", "r0"}));
+  EXPECT_NE(controller_.NewStreamPolicy(id).hold_until_ns, 0) << "r0's notice";
+  controller_.OnHandOverDone(FleetController::HandOverDoneNotice("r1", "r2", {"r2", "r1", "r0"}));
+  const Pipeline::NewStream policy = controller_.NewStreamPolicy(id);
+  EXPECT_EQ(policy.hold_until_ns, 0);
+  EXPECT_EQ(policy.failover, "");
+}
+
+TEST_F(FleetNewStreams, PastTheLongestHandOverAStreamIsNew) {
+  const std::string id = JoinedAgo(800);
+  const Pipeline::NewStream policy = controller_.NewStreamPolicy(id);
+  EXPECT_EQ(policy.hold_until_ns, 0);
+  EXPECT_EQ(policy.failover, "");
+}
+
+TEST(FleetHandOverDone, TheNoticeIsNoStreamAndNamesItsAddresseeAndSet) {
+  const msg::StreamState notice =
+      FleetController::HandOverDoneNotice("r1", "r2", {"r0", "r1", "r2"});
+  EXPECT_TRUE(FleetController::IsHandOverDoneNotice(notice));
+  EXPECT_EQ(notice.from_replica(), "r1");
+  EXPECT_EQ(notice.to_replica(), "r2");  // the addressee filter reads this
+  FrameLimits limits;
+  limits.max_stream_id_length = 256;
+  EXPECT_FALSE(ValidateStreamId(notice.stream_id(), limits).ok())
+      << "a frame could have the notice's stream id";
+  EXPECT_NE(FleetController::HandOverDoneNotice("r1", "r0", {"r0", "r1"}).stream_id(),
+            notice.stream_id())
+      << "notices to two peers share an instance";
+  msg::StreamState state;
+  state.stream_id("robot-1");
+  EXPECT_FALSE(FleetController::IsHandOverDoneNotice(state));
 }
 
 }  // namespace
