@@ -238,11 +238,11 @@ class DdsService::StateListener : public CountingListener {
       dds::SampleInfo info;
       if (reader->take_next_sample(state.get(), &info) != ReturnCode_t::RETCODE_OK) return;
       if (!info.valid_data || state->to_replica() != svc_->ownership_->self()) continue;
-      if (FleetController::IsHandOverDoneNotice(*state)) {
+      if (FleetController::IsNotice(*state)) {
         std::function<void(const msg::StreamState&)> handler;
         {
-          std::lock_guard lock(svc_->done_handler_mu_);
-          handler = svc_->done_handler_;
+          std::lock_guard lock(svc_->notice_handler_mu_);
+          handler = svc_->notice_handler_;
         }
         if (handler) handler(*state);
         continue;
@@ -634,9 +634,9 @@ void DdsService::UpdateFleetFilter(const std::vector<std::string>& members,
   filter_params_ = std::move(params);
 }
 
-void DdsService::SetHandOverDoneHandler(std::function<void(const msg::StreamState&)> handler) {
-  std::lock_guard lock(done_handler_mu_);
-  done_handler_ = std::move(handler);
+void DdsService::SetFleetNoticeHandler(std::function<void(const msg::StreamState&)> handler) {
+  std::lock_guard lock(notice_handler_mu_);
+  notice_handler_ = std::move(handler);
 }
 
 std::unique_ptr<msg::StreamState> DdsService::TakeSnapshot(const std::string& stream_id) {

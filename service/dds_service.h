@@ -81,10 +81,10 @@ class DdsService : public LabelSink, public BatchReplySink {
   // The latest snapshot of a stream this replica is the standby of, taken
   // out of the cache; null when none came. Any thread.
   std::unique_ptr<msg::StreamState> TakeSnapshot(const std::string& stream_id);
-  // Where the peers' hand-over-done notices go (FleetController::
-  // OnHandOverDone); before it is set, they are dropped (this replica then
-  // serves nothing yet). Any thread; `handler` is called from DDS's.
-  void SetHandOverDoneHandler(std::function<void(const msg::StreamState&)> handler);
+  // Where the peers' notices on the state topic go (FleetController::
+  // OnNotice); before it is set, they are dropped (this replica then serves
+  // nothing yet). Any thread; `handler` is called from DDS's.
+  void SetFleetNoticeHandler(std::function<void(const msg::StreamState&)> handler);
   uint64_t frames_not_served() const { return frames_not_served_.load(); }
   // Every frame sample the readers took (PointFrame or PointCloud2), served
   // here or not: whether this replica hears robots at all. Any thread.
@@ -156,8 +156,8 @@ class DdsService : public LabelSink, public BatchReplySink {
   // max_instances_ of them, each StateBytes of the model.
   std::mutex snapshots_mu_;
   std::map<std::string, std::unique_ptr<msg::StreamState>> snapshots_;
-  std::mutex done_handler_mu_;
-  std::function<void(const msg::StreamState&)> done_handler_;
+  std::mutex notice_handler_mu_;
+  std::function<void(const msg::StreamState&)> notice_handler_;
   eprosima::fastdds::dds::DataWriter* reply_writer_ = nullptr;
   std::vector<eprosima::fastdds::dds::DataReader*> readers_;
   struct CloudReader {

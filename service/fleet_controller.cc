@@ -33,11 +33,49 @@ constexpr int64_t kUnseenWaitLeases = 10;
 // main-loop tick (20 ms) and the sample's delivery, with room to spare.
 constexpr int64_t kTickMarginMs = 100;
 
-// The notice's stream id: a control character first, which no frame's
-// stream id has (ValidateStreamId), then its addressee, so that the notices
+// The notices' stream ids: a control character first, which no frame's
+// stream id has (ValidateStreamId), then the addressee, so that the notices
 // to different peers are instances of their own (the state topic keeps one
 // sample per instance).
-constexpr char kDoneNoticePrefix[] = "\x01hand-over done to ";
+// (The escapes stand alone: "\x02f" would be one character, 0x2f.)
+constexpr char kDonePrefix[] =
+    "\x01"
+    "hand-over done, to ";
+constexpr char kHeardPrefix[] =
+    "\x02"
+    "frames heard, to ";
+
+// A notice's lines (where a state's bytes go): the set it was sent under,
+// an empty line, then its streams. Ids have no line break (ValidateStreamId;
+// replica ids likewise, serve_config.cc).
+std::vector<uint8_t> NoticeLines(const std::vector<std::string>& members,
+                                 const std::vector<std::string>& streams) {
+  std::string out;
+  for (const auto& id : members) out += id + "\n";
+  out += "\n";
+  for (const auto& id : streams) out += id + "\n";
+  return std::vector<uint8_t>(out.begin(), out.end());
+}
+
+void ParseNoticeLines(const std::vector<uint8_t>& bytes, std::vector<std::string>* members,
+                      std::vector<std::string>* streams) {
+  std::vector<std::string>* into = members;
+  std::string line;
+  for (uint8_t c : bytes) {
+    if (c != '\n') {
+      line.push_back(static_cast<char>(c));
+      continue;
+    }
+    if (line.empty()) {
+      into = streams;
+    } else {
+      into->push_back(std::move(line));
+    }
+    line.clear();
+  }
+  if (!line.empty()) into->push_back(std::move(line));
+  std::sort(members->begin(), members->end());
+}
 
 // Counts a copy in flight while any copy of the callback that sends it
 // lives: the worker runs it and drops it, or a session that ends drops it
@@ -57,41 +95,50 @@ struct CopyInFlight {
 msg::StreamState FleetController::HandOverDoneNotice(const std::string& from, const std::string& to,
                                                      const std::vector<std::string>& members) {
   msg::StreamState notice;
-  notice.stream_id(kDoneNoticePrefix + to);
+  notice.stream_id(kDonePrefix + to);
   notice.from_replica(from);
   notice.to_replica(to);
-  // The set it handed over for, one id per line, where a state's bytes go.
-  std::string set;
-  for (const auto& id : members) set += (set.empty() ? "" : "\n") + id;
-  notice.engine_state(std::vector<uint8_t>(set.begin(), set.end()));
+  notice.engine_state(NoticeLines(members, {}));
   return notice;
 }
 
-bool FleetController::IsHandOverDoneNotice(const msg::StreamState& state) {
-  return state.stream_id().rfind(kDoneNoticePrefix, 0) == 0;
+msg::StreamState FleetController::FramesHeardNotice(const std::string& from, const std::string& to,
+                                                    const std::vector<std::string>& members,
+                                                    const std::vector<std::string>& streams) {
+  msg::StreamState notice;
+  notice.stream_id(kHeardPrefix + to);
+  notice.from_replica(from);
+  notice.to_replica(to);
+  notice.engine_state(NoticeLines(members, streams));
+  return notice;
 }
 
-void FleetController::OnHandOverDone(const msg::StreamState& notice) {
-  std::vector<std::string> members;
-  std::string id;
-  for (uint8_t c : notice.engine_state()) {
-    if (c == '\n') {
-      members.push_back(std::move(id));
-      id.clear();
-    } else {
-      id.push_back(static_cast<char>(c));
-    }
+bool FleetController::IsNotice(const msg::StreamState& state) {
+  return !state.stream_id().empty() && static_cast<unsigned char>(state.stream_id()[0]) < 0x20;
+}
+
+void FleetController::OnNotice(const msg::StreamState& notice) {
+  std::vector<std::string> members, streams;
+  ParseNoticeLines(notice.engine_state(), &members, &streams);
+  const std::string& from = notice.from_replica();
+  std::lock_guard lock(notices_mu_);
+  if (notice.stream_id().rfind(kDonePrefix, 0) == 0) {
+    spdlog::debug("fleet: replica '{}' has handed over every stream it had, for members {}", from,
+                  Join(members));
+    done_[from] = std::move(members);
+  } else if (notice.stream_id().rfind(kHeardPrefix, 0) == 0) {
+    spdlog::debug("fleet: replica '{}' hears the frames of {} stream(s) it waits for from here",
+                  from, streams.size());
+    Heard& h = heard_[from];
+    h.members = std::move(members);
+    h.streams = std::set<std::string>(streams.begin(), streams.end());
+  } else {
+    spdlog::warn("fleet: a notice of a kind this replica does not know, from '{}'; ignored", from);
   }
-  if (!id.empty()) members.push_back(std::move(id));
-  std::sort(members.begin(), members.end());
-  spdlog::debug("fleet: replica '{}' has handed over every stream it had, for members {}",
-                notice.from_replica(), Join(members));
-  std::lock_guard lock(done_mu_);
-  done_[notice.from_replica()] = std::move(members);
 }
 
 bool FleetController::HandOverDoneBy(const std::string& replica) const {
-  std::lock_guard lock(done_mu_);
+  std::lock_guard lock(notices_mu_);
   auto it = done_.find(replica);
   return it != done_.end() && it->second == ownership_->members();
 }
@@ -190,10 +237,20 @@ void FleetController::Tick(int64_t now) {
     // A notice names the set it was sent for; those of another set say
     // nothing about this one (one may already name it: its sender saw the
     // change first).
-    std::lock_guard lock(done_mu_);
-    for (auto it = done_.begin(); it != done_.end();) {
-      it = it->second == after ? std::next(it) : done_.erase(it);
+    {
+      std::lock_guard lock(notices_mu_);
+      for (auto it = done_.begin(); it != done_.end();) {
+        it = it->second == after ? std::next(it) : done_.erase(it);
+      }
+      for (auto it = heard_.begin(); it != heard_.end();) {
+        it = it->second.members == after ? std::next(it) : heard_.erase(it);
+      }
     }
+    heard_sent_.clear();
+    AwaitNewOwners(now);
+    // The replicas this one holds streams for may now keep serving them
+    // longer (their overlap starts again with this change): so may it wait.
+    pipeline_->ExtendHolds(now + HoldNs());
   }
   TickQuarantine(now);
   // Leaving, the filter stays as it was: this replica drops the frames it
@@ -202,6 +259,8 @@ void FleetController::Tick(int64_t now) {
   if (outputs_.members_changed && !leaving_) {
     outputs_.members_changed(ownership_->members(), ownership_->PreviousInGrace(now));
   }
+  SendFramesHeard();
+  EndGraceOnceHeard(now);
   HandOverMovedStreams(now);
   SendPlannedCopies(now);
   SendHandOverDone(now);
@@ -360,7 +419,7 @@ void FleetController::ReclaimFromHealedPeers(const std::vector<std::string>& bef
 void FleetController::SendPlannedCopies(int64_t now) {
   // After the grace, as a hand-over: by then the new replicas admit the
   // stream's frames, so none falls between the copy and their first.
-  if (plans_.empty() || now < ownership_->changed_ns() + ownership_->grace_ns()) return;
+  if (plans_.empty() || ownership_->InGrace(now)) return;
   for (auto& [stream, plan] : plans_) {
     auto done = [self = membership_->replica_id(), publish = outputs_.publish_state,
                  demote = outputs_.demote_labels, copied = copied_, stream, plan,
@@ -385,10 +444,99 @@ void FleetController::SendPlannedCopies(int64_t now) {
   plans_.clear();
 }
 
+int64_t FleetController::HoldNs() const {
+  return (config_.handover_grace_ms() + 2 * config_.handover_timeout_ms()) * kMs;
+}
+
+void FleetController::AwaitNewOwners(int64_t now) {
+  awaiting_.clear();
+  const std::string& self = ownership_->self();
+  for (const std::string& stream : pipeline_->StreamIds()) {
+    // A stream that sent nothing lately (paused, or slower than a lease)
+    // gives its new owner nothing to hear: it moves after the grace alone.
+    if (now - pipeline_->LastInputNs(stream) > config_.lease_ms() * kMs) continue;
+    std::vector<std::string> wait_for;
+    if (!ownership_->ServesNow(stream) && moving_to_warm_.count(stream) == 0) {
+      const std::string to = ownership_->OwnerOf(stream);
+      if (!to.empty() && to != self) wait_for.push_back(to);
+    }
+    if (auto it = plans_.find(stream); it != plans_.end()) {
+      for (const std::string& id : it->second.copy_to) wait_for.push_back(id);
+    }
+    if (!wait_for.empty()) awaiting_[stream] = std::move(wait_for);
+  }
+  if (!awaiting_.empty()) {
+    ownership_->SetGraceEnd(ownership_->changed_ns() +
+                            (config_.handover_grace_ms() + config_.handover_timeout_ms()) * kMs);
+  }
+}
+
+void FleetController::EndGraceOnceHeard(int64_t now) {
+  if (awaiting_.empty()) return;
+  const int64_t changed = ownership_->changed_ns();
+  if (!ownership_->InGrace(now)) {
+    // The longest overlap ran out: what the new owners have not heard by
+    // now is handed over anyway; the frames between are labelled by
+    // neither replica, and the receiver's next label counts them as its
+    // seq_gap.
+    const auto& [stream, replicas] = *awaiting_.begin();
+    spdlog::warn(
+        "fleet: {} stream(s) moving away (such as '{}', to {}) were not heard by their new "
+        "replicas within {} ms of the change; handed over anyway",
+        awaiting_.size(), stream, Join(replicas), (now - changed) / kMs);
+    awaiting_.clear();
+    return;
+  }
+  {
+    const std::vector<std::string> members = ownership_->members();
+    std::lock_guard lock(notices_mu_);
+    for (auto it = awaiting_.begin(); it != awaiting_.end();) {
+      std::vector<std::string>& replicas = it->second;
+      replicas.erase(std::remove_if(replicas.begin(), replicas.end(),
+                                    [&](const std::string& id) {
+                                      auto h = heard_.find(id);
+                                      return h != heard_.end() && h->second.members == members &&
+                                             h->second.streams.count(it->first) > 0;
+                                    }),
+                     replicas.end());
+      it = replicas.empty() ? awaiting_.erase(it) : std::next(it);
+    }
+  }
+  if (!awaiting_.empty() || now < changed + ownership_->grace_ns()) return;
+  // Every new replica hears its streams, and the grace has run: the
+  // overlap ends now.
+  if (now > changed + ownership_->grace_ns() + kTickMarginMs * kMs) {
+    spdlog::info("fleet: the moving streams' new replicas heard them {} ms after the change",
+                 (now - changed) / kMs);
+  }
+  ownership_->SetGraceEnd(now);
+}
+
+void FleetController::SendFramesHeard() {
+  if (!serving_ || !outputs_.publish_state) return;
+  std::map<std::string, std::vector<std::string>> by_source;
+  for (auto& [stream, from] : pipeline_->HeldStreams()) {
+    if (from.empty() || heard_sent_[from].count(stream) > 0) continue;
+    by_source[from].push_back(stream);
+  }
+  if (by_source.empty()) return;
+  const std::string& self = ownership_->self();
+  const std::vector<std::string> members = ownership_->members();
+  for (auto& [from, streams] : by_source) {
+    std::set<std::string>& sent = heard_sent_[from];
+    sent.insert(streams.begin(), streams.end());
+    // All of this change's, as the notice replaces the one before.
+    const std::vector<std::string> all(sent.begin(), sent.end());
+    if (!outputs_.publish_state(FramesHeardNotice(self, from, members, all))) {
+      spdlog::warn("fleet: the frames-heard notice to '{}' could not be sent", from);
+    }
+  }
+}
+
 void FleetController::SendHandOverDone(int64_t now) {
   const int64_t changed = ownership_->changed_ns();
   if (!serving_ || !outputs_.publish_state || done_sent_for_ns_ == changed ||
-      now < changed + ownership_->grace_ns()) {
+      ownership_->InGrace(now)) {
     return;
   }
   // Not before the last stream that moved away is handed over and the last
@@ -413,12 +561,11 @@ void FleetController::SendHandOverDone(int64_t now) {
 void FleetController::ApplyHandOverDone(int64_t now) {
   // Holds last at most grace + timeout after the change; a session made
   // while a notice was being applied is caught by the next tick's pass.
-  const int64_t changed = ownership_->changed_ns();
-  if (now >= changed + (config_.handover_grace_ms() + config_.handover_timeout_ms()) * kMs) return;
+  if (now >= ownership_->changed_ns() + HoldNs()) return;
   std::vector<std::string> done_by;
   {
     const std::vector<std::string> members = ownership_->members();
-    std::lock_guard lock(done_mu_);
+    std::lock_guard lock(notices_mu_);
     for (const auto& [id, set] : done_) {
       if (set == members) done_by.push_back(id);
     }
@@ -434,7 +581,7 @@ void FleetController::ApplyHandOverDone(int64_t now) {
 }
 
 void FleetController::HandOverMovedStreams(int64_t now) {
-  if (now < ownership_->changed_ns() + ownership_->grace_ns()) return;
+  if (ownership_->InGrace(now)) return;
   for (const std::string& stream : pipeline_->StreamIds()) {
     if (ownership_->ServesNow(stream)) continue;
     const std::string to = ownership_->OwnerOf(stream);
@@ -481,7 +628,7 @@ void FleetController::Leave(int64_t timeout_ns) {
   for (;;) {
     const int64_t now = SteadyNs();
     Tick(now);
-    const bool grace_over = now >= ownership_->changed_ns() + ownership_->grace_ns();
+    const bool grace_over = !ownership_->InGrace(now);
     if ((grace_over && pipeline_->StreamIds().empty()) || now - start > timeout_ns) break;
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
@@ -498,6 +645,7 @@ Pipeline::NewStream FleetController::NewStreamPolicy(const std::string& stream_i
       const int64_t wait = (config_.handover_grace_ms() + config_.handover_timeout_ms()) * kMs;
       if (SteadyNs() < r.since_ns + wait) {
         policy.hold_until_ns = r.since_ns + wait;
+        policy.hold_from = r.from;
         policy.failover = "replica '" + r.from +
                           "', which served the stream across a partition, handed no state over";
         return policy;
@@ -507,10 +655,10 @@ Pipeline::NewStream FleetController::NewStreamPolicy(const std::string& stream_i
   StreamOwnership::PreviousOwner previous;
   if (!ownership_->PreviousOwnerOf(stream_id, &previous)) return policy;
   const int64_t now = SteadyNs();
-  const int64_t wait_ms = config_.handover_grace_ms() + config_.handover_timeout_ms();
+  const int64_t wait_ns = HoldNs();
   // Past the longest a hand-over may take, a stream is new to the fleet (a
   // paused one is handed over anyway: Adopt opens it).
-  if (now >= previous.changed_ns + wait_ms * kMs) return policy;
+  if (now >= previous.changed_ns + wait_ns) return policy;
   if (previous.live) {
     // A stream that moved here may send its first frame late: its robot's
     // writer passes its frames here once it has this replica's new filter,
@@ -519,10 +667,10 @@ Pipeline::NewStream FleetController::NewStreamPolicy(const std::string& stream_i
     // had (its notice), a stream is held for that owner's state; a stream
     // the owner never had starts then, as new.
     if (HandOverDoneBy(previous.replica)) return policy;
-    policy.hold_until_ns = previous.changed_ns + wait_ms * kMs;
+    policy.hold_until_ns = previous.changed_ns + wait_ns;
     policy.hold_from = previous.replica;
     policy.failover = "replica '" + previous.replica + "' handed no state over within " +
-                      std::to_string(wait_ms) +
+                      std::to_string(wait_ns / kMs) +
                       " ms; this replica started the stream without its history";
   } else if (outputs_.take_snapshot && (policy.restore = outputs_.take_snapshot(stream_id))) {
     // Its last snapshot came here: the stream goes on from it.

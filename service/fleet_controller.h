@@ -6,7 +6,7 @@
 // replica, whether to hold it for a hand-over (NewStreamPolicy).
 //
 // Thread-safety: Tick, Leave and counters from the main loop;
-// NewStreamPolicy and OnHandOverDone from any thread.
+// NewStreamPolicy and OnNotice from any thread.
 #pragma once
 
 #include <atomic>
@@ -66,18 +66,24 @@ class FleetController {
 
   Pipeline::NewStream NewStreamPolicy(const std::string& stream_id) const;
 
-  // The hand-over-done notice (docs/design/fleet.md, "Hand-over done"): a
-  // replica that has handed over, after a change, every stream it served
-  // that moved away tells each peer so, with the set it did it for. A peer
-  // under the same set then knows that a stream still held for that
-  // replica's state is new to the fleet. It travels as a StreamState, so
-  // that replicas before this notice read the topic unchanged; its stream
-  // id, which starts with a control character, is none a frame can have.
+  // Notices between replicas (docs/design/fleet.md, "Hand-over notices"),
+  // on the state topic as StreamStates, so that replicas before them read
+  // the topic unchanged; their stream ids start with a control character,
+  // which no frame's stream id has. Each names the set it was sent under.
+  //
+  // Hand-over done: the sender has handed over, after a change, every
+  // stream it served that moved away: a stream still held for its state is
+  // new to the fleet.
   static msg::StreamState HandOverDoneNotice(const std::string& from, const std::string& to,
                                              const std::vector<std::string>& members);
-  static bool IsHandOverDoneNotice(const msg::StreamState& state);
+  // Frames heard: the sender holds these streams for the addressee's state
+  // and has their frames, so the addressee may end its overlap.
+  static msg::StreamState FramesHeardNotice(const std::string& from, const std::string& to,
+                                            const std::vector<std::string>& members,
+                                            const std::vector<std::string>& streams);
+  static bool IsNotice(const msg::StreamState& state);
   // A peer's notice, from the state topic's listener. Any thread.
-  void OnHandOverDone(const msg::StreamState& notice);
+  void OnNotice(const msg::StreamState& notice);
 
   // A worker's snapshot of a stream: addressed to its standby (the next
   // replica in rank) and published. Any thread.
@@ -117,6 +123,16 @@ class FleetController {
   void SendHandOverDone(int64_t now_ns);
   // Ends the holds for the peers whose notice names the current set.
   void ApplyHandOverDone(int64_t now_ns);
+  // After a change: the streams moving away that had frames lately, and
+  // the replicas each waits for (their new owner, or the replicas a copy
+  // goes to); the grace lasts until all hear them, at most the timeout.
+  void AwaitNewOwners(int64_t now_ns);
+  void EndGraceOnceHeard(int64_t now_ns);
+  // Tells the replicas this one holds streams for that it hears them.
+  void SendFramesHeard();
+  // How long a new owner holds a stream for its state after a change: the
+  // grace, the longest the old owner extends it, and the state's way.
+  int64_t HoldNs() const;
   // Whether `replica`'s notice names the current set. Any thread.
   bool HandOverDoneBy(const std::string& replica) const;
 
@@ -162,9 +178,19 @@ class FleetController {
   // and a notice must come after).
   int64_t done_sent_for_ns_ = -1;
   std::shared_ptr<std::atomic<int>> copies_in_flight_ = std::make_shared<std::atomic<int>>(0);
-  // The peers' notices: the set each named, by sender.
-  mutable std::mutex done_mu_;
+  // The peers' notices, by sender: hand-over done (the set each named),
+  // and frames heard.
+  struct Heard {
+    std::vector<std::string> members;
+    std::set<std::string> streams;
+  };
+  mutable std::mutex notices_mu_;
   std::map<std::string, std::vector<std::string>> done_;
+  std::map<std::string, Heard> heard_;
+  // Main loop: the streams moving away, and whom each waits for to hear it.
+  std::map<std::string, std::vector<std::string>> awaiting_;
+  // Main loop: the streams told heard, by the replica told, this change.
+  std::map<std::string, std::set<std::string>> heard_sent_;
   mutable std::mutex reclaim_mu_;
   mutable std::map<std::string, Reclaim> reclaim_;  // used once, by NewStreamPolicy
 };

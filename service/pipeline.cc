@@ -585,6 +585,34 @@ size_t Pipeline::ReleaseHoldsFrom(const std::string& replica) {
   return released;
 }
 
+void Pipeline::ExtendHolds(int64_t until) {
+  EpochReadSection read;
+  for (const auto& [id, s] : table_.Read()) {
+    int64_t hold = s->hold_until_ns.load(std::memory_order_acquire);
+    // A hold that ends meanwhile (0) stays ended.
+    while (hold != 0 && hold < until && !s->hold_until_ns.compare_exchange_weak(hold, until)) {
+    }
+  }
+}
+
+std::vector<std::pair<std::string, std::string>> Pipeline::HeldStreams() const {
+  EpochReadSection read;
+  std::vector<std::pair<std::string, std::string>> held;
+  for (const auto& [id, s] : table_.Read()) {
+    if (!s->hold_from.empty() && s->hold_until_ns.load(std::memory_order_acquire) != 0) {
+      held.emplace_back(id, s->hold_from);
+    }
+  }
+  return held;
+}
+
+int64_t Pipeline::LastInputNs(const std::string& stream_id) const {
+  EpochReadSection read;
+  const SessionTable::Map& table = table_.Read();
+  auto it = table.find(stream_id);
+  return it == table.end() ? 0 : it->second->last_input_steady_ns.load(std::memory_order_relaxed);
+}
+
 bool Pipeline::ClaimForRemoval(const std::shared_ptr<Session>& s,
                                const std::function<bool(const Session&)>& removable) {
   if (!removable(*s)) return false;

@@ -23,6 +23,7 @@
 #include <string>
 #include <thread>
 #include <unordered_map>
+#include <utility>
 #include <vector>
 
 #include "concurrentqueue/blockingconcurrentqueue.h"
@@ -145,6 +146,14 @@ class Pipeline {
   // to the fleet. Their holds end now, and their first label is STATUS_OK.
   // Returns how many. Main loop.
   size_t ReleaseHoldsFrom(const std::string& replica);
+  // Every held session waits at least until `until_steady_ns`. Main loop.
+  void ExtendHolds(int64_t until_steady_ns);
+  // The streams held now for a replica's state, with that replica
+  // (NewStream::hold_from; those without one left out). Main loop.
+  std::vector<std::pair<std::string, std::string>> HeldStreams() const;
+  // Steady ns of the stream's last frame in; 0 when it has no session.
+  // Any thread.
+  int64_t LastInputNs(const std::string& stream_id) const;
 
   enum class HandOverOutcome { kHandedOver, kBusy, kNotFound };
   // Moves a stream out: when its ring is empty and no worker holds it,

@@ -381,12 +381,23 @@ int Serve(int argc, char** argv, bool* rejoin) {
   // Destroyed before `fleet`: DDS's threads reach the controller no more.
   struct DetachNotices {
     svc::DdsService* dds;
-    ~DetachNotices() { dds->SetHandOverDoneHandler(nullptr); }
+    ~DetachNotices() { dds->SetFleetNoticeHandler(nullptr); }
   } detach_notices{&dds};
   if (fleet_config.enabled()) {
     svc::FleetController::Outputs outputs;
-    outputs.members_changed = [&dds](const std::vector<std::string>& members,
-                                     const std::vector<std::string>& previous) {
+    // Fault injection, for tests only (docs/design/fleet.md, "Hand-over
+    // notices"): the frames' filter follows each change this much later, as
+    // when the robots' writers learn this replica's new filter late.
+    const char* delay_env = std::getenv("PN4D_FAULT_FLEET_FILTER_DELAY_MS");
+    const int64_t filter_delay_ns = delay_env != nullptr ? std::atoll(delay_env) * 1'000'000 : 0;
+    if (filter_delay_ns > 0) {
+      spdlog::warn("fleet: fault injection: the frames' filter follows each change {} ms late",
+                   filter_delay_ns / 1'000'000);
+    }
+    outputs.members_changed = [&dds, &ownership, filter_delay_ns](
+                                  const std::vector<std::string>& members,
+                                  const std::vector<std::string>& previous) {
+      if (filter_delay_ns > 0 && SteadyNs() < ownership.changed_ns() + filter_delay_ns) return;
       dds.UpdateFleetFilter(members, previous);
       dds.UpdateCloudReaders(SteadyNs());
     };
@@ -401,8 +412,8 @@ int Serve(int argc, char** argv, bool* rejoin) {
     fleet = std::make_unique<svc::FleetController>(fleet_config, dds.membership(), &ownership,
                                                    &pipeline, std::move(outputs), start_ns);
     svc::FleetController* controller = fleet.get();
-    dds.SetHandOverDoneHandler(
-        [controller](const pn4d::msg::StreamState& s) { controller->OnHandOverDone(s); });
+    dds.SetFleetNoticeHandler(
+        [controller](const pn4d::msg::StreamState& s) { controller->OnNotice(s); });
     pipeline.SetNewStreamPolicy(
         [controller](const std::string& id) { return controller->NewStreamPolicy(id); });
     // A warm standby (replication 2) needs no snapshots.

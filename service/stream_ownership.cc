@@ -18,7 +18,7 @@ int StreamOwnership::Rank(std::string_view stream_id, int64_t now_ns) const {
   if (!in_fleet_) return 0;
   const std::shared_ptr<const View> v = view_.load(std::memory_order_acquire);
   const int rank = RankIn(stream_id, v->current);
-  if (rank >= 0 || !v->has_previous || now_ns >= v->changed_ns + grace_ns_) return rank;
+  if (rank >= 0 || !v->has_previous || now_ns >= v->grace_end_ns) return rank;
   return RankIn(stream_id, v->previous);
 }
 
@@ -93,18 +93,36 @@ bool StreamOwnership::SetMembers(std::vector<std::string> members, int64_t now_n
   next->previous = old->current;
   // A change within the grace of the one before: the streams that moved
   // then may not have moved yet (PreviousOwnerOf).
-  if (old->has_previous && now_ns < old->changed_ns + grace_ns_) next->earlier = old->previous;
+  if (old->has_previous && now_ns < old->grace_end_ns) next->earlier = old->previous;
   // The first set has nothing before it: no stream moves, no grace.
   next->has_previous = !old->current.empty();
   next->changed_ns = now_ns;
+  next->grace_end_ns = now_ns + grace_ns_;
   view_.store(std::move(next), std::memory_order_release);
   return true;
 }
 
 std::vector<std::string> StreamOwnership::PreviousInGrace(int64_t now_ns) const {
   const std::shared_ptr<const View> v = view_.load(std::memory_order_acquire);
-  if (!v->has_previous || now_ns >= v->changed_ns + grace_ns_) return {};
+  if (!v->has_previous || now_ns >= v->grace_end_ns) return {};
   return v->previous;
+}
+
+bool StreamOwnership::InGrace(int64_t now_ns) const {
+  return now_ns < view_.load(std::memory_order_acquire)->grace_end_ns;
+}
+
+int64_t StreamOwnership::grace_end_ns() const {
+  return view_.load(std::memory_order_acquire)->grace_end_ns;
+}
+
+void StreamOwnership::SetGraceEnd(int64_t end_ns) {
+  const std::shared_ptr<const View> old = view_.load(std::memory_order_acquire);
+  const int64_t end = std::max(end_ns, old->changed_ns + grace_ns_);
+  if (end == old->grace_end_ns) return;
+  auto next = std::make_shared<View>(*old);
+  next->grace_end_ns = end;
+  view_.store(std::move(next), std::memory_order_release);
 }
 
 int64_t StreamOwnership::changed_ns() const {

@@ -3,8 +3,9 @@
 // In a fleet it serves the streams for which its rendezvous rank over the
 // live replica set is below the replication, and nothing until the main
 // loop has given it a settled set. After a change it keeps serving the
-// streams it served before for `grace_ns` more (the overlap that lets a
-// moving stream's new owner start before the old one stops).
+// streams it served before for `grace_ns` more, or longer (SetGraceEnd):
+// the overlap that lets a moving stream's new owner start before the old
+// one stops.
 //
 // Thread-safety: SetMembers from one thread (the main loop); everything
 // else from any thread. The view is immutable and swapped atomically, so a
@@ -71,6 +72,14 @@ class StreamOwnership {
   std::vector<std::string> PreviousInGrace(int64_t now_ns) const;
   // Steady ns of the last change (0 before the first set).
   int64_t changed_ns() const;
+  // Whether the last change is in its grace at `now_ns`: after a change,
+  // until changed_ns + grace_ns, or until the end SetGraceEnd gave it.
+  bool InGrace(int64_t now_ns) const;
+  int64_t grace_end_ns() const;
+  // Moves the end of the last change's grace to `end_ns`, never before
+  // changed_ns + grace_ns (FleetController: the overlap lasts until the
+  // streams' new owners hear their frames). Main loop, as SetMembers.
+  void SetGraceEnd(int64_t end_ns);
 
   bool in_fleet() const { return in_fleet_; }
   const std::string& self() const { return self_; }
@@ -86,6 +95,7 @@ class StreamOwnership {
     std::vector<std::string> leaving;
     bool has_previous = false;
     int64_t changed_ns = 0;
+    int64_t grace_end_ns = 0;
   };
   int RankIn(std::string_view stream_id, const std::vector<std::string>& set) const;
   // PreviousOwnerOf against `previous` as the set before the change.

@@ -161,8 +161,9 @@ class FleetE2E : public ::testing::Test {
 
   // `fleet_extra`: more fields of the fleet block.
   // `config_extra`: more top-level fields of the config.
+  // `env`: NAME=VALUE in the replica's environment (fault injection).
   void StartReplica(const std::string& id, const std::string& fleet_extra = "",
-                    const std::string& config_extra = "") {
+                    const std::string& config_extra = "", const std::string& env = "") {
     const std::string dir = ::testing::TempDir();
     const std::string cfg = dir + "/fleet_" + std::to_string(domain_) + "_" + id + ".textproto";
     std::ofstream(cfg) << "service_id: \"" << id << "\"\nmodel: \"" << *model_path_
@@ -185,6 +186,10 @@ class FleetE2E : public ::testing::Test {
       replicas_[id] = std::make_unique<testing::ServeProcess>(
           "/usr/sbin/ip",
           std::vector<std::string>{"netns", "exec", id, testing::ServeBinary(), "--config", cfg},
+          log);
+    } else if (!env.empty()) {
+      replicas_[id] = std::make_unique<testing::ServeProcess>(
+          "/usr/bin/env", std::vector<std::string>{env, testing::ServeBinary(), "--config", cfg},
           log);
     } else {
       replicas_[id] =
@@ -257,7 +262,9 @@ class FleetE2E : public ::testing::Test {
   }
 
   // Test bodies that also run with the replicas on hosts (FleetHostsE2E).
-  void JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical();
+  // `joiner_env`: the joining replica's environment (StartReplica).
+  void JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical(
+      const std::string& joiner_env = "");
   void AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheGapReported();
   void ReplicationTwoKilledPrimariesStreamsGoOnAtTheirWarmStandbysEveryFrameOnce();
   void ReplicationTwoJoinAndRollingRestartOneLabelPerFrameBitIdentical();
@@ -470,7 +477,8 @@ TEST_F(FleetE2E, BatchRequestsAreAnsweredOnceByTheOwner) {
   std::filesystem::remove_all(stores);
 }
 
-void FleetE2E::JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical() {
+void FleetE2E::JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical(
+    const std::string& joiner_env) {
   StartReplica("r0");
   StartReplica("r1");
   ASSERT_TRUE(WaitForMembers({"r0", "r1"})) << Logs();
@@ -478,7 +486,7 @@ void FleetE2E::JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical() {
   int seq = 0;
   for (; seq < 15; ++seq) SendRound(seq);
   // A replica joins mid-stream: it takes its share, with their state.
-  StartReplica("r2");
+  StartReplica("r2", "", "", joiner_env);
   for (; seq < 45; ++seq) SendRound(seq);
   ASSERT_TRUE(WaitForMembers({"r0", "r1", "r2"}, 5000)) << Logs();
   // A rolling restart: r0 stops (SIGTERM) and hands its streams over.
@@ -501,6 +509,17 @@ void FleetE2E::JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical() {
 }
 TEST_F(FleetE2E, JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical) {
   JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical();
+}
+// The same with the joiner's frames coming 500 ms late after each change
+// (fault injection: its filter follows the set that late, as the robots'
+// writers did under load in CI). The old owners keep serving the moving
+// streams until the joiner says it hears them (docs/design/fleet.md,
+// "Hand-over notices"): with a fixed 200 ms overlap, the frames between
+// were labelled by neither, and the joiner stepped on from a state that
+// missed them.
+TEST_F(FleetE2E, JoinAndRollingRestartWithTheJoinersFramesLateStayBitIdentical) {
+  JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical(
+      "PN4D_FAULT_FLEET_FILTER_DELAY_MS=500");
 }
 // The same with every replica on a host of its own
 // (tests/service/fleet_partition_test.sh; docs/design/fleet.md, "Across hosts").

@@ -336,6 +336,33 @@ TEST(StreamOwnership, AReplicaLeavingCleanlyCountsAsLiveForItsStreams) {
   EXPECT_GT(from_a, 0);
 }
 
+// The overlap may last longer than the grace (FleetController: until the
+// moving streams' new owners hear them), never shorter; a change starts
+// the next with the grace again.
+TEST(StreamOwnership, SetGraceEndExtendsTheOverlapNeverBelowTheGrace) {
+  const std::vector<std::string> before = {"a", "b"}, after = {"a", "b", "c"};
+  std::string moving;
+  for (const std::string& id : StreamIds(64)) {
+    if (FirstIn(id, before) == "b" && FirstIn(id, after) == "c") moving = id;
+  }
+  ASSERT_FALSE(moving.empty());
+  StreamOwnership b("b", 1, 100 * kMs);
+  b.SetMembers(before, 0);
+  b.SetMembers(after, 1'000 * kMs);
+  EXPECT_TRUE(b.InGrace(1'050 * kMs));
+  EXPECT_FALSE(b.InGrace(1'100 * kMs));
+  b.SetGraceEnd(1'500 * kMs);
+  EXPECT_TRUE(b.Serves(moving, 1'400 * kMs)) << "served through the longer overlap";
+  EXPECT_EQ(b.PreviousInGrace(1'400 * kMs), before);
+  EXPECT_FALSE(b.Serves(moving, 1'500 * kMs));
+  b.SetGraceEnd(1'020 * kMs);  // never before the grace
+  EXPECT_EQ(b.grace_end_ns(), 1'100 * kMs);
+  EXPECT_TRUE(b.Serves(moving, 1'050 * kMs));
+  b.SetGraceEnd(1'300 * kMs);
+  b.SetMembers(before, 2'000 * kMs);
+  EXPECT_EQ(b.grace_end_ns(), 2'100 * kMs) << "a change starts with the grace";
+}
+
 TEST(StreamOwnership, PreviousInGraceIsTheSetBeforeTheChangeDuringTheGraceOnly) {
   const Change c;
   StreamOwnership replica("replica-b", 1, c.grace);
@@ -1211,12 +1238,13 @@ class FleetNewStreams : public ::testing::Test {
 TEST_F(FleetNewStreams, AStreamWhoseFirstFrameComesLateIsStillHeldForTheOldOwnersState) {
   // 400 ms after the change: past the grace and a tick's margin, which used
   // to make it "new" (and then labelled twice, by r1 through its grace and
-  // by r2 from a fresh state), before the longest hand-over (700 ms).
+  // by r2 from a fresh state), before the longest hand-over (grace, the
+  // longest overlap and the state's way: 200 + 500 + 500 ms).
   const std::string id = JoinedAgo(400);
   const Pipeline::NewStream policy = controller_.NewStreamPolicy(id);
   EXPECT_GT(policy.hold_until_ns, SteadyNs());
   EXPECT_EQ(policy.hold_from, "r1");
-  EXPECT_NE(policy.failover.find("replica 'r1' handed no state over within 700 ms"),
+  EXPECT_NE(policy.failover.find("replica 'r1' handed no state over within 1200 ms"),
             std::string::npos)
       << policy.failover;
 }
@@ -1224,28 +1252,40 @@ TEST_F(FleetNewStreams, AStreamWhoseFirstFrameComesLateIsStillHeldForTheOldOwner
 TEST_F(FleetNewStreams, AfterTheOldOwnersNoticeForThisSetAStreamIsNew) {
   const std::string id = JoinedAgo(50);
   // A notice for another set says nothing about this one.
-  controller_.OnHandOverDone(FleetController::HandOverDoneNotice("r1", "r2", {"r0", "r1"}));
+  controller_.OnNotice(FleetController::HandOverDoneNotice("r1", "r2", {"r0", "r1"}));
   EXPECT_NE(controller_.NewStreamPolicy(id).hold_until_ns, 0) << "a notice for another set";
   // Another replica's notice neither.
-  controller_.OnHandOverDone(FleetController::HandOverDoneNotice("r0", "r2", {"r2", "r1", "r0"}));
+  controller_.OnNotice(FleetController::HandOverDoneNotice("r0", "r2", {"r2", "r1", "r0"}));
   EXPECT_NE(controller_.NewStreamPolicy(id).hold_until_ns, 0) << "r0's notice";
-  controller_.OnHandOverDone(FleetController::HandOverDoneNotice("r1", "r2", {"r2", "r1", "r0"}));
+  controller_.OnNotice(FleetController::HandOverDoneNotice("r1", "r2", {"r2", "r1", "r0"}));
   const Pipeline::NewStream policy = controller_.NewStreamPolicy(id);
   EXPECT_EQ(policy.hold_until_ns, 0);
   EXPECT_EQ(policy.failover, "");
 }
 
 TEST_F(FleetNewStreams, PastTheLongestHandOverAStreamIsNew) {
-  const std::string id = JoinedAgo(800);
+  const std::string id = JoinedAgo(1300);
   const Pipeline::NewStream policy = controller_.NewStreamPolicy(id);
   EXPECT_EQ(policy.hold_until_ns, 0);
   EXPECT_EQ(policy.failover, "");
 }
 
-TEST(FleetHandOverDone, TheNoticeIsNoStreamAndNamesItsAddresseeAndSet) {
+TEST(FleetNotices, AFramesHeardNoticeNamesItsStreamsAndSet) {
+  const msg::StreamState notice =
+      FleetController::FramesHeardNotice("r2", "r1", {"r2", "r0", "r1"}, {"robot-1", "robot-7"});
+  EXPECT_TRUE(FleetController::IsNotice(notice));
+  EXPECT_EQ(notice.to_replica(), "r1");
+  EXPECT_NE(notice.stream_id(), FleetController::HandOverDoneNotice("r2", "r1", {"r0"}).stream_id())
+      << "the two kinds to one peer share an instance";
+  FrameLimits limits;
+  limits.max_stream_id_length = 256;
+  EXPECT_FALSE(ValidateStreamId(notice.stream_id(), limits).ok());
+}
+
+TEST(FleetNotices, TheHandOverDoneNoticeIsNoStreamAndNamesItsAddresseeAndSet) {
   const msg::StreamState notice =
       FleetController::HandOverDoneNotice("r1", "r2", {"r0", "r1", "r2"});
-  EXPECT_TRUE(FleetController::IsHandOverDoneNotice(notice));
+  EXPECT_TRUE(FleetController::IsNotice(notice));
   EXPECT_EQ(notice.from_replica(), "r1");
   EXPECT_EQ(notice.to_replica(), "r2");  // the addressee filter reads this
   FrameLimits limits;
@@ -1257,7 +1297,7 @@ TEST(FleetHandOverDone, TheNoticeIsNoStreamAndNamesItsAddresseeAndSet) {
       << "notices to two peers share an instance";
   msg::StreamState state;
   state.stream_id("robot-1");
-  EXPECT_FALSE(FleetController::IsHandOverDoneNotice(state));
+  EXPECT_FALSE(FleetController::IsNotice(state));
 }
 
 }  // namespace

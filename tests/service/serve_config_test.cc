@@ -75,6 +75,11 @@ TEST(ServeConfig, FleetDefaultsAndLimits) {
   ASSERT_FALSE(st.ok());
   EXPECT_NE(st.message().find("fleet.lease_ms: 10, expected 100..600000"), std::string::npos)
       << st.message();
+  st = ParseFillValidate("model: \"m\" fleet { replica_id: \"r\\n1\" }", &c);
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("fleet.replica_id: byte 1 is 0x0a, expected printable ASCII"),
+            std::string::npos)
+      << st.message();
 }
 
 TEST(ServeConfig, SampleBoundLimitsHaveDefaultsAndRanges) {
