@@ -15,6 +15,7 @@
 #include "sensor_msgs_pointcloud2PubSubTypes.h"
 #include "service/fleet_controller.h"
 #include "service/frame_from_wire.h"
+#include "service/frame_validator.h"
 #include "service/sample_bounds.h"
 #include "wire/fleet_filter.h"
 #include "wire/participant.h"
@@ -237,14 +238,22 @@ class DdsService::StateListener : public CountingListener {
       auto state = std::make_unique<msg::StreamState>();
       dds::SampleInfo info;
       if (reader->take_next_sample(state.get(), &info) != ReturnCode_t::RETCODE_OK) return;
-      if (!info.valid_data || state->to_replica() != svc_->ownership_->self()) continue;
-      if (FleetController::IsNotice(*state)) {
+      if (!info.valid_data) continue;
+      if (state->to_replica() == wire::NoticeAddressee(svc_->ownership_->self())) {
         std::function<void(const msg::StreamState&)> handler;
         {
           std::lock_guard lock(svc_->notice_handler_mu_);
           handler = svc_->notice_handler_;
         }
         if (handler) handler(*state);
+        continue;
+      }
+      if (state->to_replica() != svc_->ownership_->self()) continue;
+      // A peer's state names a stream as a frame would; one that could not
+      // be a frame's is refused, not given a session.
+      if (Status st = ValidateStreamId(state->stream_id(), svc_->limits_); !st.ok()) {
+        svc_->log_->Warn(Problem::kInvalidInput, "a state from replica '" + state->from_replica() +
+                                                     "' refused: " + st.message());
         continue;
       }
       if (state->snapshot()) {

@@ -7,6 +7,7 @@
 
 #include "common/clock.h"
 #include "common/rendezvous.h"
+#include "wire/fleet_filter.h"
 
 namespace pn4d::service {
 namespace {
@@ -97,7 +98,7 @@ msg::StreamState FleetController::HandOverDoneNotice(const std::string& from, co
   msg::StreamState notice;
   notice.stream_id(kDonePrefix + to);
   notice.from_replica(from);
-  notice.to_replica(to);
+  notice.to_replica(wire::NoticeAddressee(to));
   notice.engine_state(NoticeLines(members, {}));
   return notice;
 }
@@ -108,7 +109,7 @@ msg::StreamState FleetController::FramesHeardNotice(const std::string& from, con
   msg::StreamState notice;
   notice.stream_id(kHeardPrefix + to);
   notice.from_replica(from);
-  notice.to_replica(to);
+  notice.to_replica(wire::NoticeAddressee(to));
   notice.engine_state(NoticeLines(members, streams));
   return notice;
 }

@@ -50,7 +50,9 @@ class AddresseeFilter final : public dds::IContentFilter {
   bool evaluate(const SerializedPayload& payload, const FilterSampleInfo&,
                 const GUID_t&) const override {
     std::string_view to;
-    return LeadingCdrStringAt(payload, 2, &to) && to == self_;
+    if (!LeadingCdrStringAt(payload, 2, &to)) return false;
+    if (to.size() == self_.size() + 1 && to.back() == kNoticeMark) to.remove_suffix(1);
+    return to == self_;
   }
 
  private:

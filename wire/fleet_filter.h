@@ -32,6 +32,12 @@ inline constexpr char kFleetFilterClass[] = "PN4D_FLEET_RANK";
 // parameters; it passes a StreamState whose to_replica (its third field) is
 // that replica, so a writer sends each state to its addressee only.
 inline constexpr char kAddresseeFilterClass[] = "PN4D_TO_REPLICA";
+// It passes too a notice addressed to that replica (docs/design/fleet.md,
+// "Hand-over notices"): to_replica is the replica's id and this mark. A
+// replica from before the notices reads its own id alone, and so skips
+// them.
+inline constexpr char kNoticeMark = '\x01';
+inline std::string NoticeAddressee(const std::string& replica) { return replica + kNoticeMark; }
 
 // Registers both filter classes on `participant` (idempotent).
 Status RegisterFleetFilter(eprosima::fastdds::dds::DomainParticipant* participant);

@@ -25,6 +25,7 @@
 #include "common/clock.h"
 #include "common/rendezvous.h"
 #include "engine/model.h"
+#include "pn4d_fleetPubSubTypes.h"
 #include "pn4d_framesPubSubTypes.h"
 #include "service/fleet_controller.h"
 #include "service/frame_validator.h"
@@ -521,6 +522,38 @@ class FleetFilterClass : public ::testing::Test {
   dds::IContentFilterFactory* factory_ = nullptr;
   dds::IContentFilter* filter_ = nullptr;
 };
+
+// The state topic's filter: a replica gets the states and the notices
+// addressed to it (docs/design/fleet.md, "Hand-over notices"), no other's.
+TEST_F(FleetFilterClass, TheAddresseeFilterPassesStatesAndNoticesToItsReplicaOnly) {
+  dds::IContentFilterFactory* factory =
+      participant_->lookup_content_filter_factory(wire::kAddresseeFilterClass);
+  ASSERT_NE(factory, nullptr);
+  dds::IContentFilter* filter = nullptr;
+  dds::LoanableSequence<const char*> none;
+  ASSERT_EQ(factory->create_content_filter(wire::kAddresseeFilterClass, "pn4d::msg::StreamState",
+                                           nullptr, "r2", none, filter),
+            ReturnCode_t::RETCODE_OK);
+  auto passes = [&](const std::string& to) {
+    msg::StreamState state;
+    state.stream_id("robot-1");
+    state.from_replica("r1");
+    state.to_replica(to);
+    state.engine_state({1, 2, 3});
+    msg::StreamStatePubSubType type;
+    SerializedPayload_t payload(type.getSerializedSizeProvider(&state)());
+    EXPECT_TRUE(type.serialize(&state, &payload));
+    return filter->evaluate(payload, dds::IContentFilter::FilterSampleInfo(), {});
+  };
+  EXPECT_TRUE(passes("r2"));
+  EXPECT_TRUE(passes(wire::NoticeAddressee("r2")));
+  EXPECT_FALSE(passes("r1"));
+  EXPECT_FALSE(passes(wire::NoticeAddressee("r1")));
+  EXPECT_FALSE(passes("r22"));
+  EXPECT_FALSE(passes("r"));
+  EXPECT_FALSE(passes("r2x"));
+  factory->delete_content_filter(wire::kAddresseeFilterClass, filter);
+}
 
 TEST_F(FleetFilterClass, PassesTheFramesOfTheStreamsTheReplicaRanksBelowTheReplication) {
   const std::vector<std::string> set = {"replica-a", "replica-b", "replica-c"};
@@ -1274,7 +1307,7 @@ TEST(FleetNotices, AFramesHeardNoticeNamesItsStreamsAndSet) {
   const msg::StreamState notice =
       FleetController::FramesHeardNotice("r2", "r1", {"r2", "r0", "r1"}, {"robot-1", "robot-7"});
   EXPECT_TRUE(FleetController::IsNotice(notice));
-  EXPECT_EQ(notice.to_replica(), "r1");
+  EXPECT_EQ(notice.to_replica(), wire::NoticeAddressee("r1"));
   EXPECT_NE(notice.stream_id(), FleetController::HandOverDoneNotice("r2", "r1", {"r0"}).stream_id())
       << "the two kinds to one peer share an instance";
   FrameLimits limits;
@@ -1287,7 +1320,8 @@ TEST(FleetNotices, TheHandOverDoneNoticeIsNoStreamAndNamesItsAddresseeAndSet) {
       FleetController::HandOverDoneNotice("r1", "r2", {"r0", "r1", "r2"});
   EXPECT_TRUE(FleetController::IsNotice(notice));
   EXPECT_EQ(notice.from_replica(), "r1");
-  EXPECT_EQ(notice.to_replica(), "r2");  // the addressee filter reads this
+  // The addressee filter reads this; replicas before the notices skip it.
+  EXPECT_EQ(notice.to_replica(), wire::NoticeAddressee("r2"));
   FrameLimits limits;
   limits.max_stream_id_length = 256;
   EXPECT_FALSE(ValidateStreamId(notice.stream_id(), limits).ok())
