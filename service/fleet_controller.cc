@@ -249,6 +249,7 @@ void FleetController::Tick(int64_t now) {
     }
     heard_sent_.clear();
     AwaitNewOwners(now);
+    EndHoldsForDeparted(before, after, leaving);
     // The replicas this one holds streams for may now keep serving them
     // longer (their overlap starts again with this change): so may it wait.
     pipeline_->ExtendHolds(now + HoldNs());
@@ -445,8 +446,36 @@ void FleetController::SendPlannedCopies(int64_t now) {
   plans_.clear();
 }
 
-int64_t FleetController::HoldNs() const {
-  return (config_.handover_grace_ms() + 2 * config_.handover_timeout_ms()) * kMs;
+int64_t FleetController::HoldNs(const proto::FleetConfig& config) {
+  return (config.handover_grace_ms() + 2 * config.handover_timeout_ms() + 2 * config.lease_ms()) *
+         kMs;
+}
+
+void FleetController::EndHoldsForDeparted(const std::vector<std::string>& before,
+                                          const std::vector<std::string>& after,
+                                          const std::vector<std::string>& leaving) {
+  for (const std::string& id : Minus(before, after)) {
+    // One leaving cleanly still hands its streams over.
+    if (std::find(leaving.begin(), leaving.end(), id) != leaving.end()) continue;
+    size_t restored = 0;
+    for (const auto& [stream, from] : pipeline_->HeldStreams()) {
+      if (from != id || !outputs_.take_snapshot) continue;
+      if (std::unique_ptr<msg::StreamState> snapshot = outputs_.take_snapshot(stream)) {
+        pipeline_->Adopt(std::move(snapshot));
+        ++restored;
+      }
+    }
+    const size_t fresh = pipeline_->EndHoldsFrom(
+        id, "replica '" + id +
+                "', which served this stream, left the fleet before handing it over: its history "
+                "is lost");
+    if (restored + fresh > 0) {
+      spdlog::warn(
+          "fleet: replica '{}' left the fleet while this one waited for {} of its streams: {} go "
+          "on from their last snapshot, {} start fresh",
+          id, restored + fresh, restored, fresh);
+    }
+  }
 }
 
 void FleetController::AwaitNewOwners(int64_t now) {
@@ -572,7 +601,7 @@ void FleetController::ApplyHandOverDone(int64_t now) {
     }
   }
   for (const std::string& id : done_by) {
-    if (const size_t n = pipeline_->ReleaseHoldsFrom(id); n > 0) {
+    if (const size_t n = pipeline_->EndHoldsFrom(id); n > 0) {
       spdlog::info(
           "fleet: replica '{}' has handed over every stream it had: {} stream(s) held for it are "
           "new to the fleet, and start now",

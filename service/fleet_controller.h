@@ -66,6 +66,14 @@ class FleetController {
 
   Pipeline::NewStream NewStreamPolicy(const std::string& stream_id) const;
 
+  // How long a new owner holds a moving stream for its state after a
+  // change, at most: the grace, the longest overlap its old owner keeps
+  // (timeout), the state's way (timeout), and two leases for an old owner
+  // that is alive but slow (a backlogged worker copies a state late). A
+  // hold ends sooner when the state comes, when the old owner says it has
+  // handed over all it had, or when it leaves the set.
+  static int64_t HoldNs(const proto::FleetConfig& config);
+
   // Notices between replicas (docs/design/fleet.md, "Hand-over notices"),
   // on the state topic as StreamStates, so that replicas before them read
   // the topic unchanged; their stream ids start with a control character,
@@ -127,12 +135,15 @@ class FleetController {
   // the replicas each waits for (their new owner, or the replicas a copy
   // goes to); the grace lasts until all hear them, at most the timeout.
   void AwaitNewOwners(int64_t now_ns);
+  // A replica that died (left, not leaving cleanly) sends no state: the
+  // streams held for it go on from their snapshot here, or fresh.
+  void EndHoldsForDeparted(const std::vector<std::string>& before,
+                           const std::vector<std::string>& after,
+                           const std::vector<std::string>& leaving);
   void EndGraceOnceHeard(int64_t now_ns);
   // Tells the replicas this one holds streams for that it hears them.
   void SendFramesHeard();
-  // How long a new owner holds a stream for its state after a change: the
-  // grace, the longest the old owner extends it, and the state's way.
-  int64_t HoldNs() const;
+  int64_t HoldNs() const { return HoldNs(config_); }
   // Whether `replica`'s notice names the current set. Any thread.
   bool HandOverDoneBy(const std::string& replica) const;
 

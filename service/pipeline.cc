@@ -418,8 +418,9 @@ void Pipeline::ServeControl(Session* s) {
     if (req.history)
       req.history->reply.set_value(s->History(req.history->first_seq, req.history->last_seq));
     if (req.adopt) ApplyAdoption(s, *req.adopt);
-    if (req.new_to_fleet && !s->worker.adopted && s->worker.engine.frames_seen() == 0) {
-      s->worker.pending_failover.clear();
+    if ((req.new_to_fleet || !req.failover.empty()) && !s->worker.adopted &&
+        s->worker.engine.frames_seen() == 0) {
+      s->worker.pending_failover = req.failover;
     }
     if (req.copy_state) {
       const Session::WorkerState& w = s->worker;
@@ -566,17 +567,18 @@ void Pipeline::ReleaseExpiredHolds(int64_t now) {
   }
 }
 
-size_t Pipeline::ReleaseHoldsFrom(const std::string& replica) {
+size_t Pipeline::EndHoldsFrom(const std::string& replica, const std::string& failover) {
   EpochReadSection read;
   size_t released = 0;
   for (const auto& [id, s] : table_.Read()) {
     if (s->hold_from != replica || s->hold_until_ns.load(std::memory_order_acquire) == 0) continue;
     // The request goes first, so that the turn the release schedules sees
-    // it before the first frame. Should the hold end otherwise meanwhile (a
-    // state came after all, or it expired), the request changes nothing
-    // once a frame was stepped or a state adopted.
+    // it before the first frame (BeginTurn). Should the hold end otherwise
+    // meanwhile (a state came after all, or it expired), the request
+    // changes nothing once a frame was stepped or a state adopted.
     ControlRequest req;
-    req.new_to_fleet = true;
+    req.new_to_fleet = failover.empty();
+    req.failover = failover;
     s->control.enqueue(std::move(req));
     int64_t expected = s->hold_until_ns.load(std::memory_order_acquire);
     if (expected != 0 && s->hold_until_ns.compare_exchange_strong(expected, 0)) ++released;

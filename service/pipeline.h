@@ -141,11 +141,13 @@ class Pipeline {
   // Releases every session whose hold expired by `now`: it starts without
   // the state, its first label says RESET_FAILOVER. Main loop.
   void ReleaseExpiredHolds(int64_t now_steady_ns);
-  // `replica` has handed over every stream it had (FleetController's
-  // hand-over-done notice): the sessions still held for its state are new
-  // to the fleet. Their holds end now, and their first label is STATUS_OK.
-  // Returns how many. Main loop.
-  size_t ReleaseHoldsFrom(const std::string& replica);
+  // Ends now the holds of the sessions held for `replica`'s state; returns
+  // how many. `failover` empty: it has handed over every stream it had
+  // (its hand-over-done notice), so these are new to the fleet and their
+  // first label is STATUS_OK. Else it left without handing them over, and
+  // their first label is STATUS_SESSION_RESET_FAILOVER with this detail.
+  // Main loop.
+  size_t EndHoldsFrom(const std::string& replica, const std::string& failover = "");
   // Every held session waits at least until `until_steady_ns`. Main loop.
   void ExtendHolds(int64_t until_steady_ns);
   // The streams held now for a replica's state, with that replica

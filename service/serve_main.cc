@@ -348,7 +348,8 @@ int Serve(int argc, char** argv, bool* rejoin) {
   svc::StreamOwnership ownership =
       fleet_config.enabled()
           ? svc::StreamOwnership(fleet_config.replica_id(), fleet_config.replication(),
-                                 fleet_config.handover_grace_ms() * int64_t{1'000'000})
+                                 fleet_config.handover_grace_ms() * int64_t{1'000'000},
+                                 svc::FleetController::HoldNs(fleet_config))
           : svc::StreamOwnership();
   if (fleet_config.enabled()) {
     pn4d::msg::ReplicaAnnounce self;

@@ -60,6 +60,9 @@ struct ControlRequest {
   // stream it had, and not this one: the stream is new to the fleet, so its
   // first label is STATUS_OK, not a failover (Pipeline::ReleaseHoldsFrom).
   bool new_to_fleet = false;
+  // Fleet: the replica it was held for left without handing it over: the
+  // first label says so (a failover), unless a state came after all.
+  std::string failover;
 };
 
 struct SessionCounters {

@@ -6,8 +6,13 @@
 
 namespace pn4d::service {
 
-StreamOwnership::StreamOwnership(std::string self, int replication, int64_t grace_ns)
-    : in_fleet_(true), self_(std::move(self)), replication_(replication), grace_ns_(grace_ns) {}
+StreamOwnership::StreamOwnership(std::string self, int replication, int64_t grace_ns,
+                                 int64_t handover_window_ns)
+    : in_fleet_(true),
+      self_(std::move(self)),
+      replication_(replication),
+      grace_ns_(grace_ns),
+      window_ns_(std::max(grace_ns, handover_window_ns)) {}
 
 int StreamOwnership::RankIn(std::string_view stream_id, const std::vector<std::string>& set) const {
   const int rank = RendezvousRank(stream_id, self_, set);
@@ -91,9 +96,11 @@ bool StreamOwnership::SetMembers(std::vector<std::string> members, int64_t now_n
   next->current = std::move(members);
   next->leaving = std::move(leaving);
   next->previous = old->current;
-  // A change within the grace of the one before: the streams that moved
-  // then may not have moved yet (PreviousOwnerOf).
-  if (old->has_previous && now_ns < old->grace_end_ns) next->earlier = old->previous;
+  // A change within the hand-over window of the one before: the streams
+  // that moved then may not have moved yet (PreviousOwnerOf).
+  if (old->has_previous && (now_ns < old->grace_end_ns || now_ns < old->changed_ns + window_ns_)) {
+    next->earlier = old->previous;
+  }
   // The first set has nothing before it: no stream moves, no grace.
   next->has_previous = !old->current.empty();
   next->changed_ns = now_ns;

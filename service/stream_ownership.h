@@ -25,8 +25,12 @@ class StreamOwnership {
  public:
   // Every stream, rank 0: a single service.
   StreamOwnership() = default;
-  // A fleet replica named `self`.
-  StreamOwnership(std::string self, int replication, int64_t grace_ns);
+  // A fleet replica named `self`. `handover_window_ns`: how long after a
+  // change the streams that moved may still be on their way (at least the
+  // grace): a change within it of the one before looks for their states
+  // under the set before both (PreviousOwnerOf).
+  StreamOwnership(std::string self, int replication, int64_t grace_ns,
+                  int64_t handover_window_ns = 0);
 
   // This replica's rank for `stream_id` at `now_ns` (steady clock): under
   // the current set, or during the grace under the previous one; -1 when
@@ -48,8 +52,9 @@ class StreamOwnership {
   // the one that was rank 0 before. Its id, whether it is still live, and
   // when the set changed (steady ns). False when this replica served the
   // stream before too, or before the first set. When the set before lasted
-  // less than the grace (a join, then a restart) and this replica served
-  // the stream under it only, the live replica that served it before that.
+  // less than the hand-over window (a join, then a restart) and this
+  // replica served the stream under it only, the live replica that served
+  // it before that.
   struct PreviousOwner {
     std::string replica;
     bool live = false;  // or leaving cleanly: either way it hands its streams over
@@ -90,7 +95,8 @@ class StreamOwnership {
   struct View {
     std::vector<std::string> current;
     std::vector<std::string> previous;
-    // The set before `previous`, when `previous` lasted less than a grace.
+    // The set before `previous`, when `previous` lasted less than the
+    // hand-over window.
     std::vector<std::string> earlier;
     std::vector<std::string> leaving;
     bool has_previous = false;
@@ -106,6 +112,7 @@ class StreamOwnership {
   std::string self_;
   int replication_ = 1;
   int64_t grace_ns_ = 0;
+  int64_t window_ns_ = 0;
   std::atomic<std::shared_ptr<const View>> view_{std::make_shared<const View>()};
 };
 

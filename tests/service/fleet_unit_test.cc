@@ -245,8 +245,8 @@ TEST(StreamOwnership, AChangeWithinTheGraceOfTheOneBeforeLooksForTheStateBeforeB
   const std::vector<std::string> two = {"r0", "r1"}, three = {"r0", "r1", "r2"},
                                  without_r0 = {"r1", "r2"};
   const int64_t grace = 200 * kMs, t0 = 1'000 * kMs, join = 5'000 * kMs;
-  auto check = [&](int64_t restart, bool within) {
-    StreamOwnership r2("r2", 1, grace);
+  auto check = [&](int64_t restart, bool within, int64_t window = 0) {
+    StreamOwnership r2("r2", 1, grace, window);
     ASSERT_TRUE(r2.SetMembers(two, t0));
     ASSERT_TRUE(r2.SetMembers(three, join));
     ASSERT_TRUE(r2.SetMembers(without_r0, restart, {"r0"}));
@@ -278,6 +278,12 @@ TEST(StreamOwnership, AChangeWithinTheGraceOfTheOneBeforeLooksForTheStateBeforeB
   };
   check(join + 100 * kMs, true);
   check(join + 300 * kMs, false);
+  // Within the hand-over window (the longest a new owner holds a stream
+  // for its state, FleetController::HoldNs), past the grace: the join's
+  // states may still be on their way (seen under ASan, where the joiner's
+  // frames came 500 ms late and a restart followed 440 ms after the join).
+  check(join + 300 * kMs, true, 1'200 * kMs);
+  check(join + 1'300 * kMs, false, 1'200 * kMs);
 }
 
 TEST(StreamOwnership, WithReplicationTwoTheStateComesFromAReplicaThatServedTheStreamBefore) {
@@ -1176,7 +1182,7 @@ TEST_F(FleetPipeline, RefusalLabelsNameTheReplicaToo) {
 // replica that held a stream for an old owner's state starts it as new once
 // that owner says it handed over all it had; a stream held for another
 // replica stays held.
-TEST_F(FleetPipeline, ReleaseHoldsFromStartsTheStreamsHeldForThatReplicaAsNew) {
+TEST_F(FleetPipeline, EndHoldsFromStartsTheStreamsHeldForThatReplicaNewOrAsAFailover) {
   Pipeline b(*model_, Options("replica-b"), &sink_b_, &log_);
   const int64_t hold_until = SteadyNs() + 3'600'000 * kMs;
   b.SetNewStreamPolicy([&](const std::string& stream) {
@@ -1192,8 +1198,8 @@ TEST_F(FleetPipeline, ReleaseHoldsFromStartsTheStreamsHeldForThatReplicaAsNew) {
   std::this_thread::sleep_for(std::chrono::milliseconds(100));
   EXPECT_TRUE(sink_b_.all().empty()) << "held frames were processed";
 
-  EXPECT_EQ(b.ReleaseHoldsFrom("replica-x"), 0u);
-  EXPECT_EQ(b.ReleaseHoldsFrom("replica-a"), 1u);
+  EXPECT_EQ(b.EndHoldsFrom("replica-x"), 0u);
+  EXPECT_EQ(b.EndHoldsFrom("replica-a"), 1u);
   ASSERT_TRUE(sink_b_.WaitFor("robot-1", 4));
   const std::vector<msg::FrameLabels> labels = sink_b_.Of("robot-1");
   const std::vector<FrameOutput> want = Uninterrupted("robot-1", 4);
@@ -1204,12 +1210,14 @@ TEST_F(FleetPipeline, ReleaseHoldsFromStartsTheStreamsHeldForThatReplicaAsNew) {
     EXPECT_EQ(labels[i].status_detail(), "");
     ExpectBitIdentical(want[i], labels[i]);
   }
-  EXPECT_EQ(b.ReleaseHoldsFrom("replica-a"), 0u) << "released twice";
+  EXPECT_EQ(b.EndHoldsFrom("replica-a"), 0u) << "released twice";
   std::this_thread::sleep_for(std::chrono::milliseconds(100));
   EXPECT_TRUE(sink_b_.Of("robot-2").empty()) << "held for another replica, released";
-  b.ReleaseExpiredHolds(hold_until + 1);
+  // The replica it waits for leaves the fleet without handing it over.
+  EXPECT_EQ(b.EndHoldsFrom("replica-c", "replica 'replica-c' left"), 1u);
   ASSERT_TRUE(sink_b_.WaitFor("robot-2", 1));
   EXPECT_EQ(sink_b_.Of("robot-2")[0].status(), msg::STATUS_SESSION_RESET_FAILOVER);
+  EXPECT_EQ(sink_b_.Of("robot-2")[0].status_detail(), "replica 'replica-c' left");
 }
 
 // A state adopted first, then the notice: the adoption stands.
@@ -1227,7 +1235,7 @@ TEST_F(FleetPipeline, ANoticeAfterTheStateChangesNothing) {
   b.Start();
   for (uint64_t seq = 3; seq < 8; ++seq) b.Submit(MakeFrame(id, seq));
   b.Adopt(std::move(state));
-  EXPECT_EQ(b.ReleaseHoldsFrom("replica-a"), 0u);
+  EXPECT_EQ(b.EndHoldsFrom("replica-a"), 0u);
   ASSERT_TRUE(sink_b_.WaitFor(id, 3));
   std::this_thread::sleep_for(std::chrono::milliseconds(50));
   const std::vector<msg::FrameLabels> labels = sink_b_.Of(id);
@@ -1271,13 +1279,13 @@ class FleetNewStreams : public ::testing::Test {
 TEST_F(FleetNewStreams, AStreamWhoseFirstFrameComesLateIsStillHeldForTheOldOwnersState) {
   // 400 ms after the change: past the grace and a tick's margin, which used
   // to make it "new" (and then labelled twice, by r1 through its grace and
-  // by r2 from a fresh state), before the longest hand-over (grace, the
-  // longest overlap and the state's way: 200 + 500 + 500 ms).
+  // by r2 from a fresh state), before the longest hand-over
+  // (FleetController::HoldNs: 200 + 2 x 500 + 2 x 1000 ms).
   const std::string id = JoinedAgo(400);
   const Pipeline::NewStream policy = controller_.NewStreamPolicy(id);
   EXPECT_GT(policy.hold_until_ns, SteadyNs());
   EXPECT_EQ(policy.hold_from, "r1");
-  EXPECT_NE(policy.failover.find("replica 'r1' handed no state over within 1200 ms"),
+  EXPECT_NE(policy.failover.find("replica 'r1' handed no state over within 3200 ms"),
             std::string::npos)
       << policy.failover;
 }
@@ -1297,7 +1305,7 @@ TEST_F(FleetNewStreams, AfterTheOldOwnersNoticeForThisSetAStreamIsNew) {
 }
 
 TEST_F(FleetNewStreams, PastTheLongestHandOverAStreamIsNew) {
-  const std::string id = JoinedAgo(1300);
+  const std::string id = JoinedAgo(3300);
   const Pipeline::NewStream policy = controller_.NewStreamPolicy(id);
   EXPECT_EQ(policy.hold_until_ns, 0);
   EXPECT_EQ(policy.failover, "");
