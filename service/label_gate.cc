@@ -68,6 +68,12 @@ LabelGate::Entry& LabelGate::EntryLocked(const msg::FrameLabels& label, int64_t 
 }
 
 bool LabelGate::WriteLocked(const msg::FrameLabels& label, Entry* e) {
+  if (e->catching_up && IsFrameLabel(label)) {
+    // OK labels only: a reset (a robot that restarted its sequence) starts
+    // anew whatever its seq.
+    if (label.status() == msg::STATUS_OK && label.seq() <= e->last_delivered_seq) return true;
+    e->catching_up = false;
+  }
   if (IsFrameLabel(label)) {
     e->has_delivered = true;
     e->last_delivered_seq = label.seq();
@@ -136,6 +142,9 @@ bool LabelGate::PromoteLocked(const std::string& stream_id, Entry* e) {
   bool ok = true;
   e->live = true;
   for (size_t i = first; i < e->retained.size(); ++i) ok &= WriteLocked(e->retained[i], e);
+  // Its own labels may not have reached the last one published yet (a
+  // worker behind the old primary's): those still to come are not sent.
+  e->catching_up = e->has_delivered;
   e->retained.clear();
   e->moved_seen = false;
   e->last_publisher.clear();

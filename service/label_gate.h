@@ -75,6 +75,9 @@ class LabelGate {
     std::string last_publisher;       // of another replica's labels
     int64_t last_other_ns = 0;        // when one was last seen
     bool moved_seen = false;          // the publisher ended it with END_OF_SESSION_MOVED
+    // Promoted while its own labels were behind the last one published: its
+    // frame labels up to that seq are dropped (the other replica's went out).
+    bool catching_up = false;
   };
   struct Observation {
     std::string stream_id;

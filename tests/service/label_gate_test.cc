@@ -99,6 +99,25 @@ TEST_F(LabelGateTest, ALeavingPrimaryIsWaitedForUntilItEndsTheStreamAsMoved) {
   EXPECT_EQ(written_, (std::vector<uint64_t>{4}));  // a labelled 0..3
 }
 
+// The standby's worker may be behind the primary (seen under ASan: the old
+// primary labelled seq 68, ended the stream as moved, and the standby,
+// promoted on that, published its own 68 after): a label of a frame some
+// replica already published is not published again.
+TEST_F(LabelGateTest, AStandbyBehindThePrimaryPublishesNoFrameTwiceAfterItsPromotion) {
+  const std::string s = StreamWithFirst("a");
+  for (uint64_t q = 0; q < 3; ++q) {
+    gate_.Route(Label(s, q, "b"), 0);
+    gate_.Observe(Label(s, q, "a"), 0);
+  }
+  ownership_.SetMembers({"b"}, 10 * kMs, {"a"});
+  for (uint64_t q = 3; q < 6; ++q) gate_.Observe(Label(s, q, "a"), 20 * kMs);
+  gate_.Observe(Label(s, 5, "a", msg::STATUS_END_OF_SESSION_MOVED), 30 * kMs);
+  gate_.Tick(40 * kMs);  // promoted: b has labelled up to 2 only
+  EXPECT_TRUE(gate_.IsLive(s));
+  for (uint64_t q = 3; q < 8; ++q) gate_.Route(Label(s, q, "b"), 50 * kMs);
+  EXPECT_EQ(written_, (std::vector<uint64_t>{6, 7})) << "a published 0..5";
+}
+
 TEST_F(LabelGateTest, WithoutAnySignAStandbyRankedFirstPromotesAfterTheTimeout) {
   const std::string s = StreamWithFirst("a");
   gate_.Route(Label(s, 0, "b"), 0);
