@@ -629,10 +629,11 @@ bool DdsService::Serves(const std::string& stream_id, int64_t now_ns) {
 }
 
 void DdsService::UpdateFleetFilter(const std::vector<std::string>& members,
-                                   const std::vector<std::string>& previous_in_grace) {
+                                   const std::vector<std::string>& previous_in_grace,
+                                   const std::vector<std::string>& earlier_in_grace) {
   if (frames_filter_ == nullptr) return;
-  std::vector<std::string> params =
-      wire::FleetFilterParameters(ownership_->replication(), members, previous_in_grace);
+  std::vector<std::string> params = wire::FleetFilterParameters(
+      ownership_->replication(), members, previous_in_grace, earlier_in_grace);
   if (params == filter_params_) return;
   if (frames_filter_->set_expression_parameters(params) != ReturnCode_t::RETCODE_OK) {
     spdlog::error(

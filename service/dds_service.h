@@ -69,7 +69,8 @@ class DdsService : public LabelSink, public BatchReplySink {
   FleetMembership* membership() { return membership_.get(); }
   // The frames' filter follows the live set (repeats are ignored). Main loop.
   void UpdateFleetFilter(const std::vector<std::string>& members,
-                         const std::vector<std::string>& previous_in_grace);
+                         const std::vector<std::string>& previous_in_grace,
+                         const std::vector<std::string>& earlier_in_grace = {});
   // PointCloud2 topics in a fleet (stream id from the topic): a reader on
   // exactly the topics whose stream this replica serves now (during a
   // grace, also those it served before). Main loop.

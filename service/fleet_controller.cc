@@ -248,6 +248,12 @@ void FleetController::Tick(int64_t now) {
       }
     }
     heard_sent_.clear();
+    // The streams of the change before that are still waiting for their
+    // new owners to hear them: served on through this grace, or their
+    // frames would fall between (a join, then a restart, seen under ASan).
+    std::vector<std::string> carried;
+    for (const auto& [stream, replicas] : awaiting_) carried.push_back(stream);
+    ownership_->SetCarried(carried);
     AwaitNewOwners(now);
     EndHoldsForDeparted(before, after, leaving);
     // The replicas this one holds streams for may now keep serving them
@@ -259,7 +265,8 @@ void FleetController::Tick(int64_t now) {
   // no longer serves itself, and a filter update while peers are also
   // going away can deadlock inside Fast DDS 2.9 (docs/design/fleet.md).
   if (outputs_.members_changed && !leaving_) {
-    outputs_.members_changed(ownership_->members(), ownership_->PreviousInGrace(now));
+    outputs_.members_changed(ownership_->members(), ownership_->PreviousInGrace(now),
+                             ownership_->EarlierInGrace(now));
   }
   SendFramesHeard();
   EndGraceOnceHeard(now);

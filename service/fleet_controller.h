@@ -32,9 +32,11 @@ class FleetController {
   // topic (DdsService in the daemon).
   struct Outputs {
     // Called every tick with the set and, during a grace, the one before
-    // (the receiver ignores repeats).
+    // and the one before that while it carries streams (the receiver
+    // ignores repeats).
     std::function<void(const std::vector<std::string>& members,
-                       const std::vector<std::string>& previous_in_grace)>
+                       const std::vector<std::string>& previous_in_grace,
+                       const std::vector<std::string>& earlier_in_grace)>
         members_changed;
     std::function<bool(const msg::StreamState& state)> publish_state;
     // The cached snapshot of a stream this replica stood by for, or null.

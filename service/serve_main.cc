@@ -397,9 +397,10 @@ int Serve(int argc, char** argv, bool* rejoin) {
     }
     outputs.members_changed = [&dds, &ownership, filter_delay_ns](
                                   const std::vector<std::string>& members,
-                                  const std::vector<std::string>& previous) {
+                                  const std::vector<std::string>& previous,
+                                  const std::vector<std::string>& earlier) {
       if (filter_delay_ns > 0 && SteadyNs() < ownership.changed_ns() + filter_delay_ns) return;
-      dds.UpdateFleetFilter(members, previous);
+      dds.UpdateFleetFilter(members, previous, earlier);
       dds.UpdateCloudReaders(SteadyNs());
     };
     outputs.publish_state = [&dds](const pn4d::msg::StreamState& s) { return dds.PublishState(s); };

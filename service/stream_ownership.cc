@@ -24,7 +24,11 @@ int StreamOwnership::Rank(std::string_view stream_id, int64_t now_ns) const {
   const std::shared_ptr<const View> v = view_.load(std::memory_order_acquire);
   const int rank = RankIn(stream_id, v->current);
   if (rank >= 0 || !v->has_previous || now_ns >= v->grace_end_ns) return rank;
-  return RankIn(stream_id, v->previous);
+  const int before = RankIn(stream_id, v->previous);
+  if (before >= 0 || v->earlier.empty() || v->carried.find(stream_id) == v->carried.end()) {
+    return before;
+  }
+  return RankIn(stream_id, v->earlier);
 }
 
 bool StreamOwnership::ServesNow(std::string_view stream_id) const {
@@ -113,6 +117,22 @@ std::vector<std::string> StreamOwnership::PreviousInGrace(int64_t now_ns) const 
   const std::shared_ptr<const View> v = view_.load(std::memory_order_acquire);
   if (!v->has_previous || now_ns >= v->grace_end_ns) return {};
   return v->previous;
+}
+
+std::vector<std::string> StreamOwnership::EarlierInGrace(int64_t now_ns) const {
+  const std::shared_ptr<const View> v = view_.load(std::memory_order_acquire);
+  if (!v->has_previous || now_ns >= v->grace_end_ns || v->carried.empty()) return {};
+  return v->earlier;
+}
+
+void StreamOwnership::SetCarried(const std::vector<std::string>& streams) {
+  const std::shared_ptr<const View> old = view_.load(std::memory_order_acquire);
+  if (old->earlier.empty() && streams.empty()) return;
+  auto next = std::make_shared<View>(*old);
+  next->carried = old->earlier.empty()
+                      ? std::set<std::string, std::less<>>()
+                      : std::set<std::string, std::less<>>(streams.begin(), streams.end());
+  view_.store(std::move(next), std::memory_order_release);
 }
 
 bool StreamOwnership::InGrace(int64_t now_ns) const {

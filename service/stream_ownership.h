@@ -15,6 +15,7 @@
 #include <atomic>
 #include <cstdint>
 #include <memory>
+#include <set>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -81,6 +82,15 @@ class StreamOwnership {
   // until changed_ns + grace_ns, or until the end SetGraceEnd gave it.
   bool InGrace(int64_t now_ns) const;
   int64_t grace_end_ns() const;
+  // The set before the one before the last change, while the last change
+  // is in its grace and carries streams (SetCarried), else empty.
+  std::vector<std::string> EarlierInGrace(int64_t now_ns) const;
+  // Streams this replica still has to hand over from the change before the
+  // last (their new owners had not heard them yet): it goes on serving
+  // them through the last change's grace, at their rank under the set
+  // before that change, as the set before the one before. Main loop, after
+  // SetMembers; the next change forgets them.
+  void SetCarried(const std::vector<std::string>& streams);
   // Moves the end of the last change's grace to `end_ns`, never before
   // changed_ns + grace_ns (FleetController: the overlap lasts until the
   // streams' new owners hear their frames). Main loop, as SetMembers.
@@ -99,6 +109,7 @@ class StreamOwnership {
     // hand-over window.
     std::vector<std::string> earlier;
     std::vector<std::string> leaving;
+    std::set<std::string, std::less<>> carried;  // served under `earlier` in the grace
     bool has_previous = false;
     int64_t changed_ns = 0;
     int64_t grace_end_ns = 0;

@@ -17,17 +17,21 @@ namespace {
 class FleetRankFilter final : public dds::IContentFilter {
  public:
   FleetRankFilter(std::string self, int replication, std::vector<std::string> members,
-                  std::vector<std::string> previous)
+                  std::vector<std::vector<std::string>> before)
       : self_(std::move(self)),
         replication_(replication),
         members_(std::move(members)),
-        previous_(std::move(previous)) {}
+        before_(std::move(before)) {}
 
   bool evaluate(const SerializedPayload& payload, const FilterSampleInfo&,
                 const GUID_t&) const override {
     std::string_view stream;
     if (!LeadingCdrString(payload, &stream)) return true;  // the reader's validator says why
-    return Passes(stream, members_) || (!previous_.empty() && Passes(stream, previous_));
+    if (Passes(stream, members_)) return true;
+    for (const auto& set : before_) {
+      if (!set.empty() && Passes(stream, set)) return true;
+    }
+    return false;
   }
 
   const std::string& self() const { return self_; }
@@ -41,7 +45,7 @@ class FleetRankFilter final : public dds::IContentFilter {
   std::string self_;
   int replication_;
   std::vector<std::string> members_;
-  std::vector<std::string> previous_;
+  std::vector<std::vector<std::string>> before_;  // the sets before, in grace
 };
 
 class AddresseeFilter final : public dds::IContentFilter {
@@ -95,11 +99,12 @@ class FleetRankFilterFactory : public dds::IContentFilterFactory {
     if (end == filter_parameters[0] || *end != '\0' || replication < 1) {
       return ReturnCode_t::RETCODE_BAD_PARAMETER;
     }
-    std::vector<std::string> members, previous;
+    std::vector<std::string> members;
+    std::vector<std::vector<std::string>> before;
     std::vector<std::string>* into = &members;
     for (ParameterSeq::size_type i = 1; i < filter_parameters.length(); ++i) {
       if (std::strcmp(filter_parameters[i], "|") == 0) {
-        into = &previous;
+        into = &before.emplace_back();
       } else {
         into->emplace_back(filter_parameters[i]);
       }
@@ -107,7 +112,7 @@ class FleetRankFilterFactory : public dds::IContentFilterFactory {
     // Only this factory makes the filters it is given back.
     delete static_cast<FleetRankFilter*>(filter_instance);
     filter_instance = new FleetRankFilter(self, static_cast<int>(replication), std::move(members),
-                                          std::move(previous));
+                                          std::move(before));
     return ReturnCode_t::RETCODE_OK;
   }
 
@@ -136,12 +141,17 @@ Status RegisterFleetFilter(dds::DomainParticipant* participant) {
 
 std::vector<std::string> FleetFilterParameters(int replication,
                                                const std::vector<std::string>& members,
-                                               const std::vector<std::string>& previous) {
+                                               const std::vector<std::string>& previous,
+                                               const std::vector<std::string>& earlier) {
   std::vector<std::string> p = {std::to_string(replication)};
   p.insert(p.end(), members.begin(), members.end());
-  if (!previous.empty()) {
+  if (!previous.empty() || !earlier.empty()) {
     p.push_back("|");
     p.insert(p.end(), previous.begin(), previous.end());
+  }
+  if (!earlier.empty()) {
+    p.push_back("|");
+    p.insert(p.end(), earlier.begin(), earlier.end());
   }
   return p;
 }

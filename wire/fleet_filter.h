@@ -43,11 +43,14 @@ inline std::string NoticeAddressee(const std::string& replica) { return replica 
 Status RegisterFleetFilter(eprosima::fastdds::dds::DomainParticipant* participant);
 
 // The filter's parameters: the replication, the live replicas, and, while
-// a change of the set is in its grace, "|" and the set before it (a frame
-// passes when it passes under either).
+// a change of the set is in its grace, "|" and the set before it, and "|"
+// and the one before that when it still carries streams (a frame passes
+// when it passes under any). A filter from before the second set reads
+// both as one set.
 std::vector<std::string> FleetFilterParameters(int replication,
                                                const std::vector<std::string>& members,
-                                               const std::vector<std::string>& previous = {});
+                                               const std::vector<std::string>& previous = {},
+                                               const std::vector<std::string>& earlier = {});
 
 // The first CDR string of a serialised sample (PointFrame's stream_id), or
 // false when the payload is too short or malformed.

@@ -370,6 +370,40 @@ TEST(StreamOwnership, SetGraceEndExtendsTheOverlapNeverBelowTheGrace) {
   EXPECT_EQ(b.grace_end_ns(), 2'100 * kMs) << "a change starts with the grace";
 }
 
+// A join, then a restart before the join's streams were heard by the
+// joiner: the streams still to hand over are served on through the
+// restart's grace, at their rank under the set before the join, and the
+// filter gets that set too; the others are not.
+TEST(StreamOwnership, CarriedStreamsAreServedThroughTheNextGraceUnderTheSetBeforeBoth) {
+  const std::vector<std::string> two = {"r0", "r1"}, three = {"r0", "r1", "r2"},
+                                 without_r0 = {"r1", "r2"};
+  std::vector<std::string> moved;  // r1's under two, r2's under three and after
+  for (const std::string& id : StreamIds(200)) {
+    if (FirstIn(id, two) == "r1" && FirstIn(id, three) == "r2") moved.push_back(id);
+  }
+  ASSERT_GE(moved.size(), 2u);
+  StreamOwnership r1("r1", 1, 200 * kMs, 3'200 * kMs);
+  r1.SetMembers(two, 0);
+  r1.SetMembers(three, 10'000 * kMs);
+  r1.SetGraceEnd(10'700 * kMs);  // waiting for r2 to hear them
+  r1.SetMembers(without_r0, 10'400 * kMs, {"r0"});
+  EXPECT_FALSE(r1.Serves(moved[0], 10'450 * kMs)) << "not carried: as before";
+  EXPECT_TRUE(r1.EarlierInGrace(10'450 * kMs).empty());
+  r1.SetCarried({moved[0]});
+  EXPECT_TRUE(r1.Serves(moved[0], 10'450 * kMs)) << "carried through the grace";
+  EXPECT_FALSE(r1.Serves(moved[1], 10'450 * kMs)) << "not carried";
+  EXPECT_EQ(r1.EarlierInGrace(10'450 * kMs), two);
+  EXPECT_FALSE(r1.Serves(moved[0], 10'600 * kMs)) << "past the grace";
+  EXPECT_TRUE(r1.EarlierInGrace(10'600 * kMs).empty());
+  // Carried only with the set before both kept (within the window).
+  StreamOwnership late("r1", 1, 200 * kMs, 3'200 * kMs);
+  late.SetMembers(two, 0);
+  late.SetMembers(three, 10'000 * kMs);
+  late.SetMembers(without_r0, 14'000 * kMs, {"r0"});
+  late.SetCarried({moved[0]});
+  EXPECT_FALSE(late.Serves(moved[0], 14'050 * kMs));
+}
+
 TEST(StreamOwnership, PreviousInGraceIsTheSetBeforeTheChangeDuringTheGraceOnly) {
   const Change c;
   StreamOwnership replica("replica-b", 1, c.grace);
@@ -479,6 +513,9 @@ TEST(FleetFilter, ParametersAreTheReplicationTheMembersAndAfterABarThePreviousSe
   EXPECT_EQ(wire::FleetFilterParameters(2, {"a", "c"}, {"a", "b", "c"}),
             V({"2", "a", "c", "|", "a", "b", "c"}));
   EXPECT_EQ(wire::FleetFilterParameters(1, {}, {"a"}), V({"1", "|", "a"}));
+  // And the set before that, while it carries streams.
+  EXPECT_EQ(wire::FleetFilterParameters(1, {"b", "c"}, {"a", "b", "c"}, {"a", "b"}),
+            V({"1", "b", "c", "|", "a", "b", "c", "|", "a", "b"}));
 }
 
 #ifdef PN4D_FLEET_FILTER_IN_PARTICIPANT
@@ -572,6 +609,19 @@ TEST_F(FleetFilterClass, PassesTheFramesOfTheStreamsTheReplicaRanksBelowTheRepli
   for (const std::string& id : StreamIds(200)) {
     const std::vector<std::string> order = RendezvousOrder(id, set);
     EXPECT_EQ(Passes(id), order[0] == "replica-b" || order[1] == "replica-b") << id;
+  }
+  // Two sets before (the one before carries streams): passes under any.
+  const std::vector<std::string> two = {"replica-b", "replica-c"};
+  ASSERT_EQ(Configure(nullptr, wire::FleetFilterParameters(1, two, set, {"replica-b"})),
+            ReturnCode_t::RETCODE_OK);
+  for (const std::string& id : StreamIds(200)) {
+    EXPECT_TRUE(Passes(id)) << id << ": replica-b alone is first in the last set";
+  }
+  ASSERT_EQ(
+      Configure(nullptr, wire::FleetFilterParameters(1, two, set, {"replica-a", "replica-d"})),
+      ReturnCode_t::RETCODE_OK);
+  for (const std::string& id : StreamIds(200)) {
+    EXPECT_EQ(Passes(id), FirstIn(id, two) == "replica-b" || FirstIn(id, set) == "replica-b") << id;
   }
   // During a grace: passes under either set.
   const std::vector<std::string> after = {"replica-b", "replica-c", "replica-d"};
