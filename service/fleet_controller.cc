@@ -596,8 +596,8 @@ void FleetController::SendHandOverDone(int64_t now) {
 }
 
 void FleetController::ApplyHandOverDone(int64_t now) {
-  // Holds last at most grace + timeout after the change; a session made
-  // while a notice was being applied is caught by the next tick's pass.
+  // Holds last at most HoldNs after the change; a session made while a
+  // notice was being applied is caught by the next tick's pass.
   if (now >= ownership_->changed_ns() + HoldNs()) return;
   std::vector<std::string> done_by;
   {
