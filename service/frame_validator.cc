@@ -12,12 +12,16 @@ Status ValidateStreamId(const std::string& id, const FrameLimits& limits) {
                                    " bytes, expected at most " +
                                    std::to_string(limits.max_stream_id_length));
   }
-  for (size_t i = 0; i < id.size(); ++i) {
-    const unsigned char c = static_cast<unsigned char>(id[i]);
+  return ValidatePrintableAscii(id, "stream id");
+}
+
+Status ValidatePrintableAscii(std::string_view text, const std::string& what) {
+  for (size_t i = 0; i < text.size(); ++i) {
+    const unsigned char c = static_cast<unsigned char>(text[i]);
     if (c < 0x20 || c > 0x7e) {
       char hex[8];
       std::snprintf(hex, sizeof(hex), "0x%02x", c);
-      return Status::InvalidArgument("stream id byte " + std::to_string(i) + " is " + hex +
+      return Status::InvalidArgument(what + " byte " + std::to_string(i) + " is " + hex +
                                      ", expected printable ASCII");
     }
   }

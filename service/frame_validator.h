@@ -6,6 +6,7 @@
 
 #include <cstddef>
 #include <string>
+#include <string_view>
 
 #include "common/status.h"
 
@@ -16,6 +17,10 @@ struct FrameLimits {
   int max_stream_id_length = 128;
   int max_point_step = 64;  // PointCloud2 bytes per point (docs/design/hostile-input.md)
 };
+
+// Every byte of `text` printable ASCII (0x20..0x7e); else an error that
+// names `what` and the first byte that is not.
+Status ValidatePrintableAscii(std::string_view text, const std::string& what);
 
 // Non-empty, at most max_stream_id_length bytes, printable ASCII (it names a
 // DDS instance, log lines and telemetry rows).

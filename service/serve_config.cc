@@ -3,9 +3,9 @@
 #include <arpa/inet.h>
 
 #include <algorithm>
-#include <cstdio>
 
 #include "common/text_proto.h"
+#include "service/frame_validator.h"
 #include "wire/qos.h"
 
 namespace pn4d::service {
@@ -142,16 +142,7 @@ Status ValidateServeConfig(const proto::ServeConfig& c) {
   PN4D_RETURN_IF_ERROR(Range("fleet.join_discovery_ms", c.fleet().join_discovery_ms(), 0, 600'000));
   // Replica ids name replicas in filters, logs and the fleet's notices
   // (one id per line): printable ASCII.
-  const std::string& replica = c.fleet().replica_id();
-  for (size_t i = 0; i < replica.size(); ++i) {
-    const unsigned char ch = static_cast<unsigned char>(replica[i]);
-    if (ch < 0x20 || ch > 0x7e) {
-      char hex[8];
-      std::snprintf(hex, sizeof(hex), "0x%02x", ch);
-      return Status::InvalidArgument("fleet.replica_id: byte " + std::to_string(i) + " is " + hex +
-                                     ", expected printable ASCII");
-    }
-  }
+  PN4D_RETURN_IF_ERROR(ValidatePrintableAscii(c.fleet().replica_id(), "fleet.replica_id:"));
   if (c.fleet().replication() != 1 && c.fleet().replication() != 2) {
     return Status::InvalidArgument("fleet.replication: " + std::to_string(c.fleet().replication()) +
                                    ", expected 1 (one replica per stream) or 2 (and a warm "
