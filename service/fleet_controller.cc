@@ -268,7 +268,7 @@ void FleetController::Tick(int64_t now) {
     outputs_.members_changed(ownership_->members(), ownership_->PreviousInGrace(now),
                              ownership_->EarlierInGrace(now));
   }
-  SendFramesHeard();
+  SendFramesHeard(now);
   EndGraceOnceHeard(now);
   HandOverMovedStreams(now);
   SendPlannedCopies(now);
@@ -549,8 +549,10 @@ void FleetController::EndGraceOnceHeard(int64_t now) {
   ownership_->SetGraceEnd(now);
 }
 
-void FleetController::SendFramesHeard() {
-  if (!serving_ || !outputs_.publish_state) return;
+void FleetController::SendFramesHeard(int64_t now) {
+  // Streams are held for a replica's state only within HoldNs of a change
+  // (a partition's reclaim, shorter still): no table scan every tick.
+  if (!serving_ || !outputs_.publish_state || now >= ownership_->changed_ns() + HoldNs()) return;
   std::map<std::string, std::vector<std::string>> by_source;
   for (auto& [stream, from] : pipeline_->HeldStreams()) {
     if (from.empty() || heard_sent_[from].count(stream) > 0) continue;

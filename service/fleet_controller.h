@@ -144,7 +144,7 @@ class FleetController {
                            const std::vector<std::string>& leaving);
   void EndGraceOnceHeard(int64_t now_ns);
   // Tells the replicas this one holds streams for that it hears them.
-  void SendFramesHeard();
+  void SendFramesHeard(int64_t now_ns);
   int64_t HoldNs() const { return HoldNs(config_); }
   // Whether `replica`'s notice names the current set. Any thread.
   bool HandOverDoneBy(const std::string& replica) const;
