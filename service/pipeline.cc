@@ -229,7 +229,7 @@ void Pipeline::WorkerLoop() {
 bool Pipeline::BeginTurn(std::shared_ptr<Session>* held) {
   Session* s = held->get();
   // The hold is read before the control requests are served: whoever ends
-  // a hold queues its request first (Adopt, ReleaseHoldsFrom), so a hold
+  // a hold queues its request first (Adopt, EndHoldsFrom), so a hold
   // seen ended here has its request served next, before any frame. Read
   // after them, a hold ended just then would let the frames go first.
   const bool released = s->hold_until_ns.load(std::memory_order_acquire) == 0;

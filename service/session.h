@@ -58,7 +58,7 @@ struct ControlRequest {
   std::function<void(msg::StreamState* state)> copy_state;
   // Fleet: the replica this session was held for has handed over every
   // stream it had, and not this one: the stream is new to the fleet, so its
-  // first label is STATUS_OK, not a failover (Pipeline::ReleaseHoldsFrom).
+  // first label is STATUS_OK, not a failover (Pipeline::EndHoldsFrom).
   bool new_to_fleet = false;
   // Fleet: the replica it was held for left without handing it over: the
   // first label says so (a failover), unless a state came after all.
