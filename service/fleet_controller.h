@@ -76,7 +76,7 @@ class FleetController {
   // handed over all it had, or when it leaves the set.
   static int64_t HoldNs(const proto::FleetConfig& config);
 
-  // Notices between replicas (docs/design/fleet.md, "Hand-over notices"),
+  // Notices between replicas (docs/design/fleet.md, "Moving a stream with its state"),
   // on the state topic as StreamStates, so that replicas before them read
   // the topic unchanged; their stream ids start with a control character,
   // which no frame's stream id has. Each names the set it was sent under.

@@ -386,9 +386,10 @@ int Serve(int argc, char** argv, bool* rejoin) {
   } detach_notices{&dds};
   if (fleet_config.enabled()) {
     svc::FleetController::Outputs outputs;
-    // Fault injection, for tests only (docs/design/fleet.md, "Hand-over
-    // notices"): the frames' filter follows each change this much later, as
-    // when the robots' writers learn this replica's new filter late.
+    // Fault injection, for tests only (docs/design/fleet.md, "Why the
+    // overlap waits for the new owner"): the frames' filter follows each
+    // change this much later, as when the robots' writers learn this
+    // replica's new filter late.
     const char* delay_env = std::getenv("PN4D_FAULT_FLEET_FILTER_DELAY_MS");
     const int64_t filter_delay_ns = delay_env != nullptr ? std::atoll(delay_env) * 1'000'000 : 0;
     if (filter_delay_ns > 0) {

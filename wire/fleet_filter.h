@@ -33,7 +33,7 @@ inline constexpr char kFleetFilterClass[] = "PN4D_FLEET_RANK";
 // that replica, so a writer sends each state to its addressee only.
 inline constexpr char kAddresseeFilterClass[] = "PN4D_TO_REPLICA";
 // It passes too a notice addressed to that replica (docs/design/fleet.md,
-// "Hand-over notices"): to_replica is the replica's id and this mark. A
+// "Moving a stream with its state"): to_replica is the replica's id and this mark. A
 // replica from before the notices reads its own id alone, and so skips
 // them.
 inline constexpr char kNoticeMark = '\x01';

@@ -514,7 +514,7 @@ TEST_F(FleetE2E, JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical) {
 // (fault injection: its filter follows the set that late, as the robots'
 // writers did under load in CI). The old owners keep serving the moving
 // streams until the joiner says it hears them (docs/design/fleet.md,
-// "Hand-over notices"): with a fixed 200 ms overlap, the frames between
+// "Moving a stream with its state"): with a fixed 200 ms overlap, the frames between
 // were labelled by neither, and the joiner stepped on from a state that
 // missed them.
 TEST_F(FleetE2E, JoinAndRollingRestartWithTheJoinersFramesLateStayBitIdentical) {

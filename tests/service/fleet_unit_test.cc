@@ -567,7 +567,7 @@ class FleetFilterClass : public ::testing::Test {
 };
 
 // The state topic's filter: a replica gets the states and the notices
-// addressed to it (docs/design/fleet.md, "Hand-over notices"), no other's.
+// addressed to it (docs/design/fleet.md, "Moving a stream with its state"), no other's.
 TEST_F(FleetFilterClass, TheAddresseeFilterPassesStatesAndNoticesToItsReplicaOnly) {
   dds::IContentFilterFactory* factory =
       participant_->lookup_content_filter_factory(wire::kAddresseeFilterClass);
