@@ -29,6 +29,8 @@ struct InferArgs {
   bool quiet = false;
   double source_rate_hz = 0;  // frames stamped at this rate (0 = unstamped)
   bool every_frame = false;   // --step-rate every-frame
+  bool json_probs = false;    // --json-probs: every frame's action probabilities
+  double label_margin = -1;   // --label-margin; < 0: the model file's
   Precision precision = Precision::kFp32;
 };
 
@@ -53,6 +55,11 @@ std::string Runs(const std::vector<int>& labels, const std::vector<std::string>&
 }
 
 int Run(const InferArgs& a) {
+  if (a.json_probs && !a.json) {
+    std::cerr << "pn4d infer: --json-probs adds the probabilities to the JSON output; "
+                 "it needs --json\n";
+    return 2;
+  }
   std::string model_path = a.model.empty() ? DefaultModel(a.mode) : a.model;
   if (model_path.empty()) {
     std::cerr << "pn4d infer: no --model given and no shipped model models/synth4d_small_" << a.mode
@@ -60,7 +67,7 @@ int Run(const InferArgs& a) {
     return 2;
   }
   std::unique_ptr<Model> model;
-  Status s = Model::Load(model_path, &model, LoadOptions{a.precision});
+  Status s = Model::Load(model_path, &model, LoadOptions{a.precision, a.label_margin});
   if (!s.ok()) {
     std::cerr << "pn4d infer: " << s.ToString() << "\n";
     return 1;
@@ -106,6 +113,7 @@ int Run(const InferArgs& a) {
       return 1;
     }
     std::vector<int> labels;
+    std::vector<Vec> probs;  // with --json-probs: each frame's action_probs
     std::vector<double> ep_ms;
     int clip_label = -1;  // at the last frame (online: the running label)
     if (online) {
@@ -123,6 +131,7 @@ int Run(const InferArgs& a) {
                 : 0;
         if (!gate.Admit(stamp, step_period)) {  // never the first frame
           labels.push_back(out.action_label);
+          if (a.json_probs) probs.push_back(out.action_probs);
           clip_label = out.clip_label;
           continue;
         }
@@ -135,6 +144,7 @@ int Run(const InferArgs& a) {
           return 1;
         }
         labels.push_back(out.action_label);
+        if (a.json_probs) probs.push_back(out.action_probs);
         clip_label = out.clip_label;
         ep_ms.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
       }
@@ -147,7 +157,10 @@ int Run(const InferArgs& a) {
         std::cerr << "pn4d infer: episode " << e << ": " << s.ToString() << "\n";
         return 1;
       }
-      for (const auto& f : out.frames) labels.push_back(f.action_label);
+      for (const auto& f : out.frames) {
+        labels.push_back(f.action_label);
+        if (a.json_probs) probs.push_back(f.action_probs);
+      }
       clip_label = out.clip_label;
       const double ms = std::chrono::duration<double, std::milli>(t1 - t0).count();
       clip_ms.push_back(ms);
@@ -178,6 +191,19 @@ int Run(const InferArgs& a) {
         std::cout << (i ? ", " : "") << buf;
       }
       std::cout << "]";
+      if (a.json_probs) {
+        std::cout << ", \"probs\": [";
+        for (size_t i = 0; i < probs.size(); ++i) {
+          std::cout << (i ? ", [" : "[");
+          for (Eigen::Index c = 0; c < probs[i].size(); ++c) {
+            char buf[32];
+            std::snprintf(buf, sizeof(buf), "%.6g", probs[i](c));
+            std::cout << (c ? ", " : "") << buf;
+          }
+          std::cout << "]";
+        }
+        std::cout << "]";
+      }
       if (truth) {
         std::cout << ", \"truth\": [";
         for (size_t i = 0; i < labels.size(); ++i)
@@ -243,6 +269,12 @@ Registration reg([](CLI::App& app) {
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   cmd->add_flag("--json", args->json, "Machine-readable output");
+  cmd->add_option("--label-margin", args->label_margin,
+                  "Online label hysteresis: a label changes only to a class this much more "
+                  "probable (0 = every frame's arg max; default: the model file's "
+                  "metadata.label_margin)");
+  cmd->add_flag("--json-probs", args->json_probs,
+                "With --json: every frame's action probabilities (\"probs\")");
   cmd->add_flag("--quiet", args->quiet, "Only the summary");
   cmd->add_option("--source-rate-hz", args->source_rate_hz,
                   "Online: the frames come from a sensor at this rate (their stamps); a model "

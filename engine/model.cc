@@ -60,6 +60,20 @@ Status Model::FromModelFile(const proto::ModelFile& file, std::unique_ptr<Model>
   m->action_head_runs_ = h.action_seg_classes() > 0 && trained("action_seg");
   m->clip_head_runs_ = h.action_rec_classes() > 0 && trained("action_rec");
   m->point_head_runs_ = h.sem_seg_classes() > 0 && trained("sem_seg");
+  const bool from_file = options.label_margin < 0;
+  const double margin = from_file ? m->metadata_.label_margin() : options.label_margin;
+  const std::string margin_source = from_file ? "metadata.label_margin" : "the label margin";
+  if (!(margin >= 0 && margin < 1)) {
+    return Status::InvalidArgument(margin_source + " is " + std::to_string(margin) +
+                                   "; expected a probability margin in [0, 1)");
+  }
+  if (margin > 0 && m->config_.direction() != proto::DIRECTION_CAUSAL) {
+    return Status::InvalidArgument(
+        margin_source + " is " + std::to_string(margin) +
+        "; the label hysteresis is for causal (online) models, and this one is bidirectional "
+        "(expected 0)");
+  }
+  m->label_margin_ = margin;
   if (h.action_seg_classes() > 0) {
     m->action_w_ = m->weights_->Matrix("heads.action_seg.weight");
     m->action_b_ = m->weights_->Row("heads.action_seg.bias").transpose();
@@ -89,13 +103,20 @@ void SoftmaxInto(const Vec& logits, Vec* probs) {
 }
 }  // namespace
 
-void Model::RunHeads(const Vec& feature, FrameOutput* out) const {
+void Model::RunHeads(const Vec& feature, int previous, FrameOutput* out) const {
   if (action_head_runs_) {
     thread_local Vec logits;
     logits.noalias() = action_w_ * feature;
     logits += action_b_;
     SoftmaxInto(logits, &out->action_probs);
-    out->action_probs.maxCoeff(&out->action_label);
+    const Vec& p = out->action_probs;
+    p.maxCoeff(&out->action_label);
+    // The hysteresis: stay on the label published before unless the arg max
+    // beats it by the margin.
+    if (label_margin_ > 0 && previous >= 0 && previous < p.size() &&
+        p(out->action_label) - p(previous) < label_margin_) {
+      out->action_label = previous;
+    }
   }
 }
 
@@ -242,7 +263,8 @@ Status Model::StepBatch(std::span<BatchedFrame> frames, const RunOptions& opt) c
     out->clip_label = -1;
     if (!action_head_runs_) out->action_probs.resize(0);
     if (!clip_head_runs_) out->clip_probs.resize(0);
-    RunHeads(out->feature, out);
+    RunHeads(out->feature, session->action_label(), out);
+    session->set_action_label(out->action_label);
     if (clip_head_runs_) {
       sc.pooled = session->clip_sum() / static_cast<float>(session->frames_seen());
       RunClipHead(sc.pooled, &sc.clip_logits, &out->clip_probs, &out->clip_label);
@@ -297,7 +319,8 @@ Status Model::Forward(const std::vector<PointCloud>& frames, const StepRequest& 
     f.feature = h.row(t).transpose();
     f.points_in = info[t].points_in;
     f.points_invalid = info[t].points_invalid;
-    RunHeads(f.feature, &f);
+    // A causal model's labels through the hysteresis, as Step gives them.
+    RunHeads(f.feature, t > 0 ? out->frames[t - 1].action_label : -1, &f);
   }
   if (clip_head_runs_) {
     // Causal models report the running clip label per frame, as Step does.

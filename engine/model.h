@@ -32,6 +32,9 @@ struct LoadOptions {
   // kBf16 (docs/design/precision.md): bf16 weights in the temporal stack
   // and bf16 GEMMs in the extractor's MLPs. Needs CpuSupportsBf16().
   Precision precision = Precision::kFp32;
+  // The label hysteresis of a causal model (Model::label_margin); < 0: the
+  // file's metadata.label_margin.
+  double label_margin = -1;
 };
 
 struct RunOptions {
@@ -107,6 +110,12 @@ class Model {
   bool point_head_runs() const { return point_head_runs_; }
   // The frame rate the model was trained at (Hz), 0 when the file does not say.
   double frame_rate_hz() const { return metadata_.frame_rate_hz(); }
+  // The label hysteresis (docs/design/engine.md, "The published label"): a
+  // causal model's action_label for a stream's frame is the label published
+  // for its frame before, unless this frame's arg max is more probable than
+  // that label by at least this margin. action_probs are the head's own.
+  // 0 (bidirectional models: always) = the arg max of every frame.
+  double label_margin() const { return label_margin_; }
 
   // A fresh session for one stream, sized from the config. `sample_seed`
   // makes frame resampling deterministic per stream.
@@ -148,7 +157,10 @@ class Model {
 
  private:
   Model() = default;
-  void RunHeads(const Vec& feature, FrameOutput* out) const;
+  // The action head on `feature` into `out`; its label through the
+  // hysteresis from `previous`, the label published for the frame before
+  // (-1: none).
+  void RunHeads(const Vec& feature, int previous, FrameOutput* out) const;
   // The clip head on `pooled` into `probs`, `label`, through `logits`.
   void RunClipHead(const Vec& pooled, Vec* logits, Vec* probs, int* label) const;
 
@@ -163,6 +175,7 @@ class Model {
   proto::Metadata metadata_;
   bool action_head_runs_ = false, clip_head_runs_ = false, point_head_runs_ = false;
   Precision precision_ = Precision::kFp32;
+  double label_margin_ = 0;
 };
 
 }  // namespace pn4d

@@ -1,11 +1,14 @@
 #include "engine/session_state.h"
 
 #include <cstring>
+#include <limits>
 
 namespace pn4d {
 namespace {
 
-constexpr char kMagic[8] = {'P', 'N', '4', 'D', 'S', 'E', 'S', '1'};
+// PN4DSES2 appends the published action label to PN4DSES1's layout.
+constexpr char kMagic[8] = {'P', 'N', '4', 'D', 'S', 'E', 'S', '2'};
+constexpr char kMagicV1[8] = {'P', 'N', '4', 'D', 'S', 'E', 'S', '1'};
 
 void PutU64(std::string* out, uint64_t v) { out->append(reinterpret_cast<const char*>(&v), 8); }
 void PutMat(std::string* out, const Mat& m) {
@@ -62,6 +65,7 @@ void OnlineSession::Reset() {
     a.values.setZero();
   }
   clip_sum_.setZero();
+  action_label_ = -1;
 }
 
 size_t OnlineSession::StateBytes(const ModelConfig& c) {
@@ -97,12 +101,17 @@ std::string OnlineSession::Serialize() const {
     PutMat(&out, a.values);
   }
   PutMat(&out, Mat(clip_sum_.transpose()));
+  PutU64(&out, static_cast<uint64_t>(static_cast<int64_t>(action_label_)));
   return out;
 }
 
 Status OnlineSession::Deserialize(const std::string& bytes) {
-  if (bytes.size() < sizeof(kMagic) || std::memcmp(bytes.data(), kMagic, sizeof(kMagic)) != 0) {
-    return Status::Corrupt("session snapshot: bad magic (expected a PN4DSES1 snapshot)");
+  const bool v1 = bytes.size() >= sizeof(kMagicV1) &&
+                  std::memcmp(bytes.data(), kMagicV1, sizeof(kMagicV1)) == 0;
+  if (!v1 &&
+      (bytes.size() < sizeof(kMagic) || std::memcmp(bytes.data(), kMagic, sizeof(kMagic)) != 0)) {
+    return Status::Corrupt(
+        "session snapshot: bad magic (expected a PN4DSES2 or PN4DSES1 snapshot)");
   }
   Reader r{bytes, sizeof(kMagic)};
   uint64_t fp, seed, frames, nm, na;
@@ -133,6 +142,17 @@ Status OnlineSession::Deserialize(const std::string& bytes) {
   Mat clip(1, restored.clip_sum_.size());
   if (!r.MatInto(&clip)) return Status::Corrupt("session snapshot: truncated clip pool");
   restored.clip_sum_ = clip.row(0).transpose();
+  restored.action_label_ = -1;
+  if (!v1) {
+    uint64_t label;
+    if (!r.U64(&label)) return Status::Corrupt("session snapshot: truncated published label");
+    const int64_t l = static_cast<int64_t>(label);
+    if (l < -1 || l > std::numeric_limits<int>::max()) {
+      return Status::Corrupt("session snapshot: published label " + std::to_string(l) +
+                             " out of range");
+    }
+    restored.action_label_ = static_cast<int>(l);
+  }
   if (r.pos != bytes.size()) return Status::Corrupt("session snapshot: trailing bytes");
   *this = std::move(restored);
   return Status::Ok();

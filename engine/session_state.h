@@ -1,6 +1,7 @@
 // OnlineSession: all per-stream state of an online PointNet4D stream — the
 // Mamba conv and SSM states of every M layer, the KV ring of every T layer,
-// the running clip pool and the frame count. Its size follows from the model
+// the running clip pool, the frame count and the action label published for
+// the last frame (the label hysteresis's state). Its size follows from the model
 // config alone (invariant 5, docs/design/invariants.md). A session is a
 // plain value: it is owned by the caller, stepped by one thread at a time,
 // and never shared by the engine.
@@ -42,7 +43,9 @@ class OnlineSession {
   static size_t StateBytes(const ModelConfig& config);
 
   // Snapshots: Serialize then Deserialize into a session of the same model
-  // gives a session whose future outputs are bit-identical.
+  // gives a session whose future outputs are bit-identical. Serialize writes
+  // a PN4DSES2 snapshot; Deserialize also reads PN4DSES1 (from before the
+  // published label was kept: the hysteresis then starts afresh).
   std::string Serialize() const;
   Status Deserialize(const std::string& bytes);
 
@@ -51,6 +54,10 @@ class OnlineSession {
   std::vector<AttentionState>& attention() { return attention_; }
   Vec& clip_sum() { return clip_sum_; }
   void advance() { ++frames_seen_; }
+  // The action label the last step published (-1 before the first, or
+  // without an action head): where the label hysteresis starts from.
+  int action_label() const { return action_label_; }
+  void set_action_label(int label) { action_label_ = label; }
 
  private:
   uint64_t fingerprint_ = 0;
@@ -59,6 +66,7 @@ class OnlineSession {
   std::vector<MambaState> mamba_;
   std::vector<AttentionState> attention_;
   Vec clip_sum_;  // sum of temporal features so far (the action_rec pool)
+  int action_label_ = -1;
 };
 
 }  // namespace pn4d

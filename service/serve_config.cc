@@ -198,4 +198,14 @@ Status ValidateServeConfig(const proto::ServeConfig& c) {
   return Status::Ok();
 }
 
+LoadOptions ModelLoadOptions(const proto::ServeConfig& config, bool online) {
+  LoadOptions load;
+  load.precision =
+      config.precision() == proto::PRECISION_BF16 ? Precision::kBf16 : Precision::kFp32;
+  if (online && config.pipeline().label_filter() == proto::LABEL_FILTER_NONE) {
+    load.label_margin = 0;
+  }
+  return load;
+}
+
 }  // namespace pn4d::service

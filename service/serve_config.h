@@ -7,6 +7,7 @@
 #include <string>
 
 #include "common/status.h"
+#include "engine/model.h"
 #include "pn4d/proto/serve_config.pb.h"
 
 namespace pn4d::service {
@@ -21,5 +22,10 @@ void FillServeDefaults(proto::ServeConfig* config);
 
 // Every field in range; the message names the field, its value and the range.
 Status ValidateServeConfig(const proto::ServeConfig& config);
+
+// How pn4d-serve loads its models: `precision` for both; for the online one
+// (`online`), the label hysteresis of the file unless pipeline.label_filter
+// is LABEL_FILTER_NONE.
+LoadOptions ModelLoadOptions(const proto::ServeConfig& config, bool online);
 
 }  // namespace pn4d::service

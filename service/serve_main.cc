@@ -312,10 +312,8 @@ int Serve(int argc, char** argv, bool* rejoin) {
   }
 
   std::unique_ptr<pn4d::Model> model, offline;
-  pn4d::LoadOptions load;
-  load.precision = config.precision() == pn4d::proto::PRECISION_BF16 ? pn4d::Precision::kBf16
-                                                                     : pn4d::Precision::kFp32;
-  if (Status st = pn4d::Model::Load(config.model(), &model, load); !st.ok()) {
+  if (Status st = pn4d::Model::Load(config.model(), &model, svc::ModelLoadOptions(config, true));
+      !st.ok()) {
     return Fail(ModelLoadError("model", "--model", config.model(), st));
   }
   if (!model->causal()) {
@@ -324,7 +322,9 @@ int Serve(int argc, char** argv, bool* rejoin) {
                 "the bidirectional one)");
   }
   if (!config.offline_model().empty()) {
-    if (Status st = pn4d::Model::Load(config.offline_model(), &offline, load); !st.ok()) {
+    if (Status st = pn4d::Model::Load(config.offline_model(), &offline,
+                                      svc::ModelLoadOptions(config, false));
+        !st.ok()) {
       return Fail(ModelLoadError("offline_model", "--offline-model", config.offline_model(), st));
     }
   }
@@ -469,6 +469,18 @@ int Serve(int argc, char** argv, bool* rejoin) {
       spdlog::info("every frame steps (pipeline.step_rate); the model was trained at {} Hz",
                    model->frame_rate_hz());
     }
+  }
+  if (model->label_margin() > 0) {
+    spdlog::info(
+        "label hysteresis: a stream's label changes only to a class {} more probable than the "
+        "label it replaces (the model's metadata.label_margin); action_probs are the model's "
+        "own; pipeline.label_filter: LABEL_FILTER_NONE publishes every frame's arg max",
+        model->label_margin());
+  } else if (model->metadata().label_margin() > 0) {
+    spdlog::info(
+        "every frame's arg max is published (pipeline.label_filter); the model "
+        "records a label margin of {}",
+        model->metadata().label_margin());
   }
 
   const int64_t period_ns = static_cast<int64_t>(config.telemetry_period_ms()) * 1'000'000;

@@ -147,8 +147,10 @@ int main(int argc, char** argv) {
   std::string meta_model, meta_out;
   std::vector<std::string> untrained_heads;
   double frame_rate_hz = -1;
-  auto* meta = app.add_subcommand(
-      "set-metadata", "Write a model file with its untrained heads or its frame rate replaced");
+  double label_margin = -1;
+  auto* meta = app.add_subcommand("set-metadata",
+                                  "Write a model file with its untrained heads, its frame rate or "
+                                  "its label margin replaced");
   meta->add_option("--model", meta_model, "Model file")->required()->check(CLI::ExistingFile);
   meta->add_option("--out", meta_out, "Model file to write")->required();
   auto* untrained_option =
@@ -159,6 +161,10 @@ int main(int argc, char** argv) {
   meta->add_option("--frame-rate-hz", frame_rate_hz,
                    "The frame rate of the training sequences (0 = unknown)")
       ->check(CLI::Range(0.0, 1000.0));
+  meta->add_option("--label-margin", label_margin,
+                   "A causal model's label hysteresis: a stream's label changes only to a class "
+                   "this much more probable than the label it replaces (0 = every frame's arg "
+                   "max; docs/design/engine.md)");
 
   try {
     app.parse(argc, argv);
@@ -194,6 +200,13 @@ int main(int argc, char** argv) {
       }
     }
     if (frame_rate_hz >= 0) file.mutable_metadata()->set_frame_rate_hz(frame_rate_hz);
+    if (label_margin != -1) {
+      // metadata.metrics stay the arg max's: the note says what changed.
+      auto* m = file.mutable_metadata();
+      m->set_label_margin(label_margin);
+      m->set_notes(m->notes() + "; label margin " + std::to_string(label_margin) +
+                   " (metrics above are the arg max's): " + command);
+    }
     // The engine's checks, so that a wrong head name fails here, not at load.
     std::unique_ptr<pn4d::Model> check;
     s = pn4d::Model::FromModelFile(file, &check).WithContext(meta_model);

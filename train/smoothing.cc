@@ -13,4 +13,9 @@ at::Tensor SmoothingLoss(const at::Tensor& logits, double tau) {
   return (now - before).pow(2).clamp_max(tau * tau).mean();
 }
 
+double SmoothingWeight(double weight, int reference_frames, int64_t frames) {
+  if (reference_frames <= 0) return weight;
+  return weight * static_cast<double>(frames) / static_cast<double>(reference_frames);
+}
+
 }  // namespace pn4d::train

@@ -12,10 +12,16 @@
 
 #include <ATen/core/Tensor.h>
 
+#include <cstdint>
+
 namespace pn4d::train {
 
 // `logits` [B, T, C] (a batch's episodes have one length: no padding).
 // Returns a scalar; 0 when T < 2.
 at::Tensor SmoothingLoss(const at::Tensor& logits, double tau);
+
+// The smoothing loss's weight for a batch of `frames` frames: `weight`, scaled
+// by frames / reference_frames when reference_frames > 0.
+double SmoothingWeight(double weight, int reference_frames, int64_t frames);
 
 }  // namespace pn4d::train

@@ -75,6 +75,10 @@ Status ValidateTrainConfig(const TrainConfig& c) {
   if (!(o.smoothing_tau() >= 0)) {
     return Bad("optim.smoothing_tau", ">= 0 (0 = 4)", Str(o.smoothing_tau()));
   }
+  if (o.smoothing_reference_frames() < 0) {
+    return Bad("optim.smoothing_reference_frames", ">= 0 (0 = the same weight at every length)",
+               Str(o.smoothing_reference_frames()));
+  }
   if (o.smoothing_weight() > 0 && c.task() != TrainConfig::TASK_ACTION_SEGMENTATION) {
     return Bad("optim.smoothing_weight", "0 unless task is TASK_ACTION_SEGMENTATION",
                Str(o.smoothing_weight()));

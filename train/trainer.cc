@@ -170,7 +170,9 @@ at::Tensor SupervisedLoss(const Network& net, const Batch& batch, Task task,
   } else {
     logits = net.ActionSegLogits(h);
     if (optim.smoothing_weight() > 0) {
-      smoothing = optim.smoothing_weight() * SmoothingLoss(logits, optim.smoothing_tau());
+      smoothing = SmoothingWeight(optim.smoothing_weight(), optim.smoothing_reference_frames(),
+                                  logits.size(1)) *
+                  SmoothingLoss(logits, optim.smoothing_tau());
     }
     logits = logits.reshape({-1, logits.size(-1)});
     labels = batch.frame_labels.reshape({-1});

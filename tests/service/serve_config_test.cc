@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include "engine/random_model.h"
+#include "tests/engine/test_util.h"
 #include "wire/qos.h"
 
 namespace pn4d::service {
@@ -33,6 +35,33 @@ TEST(ServeConfig, ShippedConfigIsValidAndDocumentsTheDefaults) {
   EXPECT_EQ(bare.telemetry_qos().DebugString(), shipped.telemetry_qos().DebugString());
   EXPECT_EQ(bare.fleet().DebugString(), shipped.fleet().DebugString());
   EXPECT_EQ(bare.metrics().DebugString(), shipped.metrics().DebugString());
+}
+
+// The online model publishes through its file's label hysteresis unless
+// pipeline.label_filter turns it off; the offline one never has one.
+TEST(ServeConfig, TheLabelFilterDecidesTheOnlineModelsMargin) {
+  proto::ServeConfig c;
+  ASSERT_TRUE(ParseFillValidate("model: \"m.pn4d\"", &c).ok());
+  EXPECT_EQ(c.pipeline().label_filter(), proto::LABEL_FILTER_MODEL);
+  proto::ModelFile file = RandomModelFile(pn4d::testing::SmallConfig("MT"), 3);
+  file.mutable_metadata()->set_label_margin(0.3);
+  std::unique_ptr<Model> m;
+  ASSERT_TRUE(Model::FromModelFile(file, &m, ModelLoadOptions(c, true)).ok());
+  EXPECT_FLOAT_EQ(m->label_margin(), 0.3);
+  EXPECT_EQ(ModelLoadOptions(c, true).precision, Precision::kFp32);
+
+  ASSERT_TRUE(ParseFillValidate("model: \"m.pn4d\" precision: PRECISION_BF16 "
+                                "pipeline { label_filter: LABEL_FILTER_NONE }",
+                                &c)
+                  .ok());
+  LoadOptions online = ModelLoadOptions(c, true);
+  EXPECT_EQ(online.precision, Precision::kBf16);
+  online.precision = Precision::kFp32;  // whatever this CPU has
+  ASSERT_TRUE(Model::FromModelFile(file, &m, online).ok());
+  EXPECT_EQ(m->label_margin(), 0);
+  // The offline model's options never set a margin of their own.
+  EXPECT_LT(ModelLoadOptions(c, false).label_margin, 0);
+  EXPECT_EQ(ModelLoadOptions(c, false).precision, Precision::kBf16);
 }
 
 TEST(ServeConfig, MetricsOffByDefaultAndChecked) {

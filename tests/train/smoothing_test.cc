@@ -64,5 +64,13 @@ TEST(SmoothingLossTest, PullsEachFrameTowardsItsPredecessorOnly) {
   EXPECT_LT(jump.grad().abs().sum().item<double>(), 1e-12);
 }
 
+TEST(SmoothingWeightTest, ScalesWithTheEpisodeLengthOnlyWhenAReferenceIsSet) {
+  EXPECT_EQ(SmoothingWeight(0.3, 0, 64), 0.3);
+  EXPECT_EQ(SmoothingWeight(0.3, 0, 256), 0.3);
+  EXPECT_DOUBLE_EQ(SmoothingWeight(0.3, 128, 128), 0.3);
+  EXPECT_DOUBLE_EQ(SmoothingWeight(0.3, 128, 64), 0.15);
+  EXPECT_DOUBLE_EQ(SmoothingWeight(0.3, 128, 256), 0.6);
+}
+
 }  // namespace
 }  // namespace pn4d::train

@@ -90,6 +90,9 @@ TEST(TrainConfigTest, BadAugmentationAndClassWeightsNameTheField) {
        "optim.smoothing_weight"},
       {"data { synth4d { train_episodes: 4 val_episodes: 2 } } optim { smoothing_tau: -1 }",
        "optim.smoothing_tau"},
+      {"data { synth4d { train_episodes: 4 val_episodes: 2 } } optim { "
+       "smoothing_reference_frames: -1 }",
+       "optim.smoothing_reference_frames"},
       {"task: TASK_ACTION_RECOGNITION data { synth4d { train_episodes: 4 val_episodes: 2 } } "
        "optim { smoothing_weight: 0.15 }",
        "0 unless task is TASK_ACTION_SEGMENTATION"},
