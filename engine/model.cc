@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <limits>
 
 #include "engine/extractor.h"
 #include "engine/frame_sampler.h"
@@ -252,6 +253,8 @@ Status Model::StepBatch(std::span<BatchedFrame> frames, const RunOptions& opt) c
     const auto t_heads = Clock::now();
     const int64_t t = session->frames_seen();
     session->clip_sum() += h.row(i).transpose();
+    Vec& clip_max = session->clip_max();
+    for (Eigen::Index k = 0; k < clip_max.size(); ++k) clip_max(k) = std::max(clip_max(k), h(i, k));
     session->advance();
     // Every field as a fresh FrameOutput would have it, keeping the
     // buffers of the ones this step fills again.
@@ -266,7 +269,11 @@ Status Model::StepBatch(std::span<BatchedFrame> frames, const RunOptions& opt) c
     RunHeads(out->feature, session->action_label(), out);
     session->set_action_label(out->action_label);
     if (clip_head_runs_) {
-      sc.pooled = session->clip_sum() / static_cast<float>(session->frames_seen());
+      const Vec& max = session->clip_max();
+      const Eigen::Index d = session->clip_sum().size();
+      sc.pooled.resize(d + max.size());
+      sc.pooled.head(d) = session->clip_sum() / static_cast<float>(session->frames_seen());
+      sc.pooled.tail(max.size()) = max;
       RunClipHead(sc.pooled, &sc.clip_logits, &out->clip_probs, &out->clip_label);
     }
     const auto t_points = Clock::now();
@@ -324,15 +331,26 @@ Status Model::Forward(const std::vector<PointCloud>& frames, const StepRequest& 
   }
   if (clip_head_runs_) {
     // Causal models report the running clip label per frame, as Step does.
-    Vec sum = Vec::Zero(config_.d_model());
+    const int d = config_.d_model();
+    const bool with_max = ClipPoolsMax(config_);
+    Vec sum = Vec::Zero(d);
+    Vec max = Vec::Constant(d, -std::numeric_limits<float>::infinity());
+    Vec pooled(with_max ? 2 * d : d);
+    auto pool = [&](int frames) {
+      pooled.head(d) = sum / static_cast<float>(frames);
+      if (with_max) pooled.tail(d) = max;
+      return pooled;
+    };
     for (int t = 0; t < T; ++t) {
       sum += h.row(t).transpose();
+      if (with_max) {
+        for (int k = 0; k < d; ++k) max(k) = std::max(max(k), h(t, k));
+      }
       if (causal()) {
-        ClipHead(*weights_, sum / static_cast<float>(t + 1), &out->frames[t].clip_probs,
-                 &out->frames[t].clip_label);
+        ClipHead(*weights_, pool(t + 1), &out->frames[t].clip_probs, &out->frames[t].clip_label);
       }
     }
-    ClipHead(*weights_, sum / static_cast<float>(T), &out->clip_probs, &out->clip_label);
+    ClipHead(*weights_, pool(T), &out->clip_probs, &out->clip_label);
   }
   if (want_points) {
 #pragma omp parallel for num_threads(opt.threads) if (opt.threads > 1) schedule(dynamic)

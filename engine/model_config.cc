@@ -13,6 +13,10 @@ int DtRank(const ModelConfig& c) {
   return c.mamba().dt_rank() > 0 ? c.mamba().dt_rank() : (c.d_model() + 15) / 16;
 }
 int AttnInner(const ModelConfig& c) { return c.attention().num_heads() * c.attention().head_dim(); }
+bool ClipPoolsMax(const ModelConfig& c) {
+  return c.heads().action_rec_pool() == proto::CLIP_POOL_MEAN_MAX;
+}
+int ClipPoolDim(const ModelConfig& c) { return (ClipPoolsMax(c) ? 2 : 1) * c.d_model(); }
 int SaOutDim(const ModelConfig& c, int level) {
   const auto& mlp = c.sa(level).mlp();
   return mlp.empty() ? SaInDim(c, level) : mlp[mlp.size() - 1];
@@ -195,7 +199,7 @@ double TemporalFlopsPerFrame(const ModelConfig& c) {
     }
   }
   const auto& h = c.heads();
-  macs += d * (h.action_seg_classes() + h.action_rec_classes());
+  macs += d * h.action_seg_classes() + ClipPoolDim(c) * h.action_rec_classes();
   return 2.0 * macs;
 }
 

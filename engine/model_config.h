@@ -32,6 +32,8 @@ Status LoadPreset(const std::string& name, ModelConfig* config);
 int DInner(const ModelConfig& c);
 int DtRank(const ModelConfig& c);
 int AttnInner(const ModelConfig& c);            // heads * head_dim
+bool ClipPoolsMax(const ModelConfig& c);        // heads.action_rec_pool is CLIP_POOL_MEAN_MAX
+int ClipPoolDim(const ModelConfig& c);          // the clip head's input width (d or 2d)
 int GlobalFeatureDim(const ModelConfig& c);     // width of the last SA MLP
 bool HasFrameProjection(const ModelConfig& c);  // global feature width != d_model
 // The heads the config holds (classes > 0), by their tensor names'

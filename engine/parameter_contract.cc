@@ -81,7 +81,9 @@ std::vector<TensorSpec> ExpectedTensors(const ModelConfig& c) {
   AddNorm(&t, "temporal.norm", d);
   const auto& h = c.heads();
   if (h.action_seg_classes() > 0) AddLinear(&t, "heads.action_seg", d, h.action_seg_classes());
-  if (h.action_rec_classes() > 0) AddLinear(&t, "heads.action_rec", d, h.action_rec_classes());
+  if (h.action_rec_classes() > 0) {
+    AddLinear(&t, "heads.action_rec", ClipPoolDim(c), h.action_rec_classes());
+  }
   if (h.sem_seg_classes() > 0) {
     AddLinear(&t, "heads.sem_seg.fc1", FpOutDim(c) + d, h.sem_seg_hidden());
     AddLinear(&t, "heads.sem_seg.fc2", h.sem_seg_hidden(), h.sem_seg_classes());

@@ -6,7 +6,8 @@
 namespace pn4d {
 namespace {
 
-// PN4DSES2 appends the published action label to PN4DSES1's layout.
+// PN4DSES2 appends the clip max and the published action label to
+// PN4DSES1's layout.
 constexpr char kMagic[8] = {'P', 'N', '4', 'D', 'S', 'E', 'S', '2'};
 constexpr char kMagicV1[8] = {'P', 'N', '4', 'D', 'S', 'E', 'S', '1'};
 
@@ -52,6 +53,8 @@ OnlineSession::OnlineSession(const ModelConfig& c, uint64_t sample_seed)
     }
   }
   clip_sum_ = Vec::Zero(c.d_model());
+  clip_max_ =
+      Vec::Constant(ClipPoolsMax(c) ? c.d_model() : 0, -std::numeric_limits<float>::infinity());
 }
 
 void OnlineSession::Reset() {
@@ -65,11 +68,12 @@ void OnlineSession::Reset() {
     a.values.setZero();
   }
   clip_sum_.setZero();
+  clip_max_.setConstant(-std::numeric_limits<float>::infinity());
   action_label_ = -1;
 }
 
 size_t OnlineSession::StateBytes(const ModelConfig& c) {
-  size_t floats = c.d_model();
+  size_t floats = c.d_model() + (ClipPoolsMax(c) ? c.d_model() : 0);
   const size_t di = DInner(c), ds = c.mamba().d_state(), dc = c.mamba().d_conv();
   for (char l : c.layers()) {
     floats += l == 'M' ? di * (dc - 1) + di * ds
@@ -79,7 +83,7 @@ size_t OnlineSession::StateBytes(const ModelConfig& c) {
 }
 
 size_t OnlineSession::StateBytes() const {
-  size_t floats = clip_sum_.size();
+  size_t floats = clip_sum_.size() + clip_max_.size();
   for (const auto& m : mamba_) floats += m.conv.size() + m.ssm.size();
   for (const auto& a : attention_) floats += a.keys.size() + a.values.size();
   return floats * sizeof(float);
@@ -101,6 +105,7 @@ std::string OnlineSession::Serialize() const {
     PutMat(&out, a.values);
   }
   PutMat(&out, Mat(clip_sum_.transpose()));
+  PutMat(&out, Mat(clip_max_.transpose()));
   PutU64(&out, static_cast<uint64_t>(static_cast<int64_t>(action_label_)));
   return out;
 }
@@ -143,7 +148,12 @@ Status OnlineSession::Deserialize(const std::string& bytes) {
   if (!r.MatInto(&clip)) return Status::Corrupt("session snapshot: truncated clip pool");
   restored.clip_sum_ = clip.row(0).transpose();
   restored.action_label_ = -1;
+  restored.clip_max_.setConstant(-std::numeric_limits<float>::infinity());
   if (!v1) {
+    Mat max(1, restored.clip_max_.size());
+    if (!r.MatInto(&max))
+      return Status::Corrupt("session snapshot: truncated or mis-shaped clip max");
+    restored.clip_max_ = max.row(0).transpose();
     uint64_t label;
     if (!r.U64(&label)) return Status::Corrupt("session snapshot: truncated published label");
     const int64_t l = static_cast<int64_t>(label);

@@ -1,6 +1,7 @@
 // OnlineSession: all per-stream state of an online PointNet4D stream — the
 // Mamba conv and SSM states of every M layer, the KV ring of every T layer,
-// the running clip pool, the frame count and the action label published for
+// the running clip pools (the sum, and the element-wise max when the clip
+// head pools it), the frame count and the action label published for
 // the last frame (the label hysteresis's state). Its size follows from the model
 // config alone (invariant 5, docs/design/invariants.md). A session is a
 // plain value: it is owned by the caller, stepped by one thread at a time,
@@ -45,7 +46,8 @@ class OnlineSession {
   // Snapshots: Serialize then Deserialize into a session of the same model
   // gives a session whose future outputs are bit-identical. Serialize writes
   // a PN4DSES2 snapshot; Deserialize also reads PN4DSES1 (from before the
-  // published label was kept: the hysteresis then starts afresh).
+  // published label and the clip max were kept: the hysteresis then starts
+  // afresh; no model of a PN4DSES1 build pooled the max).
   std::string Serialize() const;
   Status Deserialize(const std::string& bytes);
 
@@ -53,6 +55,9 @@ class OnlineSession {
   std::vector<MambaState>& mamba() { return mamba_; }
   std::vector<AttentionState>& attention() { return attention_; }
   Vec& clip_sum() { return clip_sum_; }
+  // The element-wise max of the temporal features so far (-inf before the
+  // first frame); empty unless the clip head pools the max (ClipPoolsMax).
+  Vec& clip_max() { return clip_max_; }
   void advance() { ++frames_seen_; }
   // The action label the last step published (-1 before the first, or
   // without an action head): where the label hysteresis starts from.
@@ -66,6 +71,7 @@ class OnlineSession {
   std::vector<MambaState> mamba_;
   std::vector<AttentionState> attention_;
   Vec clip_sum_;  // sum of temporal features so far (the action_rec pool)
+  Vec clip_max_;
   int action_label_ = -1;
 };
 

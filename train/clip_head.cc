@@ -4,6 +4,7 @@
 #include <atomic>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <thread>
 
 #include "engine/model_file.h"
@@ -41,7 +42,9 @@ Status PooledFeatures(const Model& model, const std::vector<datasets::Episode>& 
   }
   const int per = model.causal() ? static_cast<int>(prefixes.size()) : 1;
   const int d = model.config().d_model();
-  out->features = Mat::Zero(static_cast<Eigen::Index>(labelled.size()) * per, d);
+  const bool with_max = ClipPoolsMax(model.config());
+  out->features =
+      Mat::Zero(static_cast<Eigen::Index>(labelled.size()) * per, ClipPoolDim(model.config()));
   out->labels.assign(labelled.size() * per, -1);
   std::vector<Status> errors(labelled.size());
   ParallelFor(static_cast<int64_t>(labelled.size()), threads, [&](int64_t i) {
@@ -51,6 +54,7 @@ Status PooledFeatures(const Model& model, const std::vector<datasets::Episode>& 
     if (!errors[i].ok()) return;
     const int T = static_cast<int>(seq.frames.size());
     Vec sum = Vec::Zero(d);
+    Vec max = Vec::Constant(d, -std::numeric_limits<float>::infinity());
     std::vector<int> ends;
     for (int k = 0; k < per; ++k) {
       const double f = model.causal() ? prefixes[k] : 1.0;
@@ -58,9 +62,14 @@ Status PooledFeatures(const Model& model, const std::vector<datasets::Episode>& 
     }
     for (int t = 0; t < T; ++t) {
       sum += seq.frames[t].feature;
+      if (with_max) {
+        const Vec& f = seq.frames[t].feature;
+        for (int k = 0; k < d; ++k) max(k) = std::max(max(k), f(k));
+      }
       for (int k = 0; k < per; ++k) {
         if (ends[k] != t) continue;
-        out->features.row(i * per + k) = (sum / static_cast<float>(t + 1)).transpose();
+        out->features.row(i * per + k).head(d) = (sum / static_cast<float>(t + 1)).transpose();
+        if (with_max) out->features.row(i * per + k).tail(d) = max.transpose();
         out->labels[i * per + k] = e.clip_label;
       }
     }
@@ -165,10 +174,32 @@ Status SetClipHead(const ClipHead& head, proto::ModelFile* file) {
   return Status::Ok();
 }
 
+Status SetClipPool(const std::string& pool, proto::ModelFile* file) {
+  if (pool.empty()) return Status::Ok();
+  proto::ClipPool p;
+  if (pool == "mean") {
+    p = proto::CLIP_POOL_MEAN;
+  } else if (pool == "mean-max") {
+    p = proto::CLIP_POOL_MEAN_MAX;
+  } else {
+    return Status::InvalidArgument("clip head: pool '" + pool + "'; expected mean or mean-max");
+  }
+  file->mutable_config()->mutable_heads()->set_action_rec_pool(p);
+  for (proto::Tensor& t : *file->mutable_tensors()) {
+    if (t.name() != "heads.action_rec.weight" || t.shape_size() != 2) continue;
+    // A zero weight of the new width; FitClipHead replaces it.
+    t.set_shape(1, ClipPoolDim(file->config()));
+    t.mutable_data()->assign(sizeof(float) * t.shape(0) * t.shape(1), '\0');
+  }
+  return Status::Ok();
+}
+
 Status FitClipHeadCommand(const std::string& model_path, const std::string& config_path,
-                          const std::string& out_path, int threads, const std::string& command) {
+                          const std::string& out_path, int threads, const std::string& pool,
+                          const std::string& command) {
   proto::ModelFile file;
   PN4D_RETURN_IF_ERROR(ReadModelFile(model_path, &file));
+  PN4D_RETURN_IF_ERROR(SetClipPool(pool, &file).WithContext(model_path));
   std::unique_ptr<Model> model;
   PN4D_RETURN_IF_ERROR(Model::FromModelFile(file, &model).WithContext(model_path));
   TrainConfig config;
@@ -254,8 +285,9 @@ Status FitClipHeadCommand(const std::string& model_path, const std::string& conf
     (*meta->mutable_metrics())["clip_acc_running"] = running;
     figures += ", running clip acc over every frame " + std::to_string(running);
   }
-  meta->set_notes(meta->notes() + "; clip head: fitted on the frozen network's pooled features (" +
-                  data.description + "), l2 " + std::to_string(best_l2) +
+  meta->set_notes(meta->notes() + "; clip head: fitted on the frozen network's " +
+                  (ClipPoolsMax(fitted->config()) ? "mean and max" : "mean") +
+                  " pooled features (" + data.description + "), l2 " + std::to_string(best_l2) +
                   " chosen on validation, " + figures + " on the test split; remake: " + command);
   PN4D_RETURN_IF_ERROR(WriteModelFile(out_path, file));
   std::printf("wrote %s: %s (test split, %zu episodes)\n", out_path.c_str(), figures.c_str(),

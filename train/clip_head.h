@@ -1,6 +1,7 @@
 // Clip recognition (the action_rec head) fitted on a trained network's own
 // features: the network is frozen and the head, a linear softmax over the
-// mean of the temporal features, is fitted by multinomial logistic
+// temporal features pooled over time (their mean, or their mean and max:
+// heads.action_rec_pool), is fitted by multinomial logistic
 // regression on the training episodes' task labels. The head sees exactly
 // what the engine gives it: a causal model's running mean over frames 0..t
 // (fitted at several t, as an online label is read at every frame), a
@@ -20,7 +21,7 @@
 namespace pn4d::train {
 
 struct PooledSamples {
-  Mat features;             // one row per sample (d_model)
+  Mat features;             // one row per sample (ClipPoolDim: d_model, or 2 d_model with the max)
   std::vector<int> labels;  // the episode's clip label
 };
 
@@ -50,11 +51,16 @@ Status FitClipHead(const PooledSamples& samples, int classes, const ClipHeadFitO
 // taken off metadata.untrained_heads.
 Status SetClipHead(const ClipHead& head, proto::ModelFile* file);
 
+// `file` with its clip head pooling `pool` ("mean" or "mean-max"; "": as it
+// is), heads.action_rec.weight resized (and zeroed) to the pool's width.
+Status SetClipPool(const std::string& pool, proto::ModelFile* file);
+
 // pn4d-train fit-clip-head: the model file at `model_path` with a clip head
 // fitted on the training split of the config at `config_path` (its L2
 // weight chosen by the cross-entropy on the validation split), scored on the
-// test split, written to `out_path`.
+// test split, written to `out_path`; `pool` as SetClipPool.
 Status FitClipHeadCommand(const std::string& model_path, const std::string& config_path,
-                          const std::string& out_path, int threads, const std::string& command);
+                          const std::string& out_path, int threads, const std::string& pool,
+                          const std::string& command);
 
 }  // namespace pn4d::train

@@ -130,7 +130,7 @@ int main(int argc, char** argv) {
   eval->add_flag("--latency", latency,
                  "Also time the engine per frame (Step for online models, Forward / T offline)");
 
-  std::string fit_model, fit_config, fit_out;
+  std::string fit_model, fit_config, fit_out, fit_pool;
   auto* fit = app.add_subcommand(
       "fit-clip-head",
       "Fit a model file's clip (action recognition) head on its frozen network's pooled "
@@ -143,6 +143,9 @@ int main(int argc, char** argv) {
       ->check(CLI::ExistingFile);
   fit->add_option("--out", fit_out, "Model file to write")->required();
   fit->add_option("--threads", threads, "Threads")->check(CLI::PositiveNumber);
+  fit->add_option("--pool", fit_pool,
+                  "How the head pools the features over time: mean, or mean-max (the mean and "
+                  "the element-wise max); default: as the file has it");
 
   std::string meta_model, meta_out;
   std::vector<std::string> untrained_heads;
@@ -186,7 +189,7 @@ int main(int argc, char** argv) {
   }
   if (*fit) {
     pn4d::Status s =
-        pn4d::train::FitClipHeadCommand(fit_model, fit_config, fit_out, threads, command);
+        pn4d::train::FitClipHeadCommand(fit_model, fit_config, fit_out, threads, fit_pool, command);
     return s.ok() ? 0 : Fail(s);
   }
   if (*meta) {

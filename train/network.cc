@@ -56,11 +56,14 @@ at::Tensor Network::ActionSegLogits(const at::Tensor& h) const {
 
 at::Tensor Network::ActionRecLogits(const at::Tensor& h, bool cumulative) const {
   at::Tensor pooled;
+  const bool with_max = ClipPoolsMax(config_);
   if (cumulative) {
     at::Tensor count = at::arange(1, h.size(1) + 1, h.options()).view({1, -1, 1});
     pooled = h.cumsum(1) / count;
+    if (with_max) pooled = at::cat({pooled, std::get<0>(h.cummax(1))}, 2);
   } else {
     pooled = h.mean(1);
+    if (with_max) pooled = at::cat({pooled, std::get<0>(h.max(1))}, 1);
   }
   return at::linear(pooled, params_.Get("heads.action_rec.weight"),
                     params_.Get("heads.action_rec.bias"));

@@ -44,7 +44,8 @@ class Network {
   // Heads on the final features `h` [B, T, d_model] (logits, no softmax).
   at::Tensor ActionSegLogits(const at::Tensor& h) const;  // [B, T, C]
   // `cumulative`: the online pool over frames 0..t, [B, T, C]; otherwise
-  // the mean over the whole sequence, [B, C].
+  // the pool over the whole sequence, [B, C]. The pool is the mean, or the
+  // mean and the element-wise max concatenated (heads.action_rec_pool).
   at::Tensor ActionRecLogits(const at::Tensor& h, bool cumulative) const;
   // Per-point logits [B, T, N, C] from the frames' feature propagation.
   at::Tensor SemSegLogits(const Frames& frames, const at::Tensor& h, bool training) const;

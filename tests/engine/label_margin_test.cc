@@ -173,11 +173,11 @@ TEST(LabelMargin, ASnapshotFromBeforeTheLabelWasKeptStartsTheFilterAfresh) {
     FrameOutput o;
     ASSERT_TRUE(model->Step(&first, s.seq[t].data(), kPoints, {}, {}, &o).ok());
   }
-  // A PN4DSES1 snapshot is a PN4DSES2 one without the trailing label.
+  // A PN4DSES1 snapshot is a PN4DSES2 one without the clip max and the label.
   std::string v1 = first.Serialize();
   ASSERT_EQ(v1.substr(0, 8), "PN4DSES2");
   v1[7] = '1';
-  v1.resize(v1.size() - 8);
+  v1.resize(v1.size() - 8 - 16);  // the label, and the 1 x 0 clip max of a mean-pooled head
   OnlineSession restored = model->NewSession(0);
   ASSERT_TRUE(restored.Deserialize(v1).ok());
   EXPECT_EQ(restored.frames_seen(), 6);

@@ -12,34 +12,37 @@ class OnlineEqualsCausal : public ::testing::TestWithParam<std::string> {};
 
 TEST_P(OnlineEqualsCausal, AtLengths1_7_W_3W) {
   const int W = 5;
-  ModelConfig c = testing::SmallConfig(GetParam(), W);
-  auto model = testing::RandomModel(c, 11);
-  ASSERT_TRUE(model);
-  for (int T : {1, 7, W, 3 * W}) {
-    std::vector<PointCloud> seq = testing::RandomSequence(T, 50 + T, 3);
-    SequenceOutput whole;
-    ASSERT_TRUE(model->Forward(seq, StepRequest{true}, RunOptions{}, &whole, 99).ok());
-    OnlineSession s = model->NewSession(99);
-    for (int t = 0; t < T; ++t) {
-      FrameOutput step;
-      ASSERT_TRUE(model
-                      ->Step(&s, seq[t].data(), static_cast<int>(seq[t].rows()), StepRequest{true},
-                             RunOptions{}, &step)
-                      .ok());
-      const FrameOutput& ref = whole.frames[t];
-      EXPECT_LT(testing::MaxRelDiff(step.feature, ref.feature), 1e-4)
-          << "layers '" << GetParam() << "' T=" << T << " t=" << t;
-      EXPECT_LT(testing::MaxRelDiff(step.action_probs, ref.action_probs), 1e-4);
-      EXPECT_LT(testing::MaxRelDiff(step.clip_probs, ref.clip_probs), 1e-4);
-      EXPECT_EQ(step.action_label, ref.action_label);
-      ASSERT_EQ(step.point_labels.size(), 64u);
-      int differing = 0;
-      for (size_t i = 0; i < step.point_labels.size(); ++i) {
-        differing += step.point_labels[i] != ref.point_labels[i];
+  for (const auto pool : {proto::CLIP_POOL_MEAN, proto::CLIP_POOL_MEAN_MAX}) {
+    ModelConfig c = testing::SmallConfig(GetParam(), W);
+    c.mutable_heads()->set_action_rec_pool(pool);
+    auto model = testing::RandomModel(c, 11);
+    ASSERT_TRUE(model);
+    for (int T : {1, 7, W, 3 * W}) {
+      std::vector<PointCloud> seq = testing::RandomSequence(T, 50 + T, 3);
+      SequenceOutput whole;
+      ASSERT_TRUE(model->Forward(seq, StepRequest{true}, RunOptions{}, &whole, 99).ok());
+      OnlineSession s = model->NewSession(99);
+      for (int t = 0; t < T; ++t) {
+        FrameOutput step;
+        ASSERT_TRUE(model
+                        ->Step(&s, seq[t].data(), static_cast<int>(seq[t].rows()),
+                               StepRequest{true}, RunOptions{}, &step)
+                        .ok());
+        const FrameOutput& ref = whole.frames[t];
+        EXPECT_LT(testing::MaxRelDiff(step.feature, ref.feature), 1e-4)
+            << "layers '" << GetParam() << "' T=" << T << " t=" << t;
+        EXPECT_LT(testing::MaxRelDiff(step.action_probs, ref.action_probs), 1e-4);
+        EXPECT_LT(testing::MaxRelDiff(step.clip_probs, ref.clip_probs), 1e-4) << "pool " << pool;
+        EXPECT_EQ(step.action_label, ref.action_label);
+        ASSERT_EQ(step.point_labels.size(), 64u);
+        int differing = 0;
+        for (size_t i = 0; i < step.point_labels.size(); ++i) {
+          differing += step.point_labels[i] != ref.point_labels[i];
+        }
+        EXPECT_LE(differing, 1) << "per-point labels differ beyond float ties";
       }
-      EXPECT_LE(differing, 1) << "per-point labels differ beyond float ties";
+      EXPECT_EQ(s.frames_seen(), T);
     }
-    EXPECT_EQ(s.frames_seen(), T);
   }
 }
 

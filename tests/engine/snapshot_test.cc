@@ -6,9 +6,12 @@
 namespace pn4d {
 namespace {
 
-TEST(Snapshot, RestoreAndContinueIsBitIdentical) {
+class SnapshotOfPool : public ::testing::TestWithParam<proto::ClipPool> {};
+
+TEST_P(SnapshotOfPool, RestoreAndContinueIsBitIdentical) {
   const int W = 4;
   ModelConfig c = testing::SmallConfig("MTMT", W);
+  c.mutable_heads()->set_action_rec_pool(GetParam());
   auto model = testing::RandomModel(c, 8);
   std::vector<PointCloud> seq = testing::RandomSequence(3 * W + 2, 60, 5);
   OnlineSession straight = model->NewSession(17);
@@ -38,6 +41,14 @@ TEST(Snapshot, RestoreAndContinueIsBitIdentical) {
     }
   }
 }
+
+// The clip max is state too: a snapshot without it would restore a head
+// that forgot the frames before the cut.
+INSTANTIATE_TEST_SUITE_P(ClipPools, SnapshotOfPool,
+                         ::testing::Values(proto::CLIP_POOL_MEAN, proto::CLIP_POOL_MEAN_MAX),
+                         [](const auto& info) {
+                           return info.param == proto::CLIP_POOL_MEAN ? "mean" : "mean_max";
+                         });
 
 TEST(Snapshot, ResetEqualsAFreshSession) {
   ModelConfig c = testing::SmallConfig("MT");

@@ -67,6 +67,53 @@ TEST(ClipHeadTest, PooledFeaturesAreTheRunningMeansTheEngineSees) {
   EXPECT_LT(testing::MaxRelDiff(s.features.row(1), (sum / 8).transpose()), 1e-4);
 }
 
+// A head that pools the max too: the fit's features are the engine's
+// running mean and max, and the engine's clip label is the fitted head's
+// softmax over them.
+TEST(ClipHeadTest, AMeanMaxPoolIsTheEnginesRunningMeanAndMax) {
+  const ModelConfig c = testing::SmallConfig("MT");
+  proto::ModelFile file = RandomModelFile(c, 9);
+  EXPECT_FALSE(SetClipPool("median", &file).ok());
+  ASSERT_TRUE(SetClipPool("mean-max", &file).ok());
+  std::unique_ptr<Model> model;
+  ASSERT_TRUE(Model::FromModelFile(file, &model).ok());
+  const int d = c.d_model();
+  datasets::Episode e;
+  e.frames = testing::RandomSequence(8, 64, 2);
+  e.clip_label = 1;
+  e.id = 4;
+  PooledSamples s;
+  ASSERT_TRUE(PooledFeatures(*model, {e}, {0.25, 1.0}, 1, &s).ok());
+  ASSERT_EQ(s.features.cols(), 2 * d);
+  OnlineSession session = model->NewSession(4);
+  Vec sum = Vec::Zero(d), max = Vec::Constant(d, -1e30f);
+  for (int t = 0; t < 8; ++t) {
+    FrameOutput out;
+    ASSERT_TRUE(model->Step(&session, e.frames[t].data(), 64, {}, {}, &out).ok());
+    sum += out.feature;
+    max = max.cwiseMax(out.feature);
+    if (t == 1) {
+      EXPECT_LT(testing::MaxRelDiff(s.features.row(0).head(d), (sum / 2).transpose()), 1e-4);
+      EXPECT_LT(testing::MaxRelDiff(s.features.row(0).tail(d), max.transpose()), 1e-4);
+    }
+  }
+  EXPECT_LT(testing::MaxRelDiff(s.features.row(1).tail(d), max.transpose()), 1e-4);
+  // Fit on these samples (two classes' worth), write the head, and read
+  // the engine's clip probabilities back.
+  s.labels = {0, 1};
+  ClipHead head;
+  ASSERT_TRUE(FitClipHead(s, c.heads().action_rec_classes(), {}, &head).ok());
+  ASSERT_TRUE(SetClipHead(head, &file).ok());
+  ASSERT_TRUE(Model::FromModelFile(file, &model).ok());
+  SequenceOutput seq;
+  ASSERT_TRUE(model->Forward(e.frames, {}, {}, &seq, 4).ok());
+  Vec logits = head.weight * s.features.row(1).transpose() + head.bias.transpose();
+  Vec want = (logits.array() - logits.maxCoeff()).exp();
+  want /= want.sum();
+  EXPECT_LT(testing::MaxRelDiff(seq.frames.back().clip_probs, want), 1e-4);
+  EXPECT_EQ(seq.frames.back().clip_label, 1);
+}
+
 TEST(ClipHeadTest, TheEngineRunsOnlyATrainedClipHead) {
   const ModelConfig c = testing::SmallConfig("MT");
   proto::ModelFile file = RandomModelFile(c, 9);

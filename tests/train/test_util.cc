@@ -60,6 +60,9 @@ ModelConfig RandomConfig(std::mt19937_64& rng, const std::string& layers, proto:
   h->set_action_rec_classes(Uniform(rng, 2, 5));
   h->set_sem_seg_classes(Uniform(rng, 2, 5));
   h->set_sem_seg_hidden(Uniform(rng, 4, 12));
+  // Drawn last, so that the draws above are those of configs made before it.
+  h->set_action_rec_pool(Uniform(rng, 0, 1) == 1 ? proto::CLIP_POOL_MEAN_MAX
+                                                 : proto::CLIP_POOL_MEAN);
   c.set_direction(dir);
   FillConfigDefaults(&c);
   return c;
