@@ -33,6 +33,43 @@ PY
   grep -q "| class_0 |" <<<"$analysis" || { echo "no class names in: $analysis"; exit 1; }  # init-model's names
 done
 
+# The label hysteresis: the engine's labels at a margin equal the script's
+# replay of the same margin over the probabilities that --json-probs gives
+# (scripts/label-hysteresis.py, an independent implementation of the rule).
+# The shipped tiny model, whose labels change along an episode (a random
+# one's stay on one class).
+tiny="$(dirname "$0")/../../models/synth4d_tiny_online.pn4d"
+"$pn4d" infer --model "$tiny" --data "$tmp/d.h5" --label-margin 0 --json --json-probs \
+  > "$tmp/probs.json"
+# A margin at the median gap of the arg max's switches, so that some hold.
+margin="$(python3 - "$tmp/probs.json" <<'PY'
+import json, sys
+gaps = []
+for e in json.load(open(sys.argv[1]))["episodes"]:
+    l, p = e["labels"], e["probs"]
+    gaps += [p[t][l[t]] - p[t][l[t - 1]] for t in range(1, len(l)) if l[t] != l[t - 1]]
+assert len(gaps) >= 4, "the random model's labels must change for the check to mean anything"
+print("%.6f" % sorted(gaps)[len(gaps) // 2])
+PY
+)"
+"$pn4d" infer --model "$tiny" --data "$tmp/d.h5" --label-margin "$margin" --json \
+  > "$tmp/margin.json"
+python3 - "$tmp/probs.json" "$tmp/margin.json" "$(dirname "$0")/../../scripts/label-hysteresis.py" "$margin" <<'PY'
+import importlib.util, json, sys
+spec = importlib.util.spec_from_file_location("lh", sys.argv[3])
+lh = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(lh)
+raw = json.load(open(sys.argv[1]))["episodes"]
+filtered = json.load(open(sys.argv[2]))["episodes"]
+held = 0
+for r, f in zip(raw, filtered):
+    assert len(r["probs"]) == 20 and all(abs(sum(p) - 1) < 1e-4 for p in r["probs"]), r
+    assert r["labels"] == [lh.argmax(p) for p in r["probs"]], r
+    assert f["labels"] == lh.margin_filter(r["probs"], float(sys.argv[4])), (f["labels"], r["labels"])
+    held += sum(a != b for a, b in zip(f["labels"], r["labels"]))
+assert held > 0, "no label held: the check would pass without the hysteresis"
+PY
+
 expect_fail() {
   local want="$1"; shift
   if out="$("$@" 2>&1)"; then echo "expected failure: $*"; exit 1; fi
@@ -43,4 +80,9 @@ expect_fail "cannot open model file" "$pn4d" infer --model "$tmp/none.pn4d" --da
 head -c 100 "$tmp/online.pn4d" > "$tmp/cut.pn4d"
 expect_fail "truncated" "$pn4d" infer --model "$tmp/cut.pn4d" --data "$tmp/d.h5"
 expect_fail "has no episode with true labels" python3 "$(dirname "$0")/../../scripts/error-analysis.py" <(echo '{"episodes": []}')
+expect_fail "it needs --json" "$pn4d" infer --model "$tmp/online.pn4d" --data "$tmp/d.h5" --json-probs
+expect_fail "expected a probability margin in \[0, 1)" \
+  "$pn4d" infer --model "$tmp/online.pn4d" --data "$tmp/d.h5" --label-margin 1.5
+expect_fail "for causal (online) models" \
+  "$pn4d" infer --model "$tmp/offline.pn4d" --data "$tmp/d.h5" --mode offline --label-margin 0.2
 echo "infer CLI: ok"
