@@ -43,13 +43,19 @@ TEST(ClipHeadTest, FitsSeparableClasses) {
   EXPECT_FALSE(FitClipHead(s, 3, {}, &head).ok());
 }
 
+// Episode 4: 8 random frames of 64 points, of clip class `label`.
+datasets::Episode EightFrames(int label) {
+  datasets::Episode e;
+  e.frames = testing::RandomSequence(8, 64, 2);
+  e.clip_label = label;
+  e.id = 4;
+  return e;
+}
+
 TEST(ClipHeadTest, PooledFeaturesAreTheRunningMeansTheEngineSees) {
   const ModelConfig c = testing::SmallConfig("MT");
   auto model = testing::RandomModel(c);
-  datasets::Episode e;
-  e.frames = testing::RandomSequence(8, 64, 2);
-  e.clip_label = 2;
-  e.id = 4;
+  const datasets::Episode e = EightFrames(2);
   PooledSamples s;
   ASSERT_TRUE(PooledFeatures(*model, {e}, {0.25, 1.0}, 1, &s).ok());
   ASSERT_EQ(s.features.rows(), 2);
@@ -78,10 +84,7 @@ TEST(ClipHeadTest, AMeanMaxPoolIsTheEnginesRunningMeanAndMax) {
   std::unique_ptr<Model> model;
   ASSERT_TRUE(Model::FromModelFile(file, &model).ok());
   const int d = c.d_model();
-  datasets::Episode e;
-  e.frames = testing::RandomSequence(8, 64, 2);
-  e.clip_label = 1;
-  e.id = 4;
+  const datasets::Episode e = EightFrames(1);
   PooledSamples s;
   ASSERT_TRUE(PooledFeatures(*model, {e}, {0.25, 1.0}, 1, &s).ok());
   ASSERT_EQ(s.features.cols(), 2 * d);
