@@ -336,7 +336,7 @@ Status Model::Forward(const std::vector<PointCloud>& frames, const StepRequest& 
     Vec sum = Vec::Zero(d);
     Vec max = Vec::Constant(d, -std::numeric_limits<float>::infinity());
     Vec pooled(with_max ? 2 * d : d);
-    auto pool = [&](int frames) {
+    auto pool = [&](int frames) -> const Vec& {
       pooled.head(d) = sum / static_cast<float>(frames);
       if (with_max) pooled.tail(d) = max;
       return pooled;
