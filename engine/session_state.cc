@@ -15,7 +15,8 @@ void PutU64(std::string* out, uint64_t v) { out->append(reinterpret_cast<const c
 void PutMat(std::string* out, const Mat& m) {
   PutU64(out, static_cast<uint64_t>(m.rows()));
   PutU64(out, static_cast<uint64_t>(m.cols()));
-  out->append(reinterpret_cast<const char*>(m.data()), sizeof(float) * m.size());
+  // An empty matrix (a mean-pooled head's clip max) has no data pointer.
+  if (m.size() > 0) out->append(reinterpret_cast<const char*>(m.data()), sizeof(float) * m.size());
 }
 
 struct Reader {
@@ -33,7 +34,7 @@ struct Reader {
     if (static_cast<int64_t>(r) != m->rows() || static_cast<int64_t>(c) != m->cols()) return false;
     const size_t bytes = sizeof(float) * m->size();
     if (pos + bytes > in.size()) return false;
-    std::memcpy(m->data(), in.data() + pos, bytes);
+    if (bytes > 0) std::memcpy(m->data(), in.data() + pos, bytes);
     pos += bytes;
     return true;
   }
