@@ -39,7 +39,16 @@ serve=$!
 
 for _ in $(seq 100); do [ "$(code "$url/healthz")" = 200 ] && break; sleep 0.05; done
 [ "$(code "$url/healthz")" = 200 ] || { echo "FAIL: /healthz never answered 200"; cat "$tmp/serve.log"; exit 1; }
+# Before settling come loading the model and opening the DDS endpoints,
+# also 503 (seen on a busy CI machine): wait those stages out; then the
+# replica is settling, for 4 s.
 first=$(code "$url/readyz")
+for _ in $(seq 100); do
+  [ "$first" = 503 ] && grep -Eq 'model not loaded yet|DDS endpoints not open yet' "$tmp/body" ||
+    break
+  sleep 0.05
+  first=$(code "$url/readyz")
+done
 [ "$first" = 503 ] && grep -q 'not settled' "$tmp/body" ||
   { echo "FAIL: /readyz during settle_ms: $first $(cat "$tmp/body")"; exit 1; }
 for _ in $(seq 200); do [ "$(code "$url/readyz")" = 200 ] && break; sleep 0.1; done
