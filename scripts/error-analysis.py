@@ -7,6 +7,11 @@ true label) and prints, as markdown:
   - the errors by frames since the last true segment boundary: an online
     (causal) model cannot see that an action changed until its motion shows,
     so its errors gather in the first frames of each segment;
+  - what one to three frames of lag at every boundary would cost: the
+    accuracy of the true labels themselves, delayed by d frames (a causal
+    labeller right everywhere but d frames late at each change), and the
+    accuracy the model would have if it were right on every frame from the
+    third of each segment on (its errors on the first two kept);
   - the most frequent (truth -> predicted) confusions.
 
 Usage: pn4d infer --data split.h5 --json > out.json
@@ -83,6 +88,26 @@ def main():
         n, k = since_total[b], since_errors[b]
         if n:
             print(f"| {label} | {n} | {k} | {100.0 * k / n:.1f}% | {100.0 * k / max(1, errors):.1f}% |")
+    lags = [1, 2, 3]
+    delayed_right = collections.Counter()
+    for e in episodes:
+        truth = e["truth"]
+        for d in lags:
+            delayed_right[d] += sum(truth[max(0, i - d)] == t for i, t in enumerate(truth))
+    first = since_total[(0, 0)] + since_total[(1, 1)]
+    first_errors = since_errors[(0, 0)] + since_errors[(1, 1)]
+    print("\n| what lag at the boundaries costs | frame accuracy |")
+    print("|---|---|")
+    for d in lags:
+        print(f"| the true labels, {d} frame(s) late at every change | "
+              f"{100.0 * delayed_right[d] / total:.1f}% |")
+    print(f"| this model, right on every frame from the third of each segment on "
+          f"(its errors on the first two kept; those are {100.0 * first / total:.1f}% of the frames) | "
+          f"{100.0 * (total - first_errors) / total:.1f}% |")
+    print(f"| this model on the first two frames of each segment | "
+          f"{100.0 * (first - first_errors) / max(1, first):.1f}% |")
+    print(f"| this model on the rest | "
+          f"{100.0 * (total - first - errors + first_errors) / max(1, total - first):.1f}% |")
     print("\n| truth | predicted | frames |")
     print("|---|---|---|")
     for (t, p), n in confusion.most_common(args.top):

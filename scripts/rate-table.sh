@@ -8,6 +8,8 @@
 #
 #   scripts/rate-table.sh BUILD_DIR MODEL.pn4d [MODEL.pn4d ...]
 #
+# EPISODES=80 scores the whole held-out split ([504, 584)) instead of its
+# first 20 (cached apart, in $PN4D_RATE_DATA/episodes80).
 # PRECISION=bf16 loads the models in bf16 (docs/design/precision.md;
 # default fp32).
 # Online (causal) models run --mode online, offline ones --mode offline.
@@ -23,6 +25,15 @@ shift
 pn4d="$build/bin/pn4d"
 [ -x "$pn4d" ] || { echo "rate-table: $pn4d not found (build first)" >&2; exit 2; }
 data=${PN4D_RATE_DATA:-/tmp/pn4d-rate-data}
+episodes=${EPISODES:-20}
+case "$episodes" in
+  '' | *[!0-9]*) echo "rate-table: EPISODES='$episodes'; expected a count of episodes, 1 to 80" >&2; exit 2 ;;
+esac
+if [ "$episodes" -lt 1 ] || [ "$episodes" -gt 80 ]; then
+  echo "rate-table: EPISODES=$episodes; expected 1 to 80 (the held-out split has 80)" >&2
+  exit 2
+fi
+[ "$episodes" != 20 ] && data="$data/episodes$episodes"
 mkdir -p "$data"
 
 # column name, frames, fps
@@ -31,7 +42,7 @@ for c in "${columns[@]}"; do
   read -r name frames fps <<<"$c"
   f="$data/$name.h5"
   if [ ! -f "$f" ]; then
-    "$pn4d" synth --seed 2026 --first-episode 504 --episodes 20 --frames "$frames" --fps "$fps" \
+    "$pn4d" synth --seed 2026 --first-episode 504 --episodes "$episodes" --frames "$frames" --fps "$fps" \
       --points 1024 --out "$f" --quiet >&2
   fi
 done

@@ -85,4 +85,14 @@ expect_fail "expected a probability margin in \[0, 1)" \
   "$pn4d" infer --model "$tmp/online.pn4d" --data "$tmp/d.h5" --label-margin 1.5
 expect_fail "for causal (online) models" \
   "$pn4d" infer --model "$tmp/offline.pn4d" --data "$tmp/d.h5" --mode offline --label-margin 0.2
+# The lag table against hand-counted figures: one episode of 8 frames, a
+# change after frame 2, the model right everywhere. Late by 1, 2 and 3
+# frames the true labels miss 1, 2 and 3 of 8; frames 0, 1, 3 and 4 are the
+# first two of their segments.
+lag="$(python3 "$(dirname "$0")/../../scripts/error-analysis.py" <(echo \
+  '{"episodes": [{"labels": [0,0,0,1,1,1,1,1], "truth": [0,0,0,1,1,1,1,1]}]}'))"
+for want in "1 frame(s) late at every change | 87.5%" "2 frame(s) late at every change | 75.0%" \
+  "3 frame(s) late at every change | 62.5%" "those are 50.0% of the frames) | 100.0%"; do
+  grep -qF -- "$want" <<<"$lag" || { echo "missing '$want' in: $lag"; exit 1; }
+done
 echo "infer CLI: ok"
