@@ -10,6 +10,9 @@ target_link_libraries(pn4d-bench-capacity PRIVATE pn4d_engine CLI11::CLI11 Threa
 if(PN4D_ENGINE_ONLY)
   return()
 endif()
+# The balanced assignment's cost per frame and per change (docs/design/fleet.md).
+add_executable(pn4d-bench-assignment bench_assignment.cc)
+target_link_libraries(pn4d-bench-assignment PRIVATE pn4d_common benchmark::benchmark)
 # The accuracy cost of a replication-1 failover (docs/design/fleet.md).
 add_executable(pn4d-bench-failover failover_accuracy.cc)
 target_link_libraries(pn4d-bench-failover PRIVATE pn4d_datasets pn4d_engine CLI11::CLI11)

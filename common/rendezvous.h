@@ -29,4 +29,37 @@ std::vector<std::string> RendezvousOrder(std::string_view stream,
 int RendezvousRank(std::string_view stream, std::string_view replica,
                    const std::vector<std::string>& replicas);
 
+// Balanced assignment (fleet.assignment ASSIGNMENT_BALANCED,
+// docs/design/fleet.md "Balanced assignment"): rendezvous with bounded
+// loads over the streams the fleet serves. A set of replica ids may carry
+// overrides after its replicas: entries that start with kAssignmentMark
+// (no replica id can: ids are printable ASCII), each a chunk of at most
+// kAssignmentChunk characters of (stream, replica) pairs. A stream with an
+// override is owned by that replica when it is in the set; its other
+// replicas follow in rendezvous order. Without overrides a set means what
+// it always meant.
+inline constexpr char kAssignmentMark = '\x03';
+inline constexpr size_t kAssignmentChunk = 250;  // a DDS filter parameter holds 255
+
+bool IsAssignmentEntry(std::string_view entry);
+// The replica ids of `set`, its overrides left out.
+std::vector<std::string> ReplicasOf(const std::vector<std::string>& set);
+// The replica an override in `set` names for `stream` ("" when none does,
+// or when it names a replica not in the set).
+std::string_view OverrideOf(std::string_view stream, const std::vector<std::string>& set);
+// RendezvousOrder over the replicas of `set`, the override's replica first.
+std::vector<std::string> AssignmentOrder(std::string_view stream,
+                                         const std::vector<std::string>& set);
+// The rank of `replica` in AssignmentOrder, or -1 when it is not in the set.
+int AssignmentRank(std::string_view stream, std::string_view replica,
+                   const std::vector<std::string>& set);
+// The overrides that balance `streams` over `replicas`: each replica
+// serves floor(S / N) streams, and S mod N of them one more. Streams go in
+// a fixed pseudo-random order (a hash of each id), each to the first
+// replica in its rendezvous order that still has room: below floor(S / N),
+// or at it while fewer than S mod N replicas have taken one more. Every replica that has the same
+// two lists computes the same entries, whatever their order. Empty when no stream needs one.
+std::vector<std::string> BalancedOverrides(const std::vector<std::string>& replicas,
+                                           const std::vector<std::string>& streams);
+
 }  // namespace pn4d

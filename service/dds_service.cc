@@ -239,7 +239,8 @@ class DdsService::StateListener : public CountingListener {
       dds::SampleInfo info;
       if (reader->take_next_sample(state.get(), &info) != ReturnCode_t::RETCODE_OK) return;
       if (!info.valid_data) continue;
-      if (state->to_replica() == wire::NoticeAddressee(svc_->ownership_->self())) {
+      if (state->to_replica() == wire::NoticeAddressee(svc_->ownership_->self()) ||
+          state->to_replica() == wire::NoticeAddressee(wire::kEveryReplica)) {
         std::function<void(const msg::StreamState&)> handler;
         {
           std::lock_guard lock(svc_->notice_handler_mu_);
@@ -610,6 +611,7 @@ void DdsService::EnableFleet(StreamOwnership* ownership, msg::ReplicaAnnounce an
   ownership_ = ownership;
   announce_ = std::move(announce);
   const proto::FleetConfig& f = config_.fleet();
+  balanced_ = f.assignment() == proto::ASSIGNMENT_BALANCED;
   if (ownership_->replication() >= 2) {
     gate_ = std::make_unique<LabelGate>(
         ownership_, static_cast<size_t>(f.standby_retain_frames()),
@@ -620,8 +622,15 @@ void DdsService::EnableFleet(StreamOwnership* ownership, msg::ReplicaAnnounce an
 
 bool DdsService::Serves(const std::string& stream_id, int64_t now_ns) {
   frames_heard_.fetch_add(1, std::memory_order_relaxed);
-  if (ownership_ == nullptr ||
-      (!intake_paused_.load(std::memory_order_relaxed) && ownership_->Serves(stream_id, now_ns))) {
+  if (ownership_ == nullptr) return true;
+  // Under the balanced assignment, a stream this replica serves only under
+  // the set before a change (its grace) is served only if it has a session
+  // here: one it never had is not its to start. A stream can move here at a
+  // change and back at the next (a rebalance, then a leave) before its
+  // first frame came; started here, it would be labelled both here and by
+  // the replica it never left (docs/design/fleet.md, "Balanced assignment").
+  if (!intake_paused_.load(std::memory_order_relaxed) && ownership_->Serves(stream_id, now_ns) &&
+      (!balanced_ || ownership_->ServesNow(stream_id) || pipeline_->HasSession(stream_id))) {
     return true;
   }
   frames_not_served_.fetch_add(1, std::memory_order_relaxed);
@@ -656,6 +665,13 @@ std::unique_ptr<msg::StreamState> DdsService::TakeSnapshot(const std::string& st
   std::unique_ptr<msg::StreamState> state = std::move(it->second);
   snapshots_.erase(it);
   return state;
+}
+
+uint64_t DdsService::state_readers_matched() const {
+  if (state_writer_ == nullptr) return 0;
+  dds::PublicationMatchedStatus status;
+  if (state_writer_->get_publication_matched_status(status) != ReturnCode_t::RETCODE_OK) return 0;
+  return static_cast<uint64_t>(status.total_count);
 }
 
 bool DdsService::PublishState(const msg::StreamState& state) {

@@ -79,6 +79,9 @@ class DdsService : public LabelSink, public BatchReplySink {
   size_t cloud_readers() const { return cloud_readers_.size(); }
   // A moving stream's state, for its next owner. Any thread.
   bool PublishState(const msg::StreamState& state);
+  // How many readers the state writer has ever matched (a replica that
+  // starts matches it): 0 outside a fleet. Main loop.
+  uint64_t state_readers_matched() const;
   // The latest snapshot of a stream this replica is the standby of, taken
   // out of the cache; null when none came. Any thread.
   std::unique_ptr<msg::StreamState> TakeSnapshot(const std::string& stream_id);
@@ -134,6 +137,7 @@ class DdsService : public LabelSink, public BatchReplySink {
   FrameLimits limits_;
   int max_instances_;
   Pipeline* pipeline_ = nullptr;
+  bool balanced_ = false;  // fleet.assignment ASSIGNMENT_BALANCED
   BatchService* batch_ = nullptr;
 
   eprosima::fastdds::dds::DomainParticipant* participant_ = nullptr;

@@ -14,7 +14,7 @@ namespace {
 
 std::string Join(const std::vector<std::string>& ids) {
   std::string out;
-  for (const auto& id : ids) out += (out.empty() ? "" : ", ") + id;
+  for (const auto& id : ReplicasOf(ids)) out += (out.empty() ? "" : ", ") + id;
   return out.empty() ? "none" : out;
 }
 
@@ -33,6 +33,14 @@ constexpr int64_t kUnseenWaitLeases = 10;
 // How much later than this replica another one may see the same change: a
 // main-loop tick (20 ms) and the sample's delivery, with room to spare.
 constexpr int64_t kTickMarginMs = 100;
+// Balanced assignment: how long the streams the fleet serves must stand
+// still before the assignment follows them: the lists' delivery and a
+// main-loop tick on every replica, with room.
+constexpr int64_t kStreamsSettleMs = 3 * kTickMarginMs;
+// At most this many override entries in a set: three sets of 16 replicas
+// and 16 entries each, the replication and two bars make 99 of the 100
+// parameters a Fast DDS filter takes.
+constexpr size_t kMaxOverrideChunks = 16;
 
 // The notices' stream ids: a control character first, which no frame's
 // stream id has (ValidateStreamId), then the addressee, so that the notices
@@ -45,6 +53,10 @@ constexpr char kDonePrefix[] =
 constexpr char kHeardPrefix[] =
     "\x02"
     "frames heard, to ";
+// To every replica, one instance per sender (balanced assignment).
+constexpr char kStreamsPrefix[] =
+    "\x03"
+    "streams served, from ";
 
 // A notice's lines (where a state's bytes go): the set it was sent under,
 // an empty line, then its streams. Ids have no line break (ValidateStreamId;
@@ -114,6 +126,16 @@ msg::StreamState FleetController::FramesHeardNotice(const std::string& from, con
   return notice;
 }
 
+msg::StreamState FleetController::StreamsServedNotice(const std::string& from,
+                                                      const std::vector<std::string>& streams) {
+  msg::StreamState notice;
+  notice.stream_id(kStreamsPrefix + from);
+  notice.from_replica(from);
+  notice.to_replica(wire::NoticeAddressee(wire::kEveryReplica));
+  notice.engine_state(NoticeLines({}, streams));
+  return notice;
+}
+
 bool FleetController::IsNotice(const msg::StreamState& state) {
   return !state.stream_id().empty() && static_cast<unsigned char>(state.stream_id()[0]) < 0x20;
 }
@@ -127,6 +149,9 @@ void FleetController::OnNotice(const msg::StreamState& notice) {
     spdlog::debug("fleet: replica '{}' has handed over every stream it had, for members {}", from,
                   Join(members));
     done_[from] = std::move(members);
+  } else if (notice.stream_id().rfind(kStreamsPrefix, 0) == 0) {
+    if (membership_ != nullptr && from == membership_->replica_id()) return;  // its own, back
+    served_by_peer_[from] = std::move(streams);
   } else if (notice.stream_id().rfind(kHeardPrefix, 0) == 0) {
     spdlog::debug("fleet: replica '{}' hears the frames of {} stream(s) it waits for from here",
                   from, streams.size());
@@ -178,6 +203,9 @@ void FleetController::Tick(int64_t now) {
   }
   const std::string& self = membership_->replica_id();
   live.erase(std::remove(live.begin(), live.end(), self), live.end());
+  // Balanced assignment: the lists of the fleet's streams settle while it
+  // waits to serve, so that it starts with the overrides its peers have.
+  if (!serving_) TrackAssignment(live, now);
   if (!serving_ && !leaving_) {
     if (now < start_ns_ + config_.settle_ms() * kMs) return;
     // Not before every replica it sees has matched it and read its
@@ -217,9 +245,31 @@ void FleetController::Tick(int64_t now) {
       }
       return;
     }
+    // Balanced assignment: not before every peer's list of streams has come
+    // and the known streams have settled, or it would start from overrides
+    // its peers do not have (a peer sends its list when it matches this
+    // replica's state reader, and every half lease).
+    if (config_.assignment() == proto::ASSIGNMENT_BALANCED && !live.empty()) {
+      bool listed = true;
+      {
+        std::lock_guard lock(notices_mu_);
+        for (const std::string& id : live) listed = listed && served_by_peer_.count(id) > 0;
+      }
+      const bool settled = listed && streams_seen_ == streams_settled_;
+      const int64_t limit =
+          start_ns_ + (config_.settle_ms() + kUnseenWaitLeases * config_.lease_ms()) * kMs;
+      if (!settled && now < limit) return;
+      if (!settled && !lists_logged_) {
+        spdlog::warn(
+            "fleet: replica '{}' has not had every peer's list of streams after {} ms; it serves "
+            "anyway, and its first overrides may differ from theirs",
+            self, config_.settle_ms() + kUnseenWaitLeases * config_.lease_ms());
+        lists_logged_ = true;
+      }
+    }
     // The fleet as it was before this replica: the streams it takes from
     // the others are then held for their state (NewStreamPolicy).
-    if (!live.empty()) ownership_->SetMembers(live, now);
+    if (!live.empty()) ownership_->SetMembers(WithAssignment(live, now), now);
     if (Status st = membership_->StartServing(); !st.ok()) {
       spdlog::error("fleet: {}", st.message());
       return;
@@ -229,10 +279,20 @@ void FleetController::Tick(int64_t now) {
   }
   const std::vector<std::string> before = ownership_->members();
   if (!leaving_) live.push_back(self);
-  if (ownership_->SetMembers(live, now, leaving)) {
+  SendStreamsServed(now);
+  if (ownership_->SetMembers(WithAssignment(live, now), now, leaving)) {
     const std::vector<std::string> after = ownership_->members();
-    spdlog::info("fleet: members {} (joined: {}; left: {})", Join(after),
-                 Join(Minus(after, before)), Join(Minus(before, after)));
+    const std::vector<std::string> before_ids = ReplicasOf(before), after_ids = ReplicasOf(after);
+    if (config_.assignment() == proto::ASSIGNMENT_BALANCED) {
+      spdlog::info(
+          "fleet: members {} (joined: {}; left: {}), {} stream(s) known, {} override "
+          "chunk(s)",
+          Join(after), Join(Minus(after_ids, before_ids)), Join(Minus(before_ids, after_ids)),
+          streams_settled_.size(), after.size() - after_ids.size());
+    } else {
+      spdlog::info("fleet: members {} (joined: {}; left: {})", Join(after),
+                   Join(Minus(after_ids, before_ids)), Join(Minus(before_ids, after_ids)));
+    }
     PlanMoves(before, after);
     ReclaimFromHealedPeers(before, after, leaving, now);
     // A notice names the set it was sent for; those of another set say
@@ -261,6 +321,9 @@ void FleetController::Tick(int64_t now) {
     pipeline_->ExtendHolds(now + HoldNs());
   }
   TickQuarantine(now);
+  // Every tick: a session a worker or a producer holds right now is
+  // dropped at the next.
+  if (config_.assignment() == proto::ASSIGNMENT_BALANCED) DropHeldMovedAway();
   // Leaving, the filter stays as it was: this replica drops the frames it
   // no longer serves itself, and a filter update while peers are also
   // going away can deadlock inside Fast DDS 2.9 (docs/design/fleet.md).
@@ -286,7 +349,7 @@ void FleetController::PlanMoves(const std::vector<std::string>& before,
   const std::string& self = membership_->replica_id();
   const size_t r = static_cast<size_t>(config_.replication());
   auto holders = [r](const std::string& stream, const std::vector<std::string>& set) {
-    std::vector<std::string> order = RendezvousOrder(stream, set);
+    std::vector<std::string> order = AssignmentOrder(stream, set);
     order.resize(std::min(order.size(), r));
     return order;
   };
@@ -337,10 +400,11 @@ void FleetController::TickQuarantine(int64_t now) {
       membership_->replica_id(), config_.lease_ms(), Join(ownership_->members()));
 }
 
-void FleetController::ReclaimFromHealedPeers(const std::vector<std::string>& before,
-                                             const std::vector<std::string>& after,
+void FleetController::ReclaimFromHealedPeers(const std::vector<std::string>& before_set,
+                                             const std::vector<std::string>& after_set,
                                              const std::vector<std::string>& leaving, int64_t now) {
   const std::string& self = membership_->replica_id();
+  const std::vector<std::string> before = ReplicasOf(before_set), after = ReplicasOf(after_set);
   const int64_t stale_ns = config_.lease_ms() * kMs;
   // Cut off, a replica hears nothing for the lease before its peers lapse.
   const bool deaf = now - last_heard_ns_ >= stale_ns / 2;
@@ -410,11 +474,13 @@ void FleetController::ReclaimFromHealedPeers(const std::vector<std::string>& bef
   // Across the partition, the others served this replica's streams as if it
   // were gone: by rank over the set without it. A stream that heard no frame
   // here for a lease went to them; its session here is stale.
-  std::vector<std::string> others = after;
+  // (Under the balanced assignment, by this set's overrides as far as they
+  // name the others: theirs were computed without this replica.)
+  std::vector<std::string> others = after_set;
   others.erase(std::remove(others.begin(), others.end(), self), others.end());
   for (const std::string& stream : pipeline_->StreamIds()) {
-    if (ownership_->RankNow(stream) != 0 || others.empty()) continue;
-    const std::string interim = RendezvousOrder(stream, others)[0];
+    if (ownership_->RankNow(stream) != 0 || ReplicasOf(others).empty()) continue;
+    const std::string interim = AssignmentOrder(stream, others)[0];
     if (std::find(healed.begin(), healed.end(), interim) == healed.end()) continue;
     if (!pipeline_->DiscardIfStale(stream, stale_ns, now)) continue;
     spdlog::info(
@@ -461,7 +527,7 @@ int64_t FleetController::HoldNs(const proto::FleetConfig& config) {
 void FleetController::EndHoldsForDeparted(const std::vector<std::string>& before,
                                           const std::vector<std::string>& after,
                                           const std::vector<std::string>& leaving) {
-  for (const std::string& id : Minus(before, after)) {
+  for (const std::string& id : Minus(ReplicasOf(before), ReplicasOf(after))) {
     // One leaving cleanly still hands its streams over.
     if (std::find(leaving.begin(), leaving.end(), id) != leaving.end()) continue;
     size_t restored = 0;
@@ -588,7 +654,7 @@ void FleetController::SendHandOverDone(int64_t now) {
   }
   const std::string& self = membership_->replica_id();
   const std::vector<std::string> members = ownership_->members();
-  for (const std::string& peer : members) {
+  for (const std::string& peer : ReplicasOf(members)) {
     if (peer == self) continue;
     if (!outputs_.publish_state(HandOverDoneNotice(self, peer, members))) {
       spdlog::warn("fleet: the hand-over-done notice to '{}' could not be sent", peer);
@@ -673,6 +739,130 @@ void FleetController::Leave(int64_t timeout_ns) {
   }
 }
 
+void FleetController::DropHeldMovedAway() {
+  for (const auto& [stream, from] : pipeline_->HeldStreams()) {
+    if (ownership_->ServesNow(stream)) continue;
+    if (pipeline_->DropHeld(stream)) {
+      spdlog::info(
+          "fleet: stream '{}' moved away again before its state came from '{}'; dropped here, "
+          "'{}' labels it",
+          stream, from, ownership_->OwnerOf(stream));
+    }
+  }
+}
+
+std::vector<std::string> FleetController::WithAssignment(std::vector<std::string> replicas,
+                                                         int64_t now) {
+  if (config_.assignment() != proto::ASSIGNMENT_BALANCED) return replicas;
+  TrackAssignment(replicas, now);
+  replicas.insert(replicas.end(), overrides_.begin(), overrides_.end());
+  return replicas;
+}
+
+void FleetController::TrackAssignment(std::vector<std::string> replicas, int64_t now) {
+  if (config_.assignment() != proto::ASSIGNMENT_BALANCED) return;
+  std::sort(replicas.begin(), replicas.end());
+  // The streams the fleet serves: this replica's, and those the live peers
+  // last said they serve. One stays known for a lease after the last list
+  // that named it, so that a stream on its way between two replicas (the
+  // old owner's list without it, the new one's not yet with it) does not
+  // leave the set and move the others meanwhile.
+  for (const std::string& id : pipeline_->StreamIds()) known_streams_[id] = now;
+  {
+    std::lock_guard lock(notices_mu_);
+    for (auto it = served_by_peer_.begin(); it != served_by_peer_.end();) {
+      if (!std::binary_search(replicas.begin(), replicas.end(), it->first) &&
+          !ownership_->Present(it->first)) {
+        it = served_by_peer_.erase(it);
+        continue;
+      }
+      for (const std::string& id : it->second) known_streams_[id] = now;
+      ++it;
+    }
+  }
+  const int64_t linger_ns = config_.lease_ms() * kMs;
+  std::vector<std::string> streams;
+  for (auto it = known_streams_.begin(); it != known_streams_.end();) {
+    if (now - it->second > linger_ns) {
+      it = known_streams_.erase(it);
+    } else {
+      streams.push_back(it->first);
+      ++it;
+    }
+  }
+  const int64_t settle_ns = kStreamsSettleMs * kMs;
+  // The overrides follow the streams once they have stood still for
+  // kStreamsSettleMs: the lists of a fleet's streams reach each replica in
+  // their own order, and a replica that balanced over each partial set in
+  // turn would pass through assignments no other replica had. A stream's
+  // new owner asks the owner of its own assignment before for the state,
+  // so it would ask a replica that never had the stream.
+  bool changed = false;
+  if (streams != streams_seen_) {
+    streams_seen_ = streams;
+    streams_seen_ns_ = now;
+  } else if (streams != streams_settled_ && now - streams_seen_ns_ >= settle_ns) {
+    streams_settled_ = streams;
+    changed = true;
+  }
+  // The replicas: at once when none left (a join: every replica sees it
+  // and rebalances in the same change); after a loss, only once the set
+  // has stood still for the longest a hand-over takes (HoldNs), so that the
+  // lost replica's streams have moved before the others do. Until then the overrides stay those of
+  // the set before, and the ones that name a replica gone are void: its streams go to their next in
+  // rendezvous order, their standbys, as without the balance, and the others stay where they are.
+  if (replicas != replicas_seen_) {
+    replicas_seen_ = replicas;
+    replicas_seen_ns_ = now;
+  }
+  if (replicas != replicas_settled_ &&
+      (std::includes(replicas.begin(), replicas.end(), replicas_settled_.begin(),
+                     replicas_settled_.end()) ||
+       now - replicas_seen_ns_ >= HoldNs())) {
+    replicas_settled_ = replicas;
+    changed = true;
+  }
+  if (!changed) return;
+  overrides_ = BalancedOverrides(replicas_settled_, streams_settled_);
+  if (overrides_.size() > kMaxOverrideChunks) {
+    // The frames' filter takes the set, and in a grace the two before it,
+    // as at most 100 parameters: a filter that refused them would keep
+    // this replica from the frames of the streams it takes. Every replica
+    // decides this alike from the same sets.
+    if (!overflow_logged_) {
+      spdlog::warn(
+          "fleet: balancing {} stream(s) over {} replica(s) would move more than the frames' "
+          "filter can name ({} parameters of overrides); the streams stay at their rendezvous "
+          "owners",
+          streams_settled_.size(), replicas_settled_.size(), kMaxOverrideChunks);
+      overflow_logged_ = true;
+    }
+    overrides_.clear();
+  }
+}
+
+void FleetController::SendStreamsServed(int64_t now) {
+  if (config_.assignment() != proto::ASSIGNMENT_BALANCED || !outputs_.publish_state) return;
+  std::vector<std::string> streams = pipeline_->StreamIds();
+  std::sort(streams.begin(), streams.end());
+  // On every change, and every half lease (or half the settling, if
+  // shorter; at least 100 ms): a replica that joins has every peer's list
+  // before it serves, and one that missed a list has it again soon.
+  const int64_t period_ns =
+      std::max<int64_t>(100, std::min(config_.lease_ms(), config_.settle_ms()) / 2) * kMs;
+  const uint64_t matched = outputs_.state_readers_matched ? outputs_.state_readers_matched() : 0;
+  if (streams == streams_sent_ && now < streams_sent_ns_ + period_ns && matched == state_matched_) {
+    return;
+  }
+  if (!outputs_.publish_state(StreamsServedNotice(membership_->replica_id(), streams))) {
+    spdlog::warn("fleet: the list of the streams this replica serves could not be sent");
+    return;
+  }
+  streams_sent_ = std::move(streams);
+  streams_sent_ns_ = now;
+  state_matched_ = matched;
+}
+
 Pipeline::NewStream FleetController::NewStreamPolicy(const std::string& stream_id) const {
   Pipeline::NewStream policy;
   {
@@ -705,7 +895,13 @@ Pipeline::NewStream FleetController::NewStreamPolicy(const std::string& stream_i
     // So until its previous owner says it has handed over every stream it
     // had (its notice), a stream is held for that owner's state; a stream
     // the owner never had starts then, as new.
-    if (HandOverDoneBy(previous.replica)) return policy;
+    if (HandOverDoneBy(previous.replica)) {
+      spdlog::debug("fleet: new stream '{}': '{}', its replica before, has handed over all it had",
+                    stream_id, previous.replica);
+      return policy;
+    }
+    spdlog::debug("fleet: new stream '{}': held for the state of '{}'", stream_id,
+                  previous.replica);
     policy.hold_until_ns = previous.changed_ns + wait_ns;
     policy.hold_from = previous.replica;
     policy.failover = "replica '" + previous.replica + "' handed no state over within " +
@@ -724,7 +920,7 @@ Pipeline::NewStream FleetController::NewStreamPolicy(const std::string& stream_i
 }
 
 void FleetController::PublishSnapshot(msg::StreamState* state) const {
-  const std::vector<std::string> order = RendezvousOrder(state->stream_id(), ownership_->members());
+  const std::vector<std::string> order = AssignmentOrder(state->stream_id(), ownership_->members());
   if (order.size() < 2 || order[0] != membership_->replica_id()) return;  // no standby
   state->from_replica(membership_->replica_id());
   state->to_replica(order[1]);

@@ -49,6 +49,10 @@ class FleetController {
     // How many frame samples this replica's readers have taken so far
     // (DdsService::frames_heard): whether it hears robots.
     std::function<uint64_t()> frames_heard;
+    // How many readers the state topic's writer has matched so far
+    // (DdsService::state_readers_matched): a new one is a replica that
+    // starts, which the balanced assignment's lists go to at once.
+    std::function<uint64_t()> state_readers_matched;
     // Stops (true) or restarts admitting frames (DdsService::SetIntakePaused).
     std::function<void(bool paused)> pause_intake;
   };
@@ -91,6 +95,11 @@ class FleetController {
   static msg::StreamState FramesHeardNotice(const std::string& from, const std::string& to,
                                             const std::vector<std::string>& members,
                                             const std::vector<std::string>& streams);
+  // Streams served (balanced assignment): the streams the sender has
+  // sessions for, to every replica; each replica's latest replaces its one
+  // before.
+  static msg::StreamState StreamsServedNotice(const std::string& from,
+                                              const std::vector<std::string>& streams);
   static bool IsNotice(const msg::StreamState& state);
   // A peer's notice, from the state topic's listener. Any thread.
   void OnNotice(const msg::StreamState& notice);
@@ -146,6 +155,18 @@ class FleetController {
   // Tells the replicas this one holds streams for that it hears them.
   void SendFramesHeard(int64_t now_ns);
   int64_t HoldNs() const { return HoldNs(config_); }
+  // `replicas` and, under the balanced assignment, the overrides that
+  // balance the streams the fleet serves over them (common/rendezvous.h).
+  std::vector<std::string> WithAssignment(std::vector<std::string> replicas, int64_t now);
+  // Balanced assignment: the streams and replicas the overrides are
+  // computed for, settled (docs/design/fleet.md, "Balanced assignment").
+  void TrackAssignment(std::vector<std::string> replicas, int64_t now);
+  // Balanced assignment, after a change: the streams held here for a state
+  // that this replica no longer serves are dropped (Pipeline::DropHeld).
+  void DropHeldMovedAway();
+  // Balanced assignment: this replica's streams to every peer, when they
+  // change and every half lease.
+  void SendStreamsServed(int64_t now);
   // Whether `replica`'s notice names the current set. Any thread.
   bool HandOverDoneBy(const std::string& replica) const;
 
@@ -200,6 +221,23 @@ class FleetController {
   mutable std::mutex notices_mu_;
   std::map<std::string, std::vector<std::string>> done_;
   std::map<std::string, Heard> heard_;
+  // Balanced assignment: each peer's latest list (under notices_mu_), the
+  // streams known with when a list last named them (main loop), and this
+  // replica's list as last sent.
+  std::map<std::string, std::vector<std::string>> served_by_peer_;
+  std::map<std::string, int64_t> known_streams_;
+  // The known streams as last seen (since when), and as last settled: what
+  // the overrides balance.
+  std::vector<std::string> streams_seen_, streams_settled_;
+  int64_t streams_seen_ns_ = 0;
+  // The replica set likewise, and the overrides of the settled two.
+  std::vector<std::string> replicas_seen_, replicas_settled_, overrides_;
+  int64_t replicas_seen_ns_ = 0;
+  bool overflow_logged_ = false;  // "would move more than the filter can name", once
+  bool lists_logged_ = false;     // "has not had every peer's list", once
+  std::vector<std::string> streams_sent_;
+  int64_t streams_sent_ns_ = 0;
+  uint64_t state_matched_ = 0;  // state_readers_matched when the list last went out
   // Main loop: the streams moving away, and whom each waits for to hear it.
   std::map<std::string, std::vector<std::string>> awaiting_;
   // Main loop: the streams told heard, by the replica told, this change.

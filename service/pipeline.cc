@@ -658,6 +658,37 @@ Pipeline::HandOverOutcome Pipeline::HandOver(const std::string& stream_id,
   return HandOverOutcome::kHandedOver;
 }
 
+bool Pipeline::DropHeld(const std::string& stream_id) {
+  std::shared_ptr<Session> s;
+  {
+    std::unique_lock lock = table_.LockWriters();
+    SessionTable::Map next = table_.Current();
+    auto it = next.find(stream_id);
+    if (it == next.end()) return false;
+    auto held = [](const Session& c) {
+      return c.hold_until_ns.load(std::memory_order_acquire) != 0;
+    };
+    if (!ClaimForRemoval(it->second, held)) return false;
+    s = std::move(it->second);
+    next.erase(it);
+    table_.Publish(std::move(next));
+  }
+  // Its frames are the stream's owner's to label: not counted as dropped.
+  FramePtr frame;
+  while (s->ring.TryPop(&frame)) {
+  }
+  ControlRequest req;
+  while (s->control.try_dequeue(req)) {
+    if (req.history) {
+      req.history->reply.set_value(HistorySlice{
+          Status::NotFound("stream '" + s->stream_id() + "' moved away before it started here"),
+          {}});
+    }
+  }
+  RetireCounters(s.get());
+  return true;
+}
+
 bool Pipeline::DiscardIfStale(const std::string& stream_id, int64_t stale_ns, int64_t now) {
   std::shared_ptr<Session> s;
   {
@@ -711,6 +742,12 @@ void Pipeline::FillState(const Session& s, msg::StreamState* state) const {
 void Pipeline::SetSnapshotSink(int every_frames, std::function<void(msg::StreamState*)> sink) {
   snapshot_every_frames_ = every_frames;
   snapshot_sink_ = every_frames > 0 ? std::move(sink) : nullptr;
+}
+
+bool Pipeline::HasSession(const std::string& stream_id) const {
+  EpochReadSection read;
+  const SessionTable::Map& table = table_.Read();
+  return table.find(stream_id) != table.end();
 }
 
 std::vector<std::string> Pipeline::StreamIds() const {

@@ -175,9 +175,17 @@ class Pipeline {
   // queued, so that its next frame opens a session that waits for the state
   // of the replica that served the stream meanwhile. Main loop.
   bool DiscardIfStale(const std::string& stream_id, int64_t stale_ns, int64_t now_steady_ns);
+  // The balanced assignment (docs/design/fleet.md): removes a session that
+  // is still held for its state, its queued frames and all, without a
+  // label; false when it has none or it is no longer held. For a stream
+  // that moved here and away again before its state came: the replica it
+  // never left labels its frames. Main loop.
+  bool DropHeld(const std::string& stream_id);
 
   // The streams with a session now. Any thread.
   std::vector<std::string> StreamIds() const;
+  // Whether `stream_id` has one (no allocation). Any thread.
+  bool HasSession(const std::string& stream_id) const;
 
   // Fills the per-stream rows (at most max_streams, busiest first), totals,
   // and pipeline-level fields of a telemetry report. One caller at a time.

@@ -143,6 +143,18 @@ Status ValidateServeConfig(const proto::ServeConfig& c) {
   // Replica ids name replicas in filters, logs and the fleet's notices
   // (one id per line): printable ASCII.
   PN4D_RETURN_IF_ERROR(ValidatePrintableAscii(c.fleet().replica_id(), "fleet.replica_id:"));
+  if (c.fleet().replica_id() == "*") {
+    return Status::InvalidArgument(
+        "fleet.replica_id: \"*\" addresses every replica in the fleet's notices; expected a "
+        "replica's own name");
+  }
+  if (c.fleet().assignment() == proto::ASSIGNMENT_BALANCED && c.fleet().replication() != 1) {
+    return Status::InvalidArgument(
+        "fleet.assignment: ASSIGNMENT_BALANCED with replication " +
+        std::to_string(c.fleet().replication()) +
+        "; the balanced assignment is built for replication 1 only (its moves between "
+        "primaries and standbys are untested: docs/design/fleet.md, \"Balanced assignment\")");
+  }
   if (c.fleet().replication() != 1 && c.fleet().replication() != 2) {
     return Status::InvalidArgument("fleet.replication: " + std::to_string(c.fleet().replication()) +
                                    ", expected 1 (one replica per stream) or 2 (and a warm "

@@ -146,7 +146,7 @@ void Report(const pn4d::proto::ServeConfig& c, svc::Pipeline& pipeline, svc::Bat
   t.samples_oversized(dds.samples_oversized());
   t.samples_malformed(dds.samples_malformed());
   if (fleet != nullptr) {
-    t.fleet_members(ownership.members());
+    t.fleet_members(ownership.replicas());
     t.frames_not_served(dds.frames_not_served());
     t.streams_handed_over(fleet->streams_handed_over());
     t.streams_adopted(pipeline.streams_adopted());
@@ -407,6 +407,7 @@ int Serve(int argc, char** argv, bool* rejoin) {
     outputs.publish_state = [&dds](const pn4d::msg::StreamState& s) { return dds.PublishState(s); };
     outputs.take_snapshot = [&dds](const std::string& id) { return dds.TakeSnapshot(id); };
     outputs.frames_heard = [&dds] { return dds.frames_heard(); };
+    outputs.state_readers_matched = [&dds] { return dds.state_readers_matched(); };
     outputs.pause_intake = [&dds](bool paused) { dds.SetIntakePaused(paused); };
     if (svc::LabelGate* gate = dds.label_gate()) {
       outputs.demote_labels = [gate](const std::string& id) { gate->Demote(id); };

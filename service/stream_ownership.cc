@@ -15,7 +15,7 @@ StreamOwnership::StreamOwnership(std::string self, int replication, int64_t grac
       window_ns_(std::max(grace_ns, handover_window_ns)) {}
 
 int StreamOwnership::RankIn(std::string_view stream_id, const std::vector<std::string>& set) const {
-  const int rank = RendezvousRank(stream_id, self_, set);
+  const int rank = AssignmentRank(stream_id, self_, set);
   return rank >= 0 && rank < replication_ ? rank : -1;
 }
 
@@ -65,10 +65,10 @@ bool StreamOwnership::PreviousOwnerIn(std::string_view stream_id, const View& vi
                                       PreviousOwner* out) const {
   const View* v = &view;
   const size_t r = static_cast<size_t>(replication_);
-  std::vector<std::string> before = RendezvousOrder(stream_id, previous);
+  std::vector<std::string> before = AssignmentOrder(stream_id, previous);
   before.resize(std::min(before.size(), r));
   if (std::find(before.begin(), before.end(), self_) != before.end()) return false;
-  std::vector<std::string> now = RendezvousOrder(stream_id, v->current);
+  std::vector<std::string> now = AssignmentOrder(stream_id, v->current);
   now.resize(std::min(now.size(), r));
   for (const std::string& id : now) {
     if (id != self_ && std::find(before.begin(), before.end(), id) != before.end()) {
@@ -88,7 +88,8 @@ bool StreamOwnership::PreviousOwnerIn(std::string_view stream_id, const View& vi
 std::string StreamOwnership::OwnerOf(std::string_view stream_id) const {
   const std::shared_ptr<const View> v = view_.load(std::memory_order_acquire);
   if (v->current.empty()) return "";
-  return RendezvousOrder(stream_id, v->current)[0];
+  const std::vector<std::string> order = AssignmentOrder(stream_id, v->current);
+  return order.empty() ? "" : order[0];
 }
 
 bool StreamOwnership::SetMembers(std::vector<std::string> members, int64_t now_ns,
@@ -158,6 +159,10 @@ int64_t StreamOwnership::changed_ns() const {
 
 std::vector<std::string> StreamOwnership::members() const {
   return view_.load(std::memory_order_acquire)->current;
+}
+
+std::vector<std::string> StreamOwnership::replicas() const {
+  return ReplicasOf(view_.load(std::memory_order_acquire)->current);
 }
 
 }  // namespace pn4d::service

@@ -1,8 +1,10 @@
 // StreamOwnership: which streams this replica serves, and at which rank
 // (docs/design/fleet.md). Outside a fleet it serves every stream at rank 0.
-// In a fleet it serves the streams for which its rendezvous rank over the
-// live replica set is below the replication, and nothing until the main
-// loop has given it a settled set. After a change it keeps serving the
+// In a fleet it serves the streams for which its rank over the live
+// replica set is below the replication (rendezvous order, the balanced
+// assignment's overrides first when the set carries them:
+// common/rendezvous.h), and nothing until the main loop has given it a
+// settled set. After a change it keeps serving the
 // streams it served before for `grace_ns` more, or longer (SetGraceEnd):
 // the overlap that lets a moving stream's new owner start before the old
 // one stops.
@@ -72,7 +74,11 @@ class StreamOwnership {
   // over, as live ones do.
   bool SetMembers(std::vector<std::string> members, int64_t now_ns,
                   std::vector<std::string> leaving = {});
+  // The set as given, with its overrides (balanced assignment): what a
+  // change is named by in notices.
   std::vector<std::string> members() const;
+  // Its replica ids alone.
+  std::vector<std::string> replicas() const;
   // The set before the last change while that change is in its grace at
   // `now_ns`, else empty.
   std::vector<std::string> PreviousInGrace(int64_t now_ns) const;

@@ -38,7 +38,7 @@ class FleetRankFilter final : public dds::IContentFilter {
 
  private:
   bool Passes(std::string_view stream, const std::vector<std::string>& set) const {
-    const int rank = RendezvousRank(stream, self_, set);
+    const int rank = AssignmentRank(stream, self_, set);
     return rank >= 0 && rank < replication_;
   }
 
@@ -55,6 +55,7 @@ class AddresseeFilter final : public dds::IContentFilter {
                 const GUID_t&) const override {
     std::string_view to;
     if (!LeadingCdrStringAt(payload, 2, &to)) return false;
+    if (to.size() == 2 && to[0] == kEveryReplica[0] && to[1] == kNoticeMark) return true;
     if (to.size() == self_.size() + 1 && to.back() == kNoticeMark) to.remove_suffix(1);
     return to == self_;
   }

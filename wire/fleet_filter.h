@@ -38,6 +38,10 @@ inline constexpr char kAddresseeFilterClass[] = "PN4D_TO_REPLICA";
 // them.
 inline constexpr char kNoticeMark = '\x01';
 inline std::string NoticeAddressee(const std::string& replica) { return replica + kNoticeMark; }
+// A notice to every replica (the streams each serves, for the balanced
+// assignment): "*" is no replica id (ids are names: ValidatePrintableAscii
+// allows it, so serve_config refuses it as fleet.replica_id).
+inline constexpr char kEveryReplica[] = "*";
 
 // Registers both filter classes on `participant` (idempotent).
 Status RegisterFleetFilter(eprosima::fastdds::dds::DomainParticipant* participant);

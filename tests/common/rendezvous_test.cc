@@ -5,7 +5,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <map>
+#include <random>
 
 namespace pn4d {
 namespace {
@@ -92,6 +94,188 @@ TEST(RendezvousTest, WeightsAreStableAcrossReleases) {
   EXPECT_EQ(RendezvousWeight("robot-1", "pn4d-serve-0"), 7809185845986463041ull);
   EXPECT_EQ(RendezvousWeight("lidar/points", "a"), 5822824317515840743ull);
   EXPECT_NE(RendezvousWeight("ab", "c"), RendezvousWeight("a", "bc"));
+}
+
+// Balanced assignment (fleet.assignment ASSIGNMENT_BALANCED).
+
+std::vector<std::string> Streams(int n) {
+  std::vector<std::string> s;
+  for (int i = 0; i < n; ++i) s.push_back(Stream(i));
+  return s;
+}
+
+std::vector<std::string> WithOverrides(std::vector<std::string> replicas,
+                                       const std::vector<std::string>& streams) {
+  const std::vector<std::string> o = BalancedOverrides(replicas, streams);
+  replicas.insert(replicas.end(), o.begin(), o.end());
+  return replicas;
+}
+
+std::map<std::string, int> Loads(const std::vector<std::string>& set,
+                                 const std::vector<std::string>& streams) {
+  std::map<std::string, int> load;
+  for (const auto& r : ReplicasOf(set)) load[r] = 0;
+  for (const auto& s : streams) ++load[AssignmentOrder(s, set)[0]];
+  return load;
+}
+
+// The greedy rule written out again, from its definition: streams in the
+// order of their hash, each to its most preferred replica under the cap.
+std::map<std::string, std::string> BruteForceBalanced(const std::vector<std::string>& replicas,
+                                                      std::vector<std::string> streams) {
+  std::sort(streams.begin(), streams.end(), [](const std::string& a, const std::string& b) {
+    const uint64_t wa = RendezvousWeight(a, "\x03order"), wb = RendezvousWeight(b, "\x03order");
+    return wa != wb ? wa < wb : a < b;
+  });
+  const size_t floor = streams.size() / replicas.size();
+  std::map<std::string, size_t> load;
+  std::map<std::string, std::string> owner;
+  for (const auto& s : streams) {
+    size_t over = 0;  // replicas at floor + 1 so far
+    for (const auto& [r, n] : load) over += n > floor;
+    for (const auto& r : RendezvousOrder(s, replicas)) {
+      if (load[r] < floor || (load[r] == floor && over < streams.size() % replicas.size())) {
+        ++load[r];
+        owner[s] = r;
+        break;
+      }
+    }
+  }
+  return owner;
+}
+
+TEST(BalancedAssignmentTest, TwelveStreamsOverThreeReplicasSplitFourFourFour) {
+  // The fleet issue's sharing test: rendezvous alone splits these 2/5/5.
+  const std::vector<std::string> replicas = {"r0", "r1", "r2"};
+  const auto streams = Streams(12);
+  std::map<std::string, int> plain;
+  for (const auto& s : streams) ++plain[RendezvousOrder(s, replicas)[0]];
+  EXPECT_EQ(std::max({plain["r0"], plain["r1"], plain["r2"]}), 5);
+  EXPECT_EQ(std::min({plain["r0"], plain["r1"], plain["r2"]}), 2);
+  const auto load = Loads(WithOverrides(replicas, streams), streams);
+  for (const auto& [r, n] : load) EXPECT_EQ(n, 4) << r;
+}
+
+TEST(BalancedAssignmentTest, MatchesTheRuleByBruteForceAndBoundsEveryLoad) {
+  std::mt19937 rng(7);
+  for (int trial = 0; trial < 300; ++trial) {
+    const int n = 1 + static_cast<int>(rng() % 8);
+    const int count = static_cast<int>(rng() % 120);
+    std::vector<std::string> replicas = Replicas(n);
+    std::vector<std::string> streams;
+    for (int i = 0; i < count; ++i)
+      streams.push_back(std::string("s").append(std::to_string(rng() % 100000)));
+    std::sort(streams.begin(), streams.end());
+    streams.erase(std::unique(streams.begin(), streams.end()), streams.end());
+    const auto set = WithOverrides(replicas, streams);
+    const auto want = BruteForceBalanced(replicas, streams);
+    const size_t floor = streams.size() / n;
+    for (const auto& s : streams) {
+      ASSERT_EQ(AssignmentOrder(s, set)[0], want.at(s)) << s << " trial " << trial;
+    }
+    size_t over = 0;
+    for (const auto& [r, load] : Loads(set, streams)) {
+      EXPECT_GE(static_cast<size_t>(load), floor) << r << " trial " << trial;
+      EXPECT_LE(static_cast<size_t>(load), floor + 1) << r << " trial " << trial;
+      over += static_cast<size_t>(load) > floor;
+    }
+    EXPECT_EQ(over, streams.size() % n) << " trial " << trial;
+  }
+}
+
+TEST(BalancedAssignmentTest, MaxOverMinIsAtMostTwoFromOneStreamPerReplica) {
+  for (int n : {2, 3, 4, 8, 16}) {
+    for (int count = n; count <= 300; count += 7) {
+      const auto streams = Streams(count);
+      const auto load = Loads(WithOverrides(Replicas(n), streams), streams);
+      int lo = count, hi = 0;
+      for (const auto& [r, k] : load) {
+        lo = std::min(lo, k);
+        hi = std::max(hi, k);
+      }
+      EXPECT_LE(hi, 2 * lo) << count << " streams over " << n;
+    }
+  }
+}
+
+TEST(BalancedAssignmentTest, EveryReplicaComputesTheSameEntriesWhateverTheListOrder) {
+  auto replicas = Replicas(5);
+  auto streams = Streams(97);
+  const auto want = BalancedOverrides(replicas, streams);
+  std::mt19937 rng(3);
+  for (int i = 0; i < 5; ++i) {
+    std::shuffle(replicas.begin(), replicas.end(), rng);
+    std::shuffle(streams.begin(), streams.end(), rng);
+    EXPECT_EQ(BalancedOverrides(replicas, streams), want);
+  }
+}
+
+TEST(BalancedAssignmentTest, AnOverrideLeadsAndTheRestKeepTheirRendezvousOrder) {
+  const auto replicas = Replicas(4);
+  const auto streams = Streams(40);
+  const auto set = WithOverrides(replicas, streams);
+  EXPECT_EQ(ReplicasOf(set), replicas);
+  int overridden = 0;
+  for (const auto& s : streams) {
+    const auto plain = RendezvousOrder(s, replicas);
+    const auto order = AssignmentOrder(s, set);
+    ASSERT_EQ(order.size(), plain.size());
+    if (order[0] != plain[0]) {
+      ++overridden;
+      EXPECT_EQ(OverrideOf(s, set), order[0]);
+    } else {
+      EXPECT_TRUE(OverrideOf(s, set).empty()) << s;
+    }
+    std::vector<std::string> rest = plain;
+    rest.erase(std::find(rest.begin(), rest.end(), order[0]));
+    EXPECT_EQ(std::vector<std::string>(order.begin() + 1, order.end()), rest) << s;
+    for (size_t k = 0; k < order.size(); ++k) {
+      EXPECT_EQ(AssignmentRank(s, order[k], set), static_cast<int>(k));
+    }
+  }
+  EXPECT_GT(overridden, 0);
+  EXPECT_EQ(AssignmentRank("robot-1", "not-a-member", set), -1);
+  // No overrides: the set means what it always meant.
+  for (const auto& s : streams)
+    EXPECT_EQ(AssignmentOrder(s, replicas), RendezvousOrder(s, replicas));
+}
+
+TEST(BalancedAssignmentTest, AnOverrideForAReplicaNotInTheSetIsIgnored) {
+  const auto replicas = Replicas(3);
+  const auto streams = Streams(30);
+  auto set = WithOverrides(replicas, streams);
+  std::string moved, to;
+  for (const auto& s : streams) {
+    if (!OverrideOf(s, set).empty()) {
+      moved = s;
+      to = std::string(OverrideOf(s, set));
+      break;
+    }
+  }
+  ASSERT_FALSE(moved.empty());
+  set.erase(std::find(set.begin(), set.end(), to));
+  EXPECT_TRUE(OverrideOf(moved, set).empty());
+  EXPECT_EQ(AssignmentOrder(moved, set), RendezvousOrder(moved, ReplicasOf(set)));
+}
+
+TEST(BalancedAssignmentTest, EntriesFitADdsFilterParameter) {
+  const auto streams = Streams(1000);
+  const auto entries = BalancedOverrides(Replicas(16), streams);
+  EXPECT_GT(entries.size(), 1u);
+  size_t pairs = 0;
+  for (const auto& e : entries) {
+    EXPECT_TRUE(IsAssignmentEntry(e));
+    EXPECT_LE(e.size(), kAssignmentChunk);
+    pairs += static_cast<size_t>(std::count(e.begin(), e.end(), '\x1f'));
+  }
+  size_t moved = 0;
+  const auto set = WithOverrides(Replicas(16), streams);
+  for (const auto& s : streams)
+    moved += AssignmentOrder(s, set)[0] != RendezvousOrder(s, Replicas(16))[0];
+  EXPECT_EQ(pairs, moved);
+  // "robot-1" is a prefix of "robot-10": an override of one is not the other's.
+  const auto want = BruteForceBalanced(Replicas(16), streams);
+  for (const auto& s : streams) EXPECT_EQ(AssignmentOrder(s, set)[0], want.at(s)) << s;
 }
 
 }  // namespace

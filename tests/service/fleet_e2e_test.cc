@@ -176,8 +176,8 @@ class FleetE2E : public ::testing::Test {
                                         "\ninitial_peers: \"" + kHostPeers + "\""
                                   : std::string())
                        << (reliable_frames_ ? "\ninput_qos { reliable: true depth: 32 }" : "")
-                       << "\nfleet { enabled: true lease_ms: 1000 settle_ms: 1000 " << fleet_extra
-                       << " }\n"
+                       << "\nfleet { enabled: true lease_ms: 1000 settle_ms: 1000 "
+                       << fleet_default_ << " " << fleet_extra << " }\n"
                        << replica_extra_ << "\n"
                        << config_extra << "\n";
     const std::string log = dir + "/fleet_" + std::to_string(domain_) + "_" + id + ".log";
@@ -261,6 +261,19 @@ class FleetE2E : public ::testing::Test {
     return by_seq;
   }
 
+  // `id`'s replicas in order over `set`: by rendezvous, or, under the
+  // balanced assignment, with the overrides that balance the robot's
+  // streams over `balanced_over` (common/rendezvous.h) after the set.
+  std::vector<std::string> OrderOf(const std::string& id, const std::vector<std::string>& set,
+                                   const std::vector<std::string>& balanced_over) const {
+    if (fleet_default_.find("ASSIGNMENT_BALANCED") == std::string::npos) {
+      return RendezvousOrder(id, set);
+    }
+    std::vector<std::string> with = set;
+    for (const auto& e : BalancedOverrides(balanced_over, ids_)) with.push_back(e);
+    return AssignmentOrder(id, with);
+  }
+
   // Test bodies that also run with the replicas on hosts (FleetHostsE2E).
   // `joiner_env`: the joining replica's environment (StartReplica).
   void JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical(
@@ -330,6 +343,7 @@ class FleetE2E : public ::testing::Test {
   std::map<std::string, std::unique_ptr<testing::ServeProcess>> replicas_;
   std::vector<std::string> ids_;
   std::map<std::string, std::vector<std::vector<float>>> sent_;
+  std::string fleet_default_;  // more fields of every replica's fleet block
 };
 std::string* FleetE2E::model_path_ = nullptr;
 Model* FleetE2E::model_ = nullptr;
@@ -377,6 +391,14 @@ class FleetPartitionShortLeaseE2E : public FleetPartitionE2E {
   FleetPartitionShortLeaseE2E() { robot_lease_ms_ = 1000; }
 };
 
+// Every replica under the balanced assignment (docs/design/fleet.md): the
+// streams that the balance moves, and those a join, a restart or a kill
+// moves, keep their state as under rendezvous.
+class FleetBalancedE2E : public FleetE2E {
+ protected:
+  FleetBalancedE2E() { fleet_default_ = "assignment: ASSIGNMENT_BALANCED"; }
+};
+
 // The same fleet under ROS 2 naming, where labels carry no key.
 class FleetE2ERos : public FleetE2E {
  protected:
@@ -411,6 +433,38 @@ TEST_F(FleetE2E, ThreeReplicasShareTwelveStreamsOneLabelPerFrameFromTheRendezvou
   // replicas split 5/5/2 (tests/common/rendezvous_test.cc holds the balance
   // over many streams).
   for (const auto& id : fleet) EXPECT_GT(streams_per_replica[id], 0) << id;
+  for (const auto& id : fleet) EXPECT_EQ(replicas_[id]->Stop(SIGINT, 15000), 0) << Logs();
+}
+
+// The balanced assignment (docs/design/fleet.md): the same fleet and
+// streams, which rendezvous alone splits 2/5/5. The replicas start the
+// streams at their rendezvous owners, tell each other which they serve,
+// and move the streams that balance them, with their state: every frame is
+// labelled once, as the engine alone labels it, and the fleet ends 4/4/4.
+TEST_F(FleetBalancedE2E, TwelveStreamsSplitFourFourFourAndMoveWithTheirState) {
+  const std::vector<std::string> fleet = {"r0", "r1", "r2"};
+  for (const auto& id : fleet) StartReplica(id);
+  ASSERT_TRUE(WaitForMembers(fleet)) << Logs();
+  ASSERT_TRUE(robot_->WaitForService(15000));
+  constexpr int kFrames = 40;
+  for (int seq = 0; seq < kFrames; ++seq) SendRound(seq);
+  ASSERT_TRUE(labels_.WaitForSeq(ids_, kFrames - 1, 20000)) << Logs();
+
+  std::map<std::string, int> rendezvous, balanced;
+  for (const auto& id : ids_) {
+    ++rendezvous[RendezvousOrder(id, fleet)[0]];
+    const auto by_seq = FrameLabelsOf(id);
+    ASSERT_EQ(by_seq.size(), static_cast<size_t>(kFrames)) << id << "\n" << Logs();
+    const auto want = Reference(id);
+    for (const auto& [seq, l] : by_seq) {
+      EXPECT_EQ(l.status(), msg::STATUS_OK) << id << " seq " << seq << ": " << l.status_detail();
+      EXPECT_EQ(std::vector<float>(l.action_probs().begin(), l.action_probs().end()), want[seq])
+          << id << " seq " << seq << " (by " << l.served_by() << ")";
+    }
+    ++balanced[by_seq.rbegin()->second.served_by()];
+  }
+  EXPECT_EQ(std::max({rendezvous["r0"], rendezvous["r1"], rendezvous["r2"]}), 5);
+  for (const auto& id : fleet) EXPECT_EQ(balanced[id], 4) << id << "\n" << Logs();
   for (const auto& id : fleet) EXPECT_EQ(replicas_[id]->Stop(SIGINT, 15000), 0) << Logs();
 }
 
@@ -517,6 +571,9 @@ TEST_F(FleetE2E, JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical) {
 // "Moving a stream with its state"): with a fixed 200 ms overlap, the frames between
 // were labelled by neither, and the joiner stepped on from a state that
 // missed them.
+TEST_F(FleetBalancedE2E, JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical) {
+  JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical();
+}
 TEST_F(FleetE2E, JoinAndRollingRestartWithTheJoinersFramesLateStayBitIdentical) {
   JoinAndRollingRestartMoveStreamsWithTheirStateBitIdentical(
       "PN4D_FAULT_FLEET_FILTER_DELAY_MS=500");
@@ -675,10 +732,12 @@ void FleetE2E::AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheGap
   const std::vector<std::string> survivors = {"r0", "r2"};
   int restored = 0;
   for (const auto& id : ids_) {
-    if (RendezvousOrder(id, fleet)[0] != "r1") continue;
-    // The standby (next in rank) holds the last snapshot and is the heir.
-    const std::string heir = RendezvousOrder(id, survivors)[0];
-    ASSERT_EQ(heir, RendezvousOrder(id, fleet)[1]);
+    if (OrderOf(id, fleet, fleet)[0] != "r1") continue;
+    // The standby (next in rank) holds the last snapshot and is the heir
+    // (under the balanced assignment too: the overrides stay those of the
+    // set before until the hand-overs are done).
+    const std::string heir = OrderOf(id, survivors, fleet)[0];
+    ASSERT_EQ(heir, OrderOf(id, fleet, fleet)[1]);
     const auto by_seq = FrameLabelsOf(id);
     auto first = std::find_if(by_seq.begin(), by_seq.end(),
                               [&](const auto& kv) { return kv.second.served_by() == heir; });
@@ -722,6 +781,10 @@ TEST_F(FleetE2E, AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheG
 }
 // The same with every replica on a host of its own
 // (tests/service/fleet_partition_test.sh; docs/design/fleet.md, "Across hosts").
+TEST_F(FleetBalancedE2E,
+       AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheGapReported) {
+  AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheGapReported();
+}
 TEST_F(FleetHostsE2E, AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheGapReported) {
   AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheGapReported();
 }

@@ -112,6 +112,47 @@ TEST(StreamOwnership, InAFleetServesNothingBeforeTheFirstSet) {
   EXPECT_TRUE(replica.PreviousInGrace(1000).empty());
 }
 
+// Balanced assignment: the set carries overrides, which decide the owner;
+// a change of the overrides alone is a change, with its grace and the
+// previous owner named for the streams that moved.
+TEST(StreamOwnership, OverridesInTheSetDecideTheOwnerAndTheirChangeMovesStreams) {
+  const std::vector<std::string> replicas = {"replica-a", "replica-b", "replica-c"};
+  const std::vector<std::string> ids = StreamIds(30);
+  std::vector<std::string> balanced = replicas;
+  for (const auto& e : BalancedOverrides(replicas, ids)) balanced.push_back(e);
+  StreamOwnership b("replica-b", 1, 200 * kMs);
+  const int64_t t0 = 5'000 * kMs;
+  ASSERT_TRUE(b.SetMembers(replicas, t0));
+  const int64_t t1 = t0 + 1'000 * kMs;
+  ASSERT_TRUE(b.SetMembers(balanced, t1));
+  EXPECT_EQ(b.replicas(), replicas);
+  EXPECT_EQ(b.members().size(), balanced.size());
+  int came = 0, went = 0;
+  for (const std::string& id : ids) {
+    const std::string before = FirstIn(id, replicas);
+    const std::string now = AssignmentOrder(id, balanced)[0];
+    EXPECT_EQ(b.OwnerOf(id), now) << id;
+    EXPECT_EQ(b.ServesNow(id), now == "replica-b") << id;
+    // In the grace it still serves what it served before.
+    EXPECT_EQ(b.Serves(id, t1), now == "replica-b" || before == "replica-b") << id;
+    EXPECT_EQ(b.Serves(id, t1 + 300 * kMs), now == "replica-b") << id;
+    // Named for every stream it did not serve before (it asks only for
+    // those it serves now).
+    StreamOwnership::PreviousOwner previous;
+    const bool moved_here = now == "replica-b" && before != "replica-b";
+    EXPECT_EQ(b.PreviousOwnerOf(id, &previous), before != "replica-b") << id;
+    if (moved_here) {
+      EXPECT_EQ(previous.replica, before) << id;
+      EXPECT_TRUE(previous.live) << id;
+      ++came;
+    }
+    went += before == "replica-b" && now != "replica-b";
+  }
+  EXPECT_GT(came + went, 0) << "the test means something only if a stream moves";
+  // The same set again is no change.
+  EXPECT_FALSE(b.SetMembers(balanced, t1 + 2'000 * kMs));
+}
+
 TEST(StreamOwnership, ServesExactlyTheStreamsWhoseRendezvousOrderPutsItFirst) {
   StreamOwnership replica("replica-b", 1, 200 * kMs);
   const std::vector<std::string> set = {"replica-c", "replica-a", "replica-b"};
@@ -595,7 +636,35 @@ TEST_F(FleetFilterClass, TheAddresseeFilterPassesStatesAndNoticesToItsReplicaOnl
   EXPECT_FALSE(passes("r22"));
   EXPECT_FALSE(passes("r"));
   EXPECT_FALSE(passes("r2x"));
+  // The streams-served notices go to every replica (balanced assignment);
+  // "*" as a state's addressee is nobody's.
+  EXPECT_TRUE(passes(wire::NoticeAddressee(wire::kEveryReplica)));
+  EXPECT_FALSE(passes(wire::kEveryReplica));
   factory->delete_content_filter(wire::kAddresseeFilterClass, filter);
+}
+
+// Balanced assignment: a set with overrides (common/rendezvous.h) passes
+// each frame to its replica in AssignmentOrder, not in rendezvous order.
+TEST_F(FleetFilterClass, UnderTheBalancedAssignmentPassesTheFramesOfTheOverriddenOwner) {
+  const std::vector<std::string> replicas = {"replica-a", "replica-b", "replica-c"};
+  const std::vector<std::string> ids = StreamIds(60);
+  std::vector<std::string> set = replicas;
+  const std::vector<std::string> overrides = BalancedOverrides(replicas, ids);
+  ASSERT_FALSE(overrides.empty());
+  set.insert(set.end(), overrides.begin(), overrides.end());
+  ASSERT_EQ(Configure("replica-b", wire::FleetFilterParameters(1, set)), ReturnCode_t::RETCODE_OK);
+  int moved = 0;
+  for (const std::string& id : ids) {
+    EXPECT_EQ(Passes(id), AssignmentOrder(id, set)[0] == "replica-b") << id;
+    moved += AssignmentOrder(id, set)[0] != FirstIn(id, replicas);
+  }
+  EXPECT_GT(moved, 0);
+  // Standbys too: replication 2 passes the first two in AssignmentOrder.
+  ASSERT_EQ(Configure(nullptr, wire::FleetFilterParameters(2, set)), ReturnCode_t::RETCODE_OK);
+  for (const std::string& id : ids) {
+    const std::vector<std::string> order = AssignmentOrder(id, set);
+    EXPECT_EQ(Passes(id), order[0] == "replica-b" || order[1] == "replica-b") << id;
+  }
 }
 
 TEST_F(FleetFilterClass, PassesTheFramesOfTheStreamsTheReplicaRanksBelowTheReplication) {

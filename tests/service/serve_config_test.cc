@@ -109,6 +109,22 @@ TEST(ServeConfig, FleetDefaultsAndLimits) {
   EXPECT_NE(st.message().find("fleet.replica_id: byte 1 is 0x0a, expected printable ASCII"),
             std::string::npos)
       << st.message();
+  // "*" addresses every replica in the fleet's notices.
+  st = ParseFillValidate("model: \"m\" fleet { replica_id: \"*\" }", &c);
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("fleet.replica_id: \"*\" addresses every replica"), std::string::npos)
+      << st.message();
+  // Rendezvous unless asked; the balanced assignment at replication 1 only.
+  ASSERT_TRUE(ParseFillValidate("model: \"m\" fleet { enabled: true }", &c).ok());
+  EXPECT_EQ(c.fleet().assignment(), proto::ASSIGNMENT_RENDEZVOUS);
+  ASSERT_TRUE(ParseFillValidate("model: \"m\" fleet { assignment: ASSIGNMENT_BALANCED }", &c).ok());
+  st = ParseFillValidate("model: \"m\" fleet { assignment: ASSIGNMENT_BALANCED replication: 2 }",
+                         &c);
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("ASSIGNMENT_BALANCED with replication 2; the balanced assignment "
+                              "is built for replication 1 only"),
+            std::string::npos)
+      << st.message();
 }
 
 TEST(ServeConfig, SampleBoundLimitsHaveDefaultsAndRanges) {
