@@ -281,6 +281,8 @@ class FleetE2E : public ::testing::Test {
   void AKilledReplicasStreamsGoOnFromTheirSnapshotAtTheStandbyWithTheGapReported();
   void ReplicationTwoKilledPrimariesStreamsGoOnAtTheirWarmStandbysEveryFrameOnce();
   void ReplicationTwoJoinAndRollingRestartOneLabelPerFrameBitIdentical();
+  // Under the balanced assignment (FleetBalancedE2E, FleetHostsBalancedE2E).
+  void TwelveStreamsSplitFourFourFourAndMoveWithTheirState();
 
   // The frame labels of `id` (FrameLabelsOf): every one of `frames` frames
   // labelled once, STATUS_OK, its action probabilities bit-identical to
@@ -377,6 +379,12 @@ class FleetHostsE2E : public FleetE2E {
   }
 };
 
+// The balanced assignment with each replica on a host of its own.
+class FleetHostsBalancedE2E : public FleetHostsE2E {
+ protected:
+  FleetHostsBalancedE2E() { fleet_default_ = "assignment: ASSIGNMENT_BALANCED"; }
+};
+
 // A partition, with frames sent best effort as robots do (a reliable
 // writer would deliver the cut-off replica's backlog when the link heals).
 class FleetPartitionE2E : public FleetHostsE2E {
@@ -442,6 +450,12 @@ TEST_F(FleetE2E, ThreeReplicasShareTwelveStreamsOneLabelPerFrameFromTheRendezvou
 // and move the streams that balance them, with their state: every frame is
 // labelled once, as the engine alone labels it, and the fleet ends 4/4/4.
 TEST_F(FleetBalancedE2E, TwelveStreamsSplitFourFourFourAndMoveWithTheirState) {
+  TwelveStreamsSplitFourFourFourAndMoveWithTheirState();
+}
+TEST_F(FleetHostsBalancedE2E, TwelveStreamsSplitFourFourFourAndMoveWithTheirState) {
+  TwelveStreamsSplitFourFourFourAndMoveWithTheirState();
+}
+void FleetE2E::TwelveStreamsSplitFourFourFourAndMoveWithTheirState() {
   const std::vector<std::string> fleet = {"r0", "r1", "r2"};
   for (const auto& id : fleet) StartReplica(id);
   ASSERT_TRUE(WaitForMembers(fleet)) << Logs();
