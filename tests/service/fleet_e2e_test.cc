@@ -439,7 +439,7 @@ TEST_F(FleetE2E, ThreeReplicasShareTwelveStreamsOneLabelPerFrameFromTheRendezvou
   // Every replica serves some: the split itself is the rendezvous split
   // (served_by above), balanced in expectation only; robot-0..11 over three
   // replicas split 5/5/2 (tests/common/rendezvous_test.cc holds the balance
-  // over many streams).
+  // over many streams; the balanced assignment splits these 4/4/4, below).
   for (const auto& id : fleet) EXPECT_GT(streams_per_replica[id], 0) << id;
   for (const auto& id : fleet) EXPECT_EQ(replicas_[id]->Stop(SIGINT, 15000), 0) << Logs();
 }
