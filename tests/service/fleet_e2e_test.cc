@@ -467,14 +467,8 @@ void FleetE2E::TwelveStreamsSplitFourFourFourAndMoveWithTheirState() {
   std::map<std::string, int> rendezvous, balanced;
   for (const auto& id : ids_) {
     ++rendezvous[RendezvousOrder(id, fleet)[0]];
-    const auto by_seq = FrameLabelsOf(id);
-    ASSERT_EQ(by_seq.size(), static_cast<size_t>(kFrames)) << id << "\n" << Logs();
-    const auto want = Reference(id);
-    for (const auto& [seq, l] : by_seq) {
-      EXPECT_EQ(l.status(), msg::STATUS_OK) << id << " seq " << seq << ": " << l.status_detail();
-      EXPECT_EQ(std::vector<float>(l.action_probs().begin(), l.action_probs().end()), want[seq])
-          << id << " seq " << seq << " (by " << l.served_by() << ")";
-    }
+    const auto by_seq = EveryFrameOnceBitIdentical(id, kFrames);
+    ASSERT_FALSE(by_seq.empty()) << id;
     ++balanced[by_seq.rbegin()->second.served_by()];
   }
   EXPECT_EQ(std::max({rendezvous["r0"], rendezvous["r1"], rendezvous["r2"]}), 5);
