@@ -9,6 +9,10 @@
 #include <map>
 #include <random>
 
+// Last: it defines malloc and friends, which the headers above declare (it
+// interposes them for this binary; the per-frame rank's test counts them).
+#include "bench/malloc_counter.h"
+
 namespace pn4d {
 namespace {
 
@@ -256,6 +260,24 @@ TEST(BalancedAssignmentTest, AnOverrideForAReplicaNotInTheSetIsIgnored) {
   set.erase(std::find(set.begin(), set.end(), to));
   EXPECT_TRUE(OverrideOf(moved, set).empty());
   EXPECT_EQ(AssignmentOrder(moved, set), RendezvousOrder(moved, ReplicasOf(set)));
+}
+
+// The frames' filter and the replica's own check rank every frame: no
+// allocation there, with overrides or without.
+TEST(BalancedAssignmentTest, TheRankOfAFrameAllocatesNothing) {
+  const auto replicas = Replicas(8);
+  const auto streams = Streams(256);
+  std::vector<std::string> set = replicas;
+  for (const auto& e : BalancedOverrides(replicas, streams)) set.push_back(e);
+  int64_t ranks = 0;
+  const uint64_t before = bench::thread_allocations;
+  for (const auto& s : streams) {
+    ranks += AssignmentRank(s, replicas[3], set);
+    ranks += AssignmentRank(s, replicas[3], replicas);
+    ranks += static_cast<int64_t>(OverrideOf(s, set).size());
+  }
+  EXPECT_EQ(bench::thread_allocations - before, 0u);
+  EXPECT_GT(ranks, 0);
 }
 
 TEST(BalancedAssignmentTest, EntriesFitADdsFilterParameter) {
