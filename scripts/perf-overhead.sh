@@ -98,8 +98,9 @@ def load(p):
         return json.load(open(p))
     except (OSError, ValueError):
         return None
-print("| precision, client | run | offered fps | labelled fps | non_compute p99 ms | return_path p99 ms | DDS round trip p50 ms | overhead p99 ms | dropped | lost |")
-print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+parts = ("transport_in", "queue_wait", "publish", "return_path")
+print("| precision, client | run | offered fps | labelled fps | non_compute p99 ms | return_path p99 ms | DDS round trip p50 ms | overhead p99 ms | slowest 1%: frames whose largest part is " + " / ".join(parts) + " | dropped | lost |")
+print("|---|---|---:|---:|---:|---:|---:|---:|---|---:|---:|")
 over = {k: [] for k in keys}
 for p in keys:
     for r in range(1, runs + 1):
@@ -113,9 +114,11 @@ for p in keys:
         rt = d["rtt_p50_ms"]
         over[p].append(nc - rt)
         dropped = s["dropped_queue_full"] + s["dropped_duplicate"] + s["dropped_shutdown"]
-        print("| %s | %d | %.0f | %.0f | %.3f | %.3f | %.3f | %.3f | %d | %d |" % (
+        tail = s.get("tail", {})
+        largest = " / ".join(str(tail.get(x + "_largest", "?")) for x in parts)
+        print("| %s | %d | %.0f | %.0f | %.3f | %.3f | %.3f | %.3f | %s | %d | %d |" % (
             p, r, s["offered_fps"], s["labelled_fps"], nc, s["latency"]["return_path"]["p99_ms"],
-            rt, nc - rt, dropped, s["lost"]))
+            rt, nc - rt, largest, dropped, s["lost"]))
 for p, v in over.items():
     if v:
         print("\n%s: overhead p99 median %.3f ms (%.3f–%.3f)" % (p, statistics.median(v), min(v), max(v)))

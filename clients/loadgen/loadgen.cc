@@ -47,6 +47,61 @@ const char* LoadStageName(int stage) {
   return stage >= 0 && stage < kNumStages ? names[stage] : "?";
 }
 
+const char* TailPartName(int part) {
+  static const char* names[kNumTailParts] = {"transport_in", "queue_wait", "publish",
+                                             "return_path"};
+  return part >= 0 && part < kNumTailParts ? names[part] : "?";
+}
+
+namespace {
+bool SlowerFirst(const FrameParts& a, const FrameParts& b) {
+  return a.non_compute_ns > b.non_compute_ns;  // std::*_heap with this: a min-heap
+}
+}  // namespace
+
+TailAttribution AttributeTail(std::vector<FrameParts> frames, size_t keep) {
+  TailAttribution t;
+  if (frames.empty() || keep == 0) return t;
+  std::sort(frames.begin(), frames.end(), SlowerFirst);
+  frames.resize(std::min(keep, frames.size()));
+  t.frames = static_cast<int64_t>(frames.size());
+  t.non_compute_min_ns = frames.back().non_compute_ns;
+  for (const FrameParts& f : frames) {
+    int largest = 0;
+    for (int p = 0; p < kNumTailParts; ++p) {
+      t.mean_ns[static_cast<size_t>(p)] += static_cast<double>(f.ns[static_cast<size_t>(p)]);
+      if (f.ns[static_cast<size_t>(p)] > f.ns[static_cast<size_t>(largest)]) largest = p;
+    }
+    ++t.largest[static_cast<size_t>(largest)];
+  }
+  for (double& m : t.mean_ns) m /= static_cast<double>(t.frames);
+  return t;
+}
+
+void SlowestFrames::Reset(size_t keep) {
+  heap_.clear();
+  heap_.reserve(keep);
+  keep_ = keep;
+}
+
+void SlowestFrames::Offer(const FrameParts& f) {
+  if (keep_ == 0) return;
+  if (heap_.size() < keep_) {
+    heap_.push_back(f);
+    std::push_heap(heap_.begin(), heap_.end(), SlowerFirst);
+  } else if (f.non_compute_ns > heap_.front().non_compute_ns) {
+    std::pop_heap(heap_.begin(), heap_.end(), SlowerFirst);
+    heap_.back() = f;
+    std::push_heap(heap_.begin(), heap_.end(), SlowerFirst);
+  }
+}
+
+std::vector<FrameParts> SlowestFrames::Take() {
+  std::vector<FrameParts> out;
+  out.swap(heap_);
+  return out;
+}
+
 int64_t StepResult::refused_total() const {
   int64_t n = 0;
   for (const auto& [name, count] : refused) n += count;
@@ -156,6 +211,13 @@ void LoadGenerator::OnLabel(const msg::FrameLabels& l) {
       r->stages[kPublish].Record(static_cast<int64_t>(b.publish_ns()));
       r->stages[kReturnPath].Record(now - service_done);
       r->stages[kNonCompute].Record(now - l.source_stamp_ns() - static_cast<int64_t>(b.step_ns()));
+      FrameParts parts;
+      parts.ns[kTailTransportIn] = received - l.source_stamp_ns();
+      parts.ns[kTailQueueWait] = static_cast<int64_t>(b.queue_wait_ns());  // decode included
+      parts.ns[kTailPublish] = static_cast<int64_t>(b.publish_ns());
+      parts.ns[kTailReturnPath] = now - service_done;
+      parts.non_compute_ns = now - l.source_stamp_ns() - static_cast<int64_t>(b.step_ns());
+      slowest_.Offer(parts);
       last_label_ns_ = now;
       break;
     }
@@ -231,6 +293,7 @@ Status LoadGenerator::RunStepOver(int m, double rate_hz, double duration_s,
     flush_start_ns_ = INT64_MAX;
     last_label_ns_ = 0;
     e2e_by_send_.clear();
+    slowest_.Reset(static_cast<size_t>(std::max<int64_t>(1, (total + 99) / 100)));
   }
   // Frame i of the step is due at i / (M R): streams interleaved round
   // robin, so the offered load is smooth rather than M frames at once.
@@ -316,6 +379,9 @@ Status LoadGenerator::RunStepOver(int m, double rate_hz, double duration_s,
   for (const StreamCounts& s : result->per_stream) result->streams_with_labels += s.labelled > 0;
   if (opt_.window_s > 0)
     result->windows = Windows(std::move(e2e_by_send_), start_wall, opt_.window_s);
+  // The top 1% of the frames labelled (the heap kept 1% of those sent).
+  result->tail = AttributeTail(slowest_.Take(), static_cast<size_t>(std::max<int64_t>(
+                                                   1, (result->labelled + 99) / 100)));
   return error;
 }
 

@@ -69,6 +69,44 @@ struct LatencyWindow {
   int64_t p50_ns = 0, p99_ns = 0, max_ns = 0;
 };
 
+// Where the slowest frames' non-compute time went: the labelled frames
+// whose non_compute is in the top 1% of the step (at least one), with the
+// mean of each part of it and how many frames each part was the largest
+// share of. A stage's own p99 does not show this: rare delays in different
+// stages each stay under their stage's p99 and still make the frame's tail.
+enum TailPart { kTailTransportIn, kTailQueueWait, kTailPublish, kTailReturnPath, kNumTailParts };
+const char* TailPartName(int part);
+
+struct TailAttribution {
+  int64_t frames = 0;            // frames in the tail
+  int64_t non_compute_min_ns = 0;  // the smallest non_compute among them
+  std::array<double, kNumTailParts> mean_ns{};
+  std::array<int64_t, kNumTailParts> largest{};  // frames whose largest part it is
+};
+
+// One labelled frame's parts (TailPart order) and their sum, non_compute.
+struct FrameParts {
+  int64_t non_compute_ns = 0;
+  std::array<int64_t, kNumTailParts> ns{};
+};
+
+// The tail of `frames` (the top `keep` by non_compute, all when fewer).
+TailAttribution AttributeTail(std::vector<FrameParts> frames, size_t keep);
+
+// The `keep` frames with the largest non_compute of those offered, in
+// O(log keep) per frame and `keep` entries of memory (a min-heap), so that a
+// long step does not hold every frame.
+class SlowestFrames {
+ public:
+  void Reset(size_t keep);
+  void Offer(const FrameParts& f);
+  std::vector<FrameParts> Take();  // in no order; empties it
+
+ private:
+  std::vector<FrameParts> heap_;
+  size_t keep_ = 0;
+};
+
 struct StreamCounts {
   int64_t sent = 0, labelled = 0, refused = 0, dropped = 0;
 };
@@ -100,6 +138,7 @@ struct StepResult {
   int streams_with_labels = 0;
   std::array<LatencyHistogram, kNumStages> stages;
   std::vector<LatencyWindow> windows;  // LoadOptions::window_s > 0 only
+  TailAttribution tail;
 
   int64_t refused_total() const;
   int64_t dropped_total() const {
@@ -192,6 +231,7 @@ class LoadGenerator {
   int64_t last_label_ns_ = 0;
   // (send stamp, end-to-end) of each labelled frame, for the windows.
   std::vector<std::pair<int64_t, int64_t>> e2e_by_send_;
+  SlowestFrames slowest_;  // 1% of the step's frames
   std::atomic<int64_t> accounted_{0};
 };
 

@@ -62,6 +62,18 @@ std::string StagesMarkdown(const StepResult& r) {
     for (double q : kQuantiles) o << " | " << FormatNumber("%.3f", Ms(h.ValueAtQuantile(q)));
     o << " | " << FormatNumber("%.3f", Ms(h.max())) << " |\n";
   }
+  const TailAttribution& t = r.tail;
+  if (t.frames > 0) {
+    o << "\nThe slowest 1% (" << t.frames << " frames, non_compute >= "
+      << FormatNumber("%.3f", Ms(t.non_compute_min_ns)) << " ms), mean ms and the part each was"
+      << " largest in:";
+    for (int p = 0; p < kNumTailParts; ++p) {
+      o << (p ? ";" : "") << " " << TailPartName(p) << " "
+        << FormatNumber("%.3f", 1e-6 * t.mean_ns[static_cast<size_t>(p)]) << " ("
+        << t.largest[static_cast<size_t>(p)] << ")";
+    }
+    o << "\n";
+  }
   if (r.telemetry_reports > 0) {
     o << "\nService telemetry (" << r.telemetry_reports << " reports): label DDS write p50 "
       << FormatNumber("%.1f", r.service_label_write_p50_us) << " us, worst window p99 "
@@ -115,6 +127,14 @@ std::string ReportJson(const LoadRunInfo& info, const RampResult& run) {
     for (int s = 0; s < kNumStages; ++s) {
       o << (s ? ",\n       " : "\n       ") << JsonString(LoadStageName(s)) << ": "
         << HistogramJson(r.stages[s]);
+    }
+    o << "},\n     \"tail\": {\"frames\": " << r.tail.frames
+      << ", \"non_compute_min_ms\": " << FormatNumber("%.3f", Ms(r.tail.non_compute_min_ns));
+    for (int p = 0; p < kNumTailParts; ++p) {
+      o << ", " << JsonString(std::string(TailPartName(p)) + "_mean_ms") << ": "
+        << FormatNumber("%.3f", 1e-6 * r.tail.mean_ns[static_cast<size_t>(p)]) << ", "
+        << JsonString(std::string(TailPartName(p)) + "_largest") << ": "
+        << r.tail.largest[static_cast<size_t>(p)];
     }
     o << "},\n     \"per_stream\": [";
     for (size_t k = 0; k < r.per_stream.size(); ++k) {

@@ -179,5 +179,58 @@ TEST(LatencyWindows, HundredFramesOfOneToHundredMs) {
   EXPECT_TRUE(Windows(samples, 0, 0).empty());
 }
 
+// The load generator's tail attribution (the slowest 1% of a step's
+// frames): the bounded heap keeps exactly the frames a full sort would.
+TEST(SlowestFrames, KeepsTheSameFramesAsSortingThemAll) {
+  std::mt19937_64 rng(7);
+  for (size_t keep : {size_t{1}, size_t{3}, size_t{50}, size_t{2000}}) {
+    std::vector<FrameParts> all;
+    SlowestFrames slowest;
+    slowest.Reset(keep);
+    for (int i = 0; i < 1000; ++i) {
+      FrameParts f;
+      f.non_compute_ns = static_cast<int64_t>(rng() % 5000);  // with ties
+      f.ns[kTailTransportIn] = i;                             // names the frame
+      all.push_back(f);
+      slowest.Offer(f);
+    }
+    std::vector<int64_t> kept, expected;
+    for (const FrameParts& f : slowest.Take()) kept.push_back(f.non_compute_ns);
+    std::sort(all.begin(), all.end(),
+              [](const FrameParts& a, const FrameParts& b) { return a.non_compute_ns > b.non_compute_ns; });
+    for (size_t i = 0; i < std::min(keep, all.size()); ++i) expected.push_back(all[i].non_compute_ns);
+    std::sort(kept.begin(), kept.end());
+    std::sort(expected.begin(), expected.end());
+    EXPECT_EQ(kept, expected) << "keep " << keep;
+    EXPECT_TRUE(slowest.Take().empty());
+  }
+}
+
+TEST(SlowestFrames, HandWorkedAttribution) {
+  auto frame = [](int64_t in, int64_t queue, int64_t publish, int64_t back) {
+    FrameParts f;
+    f.ns = {in, queue, publish, back};
+    f.non_compute_ns = in + queue + publish + back;
+    return f;
+  };
+  // Three slow frames, one slow in each of three parts, and two fast ones.
+  const std::vector<FrameParts> frames = {frame(900, 10, 0, 20), frame(10, 800, 0, 30),
+                                          frame(20, 10, 0, 1000), frame(1, 1, 0, 1),
+                                          frame(2, 2, 0, 2)};
+  const TailAttribution t = AttributeTail(frames, 3);
+  EXPECT_EQ(t.frames, 3);
+  EXPECT_EQ(t.non_compute_min_ns, 840);
+  EXPECT_DOUBLE_EQ(t.mean_ns[kTailTransportIn], 310);
+  EXPECT_DOUBLE_EQ(t.mean_ns[kTailQueueWait], 820.0 / 3);
+  EXPECT_DOUBLE_EQ(t.mean_ns[kTailPublish], 0);
+  EXPECT_DOUBLE_EQ(t.mean_ns[kTailReturnPath], 350);
+  EXPECT_EQ(t.largest[kTailTransportIn], 1);
+  EXPECT_EQ(t.largest[kTailQueueWait], 1);
+  EXPECT_EQ(t.largest[kTailPublish], 0);
+  EXPECT_EQ(t.largest[kTailReturnPath], 1);
+  EXPECT_EQ(AttributeTail(frames, 100).frames, 5);
+  EXPECT_EQ(AttributeTail({}, 3).frames, 0);
+}
+
 }  // namespace
 }  // namespace pn4d::clients
