@@ -380,8 +380,8 @@ Status LoadGenerator::RunStepOver(int m, double rate_hz, double duration_s,
   if (opt_.window_s > 0)
     result->windows = Windows(std::move(e2e_by_send_), start_wall, opt_.window_s);
   // The top 1% of the frames labelled (the heap kept 1% of those sent).
-  result->tail = AttributeTail(slowest_.Take(), static_cast<size_t>(std::max<int64_t>(
-                                                   1, (result->labelled + 99) / 100)));
+  result->tail = AttributeTail(
+      slowest_.Take(), static_cast<size_t>(std::max<int64_t>(1, (result->labelled + 99) / 100)));
   return error;
 }
 

@@ -78,7 +78,7 @@ enum TailPart { kTailTransportIn, kTailQueueWait, kTailPublish, kTailReturnPath,
 const char* TailPartName(int part);
 
 struct TailAttribution {
-  int64_t frames = 0;            // frames in the tail
+  int64_t frames = 0;              // frames in the tail
   int64_t non_compute_min_ns = 0;  // the smallest non_compute among them
   std::array<double, kNumTailParts> mean_ns{};
   std::array<int64_t, kNumTailParts> largest{};  // frames whose largest part it is

@@ -64,8 +64,9 @@ std::string StagesMarkdown(const StepResult& r) {
   }
   const TailAttribution& t = r.tail;
   if (t.frames > 0) {
-    o << "\nThe slowest 1% (" << t.frames << " frames, non_compute >= "
-      << FormatNumber("%.3f", Ms(t.non_compute_min_ns)) << " ms), mean ms and the part each was"
+    o << "\nThe slowest 1% (" << t.frames
+      << " frames, non_compute >= " << FormatNumber("%.3f", Ms(t.non_compute_min_ns))
+      << " ms), mean ms and the part each was"
       << " largest in:";
     for (int p = 0; p < kNumTailParts; ++p) {
       o << (p ? ";" : "") << " " << TailPartName(p) << " "

@@ -196,9 +196,11 @@ TEST(SlowestFrames, KeepsTheSameFramesAsSortingThemAll) {
     }
     std::vector<int64_t> kept, expected;
     for (const FrameParts& f : slowest.Take()) kept.push_back(f.non_compute_ns);
-    std::sort(all.begin(), all.end(),
-              [](const FrameParts& a, const FrameParts& b) { return a.non_compute_ns > b.non_compute_ns; });
-    for (size_t i = 0; i < std::min(keep, all.size()); ++i) expected.push_back(all[i].non_compute_ns);
+    std::sort(all.begin(), all.end(), [](const FrameParts& a, const FrameParts& b) {
+      return a.non_compute_ns > b.non_compute_ns;
+    });
+    for (size_t i = 0; i < std::min(keep, all.size()); ++i)
+      expected.push_back(all[i].non_compute_ns);
     std::sort(kept.begin(), kept.end());
     std::sort(expected.begin(), expected.end());
     EXPECT_EQ(kept, expected) << "keep " << keep;
