@@ -34,7 +34,10 @@
 #   scripts/perf-batching.sh [BUILD_DIR] [OUT_DIR]
 # Environment: RUNS (3), MODES ("1 8"), ARENAS ("1"), STEP_S (5, seconds
 # per loadgen step), STREAMS ("8 16 32 64 128 256"), P99_TARGET_MS (25),
-# CPU_STREAMS (16), PHASES.
+# CPU_STREAMS (16), PHASES, REFINE (2: the capacity ramp's bisection steps
+# between the highest passing and the lowest failing rate; each halves the
+# interval on a log scale, so 2 leave it 5.7% wide and 4 1.4%, and the
+# capacity reported is its lower end).
 set -euo pipefail
 build=${1:-build}
 out=${2:-$build/perf-results/batching-$(date -u +%Y%m%dT%H%M%SZ)}
@@ -46,7 +49,7 @@ if [ -z "${PN4D_IN_NETNS:-}" ]; then
   PN4D_IN_NETNS=1 exec scripts/netns-exec.sh env PN4D_IN_NETNS=1 RUNS="${RUNS:-}" \
     MODES="${MODES:-}" ARENAS="${ARENAS:-}" STEP_S="${STEP_S:-}" STREAMS="${STREAMS:-}" \
     P99_TARGET_MS="${P99_TARGET_MS:-}" CPU_STREAMS="${CPU_STREAMS:-}" PHASES="${PHASES:-}" \
-    QOS="${QOS:-}" BASELINE="${BASELINE:-}" \
+    QOS="${QOS:-}" BASELINE="${BASELINE:-}" REFINE="${REFINE:-}" \
     "$0" "$build" "$out"
 fi
 source scripts/lib/serve-qos.bash
@@ -130,7 +133,7 @@ for run in $(seq 1 "$runs"); do
     if has capacity; then
       log "run $run, max_batch $batch, arena $arena: pn4d-serve, capacity ramp at 64 streams"
       lg --streams 64 --ramp --ramp-start 2 --ramp-factor 1.25 --ramp-max 100 \
-        --p99-target-ms "$target" --failures-to-stop 2 --ramp-refine 2 --duration "$step_s" \
+        --p99-target-ms "$target" --failures-to-stop 2 --ramp-refine "${REFINE:-2}" --duration "$step_s" \
         --stream-prefix "c$run-b$batch-" --json "$dir/capacity.json" > "$dir/capacity.md" \
         2>/dev/null || true
     fi
