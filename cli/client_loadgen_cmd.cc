@@ -30,6 +30,7 @@ struct LoadgenArgs {
   std::vector<int> ramp_streams;  // a ramp over stream count, at --rate
   std::string json_path, plots_dir;
   int wait_ms = 15000;
+  double warmup_s = 0;  // a step before the measured ones, reported apart
   std::string command;
 };
 
@@ -67,6 +68,7 @@ std::string Describe(const LoadgenArgs& a) {
     o << " --rate " << a.opt.rate_hz;
   }
   if (a.opt.window_s > 0) o << " --window-s " << a.opt.window_s;
+  if (a.warmup_s > 0) o << " --warmup-s " << a.warmup_s;
   return o.str();
 }
 
@@ -115,6 +117,19 @@ int Run(LoadgenArgs& a) {
                  static_cast<long long>(accounted), tty ? "   " : "\n");
     std::fflush(stderr);
   };
+  // The warm-up opens every stream's session (a new stream's first frame
+  // builds its state) and is reported on its own line: the steps measure a
+  // fleet that is already connected.
+  clients::StepResult warmup;
+  if (a.warmup_s > 0) {
+    const double hz = a.do_ramp ? a.ramp.start_hz : a.opt.rate_hz;
+    st = gen->RunStep(hz, a.warmup_s, progress, &warmup);
+    if (tty) std::fprintf(stderr, "\n");
+    if (!st.ok()) {
+      std::cerr << "pn4d loadgen: warm-up: " << st.ToString() << "\n";
+      return 1;
+    }
+  }
   clients::RampResult run;
   if (a.do_ramp) {
     st = gen->RunRamp(a.ramp, progress, &run);
@@ -131,6 +146,7 @@ int Run(LoadgenArgs& a) {
   }
   gen.reset();  // stop taking labels before reading the results
 
+  if (a.warmup_s > 0) std::cout << clients::WarmupLine(warmup) << "\n\n";
   std::cout << clients::StepsMarkdown(run.steps) << "\n";
   const size_t detail =
       run.capacity_step >= 0 ? static_cast<size_t>(run.capacity_step) : run.steps.size() - 1;
@@ -181,6 +197,7 @@ int Run(LoadgenArgs& a) {
     info.host = HostName();
     info.ramp = a.do_ramp || !a.ramp_streams.empty();
     info.p99_target_ms = a.ramp.p99_target_ms;
+    if (a.warmup_s > 0) info.warmup = &warmup;
     std::ofstream f(a.json_path);
     f << clients::ReportJson(info, run);
     if (!f) {
@@ -239,6 +256,11 @@ Registration reg([](CLI::App& app) {
   cmd->add_option("--window-s", a->opt.window_s,
                   "Also report end-to-end latency per window of this many seconds of send time "
                   "(JSON \"windows\"; 0: off), to time a recovery")
+      ->check(CLI::Range(0.0, 3600.0))
+      ->capture_default_str();
+  cmd->add_option("--warmup-s", a->warmup_s,
+                  "First send this many seconds at --rate (--ramp-start with --ramp) on every "
+                  "stream, reported apart: the steps then measure streams whose sessions exist")
       ->check(CLI::Range(0.0, 3600.0))
       ->capture_default_str();
   cmd->add_option("--drain-timeout", a->opt.drain_timeout_s,

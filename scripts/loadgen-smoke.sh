@@ -35,6 +35,13 @@ for s in r["steps"]:
     assert s["lost"] == 0, f"lost {s['lost']}"
     assert s["streams_with_labels"] == s["streams"], f"{s['streams_with_labels']}/{s['streams']} streams labelled"
     assert s["sent"] == s["labelled"] + s["dropped_queue_full"] + s["dropped_duplicate"] + s["dropped_shutdown"] + sum(s["refused"].values())
+    # the slowest 1% of the labelled frames, attributed
+    assert s["tail"]["frames"] == max(1, (s["labelled"] + 99) // 100), s["tail"]
+    assert s["tail"]["non_compute_min_ms"] <= s["latency"]["non_compute"]["max_ms"] + 1e-3, s["tail"]
+if "warmup" in r:  # --warmup-s: its frames are accounted apart, none in the steps
+    w = r["warmup"]
+    assert w["lost"] == 0 and w["sent"] > 0 and w["sent"] == w["labelled"] + w["dropped"], w
+    assert w["end_to_end"]["samples"] == w["labelled"], w
 print(f"ok: {r['format']}: sent {sum(s['sent'] for s in r['steps'])}, lost 0, every stream labelled")
 PY
 }
@@ -43,5 +50,5 @@ PY
   --json "$work/native.json"
 check "$work/native.json"
 "$bin/pn4d" loadgen --domain "$domain" --streams 2 --rate 5 --duration 4 --format pointcloud2 \
-  --stream-prefix lg-pc2- --json "$work/pc2.json"
+  --warmup-s 1 --stream-prefix lg-pc2- --json "$work/pc2.json"
 check "$work/pc2.json"

@@ -31,6 +31,18 @@ std::string HistogramJson(const LatencyHistogram& h) {
 
 }  // namespace
 
+std::string WarmupLine(const StepResult& w) {
+  const LatencyHistogram& e = w.stages[kEndToEnd];
+  std::ostringstream o;
+  o << "Warm-up (not in the steps below): " << w.streams << " streams x "
+    << FormatNumber("%.1f", w.rate_hz) << " Hz for " << FormatNumber("%.1f", w.duration_s)
+    << " s, sent " << w.sent << ", labelled " << w.labelled << ", lost " << w.lost << ", dropped "
+    << w.dropped_total() << "; end-to-end p50 " << FormatNumber("%.2f", Ms(e.ValueAtQuantile(0.5)))
+    << " ms, p99 " << FormatNumber("%.2f", Ms(e.ValueAtQuantile(0.99))) << " ms, max "
+    << FormatNumber("%.2f", Ms(e.max())) << " ms";
+  return o.str();
+}
+
 std::string StepsMarkdown(const std::vector<StepResult>& steps) {
   std::ostringstream o;
   o << "| streams | Hz/stream | offered fps | sent fps | labelled fps | sent | labelled | "
@@ -93,6 +105,13 @@ std::string ReportJson(const LoadRunInfo& info, const RampResult& run) {
     << ",\n  \"mean_points\": " << FormatNumber("%.1f", info.mean_points)
     << ",\n  \"step_duration_s\": " << info.duration_s
     << ",\n  \"ramp\": " << (info.ramp ? "true" : "false");
+  if (info.warmup) {
+    const StepResult& w = *info.warmup;
+    o << ",\n  \"warmup\": {\"duration_s\": " << FormatNumber("%.3f", w.duration_s)
+      << ", \"sent\": " << w.sent << ", \"labelled\": " << w.labelled << ", \"lost\": " << w.lost
+      << ", \"dropped\": " << w.dropped_total()
+      << ", \"end_to_end\": " << HistogramJson(w.stages[kEndToEnd]) << "}";
+  }
   if (info.ramp) {
     o << ",\n  \"p99_target_ms\": " << info.p99_target_ms
       << ",\n  \"capacity_fps\": " << FormatNumber("%.2f", run.capacity_hz)

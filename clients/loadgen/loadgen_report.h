@@ -22,7 +22,13 @@ struct LoadRunInfo {
   std::string host;
   double p99_target_ms = 0;  // ramp only
   bool ramp = false;
+  const StepResult* warmup = nullptr;  // --warmup-s: the step before the measured ones
 };
+
+// The warm-up step in one line: what it sent and labelled, its end-to-end
+// p50, p99 and max, and its first labels (every stream's first frame
+// builds a session).
+std::string WarmupLine(const StepResult& warmup);
 
 // One row per step: load, accounting, end-to-end percentiles.
 std::string StepsMarkdown(const std::vector<StepResult>& steps);
