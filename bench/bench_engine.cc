@@ -21,6 +21,7 @@
 
 #include "bench/malloc_counter.h"
 #include "bench/median_table_reporter.h"
+#include "common/process_memory.h"
 #include "engine/extractor.h"
 #include "engine/model.h"
 #include "engine/random_model.h"
@@ -303,6 +304,46 @@ void BM_SessionSnapshot(benchmark::State& state, const std::string& preset) {
   state.counters["state_bytes"] = static_cast<double>(bytes.size());
   state.counters["ms_per_iter"] = 1e3 * seconds / static_cast<double>(state.iterations());
 }
+
+// A new stream's session: NewSession and its first step, against a step of
+// a session that has run (BM_OnlineStep). pn4d-serve's DDS thread builds
+// the session; a worker steps it. Each iteration builds 64 sessions, as a
+// fleet of 64 robots that connect at once does, and frees them outside
+// the timing; after the first iteration the allocator hands back the
+// same memory, as in a service that has run.
+void BM_NewSession(benchmark::State& state, const std::string& preset) {
+  const Model& model = GetModel(preset, proto::DIRECTION_CAUSAL);
+  const int n = model.config().num_points();
+  const bool with_step = state.range(0) == 1;
+  KeepFreedMemory();  // pn4d-serve's allocator settings: freed states stay mapped
+  const PointCloud f = Cloud(n, 0);
+  FrameOutput out;
+  std::vector<OnlineSession> sessions;
+  sessions.reserve(64);
+  double seconds = 0;
+  for (auto _ : state) {
+    const double t0 = Now(1);
+    for (int k = 0; k < 64; ++k) {
+      sessions.push_back(model.NewSession(static_cast<uint64_t>(k)));
+      if (with_step &&
+          !model.Step(&sessions.back(), f.data(), n, StepRequest{}, RunOptions{1}, &out).ok()) {
+        state.SkipWithError("step failed");
+        return;
+      }
+    }
+    seconds += Now(1) - t0;
+    state.PauseTiming();
+    sessions.clear();
+    state.ResumeTiming();
+  }
+  state.counters["ms_per_session"] =
+      1e3 * seconds / (64.0 * static_cast<double>(state.iterations()));
+}
+BENCHMARK_CAPTURE(BM_NewSession, small, std::string("small"))
+    ->Arg(0)
+    ->Arg(1)
+    ->ArgName("first_step")
+    ->Unit(benchmark::kMillisecond);
 
 BENCHMARK_CAPTURE(BM_SessionSnapshot, small, std::string("small"))
     ->Arg(0)

@@ -18,6 +18,7 @@ add_library(pn4d_service STATIC
   latency_recorder.cc
   read_epoch.cc
   session.cc
+  session_prewarm.cc
   session_table.cc
   frame_processor.cc
   pipeline.cc

@@ -51,6 +51,7 @@ void FillServeDefaults(proto::ServeConfig* c) {
   if (p->history_max_bytes() == 0) p->set_history_max_bytes(16 << 20);
   if (p->max_batch() == 0) p->set_max_batch(1);
   if (p->batch_wait_us() == 0) p->set_batch_wait_us(1000);
+  if (p->prewarm_sessions() == 0) p->set_prewarm_sessions(std::min(64, p->max_sessions()));
   proto::BatchConfig* b = c->mutable_batch();
   if (b->workers() == 0) b->set_workers(1);
   if (b->queue_capacity() == 0) b->set_queue_capacity(8);
@@ -114,6 +115,11 @@ Status ValidateServeConfig(const proto::ServeConfig& c) {
       Range("pipeline.history_max_bytes", p.history_max_bytes(), 0, int64_t{1} << 40));
   PN4D_RETURN_IF_ERROR(Range("pipeline.max_batch", p.max_batch(), 1, 256));
   PN4D_RETURN_IF_ERROR(Range("pipeline.batch_wait_us", p.batch_wait_us(), 1, 1'000'000));
+  if (p.prewarm_sessions() > p.max_sessions() || p.prewarm_sessions() < -1) {
+    return Status::InvalidArgument(
+        "pipeline.prewarm_sessions: " + std::to_string(p.prewarm_sessions()) +
+        ", expected -1 (none) to pipeline.max_sessions (" + std::to_string(p.max_sessions()) + ")");
+  }
   const proto::BatchConfig& b = c.batch();
   PN4D_RETURN_IF_ERROR(Range("batch.workers", b.workers(), 1, 64));
   PN4D_RETURN_IF_ERROR(Range("batch.queue_capacity", b.queue_capacity(), 1, 100000));

@@ -32,6 +32,7 @@
 #include "service/metrics_http.h"
 #include "service/pipeline.h"
 #include "service/serve_config.h"
+#include "service/session_prewarm.h"
 #include "wire/security.h"
 
 namespace {
@@ -329,6 +330,13 @@ int Serve(int argc, char** argv, bool* rejoin) {
     }
   }
   const pn4d::Model* batch_model = offline ? offline.get() : model.get();
+  if (const int n = config.pipeline().prewarm_sessions(); n > 0) {
+    // Before any stream can arrive: the first n streams' sessions then
+    // reuse faulted-in memory (service/session_prewarm.h).
+    const svc::PrewarmResult r = svc::PrewarmSessionMemory(*model, n);
+    spdlog::info("pipeline.prewarm_sessions: {} sessions' memory touched ({} pages) in {:.1f} ms",
+                 r.sessions, r.page_faults, r.ms);
+  }
   if (http) http->SetModelLoaded();
 
   // Signals are taken synchronously by the main thread: block them before

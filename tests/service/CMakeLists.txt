@@ -137,3 +137,10 @@ pn4d_add_test(NAME pipeline_alloc_test
   SOURCES pipeline_alloc_test.cc
   LIBS pn4d_service pn4d_service_testing ${CMAKE_DL_LIBS})
 target_include_directories(pipeline_alloc_test PRIVATE ${CMAKE_SOURCE_DIR})
+
+# pipeline.prewarm_sessions: page faults of the first sessions with and
+# without it. Its own binary: the memory must be fresh when it starts.
+pn4d_add_test(NAME session_prewarm_test
+  SOURCES session_prewarm_test.cc
+  LIBS pn4d_service pn4d_service_testing)
+target_include_directories(session_prewarm_test PRIVATE ${CMAKE_SOURCE_DIR})

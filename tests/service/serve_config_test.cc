@@ -143,6 +143,23 @@ TEST(ServeConfig, SampleBoundLimitsHaveDefaultsAndRanges) {
       << st.message();
 }
 
+TEST(ServeConfig, PrewarmSessionsDefaultsToAtMost64AndIsBoundedByMaxSessions) {
+  proto::ServeConfig c;
+  ASSERT_TRUE(ParseFillValidate("model: \"m\"", &c).ok());
+  EXPECT_EQ(c.pipeline().prewarm_sessions(), 64);
+  ASSERT_TRUE(ParseFillValidate("model: \"m\" pipeline { max_sessions: 8 }", &c).ok());
+  EXPECT_EQ(c.pipeline().prewarm_sessions(), 8);
+  ASSERT_TRUE(ParseFillValidate("model: \"m\" pipeline { prewarm_sessions: -1 }", &c).ok());
+  EXPECT_EQ(c.pipeline().prewarm_sessions(), -1);
+  const Status st =
+      ParseFillValidate("model: \"m\" pipeline { max_sessions: 8 prewarm_sessions: 9 }", &c);
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.message().find(
+                "pipeline.prewarm_sessions: 9, expected -1 (none) to pipeline.max_sessions (8)"),
+            std::string::npos)
+      << st.message();
+}
+
 TEST(ServeConfig, InvalidValueNamesTheField) {
   proto::ServeConfig c;
   const Status st = ParseFillValidate("model: \"m\" pipeline { workers: -3 }", &c);
