@@ -20,8 +20,9 @@ packages=(
   prometheus-cpp-dev prometheus curl
   # deployment: the Kubernetes manifests checked against the API schema
   python3-yaml python3-kubernetes
-  # service tests: a second DDS vendor for interop
-  cyclonedds-dev cyclonedds-tools
+  # service tests: a second DDS vendor for interop; iptables for the loss
+  # rules of the reliability tests (in their own network namespace)
+  cyclonedds-dev cyclonedds-tools iptables
   # DDS Security: scripts/pki.sh makes the PKI, wire/ verifies credentials,
   # the security test runs a robot with its clock back
   openssl libssl-dev faketime
