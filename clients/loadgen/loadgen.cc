@@ -209,14 +209,14 @@ void LoadGenerator::OnLabel(const msg::FrameLabels& l) {
       r->stages[kExtract].Record(static_cast<int64_t>(b.extract_ns()));
       r->stages[kTemporal].Record(static_cast<int64_t>(b.temporal_ns()));
       r->stages[kPublish].Record(static_cast<int64_t>(b.publish_ns()));
-      r->stages[kReturnPath].Record(now - service_done);
-      r->stages[kNonCompute].Record(now - l.source_stamp_ns() - static_cast<int64_t>(b.step_ns()));
       FrameParts parts;
       parts.ns[kTailTransportIn] = received - l.source_stamp_ns();
       parts.ns[kTailQueueWait] = static_cast<int64_t>(b.queue_wait_ns());  // decode included
       parts.ns[kTailPublish] = static_cast<int64_t>(b.publish_ns());
       parts.ns[kTailReturnPath] = now - service_done;
       parts.non_compute_ns = now - l.source_stamp_ns() - static_cast<int64_t>(b.step_ns());
+      r->stages[kReturnPath].Record(parts.ns[kTailReturnPath]);
+      r->stages[kNonCompute].Record(parts.non_compute_ns);
       slowest_.Offer(parts);
       last_label_ns_ = now;
       break;
