@@ -86,8 +86,10 @@ Status RelabelBag(const Model& model, const BagBatchOptions& options,
                                          datasets::OfferedQosYaml(datasets::BagQos::kReliable),
                                          &labels_topic));
     }
-    std::unique_ptr<WindowedForward> windows;
-    PN4D_RETURN_IF_ERROR(WindowedForward::Create(&model, options.window, &windows));
+    std::unique_ptr<StampedForward> windows;
+    PN4D_RETURN_IF_ERROR(StampedForward::Create(
+        &model, options.window,
+        options.rate_aware ? StepRateGate::PeriodNs(model.frame_rate_hz()) : 0, &windows));
     std::deque<PendingFrame> pending;
     std::vector<FrameOutput> ready;
     // Labels the frames that became final: collects them and writes them out.
@@ -119,6 +121,7 @@ Status RelabelBag(const Model& model, const BagBatchOptions& options,
         if (f.clip_label >= 0 && f.clip_label < f.clip_probs.size()) {
           l.clip_confidence = f.clip_probs[f.clip_label];
         }
+        l.stepped = f.stepped;
         l.points_in = static_cast<uint32_t>(f.points_in);
         l.points_invalid = static_cast<uint32_t>(f.points_invalid);
         l.served_by = "pn4d batch";
@@ -140,8 +143,8 @@ Status RelabelBag(const Model& model, const BagBatchOptions& options,
       PN4D_RETURN_IF_ERROR(datasets::DeserializePointCloud2(m.data.data(), m.data.size(), &cloud)
                                .WithContext(where));
       PN4D_RETURN_IF_ERROR(datasets::XyzFromPointCloud2(cloud, &xyz).WithContext(where));
-      PN4D_RETURN_IF_ERROR(
-          windows->Push(xyz.data(), static_cast<int>(xyz.rows())).WithContext(where));
+      PN4D_RETURN_IF_ERROR(windows->Push(xyz.data(), static_cast<int>(xyz.rows()), cloud.stamp_ns())
+                               .WithContext(where));
       pending.push_back({m.timestamp_ns, cloud.stamp_ns(), cloud.frame_id});
       return drain();
     }));

@@ -20,7 +20,7 @@
 
 #include "common/status.h"
 #include "engine/model.h"
-#include "engine/windowed_forward.h"
+#include "engine/stamped_forward.h"
 
 namespace pn4d::cli {
 
@@ -29,6 +29,9 @@ struct BagBatchOptions {
   std::string out;                  // bag of labels to create ("" = none)
   std::vector<std::string> topics;  // PointCloud2 topics to label; empty = every one
   WindowOptions window;
+  // Step the model at the rate it records (its frames' header stamps), the
+  // frames between interpolated (engine/stamped_forward.h); false: every frame.
+  bool rate_aware = true;
   int64_t from_ns = INT64_MIN;  // message timestamps, inclusive
   int64_t to_ns = INT64_MAX;
 };

@@ -151,6 +151,11 @@ Registration reg([](CLI::App& app) {
   cmd->add_option("--labels-out", a->bag.out,
                   "--bag: write the labels to this new bag (pn4d_msgs/msg/FrameLabels on "
                   "<topic>/labels)");
+  cmd->add_option_function<std::string>(
+         "--step-rate", [a](const std::string& v) { a->bag.rate_aware = v == "model"; },
+         "--bag: model: step at the model's training rate, read from the clouds' stamps, the "
+         "frames between interpolated (default); every-frame: step every frame")
+      ->check(CLI::IsMember({"model", "every-frame"}));
   cmd->add_option("--threads", a->bag.window.run.threads, "--bag: threads in the model")
       ->check(CLI::Range(1, 256))
       ->capture_default_str();

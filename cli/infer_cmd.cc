@@ -14,6 +14,7 @@
 #include "datasets/hoi4d_h5.h"
 #include "datasets/metrics.h"
 #include "engine/model.h"
+#include "engine/stamped_forward.h"
 #include "engine/step_rate.h"
 
 namespace pn4d::cli {
@@ -149,19 +150,39 @@ int Run(const InferArgs& a) {
         ep_ms.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
       }
     } else {
-      SequenceOutput out;
+      // The whole episode in one pass; stamped at --source-rate-hz, at the
+      // model's rate, as pn4d-serve's batch endpoint runs a stamped range
+      // (engine/stamped_forward.h).
+      WindowOptions wo;
+      wo.window = static_cast<int>(std::max<size_t>(1, ep.frames.size()));
+      wo.overlap = 0;
+      wo.sample_seed = static_cast<uint64_t>(ep.id);
+      wo.run = opt;
+      std::unique_ptr<StampedForward> seq;
+      const int64_t step_period =
+          a.every_frame ? 0 : StepRateGate::PeriodNs(model->frame_rate_hz());
+      s = StampedForward::Create(model.get(), wo, step_period, &seq);
       auto t0 = std::chrono::steady_clock::now();
-      s = model->Forward(ep.frames, StepRequest{}, opt, &out, static_cast<uint64_t>(ep.id));
+      for (size_t t = 0; s.ok() && t < ep.frames.size(); ++t) {
+        const int64_t stamp =
+            a.source_rate_hz > 0
+                ? std::llround(1e9 + static_cast<double>(t) * 1e9 / a.source_rate_hz)
+                : 0;
+        s = seq->Push(ep.frames[t].data(), static_cast<int>(ep.frames[t].rows()), stamp);
+      }
+      if (s.ok()) s = seq->Finish();
       auto t1 = std::chrono::steady_clock::now();
       if (!s.ok()) {
         std::cerr << "pn4d infer: episode " << e << ": " << s.ToString() << "\n";
         return 1;
       }
-      for (const auto& f : out.frames) {
+      std::vector<FrameOutput> frames;
+      seq->TakeReady(&frames);
+      for (const auto& f : frames) {
         labels.push_back(f.action_label);
         if (a.json_probs) probs.push_back(f.action_probs);
       }
-      clip_label = out.clip_label;
+      clip_label = seq->clip_label();
       const double ms = std::chrono::duration<double, std::milli>(t1 - t0).count();
       clip_ms.push_back(ms);
       ep_ms.assign(labels.size(), ms / std::max<size_t>(1, labels.size()));
@@ -277,10 +298,10 @@ Registration reg([](CLI::App& app) {
                 "With --json: every frame's action probabilities (\"probs\")");
   cmd->add_flag("--quiet", args->quiet, "Only the summary");
   cmd->add_option("--source-rate-hz", args->source_rate_hz,
-                  "Online: the frames come from a sensor at this rate (their stamps); a model "
-                  "that records its training rate steps at that rate, as pn4d-serve's "
-                  "rate-aware sessions do, and the frames between keep the last labels "
-                  "(0: unstamped, every frame steps)")
+                  "The frames come from a sensor at this rate (their stamps); a model that "
+                  "records its training rate steps at that rate, as pn4d-serve does. Online, "
+                  "the frames between keep the last labels; offline, they are interpolated "
+                  "between the steps around them (0: unstamped, every frame steps)")
       ->check(CLI::Range(0.0, 1000.0));
   cmd->add_option_function<std::string>(
          "--step-rate", [args](const std::string& v) { args->every_frame = v == "every-frame"; },

@@ -17,7 +17,8 @@ add_library(pn4d_engine STATIC
   session_state.cc
   step_rate.cc
   model.cc
-  windowed_forward.cc)
+  windowed_forward.cc
+  stamped_forward.cc)
 target_include_directories(pn4d_engine PUBLIC ${CMAKE_SOURCE_DIR})
 # EIGEN_STACK_ALLOCATION_LIMIT is set on pn4d_common (common/CMakeLists.txt).
 target_compile_definitions(pn4d_engine PUBLIC EIGEN_DONT_PARALLELIZE)

@@ -44,10 +44,13 @@ struct RunOptions {
 // What the model produced for one frame.
 struct FrameOutput {
   int64_t frame_index = 0;  // position of the frame in its stream (0-based)
-  Vec feature;              // temporal feature after the final norm (d_model)
-  Vec action_probs;         // softmax over action_seg classes (empty if no head)
-  int action_label = -1;    // argmax of action_probs
-  Vec clip_probs;           // action_rec over frames 0..t (empty if no head)
+  // False for a frame labelled between two steps at the model's rate
+  // (engine/stamped_forward.h); the model itself always steps.
+  bool stepped = true;
+  Vec feature;            // temporal feature after the final norm (d_model)
+  Vec action_probs;       // softmax over action_seg classes (empty if no head)
+  int action_label = -1;  // argmax of action_probs
+  Vec clip_probs;         // action_rec over frames 0..t (empty if no head)
   int clip_label = -1;
   std::vector<int> point_labels;  // per sampled point (empty unless requested and present)
   PointCloud sampled_points;      // the N points the labels refer to (only with point_labels)

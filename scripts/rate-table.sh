@@ -3,8 +3,10 @@
 # first 20 held-out Synth4D episodes (seed 2026, [504, 524), 1024 points) at
 # every episode length T, the same scripts played faster or slower, and on
 # two sensors at other frame rates over the same durations (30 Hz: T 256 at
-# --fps 30; 7.5 Hz: T 64 at --fps 7.5), which an online model steps as a
-# rate-aware pn4d-serve session would (pn4d infer --source-rate-hz).
+# --fps 30; 7.5 Hz: T 64 at --fps 7.5), which a model that records its
+# rate steps at that rate, as pn4d-serve would (pn4d infer
+# --source-rate-hz): online as a rate-aware session, offline as the batch
+# endpoint (engine/stamped_forward.h).
 #
 #   scripts/rate-table.sh BUILD_DIR MODEL.pn4d [MODEL.pn4d ...]
 #
@@ -56,7 +58,7 @@ for model in "$@"; do
   for c in "${columns[@]}"; do
     read -r name frames fps <<<"$c"
     rate_args=()
-    [ "$mode" = online ] && [ "$fps" != 15 ] && rate_args=(--source-rate-hz "$fps")
+    [ "$fps" != 15 ] && rate_args=(--source-rate-hz "$fps")
     echo "rate-table: $model $mode $name" >&2
     "$pn4d" infer --model "$model" --mode "$mode" --data "$data/$name.h5" --json \
       --precision "${PRECISION:-fp32}" "${rate_args[@]}" | python3 -c '

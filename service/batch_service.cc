@@ -6,15 +6,31 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdio>
 #include <deque>
 #include <memory>
+#include <string>
 
 #include "common/clock.h"
 #include "datasets/rosbag2_sqlite.h"
-#include "engine/windowed_forward.h"
+#include "engine/stamped_forward.h"
 #include "service/store_range.h"
 
 namespace pn4d::service {
+namespace {
+
+// What a reply says when the model stepped fewer frames than it labelled.
+std::string SteppedNote(const StampedForward& seq) {
+  if (seq.frames_stepped() == seq.frames_pushed()) return "";
+  char hz[32];
+  std::snprintf(hz, sizeof(hz), "%g", 1e9 / static_cast<double>(seq.step_period_ns()));
+  return "the model stepped " + std::to_string(seq.frames_stepped()) + " of " +
+         std::to_string(seq.frames_pushed()) + " frames, at the " + hz +
+         " Hz it was trained at; the others are interpolated between the steps around them "
+         "(batch.step_rate)";
+}
+
+}  // namespace
 
 BatchService::BatchService(const Model* model, const BatchOptions& opt, Pipeline* history,
                            BatchReplySink* sink, RateLimitedLog* log)
@@ -210,31 +226,47 @@ void BatchService::Run(const msg::BatchRequest& req,
   if (!valid.ok()) return fail(msg::BATCH_INVALID_REQUEST, valid.message());
   if (req.source() == msg::BATCH_SOURCE_STORE) return RunFromStore(req, &out);
 
-  std::vector<PointCloud> clouds;
-  std::vector<uint64_t> seqs;
+  // Inline frames carry no stamps (0): every one steps. History frames
+  // step at the model's rate, as their stream did.
+  struct Ref {
+    const float* xyz;
+    int points;
+    uint64_t seq;
+    int64_t stamp_ns;
+  };
+  std::vector<Ref> refs;
+  HistorySlice slice;
   if (!req.frames().empty()) {
     for (const auto& f : req.frames()) {
-      const Eigen::Index n = static_cast<Eigen::Index>(f.xyz().size() / 3);
-      clouds.emplace_back(Eigen::Map<const PointCloud>(f.xyz().data(), n, 3));
-      seqs.push_back(f.seq());
+      refs.push_back({f.xyz().data(), static_cast<int>(f.xyz().size() / 3), f.seq(), 0});
     }
   } else {
     if (history_ == nullptr) return fail(msg::BATCH_NOT_FOUND, "the service retains no history");
-    HistorySlice slice = history_->FetchHistory(req.stream_id(), req.first_seq(), req.last_seq(),
-                                                options_.history_timeout_ns);
+    slice = history_->FetchHistory(req.stream_id(), req.first_seq(), req.last_seq(),
+                                   options_.history_timeout_ns);
     if (!slice.status.ok()) return fail(msg::BATCH_NOT_FOUND, slice.status.message());
     for (const SharedFrame& f : slice.frames) {
-      clouds.emplace_back(Eigen::Map<const PointCloud>(f->xyz.data(), f->points(), 3));
-      seqs.push_back(f->seq);
+      refs.push_back({f->xyz.data(), f->points(), f->seq, f->source_stamp_ns});
     }
   }
-  SequenceOutput result;
-  const Status st = model_->Forward(clouds, StepRequest{req.want_point_labels()}, RunOptions{1},
-                                    &result, /*sample_seed=*/0);
+  // One pass over the whole request.
+  WindowOptions wo;
+  wo.window = static_cast<int>(std::max<size_t>(1, refs.size()));
+  wo.overlap = 0;
+  wo.request = StepRequest{req.want_point_labels()};
+  wo.run = RunOptions{1};
+  std::unique_ptr<StampedForward> seq;
+  Status st = StampedForward::Create(model_, wo, options_.step_period_ns, &seq);
+  for (size_t t = 0; st.ok() && t < refs.size(); ++t) {
+    st = seq->Push(refs[t].xyz, refs[t].points, refs[t].stamp_ns);
+  }
+  if (st.ok()) st = seq->Finish();
   if (!st.ok()) return fail(msg::BATCH_MODEL_ERROR, st.ToString());
-  out.SetTotal(result.frames.size());
-  for (size_t t = 0; t < result.frames.size(); ++t) out.Add(seqs[t], result.frames[t]);
-  out.Finish(result.clip_label, result.clip_probs, SteadyNs() - start, "");
+  std::vector<FrameOutput> frames;
+  seq->TakeReady(&frames);
+  out.SetTotal(frames.size());
+  for (size_t t = 0; t < frames.size(); ++t) out.Add(refs[t].seq, frames[t]);
+  out.Finish(seq->clip_label(), seq->clip_probs(), SteadyNs() - start, SteppedNote(*seq));
 }
 
 void BatchService::RunFromStore(const msg::BatchRequest& req, Chunker* out) const {
@@ -271,8 +303,8 @@ void BatchService::RunFromStore(const msg::BatchRequest& req, Chunker* out) cons
   wo.overlap = options_.overlap;
   wo.request = StepRequest{req.want_point_labels()};
   wo.run = RunOptions{1};
-  std::unique_ptr<WindowedForward> windows;
-  st = WindowedForward::Create(model_, wo, &windows);
+  std::unique_ptr<StampedForward> windows;
+  st = StampedForward::Create(model_, wo, options_.step_period_ns, &windows);
   if (!st.ok()) return fail(msg::BATCH_MODEL_ERROR, st.ToString());
   // The seqs of the frames pushed and not yet labelled, in order.
   std::deque<uint64_t> pending;
@@ -289,7 +321,7 @@ void BatchService::RunFromStore(const msg::BatchRequest& req, Chunker* out) cons
   st = ReadStoreClouds(
       *store, req.stream_id(), frames,
       [&](size_t k, const float* xyz, int points) {
-        PN4D_RETURN_IF_ERROR(windows->Push(xyz, points));
+        PN4D_RETURN_IF_ERROR(windows->Push(xyz, points, frames[k].stamp_ns));
         pending.push_back(frames[k].seq);
         drain();
         return Status::Ok();
@@ -298,11 +330,13 @@ void BatchService::RunFromStore(const msg::BatchRequest& req, Chunker* out) cons
   if (st.ok()) st = windows->Finish();
   if (!st.ok()) return fail(msg::BATCH_MODEL_ERROR, st.ToString());
   drain();
-  out->Finish(windows->clip_label(), windows->clip_probs(), SteadyNs() - start,
-              missing == 0 ? std::string()
-                           : std::to_string(missing) +
-                                 " frames of the range were deleted by retention while it was "
-                                 "read: not labelled");
+  std::string detail = SteppedNote(*windows);
+  if (missing > 0) {
+    if (!detail.empty()) detail += "; ";
+    detail += std::to_string(missing) +
+              " frames of the range were deleted by retention while it was read: not labelled";
+  }
+  out->Finish(windows->clip_label(), windows->clip_probs(), SteadyNs() - start, detail);
 }
 
 }  // namespace pn4d::service

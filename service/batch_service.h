@@ -4,7 +4,9 @@
 // frames go through the offline model (bidirectional when the model is):
 // inline and history frames in one whole-sequence forward, store ranges in
 // overlapping windows (engine/windowed_forward.h) as they are read, so
-// memory is bounded by the window. The answer is a sequence of replies of
+// memory is bounded by the window. Stamped frames (history and store) step
+// the model at the rate it was trained at, as live streams do; the frames
+// between are interpolated (engine/stamped_forward.h). The answer is a sequence of replies of
 // at most chunk_frames labels each, chunk 0, 1, ..., the last flagged
 // final_chunk and carrying the clip label; each says how many frames are
 // done out of how many, which is the progress report.
@@ -51,6 +53,11 @@ struct BatchOptions {
   std::string store_dir;
   int window = 512;   // store requests: frames in one offline pass ...
   int overlap = 128;  // ... and shared by consecutive windows
+  // History and store frames, which carry source stamps, step the model at
+  // this period (StepRateGate::PeriodNs of the model's rate; 0: every
+  // frame), the frames between interpolated (engine/stamped_forward.h).
+  // Inline frames have no stamps and all step.
+  int64_t step_period_ns = 0;
   // In a fleet, whether this replica answers a request about `key` (the
   // stream id of a history or store request, the request id of an inline
   // one): the rendezvous owner does, the others stay silent. Empty: always.

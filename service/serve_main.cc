@@ -26,6 +26,7 @@
 #include "common/data_path.h"
 #include "common/process_memory.h"
 #include "engine/model.h"
+#include "engine/step_rate.h"
 #include "service/batch_service.h"
 #include "service/dds_service.h"
 #include "service/fleet_controller.h"
@@ -447,6 +448,15 @@ int Serve(int argc, char** argv, bool* rejoin) {
   bo.chunk_frames = config.batch().chunk_frames();
   bo.window = config.batch().window();
   bo.overlap = config.batch().overlap();
+  if (batch_model != nullptr && batch_model->frame_rate_hz() > 0 &&
+      config.batch().step_rate() == pn4d::proto::STEP_RATE_MODEL) {
+    bo.step_period_ns = pn4d::StepRateGate::PeriodNs(batch_model->frame_rate_hz());
+    spdlog::info(
+        "batch: history and store ranges step the offline model at the {} Hz it was trained "
+        "at, the frames between interpolated; batch.step_rate: STEP_RATE_EVERY_FRAME turns "
+        "this off",
+        batch_model->frame_rate_hz());
+  }
   if (store) bo.store_dir = store->dir();
   if (fleet_config.enabled()) {
     // One replica answers each request: the stream's owner, or for inline

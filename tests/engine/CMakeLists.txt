@@ -4,7 +4,7 @@ pn4d_add_test(NAME engine_tests
           label_margin_test.cc
           step_batch_test.cc bf16_test.cc
           step_rate_test.cc
-          windowed_forward_test.cc
+          windowed_forward_test.cc stamped_forward_test.cc
   LIBS pn4d_engine)
 target_include_directories(engine_tests PRIVATE ${CMAKE_SOURCE_DIR})
 

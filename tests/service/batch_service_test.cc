@@ -13,6 +13,7 @@
 
 #include "datasets/ros_cdr.h"
 #include "datasets/rosbag2_sqlite.h"
+#include "engine/step_rate.h"
 #include "engine/windowed_forward.h"
 #include "service/recording_store.h"
 #include "tests/service/test_model.h"
@@ -133,6 +134,78 @@ TEST_F(BatchServiceTest, HistoryRangeEqualsTheOfflineForwardOnThoseFrames) {
   req.last_seq(20);
   batch.Handle(req, &reply);
   EXPECT_EQ(reply.status(), msg::BATCH_NOT_FOUND);
+}
+
+// A 30 Hz stream's history, for a model trained at 15 Hz: every other
+// frame steps the offline model, the ones between are the mean of the two
+// steps around them; inline frames (no stamps) all step.
+TEST_F(BatchServiceTest, StampedHistoryStepsAtTheModelRateInlineFramesAllStep) {
+  NullLabels labels;
+  PipelineOptions po;
+  po.workers = 1;
+  po.ring_capacity = 16;
+  Pipeline pipeline(*online_, po, &labels, &log_);
+  pipeline.Start();
+  std::vector<std::vector<float>> sent;
+  for (uint32_t s = 0; s < 10; ++s) {
+    auto f = std::make_unique<Frame>();
+    f->stream_id = "robot";
+    f->seq = s;
+    f->source_stamp_ns = 1'000'000'000 + static_cast<int64_t>(s) * 33'333'333;
+    f->xyz = RandomPoints(70 + s, 300);
+    sent.push_back(f->xyz);
+    pipeline.Submit(std::move(f));
+  }
+  for (int i = 0; i < 500 && labels.labels.load() < 10; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  BatchOptions o;
+  o.step_period_ns = StepRateGate::PeriodNs(15);
+  BatchService batch(offline_, o, &pipeline, nullptr, &log_);
+  msg::BatchRequest req;
+  req.request_id("h");
+  req.stream_id("robot");
+  req.first_seq(3);
+  req.last_seq(8);
+  msg::BatchReply reply;
+  batch.Handle(req, &reply);
+  ASSERT_EQ(reply.status(), msg::BATCH_OK) << reply.status_detail();
+  ASSERT_EQ(reply.frames().size(), 6u);
+  EXPECT_NE(reply.status_detail().find("stepped 3 of 6 frames, at the 15 Hz"), std::string::npos)
+      << reply.status_detail();
+  const SequenceOutput steps = Direct({sent[3], sent[5], sent[7]});
+  for (size_t k = 0; k < 3; ++k) {
+    const auto& stepped = reply.frames()[2 * k];
+    EXPECT_EQ(stepped.seq(), 3 + 2 * k);
+    EXPECT_EQ(stepped.action_label(), steps.frames[k].action_label);
+    const auto& between = reply.frames()[2 * k + 1];
+    // The last frame follows the last step: its vector.
+    const Vec want =
+        k + 1 < 3
+            ? Vec(0.5f * steps.frames[k].action_probs + 0.5f * steps.frames[k + 1].action_probs)
+            : steps.frames[k].action_probs;
+    ASSERT_EQ(between.action_probs().size(), static_cast<size_t>(want.size()));
+    for (int c = 0; c < want.size(); ++c) {
+      EXPECT_NEAR(between.action_probs()[c], want[c], 1e-5f) << k;
+    }
+  }
+  EXPECT_EQ(reply.clip_label(), steps.clip_label);
+
+  // The same range with every frame stepping, and inline frames.
+  BatchService every(offline_, BatchOptions(), &pipeline, nullptr, &log_);
+  every.Handle(req, &reply);
+  ExpectEqual(Direct({sent.begin() + 3, sent.begin() + 9}), reply);
+  EXPECT_EQ(reply.status_detail(), "");
+  msg::BatchRequest inline_req;
+  inline_req.request_id("i");
+  for (uint32_t t = 3; t < 9; ++t) {
+    msg::BatchFrame f;
+    f.seq(t);
+    f.xyz(sent[t]);
+    inline_req.frames().push_back(f);
+  }
+  batch.Handle(inline_req, &reply);
+  ExpectEqual(Direct({sent.begin() + 3, sent.begin() + 9}), reply);
 }
 
 TEST_F(BatchServiceTest, MalformedRequestsGetAStatus) {
