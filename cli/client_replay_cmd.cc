@@ -15,7 +15,7 @@ struct ReplayArgs {
   clients::ReplayOptions opt;
   std::string format = "native";
   uint64_t seed = 0;
-  int frames = 64;
+  int frames = 128;  // the episode length the shipped models were trained at
   int points = 1024;
 };
 
@@ -36,7 +36,11 @@ Registration reg([](CLI::App& app) {
   cmd->add_option("--first-episode", a->opt.first_episode, "Synth4D index of the first episode")
       ->capture_default_str();
   cmd->add_option("--seed", a->seed, "Synth4D seed")->capture_default_str();
-  cmd->add_option("--frames", a->frames, "Frames per episode")->capture_default_str();
+  cmd->add_option("--frames", a->frames,
+                  "Frames per episode: the same scripts played in this many frames (the "
+                  "shipped models were trained at 128; 64 plays them twice as fast)")
+      ->check(CLI::Range(1, 1 << 20))
+      ->capture_default_str();
   cmd->add_option("--points", a->points, "Points per frame")->capture_default_str();
   cmd->add_option("--format", a->format, "native or pointcloud2")
       ->check(CLI::IsMember({"native", "pointcloud2"}))
