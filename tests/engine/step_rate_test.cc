@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <limits>
 #include <random>
 #include <vector>
 
@@ -86,6 +87,23 @@ TEST(StepRateGate, FirstFramesResetsPausesAndStampsGoingBack) {
   // No stamp: every such frame steps.
   EXPECT_TRUE(admit(0));
   EXPECT_TRUE(admit(0));
+}
+
+// Stamps come off the network: one near the largest int64 must not wrap
+// the next step time (which would step every frame, or none, and is
+// undefined behaviour besides).
+TEST(StepRateGate, StampsNearTheLargestValueDoNotWrap) {
+  StepRateGate gate;
+  const int64_t period = StepRateGate::PeriodNs(10);
+  const int64_t top = std::numeric_limits<int64_t>::max();
+  EXPECT_TRUE(gate.Admit(top - period / 2, period));
+  // A quarter period later: not due (a wrapped step time would make it so).
+  EXPECT_FALSE(gate.Admit(top - period / 4, period));
+  // The step time is held at the top: within an eighth of it, due.
+  EXPECT_TRUE(gate.Admit(top - 1, period));
+  // Then a sane stamp (a restarted clock) steps and the phase restarts.
+  EXPECT_TRUE(gate.Admit(kSecond, period));
+  EXPECT_FALSE(gate.Admit(kSecond + period / 2, period));
 }
 
 }  // namespace
