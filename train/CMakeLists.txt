@@ -20,6 +20,7 @@ add_library(pn4d_train STATIC
   smoothing.cc
   clip_head.cc
   weight_average.cc
+  model_soup.cc
   evaluate.cc
   pretrain.cc
   schedule.cc

@@ -18,6 +18,7 @@
 #include "train/clip_head.h"
 #include "train/dataset.h"
 #include "train/evaluate.h"
+#include "train/model_soup.h"
 #include "train/runtime.h"
 #include "train/trainer.h"
 
@@ -169,6 +170,25 @@ int main(int argc, char** argv) {
                    "this much more probable than the label it replaces (0 = every frame's arg "
                    "max; docs/design/engine.md)");
 
+  std::vector<std::string> soup_models, soup_take;
+  std::vector<double> soup_weights;
+  std::string soup_out;
+  auto* soup = app.add_subcommand(
+      "average",
+      "Write a model soup: the weighted average of the tensors of model files of one network "
+      "fine-tuned from a common start (config, classes and metadata of the last)");
+  soup->add_option("--model", soup_models, "Model files (at least 2)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  soup->add_option("--weights", soup_weights,
+                   "One weight per model file, each > 0, summing to 1 (default: equal)")
+      ->delimiter(',');
+  soup->add_option("--take-from-last", soup_take,
+                   "Tensor name prefixes the last file gives unaveraged (e.g. "
+                   "heads.action_rec. for a clip head to refit)")
+      ->delimiter(',');
+  soup->add_option("--out", soup_out, "Model file to write")->required();
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -191,6 +211,28 @@ int main(int argc, char** argv) {
     pn4d::Status s =
         pn4d::train::FitClipHeadCommand(fit_model, fit_config, fit_out, threads, fit_pool, command);
     return s.ok() ? 0 : Fail(s);
+  }
+  if (*soup) {
+    std::vector<pn4d::proto::ModelFile> files(soup_models.size());
+    for (size_t i = 0; i < files.size(); ++i) {
+      pn4d::Status s = pn4d::ReadModelFile(soup_models[i], &files[i]);
+      if (!s.ok()) return Fail(s);
+    }
+    if (soup_weights.empty()) soup_weights.assign(files.size(), 1.0 / files.size());
+    pn4d::proto::ModelFile out;
+    pn4d::Status s = pn4d::train::AverageModelFiles(files, soup_weights, soup_take, &out);
+    if (s.ok()) {
+      auto* m = out.mutable_metadata();
+      m->clear_metrics();  // the last file's figures are not the soup's
+      m->set_command(command);
+      m->set_notes(m->notes() + "; model soup (metrics cleared): " + command);
+      std::unique_ptr<pn4d::Model> check;
+      s = pn4d::Model::FromModelFile(out, &check);
+    }
+    if (s.ok()) s = pn4d::WriteModelFile(soup_out, out);
+    if (!s.ok()) return Fail(s);
+    std::printf("wrote %s\n", soup_out.c_str());
+    return 0;
   }
   if (*meta) {
     pn4d::proto::ModelFile file;

@@ -1,7 +1,7 @@
 pn4d_add_test(NAME train_tests
   SOURCES parity_test.cc network_test.cc pretrain_test.cc schedule_test.cc train_config_test.cc
           class_weights_test.cc batch_test.cc weight_average_test.cc smoothing_test.cc
-          dataset_test.cc clip_head_test.cc
+          dataset_test.cc clip_head_test.cc model_soup_test.cc
           test_util.cc
   LIBS pn4d_train)
 target_include_directories(train_tests PRIVATE ${CMAKE_SOURCE_DIR})
