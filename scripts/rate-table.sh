@@ -11,7 +11,9 @@
 #   scripts/rate-table.sh BUILD_DIR MODEL.pn4d [MODEL.pn4d ...]
 #
 # EPISODES=80 scores the whole held-out split ([504, 584)) instead of its
-# first 20 (cached apart, in $PN4D_RATE_DATA/episodes80).
+# first 20 (cached apart, in $PN4D_RATE_DATA/episodes80). SPLIT=val scores
+# the 24 validation episodes ([480, 504), in $PN4D_RATE_DATA/val) instead,
+# the split choices (a label margin, a model soup's mix) are made on.
 # PRECISION=bf16 loads the models in bf16 (docs/design/precision.md;
 # default fp32).
 # Online (causal) models run --mode online, offline ones --mode offline.
@@ -36,6 +38,12 @@ if [ "$episodes" -lt 1 ] || [ "$episodes" -gt 80 ]; then
   exit 2
 fi
 [ "$episodes" != 20 ] && data="$data/episodes$episodes"
+first=504
+case "${SPLIT:-test}" in
+  test) ;;
+  val) first=480; episodes=24; data="${PN4D_RATE_DATA:-/tmp/pn4d-rate-data}/val" ;;
+  *) echo "rate-table: SPLIT='$SPLIT'; expected test or val" >&2; exit 2 ;;
+esac
 mkdir -p "$data"
 
 # column name, frames, fps
@@ -44,7 +52,7 @@ for c in "${columns[@]}"; do
   read -r name frames fps <<<"$c"
   f="$data/$name.h5"
   if [ ! -f "$f" ]; then
-    "$pn4d" synth --seed 2026 --first-episode 504 --episodes "$episodes" --frames "$frames" --fps "$fps" \
+    "$pn4d" synth --seed 2026 --first-episode "$first" --episodes "$episodes" --frames "$frames" --fps "$fps" \
       --points 1024 --out "$f" --quiet >&2
   fi
 done
