@@ -19,7 +19,7 @@ if ! [[ "$seconds" =~ ^[0-9]+$ ]] || [ "$seconds" -lt 1 ]; then
   exit 2
 fi
 all=(fuzz_pointcloud2 fuzz_point_frame fuzz_batch_request fuzz_model_file fuzz_model_config
-  fuzz_serve_config fuzz_train_config fuzz_hoi4d_h5 fuzz_recording)
+  fuzz_serve_config fuzz_train_config fuzz_hoi4d_h5 fuzz_recording fuzz_stamps)
 harnesses=("$@")
 if [ ${#harnesses[@]} -eq 0 ]; then harnesses=("${all[@]}"); fi
 for h in "${harnesses[@]}"; do

@@ -26,5 +26,5 @@ if [ "${PN4D_CONTAINER_TEST:-0}" = 1 ]; then "$root/scripts/container-test.sh"; 
 if [ -n "${PN4D_CI_FUZZ_SECONDS:-}" ]; then
   "$root/scripts/fuzz.sh" "$PN4D_CI_FUZZ_SECONDS" fuzz_pointcloud2 fuzz_point_frame \
     fuzz_batch_request fuzz_model_file fuzz_model_config fuzz_serve_config fuzz_train_config \
-    fuzz_recording
+    fuzz_recording fuzz_stamps
 fi

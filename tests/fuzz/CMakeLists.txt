@@ -27,6 +27,7 @@ pn4d_add_fuzzer(fuzz_pointcloud2 SOURCES fuzz_pointcloud2.cc LIBS pn4d_fuzz_serv
 pn4d_add_fuzzer(fuzz_point_frame SOURCES fuzz_point_frame.cc LIBS pn4d_fuzz_service)
 pn4d_add_fuzzer(fuzz_batch_request SOURCES fuzz_batch_request.cc LIBS pn4d_fuzz_service)
 pn4d_add_fuzzer(fuzz_model_file SOURCES fuzz_model_file.cc LIBS pn4d_engine)
+pn4d_add_fuzzer(fuzz_stamps SOURCES fuzz_stamps.cc LIBS pn4d_engine)
 pn4d_add_fuzzer(fuzz_model_config SOURCES fuzz_text_configs.cc LIBS pn4d_engine
                 DEFINES PN4D_FUZZ_CONFIG=1)
 pn4d_add_fuzzer(fuzz_serve_config SOURCES fuzz_text_configs.cc LIBS pn4d_fuzz_service

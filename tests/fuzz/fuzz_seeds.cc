@@ -8,6 +8,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -256,6 +257,24 @@ void DatasetSeeds(const fs::path& out) {
   Must(w->Close());
 }
 
+// A 30 Hz stream for a 15 Hz model, then a clock that restarts and a stamp
+// near the largest int64 (tests/fuzz/fuzz_stamps.cc's layout).
+void StampSeeds(const fs::path& out) {
+  fs::create_directories(out / "fuzz_stamps");
+  std::string bytes = {static_cast<char>(15), static_cast<char>(8 + 16 * 2)};
+  auto frame = [&](int64_t stamp, uint8_t points) {
+    char b[8];
+    std::memcpy(b, &stamp, 8);
+    bytes.append(b, 8);
+    bytes.push_back(static_cast<char>(points));
+  };
+  for (int k = 0; k < 12; ++k) frame(1'000'000'000 + k * 33'333'333LL, 5);
+  frame(2'000, 6);
+  frame(std::numeric_limits<int64_t>::max() - 10, 7);
+  frame(std::numeric_limits<int64_t>::max(), 7);
+  WriteBytes(out / "fuzz_stamps" / "rate_30hz", bytes.data(), bytes.size());
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -267,5 +286,6 @@ int main(int argc, char** argv) {
   DdsSeeds(out);
   ModelSeeds(out);
   DatasetSeeds(out);
+  StampSeeds(out);
   return 0;
 }
