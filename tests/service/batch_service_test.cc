@@ -75,6 +75,25 @@ class BatchServiceTest : public ::testing::Test {
     }
     EXPECT_EQ(got.clip_label(), want.clip_label);
   }
+  // Ten frames of stream "robot", seq 0..9, into `pipeline`'s history,
+  // stamped every `stamp_step_ns` (0: unstamped); returns their points.
+  static std::vector<std::vector<float>> FillHistory(Pipeline* pipeline, NullLabels* labels,
+                                                     uint32_t seed, int64_t stamp_step_ns) {
+    std::vector<std::vector<float>> sent;
+    for (uint32_t s = 0; s < 10; ++s) {
+      auto f = std::make_unique<Frame>();
+      f->stream_id = "robot";
+      f->seq = s;
+      if (stamp_step_ns > 0) f->source_stamp_ns = 1'000'000'000 + s * stamp_step_ns;
+      f->xyz = RandomPoints(seed + s, 300);
+      sent.push_back(f->xyz);
+      pipeline->Submit(std::move(f));
+    }
+    for (int i = 0; i < 500 && labels->labels.load() < 10; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return sent;
+  }
   static Model* online_;
   static Model* offline_;
   RateLimitedLog log_{1'000'000'000};
@@ -108,18 +127,7 @@ TEST_F(BatchServiceTest, HistoryRangeEqualsTheOfflineForwardOnThoseFrames) {
   po.ring_capacity = 16;  // all ten frames fit: none dropped
   Pipeline pipeline(*online_, po, &labels, &log_);
   pipeline.Start();
-  std::vector<std::vector<float>> sent;
-  for (uint32_t s = 0; s < 10; ++s) {
-    auto f = std::make_unique<Frame>();
-    f->stream_id = "robot";
-    f->seq = s;
-    f->xyz = RandomPoints(50 + s, 300);
-    sent.push_back(f->xyz);
-    pipeline.Submit(std::move(f));
-  }
-  for (int i = 0; i < 500 && labels.labels.load() < 10; ++i) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
+  const std::vector<std::vector<float>> sent = FillHistory(&pipeline, &labels, 50, 0);
   BatchService batch(offline_, BatchOptions(), &pipeline, nullptr, &log_);
   msg::BatchRequest req;
   req.request_id("h");
@@ -146,19 +154,8 @@ TEST_F(BatchServiceTest, StampedHistoryStepsAtTheModelRateInlineFramesAllStep) {
   po.ring_capacity = 16;
   Pipeline pipeline(*online_, po, &labels, &log_);
   pipeline.Start();
-  std::vector<std::vector<float>> sent;
-  for (uint32_t s = 0; s < 10; ++s) {
-    auto f = std::make_unique<Frame>();
-    f->stream_id = "robot";
-    f->seq = s;
-    f->source_stamp_ns = 1'000'000'000 + static_cast<int64_t>(s) * 33'333'333;
-    f->xyz = RandomPoints(70 + s, 300);
-    sent.push_back(f->xyz);
-    pipeline.Submit(std::move(f));
-  }
-  for (int i = 0; i < 500 && labels.labels.load() < 10; ++i) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
+  // 30 Hz.
+  const std::vector<std::vector<float>> sent = FillHistory(&pipeline, &labels, 70, 33'333'333);
   BatchOptions o;
   o.step_period_ns = StepRateGate::PeriodNs(15);
   BatchService batch(offline_, o, &pipeline, nullptr, &log_);
