@@ -25,6 +25,7 @@
 #include "datasets/ros_cdr.h"
 #include "datasets/rosbag2_sqlite.h"
 #include "datasets/synth4d.h"
+#include "engine/model_file.h"
 #include "engine/windowed_forward.h"
 #include "service/session.h"
 #include "tests/service/label_collector.h"
@@ -72,12 +73,13 @@ class ServeE2E : public ::testing::Test {
   // Starts a daemon with `config_text` (the model and DDS lines are added)
   // and a client subscribed to its labels and telemetry.
   void StartDaemon(Daemon* d, const std::string& config_text, bool ros_naming = false,
-                   int domain_offset = 0) {
+                   int domain_offset = 0, const std::string& offline_path = "") {
     d->domain = testing::TestDomain() + domain_offset;
     const std::string dir = ::testing::TempDir();
     const std::string cfg = dir + "/serve_" + std::to_string(d->domain) + ".textproto";
     std::ofstream(cfg) << config_text << "\nmodel: \"" << *online_path_ << "\"\noffline_model: \""
-                       << *offline_path_ << "\"\ndds_profiles_file: \"" << testing::ProfilesFile()
+                       << (offline_path.empty() ? *offline_path_ : offline_path)
+                       << "\"\ndds_profiles_file: \"" << testing::ProfilesFile()
                        << "\"\ndds_participant_profile: \"pn4d_shm\"\ndomain_id: " << d->domain
                        << "\n";
     std::vector<std::string> args = {"--config", cfg};
@@ -481,6 +483,76 @@ TEST_F(ServeE2E, BatchInlineAndHistoryRangeEqualTheOfflineForward) {
   ASSERT_TRUE(d.client->Batch(range, 20000, &reply).ok());
   EXPECT_EQ(reply.status(), msg::BATCH_NOT_FOUND);
   EXPECT_EQ(Stop(&d), 0);
+}
+
+// The wiring of batch.step_rate: an offline model that records 15 Hz steps a
+// 30 Hz stream's history range at that rate (the frames between are the
+// mean of the steps around them, the last one the last step's, and the
+// reply says so), and STEP_RATE_EVERY_FRAME steps them all.
+TEST_F(ServeE2E, BatchHistoryOfAFasterStreamStepsAtTheOfflineModelsRate) {
+  proto::ModelFile file;
+  ASSERT_TRUE(ReadModelFile(*offline_path_, &file).ok());
+  file.mutable_metadata()->set_frame_rate_hz(15);
+  const std::string at15 = ::testing::TempDir() + "/offline_15hz.pn4d";
+  ASSERT_TRUE(WriteModelFile(at15, file).ok());
+  std::vector<std::vector<float>> frames;
+  for (int s = 0; s < 8; ++s) frames.push_back(RandomPoints(700 + s, 300));
+  auto direct = [&](const std::vector<size_t>& which) {
+    std::vector<PointCloud> clouds;
+    for (size_t i : which) {
+      clouds.emplace_back(Eigen::Map<const PointCloud>(frames[i].data(), frames[i].size() / 3, 3));
+    }
+    SequenceOutput out;
+    EXPECT_TRUE(offline_->Forward(clouds, {}, {1}, &out, 0).ok());
+    return out;
+  };
+  auto probs = [](const Vec& v) { return std::vector<float>(v.data(), v.data() + v.size()); };
+  for (const bool every_frame : {false, true}) {
+    SCOPED_TRACE(every_frame);
+    Daemon d;
+    StartDaemon(&d,
+                std::string(kBaseConfig) +
+                    (every_frame ? "batch { step_rate: STEP_RATE_EVERY_FRAME }\n" : ""),
+                false, 0, at15);
+    for (int s = 0; s < 8; ++s) {
+      msg::PointFrame f = Frame("fast", s, frames[s]);
+      f.source_stamp_ns(1'000'000'000 + static_cast<int64_t>(s) * 33'333'333);  // 30 Hz
+      Publish(&d, f);
+    }
+    ASSERT_TRUE(d.labels.Wait("fast", 8));
+    msg::BatchRequest range;
+    range.stream_id("fast");
+    range.first_seq(2);
+    range.last_seq(7);
+    msg::BatchReply reply;
+    ASSERT_TRUE(d.client->Batch(range, 20000, &reply).ok()) << d.process->Log();
+    ASSERT_EQ(reply.status(), msg::BATCH_OK) << reply.status_detail();
+    ASSERT_EQ(reply.frames().size(), 6u);
+    if (every_frame) {
+      const SequenceOutput all = direct({2, 3, 4, 5, 6, 7});
+      for (size_t t = 0; t < 6; ++t) {
+        ExpectProbs(probs(all.frames[t].action_probs), reply.frames()[t].action_probs());
+      }
+      EXPECT_EQ(reply.status_detail(), "");
+    } else {
+      const SequenceOutput steps = direct({2, 4, 6});
+      EXPECT_NE(reply.status_detail().find("stepped 3 of 6 frames, at the 15 Hz"),
+                std::string::npos)
+          << reply.status_detail();
+      for (size_t k = 0; k < 3; ++k) {
+        ExpectProbs(probs(steps.frames[k].action_probs), reply.frames()[2 * k].action_probs());
+        const Vec between =
+            k + 1 < 3
+                ? Vec(0.5f * steps.frames[k].action_probs + 0.5f * steps.frames[k + 1].action_probs)
+                : steps.frames[k].action_probs;
+        const auto& got = reply.frames()[2 * k + 1].action_probs();
+        ASSERT_EQ(got.size(), static_cast<size_t>(between.size()));
+        for (int c = 0; c < between.size(); ++c) EXPECT_NEAR(got[c], between[c], 1e-5f) << k;
+      }
+      EXPECT_EQ(reply.clip_label(), steps.clip_label);
+    }
+    EXPECT_EQ(Stop(&d), 0);
+  }
 }
 
 // The recording store end to end: a recording pn4d-serve answers a request
