@@ -89,18 +89,17 @@ void StampedForward::Drain(bool finished) {
   scratch_.clear();
   windows_->TakeReady(&scratch_);
   for (FrameOutput& out : scratch_) {
-    // The first frame always steps, so a skipped frame has a step before it.
-    std::vector<Pending> skipped;
-    while (!pending_.empty() && !pending_.front().stepped) {
-      skipped.push_back(pending_.front());
-      pending_.pop_front();
-    }
-    const Pending p = pending_.front();
-    pending_.pop_front();
-    for (const Pending& k : skipped) {
+    // `out` is the first stepped pending frame's; the skipped ones before
+    // it lie between the last step and it (the first frame always steps).
+    size_t next = 0;
+    while (!pending_[next].stepped) ++next;
+    const Pending p = pending_[next];
+    for (size_t k = 0; k < next; ++k) {
+      const Pending& q = pending_[k];
       ready_.push_back(
-          Between(out, p.stamp_ns, k.index, k.stamp_ns, k.points_in, k.points_invalid));
+          Between(out, p.stamp_ns, q.index, q.stamp_ns, q.points_in, q.points_invalid));
     }
+    pending_.erase(pending_.begin(), pending_.begin() + static_cast<ptrdiff_t>(next) + 1);
     out.frame_index = p.index;
     out.stepped = true;
     last_ = out;

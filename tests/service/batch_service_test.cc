@@ -94,6 +94,15 @@ class BatchServiceTest : public ::testing::Test {
     }
     return sent;
   }
+  // A request for stream "robot"'s history, seq [first, last].
+  static msg::BatchRequest HistoryRequest(uint64_t first, uint64_t last) {
+    msg::BatchRequest req;
+    req.request_id("h");
+    req.stream_id("robot");
+    req.first_seq(first);
+    req.last_seq(last);
+    return req;
+  }
   static Model* online_;
   static Model* offline_;
   RateLimitedLog log_{1'000'000'000};
@@ -129,11 +138,7 @@ TEST_F(BatchServiceTest, HistoryRangeEqualsTheOfflineForwardOnThoseFrames) {
   pipeline.Start();
   const std::vector<std::vector<float>> sent = FillHistory(&pipeline, &labels, 50, 0);
   BatchService batch(offline_, BatchOptions(), &pipeline, nullptr, &log_);
-  msg::BatchRequest req;
-  req.request_id("h");
-  req.stream_id("robot");
-  req.first_seq(3);
-  req.last_seq(8);
+  msg::BatchRequest req = HistoryRequest(3, 8);
   msg::BatchReply reply;
   batch.Handle(req, &reply);
   ExpectEqual(Direct({sent.begin() + 3, sent.begin() + 9}), reply);
@@ -159,11 +164,7 @@ TEST_F(BatchServiceTest, StampedHistoryStepsAtTheModelRateInlineFramesAllStep) {
   BatchOptions o;
   o.step_period_ns = StepRateGate::PeriodNs(15);
   BatchService batch(offline_, o, &pipeline, nullptr, &log_);
-  msg::BatchRequest req;
-  req.request_id("h");
-  req.stream_id("robot");
-  req.first_seq(3);
-  req.last_seq(8);
+  msg::BatchRequest req = HistoryRequest(3, 8);
   msg::BatchReply reply;
   batch.Handle(req, &reply);
   ASSERT_EQ(reply.status(), msg::BATCH_OK) << reply.status_detail();
